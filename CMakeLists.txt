@@ -1,0 +1,98 @@
+cmake_minimum_required(VERSION 3.25)
+project(roadfuse VERSION 0.1.0 LANGUAGES CXX)
+
+# Release unless the user asks otherwise.
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(ROADFUSE_NATIVE "Compile for this machine's CPU (-march=native)" ON)
+option(ROADFUSE_BUILD_TESTS "Build the Catch2 test suite" ON)
+option(ROADFUSE_BUILD_BENCH "Build the benchmarks in bench/" ON)
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(OpenMP REQUIRED)
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(CLI11 REQUIRED)
+
+set(ROADFUSE_WARNINGS -Wall -Wextra -Wpedantic -Wshadow=local -Wno-unused-parameter)
+set(ROADFUSE_ARCH_FLAGS "")
+if(ROADFUSE_NATIVE)
+  set(ROADFUSE_ARCH_FLAGS -march=native)
+endif()
+
+# One static library per concern. Sources are globbed, so a new file in a folder needs no edit here.
+function(roadfuse_library name dir)
+  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/${dir}/*.cpp)
+  list(FILTER sources EXCLUDE REGEX ".*/cli_[^/]*\\.cpp$")
+  list(FILTER sources EXCLUDE REGEX ".*/main\\.cpp$")
+  if(NOT sources)
+    add_library(${name} INTERFACE)
+    target_include_directories(${name} INTERFACE ${CMAKE_SOURCE_DIR})
+    target_link_libraries(${name} INTERFACE ${ARGN})
+    return()
+  endif()
+  add_library(${name} STATIC ${sources})
+  target_include_directories(${name} PUBLIC ${CMAKE_SOURCE_DIR})
+  target_compile_options(${name} PRIVATE ${ROADFUSE_WARNINGS})
+  target_compile_options(${name} PUBLIC ${ROADFUSE_ARCH_FLAGS})
+  target_link_libraries(${name} PUBLIC ${ARGN})
+endfunction()
+
+roadfuse_library(roadfuse_nn nn Eigen3::Eigen OpenMP::OpenMP_CXX nlohmann_json::nlohmann_json)
+roadfuse_library(roadfuse_data data roadfuse_nn opencv_core opencv_imgproc opencv_imgcodecs)
+roadfuse_library(roadfuse_fusion fusion roadfuse_nn nlohmann_json::nlohmann_json)
+roadfuse_library(roadfuse_eval eval roadfuse_data)
+roadfuse_library(roadfuse_train train roadfuse_fusion roadfuse_data roadfuse_eval)
+
+# The CLI: every train/cli_*.cpp registers one subcommand (see train/cli.h).
+file(GLOB cli_sources CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/train/cli_*.cpp)
+add_executable(roadfuse train/main.cpp ${cli_sources})
+target_compile_options(roadfuse PRIVATE ${ROADFUSE_WARNINGS})
+target_link_libraries(roadfuse PRIVATE roadfuse_train CLI11::CLI11)
+
+if(ROADFUSE_BUILD_TESTS)
+  enable_testing()
+  find_package(Catch2 2 REQUIRED)
+  include(Catch)
+  add_library(roadfuse_catch_main STATIC tests/catch_main.cpp)
+  target_link_libraries(roadfuse_catch_main PUBLIC Catch2::Catch2)
+  # One test binary per concern: tests/test_<area>_*.cpp.
+  foreach(area nn data fusion eval train)
+    file(GLOB test_sources CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tests/test_${area}_*.cpp)
+    if(test_sources)
+      add_executable(test_${area} ${test_sources})
+      target_compile_options(test_${area} PRIVATE ${ROADFUSE_WARNINGS})
+      target_link_libraries(test_${area} PRIVATE roadfuse_${area} roadfuse_catch_main)
+      target_compile_definitions(test_${area} PRIVATE
+        ROADFUSE_TEST_DATA="${CMAKE_SOURCE_DIR}/tests/data"
+        ROADFUSE_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+        ROADFUSE_BINARY="$<TARGET_FILE:roadfuse>")
+      add_dependencies(test_${area} roadfuse)
+      catch_discover_tests(test_${area} WORKING_DIRECTORY ${CMAKE_BINARY_DIR} PROPERTIES TIMEOUT 600)
+    endif()
+  endforeach()
+  # Whole-binary checks of the CLI live in tests/cli/*.sh.
+  file(GLOB cli_tests CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tests/cli/*.sh)
+  foreach(script ${cli_tests})
+    get_filename_component(stem ${script} NAME_WE)
+    add_test(NAME cli.${stem} COMMAND bash ${script} $<TARGET_FILE:roadfuse> ${CMAKE_SOURCE_DIR})
+    set_tests_properties(cli.${stem} PROPERTIES TIMEOUT 600)
+  endforeach()
+endif()
+
+if(ROADFUSE_BUILD_BENCH)
+  file(GLOB bench_sources CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/bench/bench_*.cpp)
+  foreach(src ${bench_sources})
+    get_filename_component(stem ${src} NAME_WE)
+    add_executable(${stem} ${src})
+    target_compile_options(${stem} PRIVATE ${ROADFUSE_WARNINGS})
+    target_link_libraries(${stem} PRIVATE roadfuse_train)
+  endforeach()
+endif()

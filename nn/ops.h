@@ -1,0 +1,78 @@
+#pragma once
+// Differentiable ops with PyTorch semantics. Images are NCHW, conv weights OIHW,
+// transposed-conv weights IOHW (as torch.nn.ConvTranspose2d).
+//
+// Every op: forward assigns its output; when recording (autograd.h) its backward *adds* into
+// the gradients of the inputs that require grad. An undefined `bias` means no bias.
+#include <vector>
+
+#include "nn/tensor.h"
+
+namespace roadfuse::nn {
+
+class Rng;
+
+struct Conv2dOptions {
+  int stride = 1;
+  int padding = 0;
+  int dilation = 1;
+};
+
+struct ConvTranspose2dOptions {
+  int stride = 1;
+  int padding = 0;
+  int output_padding = 0;
+  int dilation = 1;
+};
+
+// --- convolution and pooling (nn/conv.cpp, nn/pool.cpp) ---
+Tensor conv2d(const Tensor& input, const Tensor& weight, const Tensor& bias,
+              const Conv2dOptions& options = {});
+Tensor conv_transpose2d(const Tensor& input, const Tensor& weight, const Tensor& bias,
+                        const ConvTranspose2dOptions& options = {});
+// stride 0 means stride = kernel. Floor mode, no padding. Remembers the argmax for backward.
+Tensor max_pool2d(const Tensor& input, int kernel, int stride = 0);
+
+// --- elementwise (nn/elementwise.cpp) ---
+Tensor relu(const Tensor& x);
+Tensor leaky_relu(const Tensor& x, float negative_slope = 0.01f);
+Tensor sigmoid(const Tensor& x);
+Tensor tanh(const Tensor& x);
+Tensor add(const Tensor& a, const Tensor& b);  // same shape
+Tensor mul(const Tensor& a, const Tensor& b);  // same shape
+Tensor scale(const Tensor& x, float factor);
+Tensor sum(const Tensor& x);   // scalar
+Tensor mean(const Tensor& x);  // scalar
+
+// --- shape (nn/shape_ops.cpp) ---
+// Concatenates along `dim` (1 = channels for NCHW); all other dims must match.
+Tensor concat(const std::vector<Tensor>& inputs, int dim = 1);
+// Channels [begin, end) of an NCHW tensor.
+Tensor slice_channels(const Tensor& x, int64_t begin, int64_t end);
+enum class PadMode { Zeros, Replicate, Reflect };
+// Pads H and W of an NCHW tensor.
+Tensor pad2d(const Tensor& x, int top, int bottom, int left, int right,
+             PadMode mode = PadMode::Zeros, float value = 0.0f);
+// The window [top, top+height) x [left, left+width) of an NCHW tensor.
+Tensor crop2d(const Tensor& x, int top, int left, int height, int width);
+
+// --- normalisation and regularisation (nn/norm.cpp) ---
+// Training: normalises with batch statistics and updates the running stats in place
+// (momentum 0.1, unbiased running variance, as PyTorch). Eval: uses the running stats.
+Tensor batch_norm2d(const Tensor& x, const Tensor& weight, const Tensor& bias,
+                    Tensor& running_mean, Tensor& running_var, bool training,
+                    float momentum = 0.1f, float eps = 1e-5f);
+// Inverted dropout: zeroes with probability p and scales survivors by 1/(1-p) when training.
+Tensor dropout(const Tensor& x, float p, bool training, Rng& rng);
+
+// --- losses (nn/loss.cpp); return scalars ---
+// Mean over the pixels where `valid` is nonzero (all pixels if `valid` is undefined) of
+//   -[pos_weight * t * log(sigmoid(z)) + (1 - t) * log(1 - sigmoid(z))], computed stably.
+// Gradients flow to `logits` only.
+Tensor binary_cross_entropy_with_logits(const Tensor& logits, const Tensor& target,
+                                        const Tensor& valid = Tensor(), float pos_weight = 1.0f);
+// 1 - (2 * sum(p * t) + smooth) / (sum(p) + sum(t) + smooth), p = sigmoid(logits), over valid pixels.
+Tensor soft_dice_loss(const Tensor& logits, const Tensor& target, const Tensor& valid = Tensor(),
+                      float smooth = 1.0f);
+
+}  // namespace roadfuse::nn

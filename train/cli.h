@@ -1,0 +1,26 @@
+#pragma once
+// Subcommand registration for the `roadfuse` binary.
+//
+// Each train/cli_<name>.cpp defines one subcommand and registers it with a file-scope
+//   static const roadfuse::cli::Registrar reg{"name", order, [](CLI::App& app) { ... }};
+// The setup function adds the subcommand to `app` and sets its callback. Callbacks report
+// failures by throwing (std::runtime_error with a message naming the file and field);
+// main() prints "roadfuse: error: <message>" and exits with status 1.
+#include <CLI/CLI.hpp>
+
+#include <functional>
+#include <string>
+
+namespace roadfuse::cli {
+
+using Setup = std::function<void(CLI::App& app)>;
+
+struct Registrar {
+  // `order` sorts the subcommands in --help (smaller first).
+  Registrar(std::string name, int order, Setup setup);
+};
+
+// Thread count from --threads (0 = from ROADFUSE_THREADS or all cores); applied before callbacks.
+int& threads_option();
+
+}  // namespace roadfuse::cli
