@@ -1,0 +1,46 @@
+#pragma once
+// Raw-buffer kernels behind conv2d and conv_transpose2d (nn/ops.h).
+//
+// The *_reference kernels (nn/conv_reference.cpp: im2col + Eigen GEMM) are the simple, obviously
+// right versions and stay as the test oracle. Fast kernels have the same signatures; the
+// dispatchers conv2d_forward / conv2d_backward / ... pick one for a geometry.
+// Forward assigns `y`. Backward *adds* into dx, dw, db; any of them may be nullptr (not needed).
+#include <cstdint>
+
+namespace roadfuse::nn {
+
+struct ConvGeometry {
+  int N = 0;          // batch
+  int C = 0;          // input channels
+  int H = 0, W = 0;   // input size
+  int O = 0;          // output channels
+  int K = 0;          // kernel size (square)
+  int stride = 1, padding = 0, dilation = 1;
+  int output_padding = 0;  // transposed conv only
+  int OH = 0, OW = 0; // output size
+};
+
+// conv2d: x [N,C,H,W], w [O,C,K,K] (OIHW), b [O] or nullptr, y [N,O,OH,OW].
+void conv2d_forward_reference(const float* x, const float* w, const float* b, float* y,
+                              const ConvGeometry& g);
+void conv2d_backward_reference(const float* x, const float* w, const float* dy, float* dx,
+                               float* dw, float* db, const ConvGeometry& g);
+
+// conv_transpose2d: x [N,C,H,W], w [C,O,K,K] (IOHW), b [O] or nullptr, y [N,O,OH,OW],
+// OH = (H-1)*stride - 2*padding + dilation*(K-1) + output_padding + 1.
+void conv_transpose2d_forward_reference(const float* x, const float* w, const float* b, float* y,
+                                        const ConvGeometry& g);
+void conv_transpose2d_backward_reference(const float* x, const float* w, const float* dy,
+                                         float* dx, float* dw, float* db, const ConvGeometry& g);
+
+// Dispatchers used by the ops: the fastest kernel that supports the geometry.
+void conv2d_forward(const float* x, const float* w, const float* b, float* y,
+                    const ConvGeometry& g);
+void conv2d_backward(const float* x, const float* w, const float* dy, float* dx, float* dw,
+                     float* db, const ConvGeometry& g);
+void conv_transpose2d_forward(const float* x, const float* w, const float* b, float* y,
+                              const ConvGeometry& g);
+void conv_transpose2d_backward(const float* x, const float* w, const float* dy, float* dx,
+                               float* dw, float* db, const ConvGeometry& g);
+
+}  // namespace roadfuse::nn
