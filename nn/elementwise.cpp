@@ -28,7 +28,7 @@ Tensor unary(const Tensor& x, F f, D derivative) {
 #pragma omp parallel for schedule(static) if (n > 65536)
   for (int64_t i = 0; i < n; ++i) yp[i] = f(xp[i]);
   if (autograd::should_record({&x})) {
-    autograd::record(y, [x, y, derivative]() mutable {
+    autograd::record(y, [x = x, y, derivative]() mutable {
       const float* xv = x.data();
       const float* yv = y.data();
       const float* gy = y.grad();
@@ -82,7 +82,7 @@ Tensor add(const Tensor& a, const Tensor& b) {
   Tensor y = Tensor::empty(a.shape());
   y.vec() = a.vec() + b.vec();
   if (autograd::should_record({&a, &b})) {
-    autograd::record(y, [a, b, y]() mutable {
+    autograd::record(y, [a = a, b = b, y]() mutable {
       if (a.requires_grad()) grad_map(a) += out_grad(y);
       if (b.requires_grad()) grad_map(b) += out_grad(y);
     });
@@ -95,7 +95,7 @@ Tensor mul(const Tensor& a, const Tensor& b) {
   Tensor y = Tensor::empty(a.shape());
   y.vec() = a.vec().cwiseProduct(b.vec());
   if (autograd::should_record({&a, &b})) {
-    autograd::record(y, [a, b, y]() mutable {
+    autograd::record(y, [a = a, b = b, y]() mutable {
       if (a.requires_grad()) grad_map(a) += out_grad(y).cwiseProduct(b.vec());
       if (b.requires_grad()) grad_map(b) += out_grad(y).cwiseProduct(a.vec());
     });
@@ -109,7 +109,7 @@ Tensor sum(const Tensor& x) {
   for (int64_t i = 0; i < x.numel(); ++i) total += p[i];
   Tensor y = Tensor::scalar(static_cast<float>(total));
   if (autograd::should_record({&x})) {
-    autograd::record(y, [x, y]() mutable { grad_map(x).array() += y.grad()[0]; });
+    autograd::record(y, [x = x, y]() mutable { grad_map(x).array() += y.grad()[0]; });
   }
   return y;
 }
