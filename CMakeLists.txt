@@ -21,7 +21,8 @@ find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
 
-set(ROADFUSE_WARNINGS -Wall -Wextra -Wpedantic -Wshadow=local -Wno-unused-parameter)
+# GCC 12 reports false maybe-uninitialized positives inside Eigen's AVX-512 kernels.
+set(ROADFUSE_WARNINGS -Wall -Wextra -Wpedantic -Wshadow=local -Wno-unused-parameter -Wno-maybe-uninitialized)
 set(ROADFUSE_ARCH_FLAGS "")
 if(ROADFUSE_NATIVE)
   set(ROADFUSE_ARCH_FLAGS -march=native)

@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# The main job: install what is missing, build, synthesise the embedded default dataset
+# (KITTI road layout), run a 5-fold cross-validation of early fusion RGB+ADI and print the report.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+build="${ROADFUSE_BUILD_DIR:-$root/build}"
+config="${1:-configs/demo/early_rgb_adi.json}"
+out="${ROADFUSE_RUN_DIR:-runs/demo_cv}"
+frames="${ROADFUSE_SYNTH_FRAMES:-289}"
+
+"$root/scripts/setup.sh"
+"$root/scripts/build.sh"
+bin="$build/roadfuse"
+cd "$root"
+
+if [ ! -f datasets/synth/.complete ] || [ "$(cat datasets/synth/.complete)" != "$frames" ]; then
+  rm -rf datasets/synth
+  "$bin" synth --out datasets/synth --frames "$frames" --seed 0
+  echo "$frames" > datasets/synth/.complete
+fi
+
+"$bin" cv "$config" --out "$out"
+echo
+cat "$out/report.md"

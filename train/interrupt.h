@@ -1,0 +1,13 @@
+#pragma once
+// SIGINT/SIGTERM become a flag the training loop polls between steps, so an interrupted run
+// writes a checkpoint and exits cleanly instead of dying mid-write.
+
+namespace roadfuse::train {
+
+// Installs the handlers (idempotent). A second signal while the first is handled kills at once.
+void install_interrupt_handlers();
+bool interrupt_requested();
+int interrupt_signal();  // the signal number received, 0 if none
+void clear_interrupt();  // for tests
+
+}  // namespace roadfuse::train
