@@ -1,0 +1,126 @@
+// conv2d and conv_transpose2d: shape checks, output shape, and the tape entry. The arithmetic is in
+// the kernels behind the dispatchers of nn/conv_kernels.h.
+#include <stdexcept>
+#include <string>
+
+#include "nn/autograd.h"
+#include "nn/conv_kernels.h"
+#include "nn/ops.h"
+
+namespace roadfuse::nn {
+
+namespace {
+
+[[noreturn]] void fail(const char* op, const std::string& what) {
+  throw std::invalid_argument(std::string(op) + ": " + what);
+}
+
+// Checks the shapes shared by both convolutions; weight_out_dim is the weight dim holding
+// the output channels (0 for OIHW, 1 for IOHW).
+void check_conv_shapes(const char* op, const Tensor& input, const Tensor& weight,
+                       const Tensor& bias, int weight_out_dim, int stride, int padding,
+                       int dilation) {
+  if (!input.defined() || input.rank() != 4)
+    fail(op, "input must be 4-D NCHW, got " +
+                 (input.defined() ? shape_str(input.shape()) : std::string("undefined")));
+  if (!weight.defined() || weight.rank() != 4)
+    fail(op, "weight must be 4-D, got " +
+                 (weight.defined() ? shape_str(weight.shape()) : std::string("undefined")));
+  if (weight.size(2) != weight.size(3))
+    fail(op, "weight " + shape_str(weight.shape()) + " must have a square kernel");
+  const int64_t weight_in = weight.size(weight_out_dim == 0 ? 1 : 0);
+  if (input.size(1) != weight_in)
+    fail(op, "input " + shape_str(input.shape()) + " has " + std::to_string(input.size(1)) +
+                 " channels but weight " + shape_str(weight.shape()) + " expects " +
+                 std::to_string(weight_in));
+  const int64_t out_channels = weight.size(weight_out_dim);
+  if (bias.defined() && (bias.rank() != 1 || bias.size(0) != out_channels))
+    fail(op, "bias must have shape [" + std::to_string(out_channels) + "], got " +
+                 shape_str(bias.shape()));
+  if (stride < 1) fail(op, "stride must be >= 1, got " + std::to_string(stride));
+  if (padding < 0) fail(op, "padding must be >= 0, got " + std::to_string(padding));
+  if (dilation < 1) fail(op, "dilation must be >= 1, got " + std::to_string(dilation));
+}
+
+float* grad_if_required(Tensor& t) {
+  return (t.defined() && t.requires_grad()) ? t.grad() : nullptr;
+}
+
+}  // namespace
+
+Tensor conv2d(const Tensor& input, const Tensor& weight, const Tensor& bias,
+              const Conv2dOptions& options) {
+  const char* op = "conv2d";
+  check_conv_shapes(op, input, weight, bias, 0, options.stride, options.padding, options.dilation);
+  ConvGeometry g;
+  g.N = static_cast<int>(input.size(0));
+  g.C = static_cast<int>(input.size(1));
+  g.H = static_cast<int>(input.size(2));
+  g.W = static_cast<int>(input.size(3));
+  g.O = static_cast<int>(weight.size(0));
+  g.K = static_cast<int>(weight.size(2));
+  g.stride = options.stride;
+  g.padding = options.padding;
+  g.dilation = options.dilation;
+  const int span = g.dilation * (g.K - 1) + 1;
+  g.OH = (g.H + 2 * g.padding - span) / g.stride + 1;
+  g.OW = (g.W + 2 * g.padding - span) / g.stride + 1;
+  if (g.H + 2 * g.padding < span || g.W + 2 * g.padding < span)
+    fail(op, "input " + shape_str(input.shape()) + " with padding " + std::to_string(g.padding) +
+                 " is smaller than the dilated kernel (" + std::to_string(span) + ")");
+
+  Tensor output = Tensor::empty({g.N, g.O, g.OH, g.OW});
+  conv2d_forward(input.data(), weight.data(), bias.defined() ? bias.data() : nullptr, output.data(),
+                 g);
+  if (autograd::should_record({&input, &weight, &bias})) {
+    autograd::record(output, [input = input, weight = weight, bias = bias, output, g]() mutable {
+      conv2d_backward(input.data(), weight.data(), output.grad(), grad_if_required(input),
+                      grad_if_required(weight), grad_if_required(bias), g);
+    });
+  }
+  return output;
+}
+
+Tensor conv_transpose2d(const Tensor& input, const Tensor& weight, const Tensor& bias,
+                        const ConvTranspose2dOptions& options) {
+  const char* op = "conv_transpose2d";
+  check_conv_shapes(op, input, weight, bias, 1, options.stride, options.padding, options.dilation);
+  // PyTorch's rule: the extra rows must not reach a full stride (or dilation) step.
+  if (options.output_padding < 0 ||
+      (options.output_padding >= options.stride && options.output_padding >= options.dilation))
+    fail(op, "output_padding must be >= 0 and smaller than stride or dilation, got " +
+                 std::to_string(options.output_padding) + " with stride " +
+                 std::to_string(options.stride) + " and dilation " +
+                 std::to_string(options.dilation));
+  ConvGeometry g;
+  g.N = static_cast<int>(input.size(0));
+  g.C = static_cast<int>(input.size(1));
+  g.H = static_cast<int>(input.size(2));
+  g.W = static_cast<int>(input.size(3));
+  g.O = static_cast<int>(weight.size(1));
+  g.K = static_cast<int>(weight.size(2));
+  g.stride = options.stride;
+  g.padding = options.padding;
+  g.dilation = options.dilation;
+  g.output_padding = options.output_padding;
+  const int span = g.dilation * (g.K - 1) + 1;
+  g.OH = (g.H - 1) * g.stride - 2 * g.padding + span + g.output_padding;
+  g.OW = (g.W - 1) * g.stride - 2 * g.padding + span + g.output_padding;
+  if (g.OH <= 0 || g.OW <= 0)
+    fail(op, "input " + shape_str(input.shape()) + " with padding " + std::to_string(g.padding) +
+                 " gives an empty output (" + std::to_string(g.OH) + "x" + std::to_string(g.OW) +
+                 ")");
+
+  Tensor output = Tensor::empty({g.N, g.O, g.OH, g.OW});
+  conv_transpose2d_forward(input.data(), weight.data(), bias.defined() ? bias.data() : nullptr,
+                           output.data(), g);
+  if (autograd::should_record({&input, &weight, &bias})) {
+    autograd::record(output, [input = input, weight = weight, bias = bias, output, g]() mutable {
+      conv_transpose2d_backward(input.data(), weight.data(), output.grad(), grad_if_required(input),
+                                grad_if_required(weight), grad_if_required(bias), g);
+    });
+  }
+  return output;
+}
+
+}  // namespace roadfuse::nn
