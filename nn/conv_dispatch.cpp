@@ -1,26 +1,35 @@
-// Dispatchers behind conv2d / conv_transpose2d: pick the fastest kernel for a geometry.
+// Dispatchers behind conv2d / conv_transpose2d: the fastest kernel that supports a geometry.
+// The row-tiled implicit GEMM (nn/conv_fast.cpp) handles every conv2d geometry; transposed
+// convs other than the non-overlapping stride == K case fall back to the reference kernels.
+#include "nn/conv_fast.h"
 #include "nn/conv_kernels.h"
 
 namespace roadfuse::nn {
 
 void conv2d_forward(const float* x, const float* w, const float* b, float* y,
                     const ConvGeometry& g) {
-  conv2d_forward_reference(x, w, b, y, g);
+  conv2d_forward_tiled(x, w, b, y, g);
 }
 
 void conv2d_backward(const float* x, const float* w, const float* dy, float* dx, float* dw,
                      float* db, const ConvGeometry& g) {
-  conv2d_backward_reference(x, w, dy, dx, dw, db, g);
+  conv2d_backward_tiled(x, w, dy, dx, dw, db, g);
 }
 
 void conv_transpose2d_forward(const float* x, const float* w, const float* b, float* y,
                               const ConvGeometry& g) {
-  conv_transpose2d_forward_reference(x, w, b, y, g);
+  if (conv_transpose2d_gemm_supported(g))
+    conv_transpose2d_forward_gemm(x, w, b, y, g);
+  else
+    conv_transpose2d_forward_reference(x, w, b, y, g);
 }
 
 void conv_transpose2d_backward(const float* x, const float* w, const float* dy, float* dx,
                                float* dw, float* db, const ConvGeometry& g) {
-  conv_transpose2d_backward_reference(x, w, dy, dx, dw, db, g);
+  if (conv_transpose2d_gemm_supported(g))
+    conv_transpose2d_backward_gemm(x, w, dy, dx, dw, db, g);
+  else
+    conv_transpose2d_backward_reference(x, w, dy, dx, dw, db, g);
 }
 
 }  // namespace roadfuse::nn

@@ -1,0 +1,29 @@
+#pragma once
+// Fast convolution kernels (nn/conv_fast.cpp), same contracts as the *_reference kernels in
+// nn/conv_kernels.h: forward assigns `y`, backward adds into dx, dw, db (each may be nullptr).
+//
+// conv2d_*_tiled: implicit GEMM over tiles of output rows. Each task unfolds only a tile
+// (about a megabyte) of the im2col matrix into a reused per-thread buffer and runs one
+// single-threaded GEMM on it, so no image-sized column matrix is ever materialised and the
+// tasks (batch x row tiles) keep both cores busy. Supports every geometry.
+//
+// conv_transpose2d_*_gemm: the non-overlapping transposed conv (stride == K, no padding,
+// dilation 1, no output padding; the U-Net's 2x2 stride-2 up-convolution) is exactly a GEMM,
+// [O*K*K, C] x [C, pixels], followed by a scatter of every column into its KxK output block.
+#include "nn/conv_kernels.h"
+
+namespace roadfuse::nn {
+
+void conv2d_forward_tiled(const float* x, const float* w, const float* b, float* y,
+                          const ConvGeometry& g);
+void conv2d_backward_tiled(const float* x, const float* w, const float* dy, float* dx, float* dw,
+                           float* db, const ConvGeometry& g);
+
+// True when the transposed conv is a plain GEMM + scatter.
+bool conv_transpose2d_gemm_supported(const ConvGeometry& g);
+void conv_transpose2d_forward_gemm(const float* x, const float* w, const float* b, float* y,
+                                   const ConvGeometry& g);
+void conv_transpose2d_backward_gemm(const float* x, const float* w, const float* dy, float* dx,
+                                    float* dw, float* db, const ConvGeometry& g);
+
+}  // namespace roadfuse::nn

@@ -1,0 +1,223 @@
+// The fast conv kernels (nn/conv_fast.h) against the reference kernels, on a table of shapes:
+// odd sizes, stride 2 and 3, padding (including more than the kernel reaches), dilation, 1x1,
+// 5x5, non-square, batch > 1, 2-5 input channels, and tiles that split an image.
+// Backward kernels must *add*: every gradient buffer starts with the same random contents.
+#include <catch2/catch.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "nn/conv_fast.h"
+#include "nn/conv_kernels.h"
+#include "nn/rng.h"
+#include "nn/threads.h"
+
+using namespace roadfuse::nn;
+
+namespace {
+
+std::vector<float> random_vector(std::size_t n, Rng& rng) {
+  std::vector<float> v(n);
+  for (float& x : v) x = rng.uniform(-1.0f, 1.0f);
+  return v;
+}
+
+// max |a - b| relative to max |b|.
+double relative_error(const std::vector<float>& a, const std::vector<float>& b) {
+  double diff = 0.0, scale = 1e-6;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    diff = std::max(diff, static_cast<double>(std::fabs(a[i] - b[i])));
+    scale = std::max(scale, static_cast<double>(std::fabs(b[i])));
+  }
+  return diff / scale;
+}
+
+std::string describe(const ConvGeometry& g) {
+  return "N" + std::to_string(g.N) + " C" + std::to_string(g.C) + " " + std::to_string(g.H) +
+         "x" + std::to_string(g.W) + " O" + std::to_string(g.O) + " K" + std::to_string(g.K) +
+         " s" + std::to_string(g.stride) + " p" + std::to_string(g.padding) + " d" +
+         std::to_string(g.dilation);
+}
+
+ConvGeometry conv_geometry(int N, int C, int H, int W, int O, int K, int s, int p, int d) {
+  ConvGeometry g{N, C, H, W, O, K, s, p, d, 0, 0, 0};
+  const int span = d * (K - 1) + 1;
+  g.OH = (H + 2 * p - span) / s + 1;
+  g.OW = (W + 2 * p - span) / s + 1;
+  return g;
+}
+
+ConvGeometry transpose_geometry(int N, int C, int H, int W, int O, int K, int s, int p, int d,
+                                int op) {
+  ConvGeometry g{N, C, H, W, O, K, s, p, d, op, 0, 0};
+  g.OH = (H - 1) * s - 2 * p + d * (K - 1) + op + 1;
+  g.OW = (W - 1) * s - 2 * p + d * (K - 1) + op + 1;
+  return g;
+}
+
+struct Buffers {
+  std::vector<float> x, w, b, dy, dx, dw, db;
+};
+
+Buffers random_buffers(const ConvGeometry& g, std::size_t x_size, std::size_t w_size,
+                       std::size_t y_size, uint64_t seed) {
+  Rng rng(seed);
+  Buffers buf;
+  buf.x = random_vector(x_size, rng);
+  buf.w = random_vector(w_size, rng);
+  buf.b = random_vector(static_cast<std::size_t>(g.O), rng);
+  buf.dy = random_vector(y_size, rng);
+  buf.dx = random_vector(x_size, rng);  // backward adds onto whatever is there
+  buf.dw = random_vector(w_size, rng);
+  buf.db = random_vector(static_cast<std::size_t>(g.O), rng);
+  return buf;
+}
+
+using Forward = void (*)(const float*, const float*, const float*, float*, const ConvGeometry&);
+using Backward = void (*)(const float*, const float*, const float*, float*, float*, float*,
+                          const ConvGeometry&);
+
+// Runs fast and reference on the same inputs; forward with and without bias, backward with all
+// gradients and with dx only / dw only.
+void check_against_reference(const ConvGeometry& g, std::size_t x_size, std::size_t w_size,
+                             std::size_t y_size, Forward fast_fwd, Forward ref_fwd,
+                             Backward fast_bwd, Backward ref_bwd, uint64_t seed) {
+  INFO(describe(g));
+  const Buffers in = random_buffers(g, x_size, w_size, y_size, seed);
+  for (const bool with_bias : {true, false}) {
+    std::vector<float> y_fast(y_size, 7.0f), y_ref(y_size, -7.0f);
+    const float* b = with_bias ? in.b.data() : nullptr;
+    fast_fwd(in.x.data(), in.w.data(), b, y_fast.data(), g);
+    ref_fwd(in.x.data(), in.w.data(), b, y_ref.data(), g);
+    INFO("forward, bias " << with_bias);
+    CHECK(relative_error(y_fast, y_ref) < 1e-4);
+  }
+  Buffers fast = in, ref = in;
+  fast_bwd(in.x.data(), in.w.data(), in.dy.data(), fast.dx.data(), fast.dw.data(), fast.db.data(),
+           g);
+  ref_bwd(in.x.data(), in.w.data(), in.dy.data(), ref.dx.data(), ref.dw.data(), ref.db.data(), g);
+  CHECK(relative_error(fast.dx, ref.dx) < 1e-4);
+  CHECK(relative_error(fast.dw, ref.dw) < 1e-4);
+  CHECK(relative_error(fast.db, ref.db) < 1e-4);
+  // The additions really happened (not an assignment that happens to match a zeroed oracle).
+  CHECK(relative_error(fast.dx, in.dx) > 1e-3);
+
+  Buffers dx_only = in;
+  fast_bwd(in.x.data(), in.w.data(), in.dy.data(), dx_only.dx.data(), nullptr, nullptr, g);
+  CHECK(relative_error(dx_only.dx, ref.dx) < 1e-4);
+  Buffers dw_only = in;
+  fast_bwd(in.x.data(), in.w.data(), in.dy.data(), nullptr, dw_only.dw.data(), nullptr, g);
+  CHECK(relative_error(dw_only.dw, ref.dw) < 1e-4);
+}
+
+void check_conv2d(const ConvGeometry& g, uint64_t seed) {
+  const auto x_size = static_cast<std::size_t>(g.N) * g.C * g.H * g.W;
+  const auto w_size = static_cast<std::size_t>(g.O) * g.C * g.K * g.K;
+  const auto y_size = static_cast<std::size_t>(g.N) * g.O * g.OH * g.OW;
+  check_against_reference(g, x_size, w_size, y_size, conv2d_forward_tiled,
+                          conv2d_forward_reference, conv2d_backward_tiled,
+                          conv2d_backward_reference, seed);
+}
+
+void check_transpose(const ConvGeometry& g, uint64_t seed) {
+  const auto x_size = static_cast<std::size_t>(g.N) * g.C * g.H * g.W;
+  const auto w_size = static_cast<std::size_t>(g.C) * g.O * g.K * g.K;
+  const auto y_size = static_cast<std::size_t>(g.N) * g.O * g.OH * g.OW;
+  check_against_reference(g, x_size, w_size, y_size, conv_transpose2d_forward_gemm,
+                          conv_transpose2d_forward_reference, conv_transpose2d_backward_gemm,
+                          conv_transpose2d_backward_reference, seed);
+}
+
+}  // namespace
+
+TEST_CASE("nn: tiled conv2d matches the reference kernel on many shapes", "[nn][conv][fast]") {
+  const std::vector<ConvGeometry> cases = {
+      //            N  C   H    W   O  K  s  p  d
+      conv_geometry(1, 3, 7, 9, 5, 3, 1, 1, 1),        // odd sizes, RGB
+      conv_geometry(2, 4, 13, 11, 8, 3, 1, 1, 1),      // 4-channel early fusion input
+      conv_geometry(2, 5, 12, 10, 6, 3, 2, 1, 1),      // stride 2
+      conv_geometry(1, 3, 11, 10, 4, 3, 3, 0, 1),      // stride 3, no padding
+      conv_geometry(1, 3, 9, 9, 4, 3, 1, 2, 2),        // dilation 2
+      conv_geometry(2, 3, 10, 9, 4, 3, 2, 2, 2),       // dilation + stride
+      conv_geometry(3, 8, 6, 7, 16, 1, 1, 0, 1),       // 1x1 (direct, no unfolding)
+      conv_geometry(2, 6, 5, 8, 3, 1, 2, 0, 1),        // 1x1 stride 2
+      conv_geometry(1, 4, 5, 6, 3, 1, 1, 1, 1),        // 1x1 with padding
+      conv_geometry(1, 2, 10, 17, 3, 5, 1, 2, 1),      // 5x5
+      conv_geometry(1, 2, 6, 6, 3, 3, 1, 3, 1),        // padding beyond the kernel's reach
+      conv_geometry(1, 3, 4, 4, 2, 3, 1, 0, 1),        // tiny output
+      conv_geometry(1, 1, 1, 1, 3, 1, 1, 0, 1),        // single pixel
+      conv_geometry(1, 32, 80, 200, 8, 3, 1, 1, 1),    // many row tiles per image
+      conv_geometry(4, 4, 32, 104, 16, 3, 1, 1, 1),    // U-Net first layer, batch 4
+      conv_geometry(1, 64, 16, 52, 128, 3, 1, 1, 1),   // deep, wide, non-square
+      conv_geometry(3, 16, 3, 200, 5, 3, 1, 1, 1),     // fewer rows than threads want tiles
+  };
+  uint64_t seed = 1;
+  for (const int threads : {1, 2})
+    for (const ConvGeometry& g : cases) {
+      set_num_threads(threads);
+      INFO("threads " << threads);
+      check_conv2d(g, seed++);
+    }
+  set_num_threads(0);
+}
+
+TEST_CASE("nn: GEMM transposed conv matches the reference kernel", "[nn][conv][fast]") {
+  const std::vector<ConvGeometry> cases = {
+      //                 N  C   H    W   O  K  s  p  d op
+      transpose_geometry(2, 6, 5, 7, 4, 2, 2, 0, 1, 0),     // the U-Net up-conv, odd sizes
+      transpose_geometry(1, 3, 4, 4, 5, 3, 3, 0, 1, 0),     // 3x3 stride 3
+      transpose_geometry(3, 4, 3, 5, 2, 1, 1, 0, 1, 0),     // 1x1
+      transpose_geometry(1, 16, 100, 130, 64, 2, 2, 0, 1, 0),  // many row tiles
+      transpose_geometry(4, 64, 8, 26, 32, 2, 2, 0, 1, 0),  // U-Net bottleneck shape, batch 4
+  };
+  uint64_t seed = 100;
+  for (const int threads : {1, 2})
+    for (const ConvGeometry& g : cases) {
+      set_num_threads(threads);
+      INFO("threads " << threads);
+      REQUIRE(conv_transpose2d_gemm_supported(g));
+      check_transpose(g, seed++);
+    }
+  set_num_threads(0);
+  // Overlapping or padded geometries are not a plain GEMM + scatter: the dispatcher falls back.
+  CHECK_FALSE(conv_transpose2d_gemm_supported(transpose_geometry(1, 3, 5, 5, 2, 3, 2, 1, 1, 1)));
+  CHECK_FALSE(conv_transpose2d_gemm_supported(transpose_geometry(1, 3, 5, 5, 2, 2, 2, 1, 1, 0)));
+  CHECK_FALSE(conv_transpose2d_gemm_supported(transpose_geometry(1, 3, 5, 5, 2, 2, 2, 0, 2, 0)));
+}
+
+TEST_CASE("nn: dispatchers agree with the reference, also for fallback geometries",
+          "[nn][conv][fast]") {
+  const ConvGeometry conv = conv_geometry(2, 3, 9, 8, 4, 3, 2, 1, 1);
+  check_against_reference(conv, 2 * 3 * 9 * 8, 4 * 3 * 9, 2 * 4 * conv.OH * conv.OW,
+                          conv2d_forward, conv2d_forward_reference, conv2d_backward,
+                          conv2d_backward_reference, 7);
+  for (const ConvGeometry& g : {transpose_geometry(2, 3, 5, 6, 4, 2, 2, 0, 1, 0),
+                                transpose_geometry(1, 3, 5, 5, 2, 3, 2, 1, 1, 1)}) {
+    const auto x_size = static_cast<std::size_t>(g.N) * g.C * g.H * g.W;
+    const auto w_size = static_cast<std::size_t>(g.C) * g.O * g.K * g.K;
+    const auto y_size = static_cast<std::size_t>(g.N) * g.O * g.OH * g.OW;
+    check_against_reference(g, x_size, w_size, y_size, conv_transpose2d_forward,
+                            conv_transpose2d_forward_reference, conv_transpose2d_backward,
+                            conv_transpose2d_backward_reference, 8);
+  }
+}
+
+TEST_CASE("nn: fast conv kernels are deterministic for a thread count", "[nn][conv][fast]") {
+  const ConvGeometry g = conv_geometry(4, 16, 20, 60, 24, 3, 1, 1, 1);
+  const auto x_size = static_cast<std::size_t>(g.N) * g.C * g.H * g.W;
+  const auto w_size = static_cast<std::size_t>(g.O) * g.C * 9;
+  const auto y_size = static_cast<std::size_t>(g.N) * g.O * g.OH * g.OW;
+  set_num_threads(2);
+  const Buffers in = random_buffers(g, x_size, w_size, y_size, 42);
+  Buffers first = in, second = in;
+  conv2d_backward_tiled(in.x.data(), in.w.data(), in.dy.data(), first.dx.data(), first.dw.data(),
+                        first.db.data(), g);
+  conv2d_backward_tiled(in.x.data(), in.w.data(), in.dy.data(), second.dx.data(),
+                        second.dw.data(), second.db.data(), g);
+  CHECK(first.dx == second.dx);
+  CHECK(first.dw == second.dw);
+  CHECK(first.db == second.db);
+  set_num_threads(0);
+}
