@@ -1,0 +1,126 @@
+#include "data/kitti.h"
+
+#include <opencv2/imgcodecs.hpp>
+
+#include <algorithm>
+#include <filesystem>
+#include <regex>
+#include <stdexcept>
+
+namespace roadfuse::data {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+const std::regex& road_id_pattern() {
+  static const std::regex pattern("^(um|umm|uu)_([0-9]{6})$");
+  return pattern;
+}
+
+std::string missing_dataset_message(const std::string& root, const std::string& split) {
+  return root + ": no KITTI road dataset here (missing '" + split +
+         "/'). The KITTI road benchmark (https://www.cvlibs.net/datasets/kitti/eval_road.php) "
+         "needs a free registration: download data_road.zip and data_road_velodyne.zip, unzip "
+         "both into one folder (it then holds training/ and testing/) and pass that folder. "
+         "Or run `roadfuse synth --out DIR` to write a synthetic dataset in the same layout.";
+}
+
+// Reads an 8-bit colour PNG; imread returns an empty Mat for missing and corrupt files alike.
+cv::Mat read_color_or_throw(const std::string& path, const char* what) {
+  if (!fs::exists(path)) throw std::runtime_error(path + ": " + what + " not found");
+  cv::Mat image;
+  try {
+    image = cv::imread(path, cv::IMREAD_COLOR);
+  } catch (const cv::Exception& e) {
+    throw std::runtime_error(path + ": cannot decode " + what + ": " + e.what());
+  }
+  if (image.empty())
+    throw std::runtime_error(path + ": cannot decode " + what + " (unreadable or corrupt image)");
+  if (image.type() != CV_8UC3)
+    throw std::runtime_error(path + ": " + what + ": expected 8-bit colour, got OpenCV type " +
+                             std::to_string(image.type()));
+  return image;
+}
+
+}  // namespace
+
+std::string frame_category(const std::string& id) {
+  std::smatch match;
+  if (std::regex_match(id, match, road_id_pattern())) return match[1].str();
+  return "";
+}
+
+KittiLayout::KittiLayout(std::string root_dir, std::string split_name)
+    : root(std::move(root_dir)), split(std::move(split_name)) {
+  if (split != "training" && split != "testing")
+    throw std::runtime_error("KITTI split '" + split + "': expected 'training' or 'testing'");
+  if (!fs::is_directory(split_dir())) throw std::runtime_error(missing_dataset_message(root, split));
+}
+
+std::string KittiLayout::split_dir() const { return (fs::path(root) / split).string(); }
+
+std::string KittiLayout::image_path(const std::string& id) const {
+  return (fs::path(split_dir()) / "image_2" / (id + ".png")).string();
+}
+
+std::string KittiLayout::gt_path(const std::string& id) const {
+  std::smatch match;
+  std::string name;
+  if (std::regex_match(id, match, road_id_pattern()))
+    name = match[1].str() + "_road_" + match[2].str() + ".png";
+  else
+    name = id + "_road.png";  // not a road id: no KITTI convention, keep something predictable
+  return (fs::path(split_dir()) / "gt_image_2" / name).string();
+}
+
+std::string KittiLayout::calib_path(const std::string& id) const {
+  return (fs::path(split_dir()) / "calib" / (id + ".txt")).string();
+}
+
+std::string KittiLayout::velodyne_path(const std::string& id) const {
+  const fs::path dir = fs::path(split_dir()) / "velodyne";
+  const fs::path bin = dir / (id + ".bin");
+  const fs::path pcd = dir / (id + ".pcd");
+  if (!fs::exists(bin) && fs::exists(pcd)) return pcd.string();
+  return bin.string();
+}
+
+bool KittiLayout::has_gt(const std::string& id) const { return fs::exists(gt_path(id)); }
+
+std::vector<std::string> KittiLayout::frame_ids() const {
+  const fs::path dir = fs::path(split_dir()) / "image_2";
+  if (!fs::is_directory(dir))
+    throw std::runtime_error(dir.string() + ": missing image_2/ folder of the KITTI road layout");
+  std::vector<std::string> ids;
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    if (!entry.is_regular_file() || entry.path().extension() != ".png") continue;
+    const std::string id = entry.path().stem().string();
+    if (!frame_category(id).empty()) ids.push_back(id);
+  }
+  std::sort(ids.begin(), ids.end());
+  return ids;
+}
+
+std::vector<std::string> list_frames(const std::string& root, const std::string& split) {
+  return KittiLayout(root, split).frame_ids();
+}
+
+void read_road_gt(const std::string& path, cv::Mat& road, cv::Mat& valid) {
+  const cv::Mat bgr = read_color_or_throw(path, "road ground truth");
+  road.create(bgr.size(), CV_8U);
+  valid.create(bgr.size(), CV_8U);
+  for (int y = 0; y < bgr.rows; ++y) {
+    const cv::Vec3b* src = bgr.ptr<cv::Vec3b>(y);
+    uint8_t* r = road.ptr<uint8_t>(y);
+    uint8_t* v = valid.ptr<uint8_t>(y);
+    for (int x = 0; x < bgr.cols; ++x) {
+      r[x] = src[x][0] > 0 ? 1 : 0;  // blue: road (magenta 255,0,255)
+      v[x] = src[x][2] > 0 ? 1 : 0;  // red: valid (black is "don't care")
+    }
+  }
+}
+
+cv::Mat read_image(const std::string& path) { return read_color_or_throw(path, "image"); }
+
+}  // namespace roadfuse::data

@@ -1,0 +1,46 @@
+#pragma once
+// The KITTI road benchmark layout:
+//   ROOT/training/{image_2,gt_image_2,calib,velodyne}/   ROOT/testing/{image_2,calib,velodyne}/
+// Frame ids are um_NNNNNN, umm_NNNNNN and uu_NNNNNN; the category ("um", "umm", "uu") is kept.
+// Ground truth: gt_image_2/<cat>_road_<NNNNNN>.png.
+#include <opencv2/core.hpp>
+
+#include <string>
+#include <vector>
+
+namespace roadfuse::data {
+
+// "um_000000" -> "um"; "" for an id that is not a road-benchmark id (e.g. object "000000").
+std::string frame_category(const std::string& id);
+
+struct KittiLayout {
+  std::string root;   // dataset folder holding training/ and testing/
+  std::string split;  // "training" or "testing"
+
+  // Throws if split is neither, or if ROOT/<split> does not exist; the message says where
+  // KITTI road comes from and that `roadfuse synth` makes a synthetic dataset in this layout.
+  KittiLayout(std::string root, std::string split = "training");
+
+  std::string split_dir() const;                       // ROOT/<split>
+  std::string image_path(const std::string& id) const;  // image_2/<id>.png
+  std::string gt_path(const std::string& id) const;     // gt_image_2/<cat>_road_<num>.png
+  std::string calib_path(const std::string& id) const;  // calib/<id>.txt
+  // velodyne/<id>.bin, or velodyne/<id>.pcd when there is no .bin (the .bin path if neither).
+  std::string velodyne_path(const std::string& id) const;
+  bool has_gt(const std::string& id) const;
+
+  // Ids of image_2/*.png that are road ids, sorted by name. Throws if image_2/ is missing.
+  std::vector<std::string> frame_ids() const;
+};
+
+// Same as KittiLayout(root, split).frame_ids().
+std::vector<std::string> list_frames(const std::string& root, const std::string& split);
+
+// KITTI road GT PNG (read as BGR): road = blue > 0, valid = red > 0; both CV_8U with 0/1.
+// Unreadable or corrupt files are errors naming the file.
+void read_road_gt(const std::string& path, cv::Mat& road, cv::Mat& valid);
+
+// A colour image as CV_8UC3 BGR; unreadable or corrupt files are errors naming the file.
+cv::Mat read_image(const std::string& path);
+
+}  // namespace roadfuse::data

@@ -1,0 +1,341 @@
+#include "data/lidar_images.h"
+
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+namespace roadfuse::data {
+
+namespace {
+
+constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
+
+// cv::Subdiv2D keeps its quad-edge store protected; this walks it to list the Delaunay
+// triangles as vertex ids (getTriangleList only gives coordinates).
+class DelaunayTriangulation : public cv::Subdiv2D {
+ public:
+  using cv::Subdiv2D::Subdiv2D;
+
+  // Calls f(a, b, c) with the vertex ids of every triangle that has no virtual outer vertex.
+  template <typename F>
+  void for_each_triangle(F&& f) const {
+    const int total = static_cast<int>(qedges.size() * 4);
+    std::vector<uint8_t> seen(total, 0);
+    for (int edge = 4; edge < total; edge += 2) {
+      if (seen[edge] || qedges[edge >> 2].isfree()) continue;
+      const int edge_b = getEdge(edge, NEXT_AROUND_LEFT);
+      const int edge_c = getEdge(edge_b, NEXT_AROUND_LEFT);
+      seen[edge] = seen[edge_b] = seen[edge_c] = 1;
+      if (getEdge(edge_c, NEXT_AROUND_LEFT) != edge) continue;
+      const int a = edgeOrg(edge), b = edgeOrg(edge_b), c = edgeOrg(edge_c);
+      if (a < 4 || b < 4 || c < 4) continue;  // ids 0..3: dummy and the outer super-triangle
+      f(a, b, c);
+    }
+  }
+};
+
+struct Vertex2 {
+  double x, y;
+};
+
+// x where the segment p-q crosses the horizontal line y; endpoints are ordered canonically so
+// two triangles sharing the edge compute bit-identical spans (no cracks, no gaps).
+inline void edge_crossing(Vertex2 p, Vertex2 q, double y, double& lo, double& hi) {
+  if (p.y > q.y || (p.y == q.y && p.x > q.x)) std::swap(p, q);
+  if (y < p.y || y > q.y) return;
+  if (p.y == q.y) {
+    lo = std::min(lo, p.x);
+    hi = std::max(hi, q.x);
+    return;
+  }
+  const double x = p.x + (y - p.y) * (q.x - p.x) / (q.y - p.y);
+  lo = std::min(lo, x);
+  hi = std::max(hi, x);
+}
+
+// For each pixel, the row in its column whose value fills it (itself when inside; -1 when
+// the column has no inside pixel).
+std::vector<int> nearest_inside_row(const cv::Mat& inside) {
+  const int width = inside.cols, height = inside.rows;
+  std::vector<int> above(static_cast<size_t>(width) * height), source(above.size());
+  std::vector<int> last(width, -1);
+  for (int y = 0; y < height; ++y) {
+    const uint8_t* in = inside.ptr<uint8_t>(y);
+    int* row = above.data() + static_cast<size_t>(y) * width;
+    for (int x = 0; x < width; ++x) {
+      if (in[x]) last[x] = y;
+      row[x] = last[x];
+    }
+  }
+  std::fill(last.begin(), last.end(), -1);
+  for (int y = height - 1; y >= 0; --y) {
+    const uint8_t* in = inside.ptr<uint8_t>(y);
+    const int* up = above.data() + static_cast<size_t>(y) * width;
+    int* row = source.data() + static_cast<size_t>(y) * width;
+    for (int x = 0; x < width; ++x) {
+      if (in[x]) last[x] = y;
+      const int below = last[x];
+      if (up[x] < 0) row[x] = below;
+      else if (below < 0) row[x] = up[x];
+      else row[x] = (y - up[x] <= below - y) ? up[x] : below;  // ties take the pixel above
+    }
+  }
+  return source;
+}
+
+// Nearest column (ties: the left one) that has an inside pixel, per column; -1 if none at all.
+std::vector<int> nearest_inside_column(const cv::Mat& inside) {
+  const int width = inside.cols;
+  std::vector<uint8_t> has(width, 0);
+  for (int y = 0; y < inside.rows; ++y) {
+    const uint8_t* in = inside.ptr<uint8_t>(y);
+    for (int x = 0; x < width; ++x) has[x] |= in[x];
+  }
+  std::vector<int> left(width, -1), result(width, -1);
+  for (int x = 0, last = -1; x < width; ++x) {
+    if (has[x]) last = x;
+    left[x] = last;
+  }
+  for (int x = width - 1, next = -1; x >= 0; --x) {
+    if (has[x]) next = x;
+    if (left[x] < 0) result[x] = next;
+    else if (next < 0) result[x] = left[x];
+    else result[x] = (x - left[x] <= next - x) ? left[x] : next;
+  }
+  return result;
+}
+
+void fill_with_sources(cv::Mat& map, const cv::Mat& inside, const std::vector<int>& source_row,
+                       const std::vector<int>& source_column) {
+  const int width = map.cols, height = map.rows;
+  for (int y = 0; y < height; ++y) {
+    const uint8_t* in = inside.ptr<uint8_t>(y);
+    float* out = map.ptr<float>(y);
+    const int* rows = source_row.data() + static_cast<size_t>(y) * width;
+    for (int x = 0; x < width; ++x)
+      if (!in[x] && rows[x] >= 0) out[x] = map.ptr<float>(rows[x])[x];
+  }
+  // Whole columns outside the hull copy the (already filled) nearest column that has one.
+  for (int x = 0; x < width; ++x) {
+    const int from = source_column[x];
+    if (from == x) continue;
+    for (int y = 0; y < height; ++y) {
+      float* row = map.ptr<float>(y);
+      row[x] = from < 0 ? 0.0f : row[from];
+    }
+  }
+}
+
+void check_alt_and_valid(const cv::Mat& alt, const cv::Mat& valid, int radius) {
+  if (alt.type() != CV_32F || valid.type() != CV_8U || alt.size() != valid.size())
+    throw std::runtime_error("altitude_difference_image: expected CV_32F alt and CV_8U valid of "
+                             "the same size");
+  if (radius < 1) throw std::runtime_error("altitude_difference_image: radius " +
+                                           std::to_string(radius) + " must be >= 1");
+}
+
+}  // namespace
+
+void interpolate_linear(const std::vector<float>& u, const std::vector<float>& v,
+                        const std::vector<const std::vector<float>*>& values, int width,
+                        int height, std::vector<cv::Mat>& out, cv::Mat& inside) {
+  const size_t n = u.size();
+  if (v.size() != n) throw std::runtime_error("interpolate_linear: u and v differ in length");
+  for (const auto* channel : values)
+    if (channel->size() != n)
+      throw std::runtime_error("interpolate_linear: a value channel has " +
+                               std::to_string(channel->size()) + " entries, expected " +
+                               std::to_string(n));
+  const int channels = static_cast<int>(values.size());
+  out.assign(channels, cv::Mat());
+  for (auto& m : out) m = cv::Mat(height, width, CV_32F, cv::Scalar(kNaN));
+  inside = cv::Mat::zeros(height, width, CV_8U);
+  if (n < 3) return;
+
+  // Subdiv2D needs a bounding rectangle; a generous margin keeps its outer super-triangle far
+  // from the hull so the hull's triangles are all Delaunay and present.
+  float min_u = u[0], max_u = u[0], min_v = v[0], max_v = v[0];
+  for (size_t i = 1; i < n; ++i) {
+    min_u = std::min(min_u, u[i]);
+    max_u = std::max(max_u, u[i]);
+    min_v = std::min(min_v, v[i]);
+    max_v = std::max(max_v, v[i]);
+  }
+  const int extent = static_cast<int>(std::ceil(std::max(max_u - min_u, max_v - min_v))) + 2;
+  const int margin = 4 * extent;
+  DelaunayTriangulation triangulation(cv::Rect(static_cast<int>(std::floor(min_u)) - margin,
+                                               static_cast<int>(std::floor(min_v)) - margin,
+                                               extent + 2 * margin, extent + 2 * margin));
+  std::vector<int> point_of_vertex;  // vertex id -> point index (first point wins duplicates)
+  point_of_vertex.reserve(n + 4);
+  for (size_t i = 0; i < n; ++i) {
+    const int id = triangulation.insert(cv::Point2f(u[i], v[i]));
+    if (id >= static_cast<int>(point_of_vertex.size())) point_of_vertex.resize(id + 1, -1);
+    if (point_of_vertex[id] < 0) point_of_vertex[id] = static_cast<int>(i);
+  }
+
+  std::vector<double> coef_x(channels), coef_y(channels), base(channels);
+  std::vector<float*> rows(channels);
+  triangulation.for_each_triangle([&](int id_a, int id_b, int id_c) {
+    const int ia = point_of_vertex[id_a], ib = point_of_vertex[id_b], ic = point_of_vertex[id_c];
+    const Vertex2 a{u[ia], v[ia]}, b{u[ib], v[ib]}, c{u[ic], v[ic]};
+    const double abx = b.x - a.x, aby = b.y - a.y, acx = c.x - a.x, acy = c.y - a.y;
+    const double det = abx * acy - acx * aby;
+    if (std::abs(det) < 1e-12) return;  // no area: nothing to rasterise
+    // Each channel is a plane over the triangle: f(x, y) = base + coef_x * x + coef_y * y.
+    for (int k = 0; k < channels; ++k) {
+      const std::vector<float>& f = *values[k];
+      const double dfb = double(f[ib]) - f[ia], dfc = double(f[ic]) - f[ia];
+      coef_x[k] = (dfb * acy - dfc * aby) / det;
+      coef_y[k] = (abx * dfc - acx * dfb) / det;
+      base[k] = f[ia] - coef_x[k] * a.x - coef_y[k] * a.y;
+    }
+    const double top = std::min({a.y, b.y, c.y}), bottom = std::max({a.y, b.y, c.y});
+    const int y_begin = std::max(0, static_cast<int>(std::ceil(top - 0.5)));
+    const int y_end = std::min(height - 1, static_cast<int>(std::floor(bottom - 0.5)));
+    for (int y = y_begin; y <= y_end; ++y) {
+      const double yc = y + 0.5;
+      double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+      edge_crossing(a, b, yc, lo, hi);
+      edge_crossing(b, c, yc, lo, hi);
+      edge_crossing(c, a, yc, lo, hi);
+      if (!(lo <= hi)) continue;
+      const int x_begin = std::max(0, static_cast<int>(std::ceil(lo - 0.5)));
+      const int x_end = std::min(width - 1, static_cast<int>(std::floor(hi - 0.5)));
+      if (x_begin > x_end) continue;
+      uint8_t* in = inside.ptr<uint8_t>(y);
+      for (int x = x_begin; x <= x_end; ++x) in[x] = 1;
+      for (int k = 0; k < channels; ++k) {
+        float* row = out[k].ptr<float>(y);
+        const double row_base = base[k] + coef_y[k] * yc;
+        const double cx = coef_x[k];
+        for (int x = x_begin; x <= x_end; ++x) row[x] = static_cast<float>(row_base + cx * (x + 0.5));
+      }
+    }
+  });
+}
+
+void fill_outside_hull(cv::Mat& map, const cv::Mat& inside) {
+  if (map.type() != CV_32F || inside.type() != CV_8U || map.size() != inside.size())
+    throw std::runtime_error("fill_outside_hull: expected CV_32F map and CV_8U mask of one size");
+  fill_with_sources(map, inside, nearest_inside_row(inside), nearest_inside_column(inside));
+}
+
+cv::Mat altitude_difference_image(const cv::Mat& alt, const cv::Mat& valid, int radius) {
+  check_alt_and_valid(alt, valid, radius);
+  const int width = alt.cols, height = alt.rows, side = 2 * radius + 1;
+  // Invalid pixels contribute nothing: their altitude is zeroed (NaN-safe) and their weight is 0.
+  cv::Mat weight(height, width, CV_32F), z(height, width, CV_32F);
+  std::vector<uint8_t> row_has_valid(height, 0);
+  for (int y = 0; y < height; ++y) {
+    const uint8_t* in = valid.ptr<uint8_t>(y);
+    const float* a = alt.ptr<float>(y);
+    float* w = weight.ptr<float>(y);
+    float* zz = z.ptr<float>(y);
+    for (int x = 0; x < width; ++x) {
+      w[x] = in[x] ? 1.0f : 0.0f;
+      zz[x] = in[x] ? a[x] : 0.0f;
+      row_has_valid[y] |= in[x];
+    }
+  }
+  std::vector<float> inverse_distance(side * side);
+  for (int dy = -radius; dy <= radius; ++dy)
+    for (int dx = -radius; dx <= radius; ++dx)
+      inverse_distance[(dy + radius) * side + dx + radius] =
+          (dx == 0 && dy == 0) ? 0.0f : static_cast<float>(1.0 / std::sqrt(double(dx * dx + dy * dy)));
+
+  cv::Mat adi = cv::Mat::zeros(height, width, CV_32F);
+  std::vector<float> sum(width), count(width);
+  for (int y = 0; y < height; ++y) {
+    if (!row_has_valid[y]) continue;
+    std::fill(sum.begin(), sum.end(), 0.0f);
+    std::fill(count.begin(), count.end(), 0.0f);
+    const float* zp = z.ptr<float>(y);
+    for (int dy = -radius; dy <= radius; ++dy) {
+      const int yn = y + dy;
+      if (yn < 0 || yn >= height || !row_has_valid[yn]) continue;
+      const float* zn_row = z.ptr<float>(yn);
+      const float* wn_row = weight.ptr<float>(yn);
+      for (int dx = -radius; dx <= radius; ++dx) {
+        if (dx == 0 && dy == 0) continue;
+        const float inv = inverse_distance[(dy + radius) * side + dx + radius];
+        const int x_begin = std::max(0, -dx), x_end = std::min(width, width - dx);
+        const float* zn = zn_row + dx;
+        const float* wn = wn_row + dx;
+        float* s = sum.data();
+        float* c = count.data();
+        for (int x = x_begin; x < x_end; ++x) {
+          s[x] += std::abs(zp[x] - zn[x]) * (wn[x] * inv);
+          c[x] += wn[x];
+        }
+      }
+    }
+    const float* wp = weight.ptr<float>(y);
+    float* out = adi.ptr<float>(y);
+    for (int x = 0; x < width; ++x)
+      out[x] = (wp[x] > 0 && count[x] > 0) ? sum[x] / count[x] : 0.0f;
+  }
+  return adi;
+}
+
+cv::Mat altitude_difference_image_reference(const cv::Mat& alt, const cv::Mat& valid, int radius) {
+  check_alt_and_valid(alt, valid, radius);
+  cv::Mat adi = cv::Mat::zeros(alt.size(), CV_32F);
+  for (int y = 0; y < alt.rows; ++y)
+    for (int x = 0; x < alt.cols; ++x) {
+      if (!valid.at<uint8_t>(y, x)) continue;
+      double total = 0;
+      int neighbours = 0;
+      for (int ny = y - radius; ny <= y + radius; ++ny)
+        for (int nx = x - radius; nx <= x + radius; ++nx) {
+          if (ny < 0 || nx < 0 || ny >= alt.rows || nx >= alt.cols) continue;
+          if ((ny == y && nx == x) || !valid.at<uint8_t>(ny, nx)) continue;
+          const double distance = std::hypot(double(nx - x), double(ny - y));
+          total += std::abs(double(alt.at<float>(y, x)) - alt.at<float>(ny, nx)) / distance;
+          ++neighbours;
+        }
+      if (neighbours > 0) adi.at<float>(y, x) = static_cast<float>(total / neighbours);
+    }
+  return adi;
+}
+
+LidarImages make_lidar_images(const PointCloud& cloud, const Calib& calib, int width, int height,
+                              const LidarImageOptions& options) {
+  if (options.alt_clip_percentile < 0 || options.alt_clip_percentile > 100)
+    throw std::runtime_error("lidar images: alt_clip_percentile " +
+                             std::to_string(options.alt_clip_percentile) + ": expected 0..100");
+  LidarImages images;
+  images.points = project_points(cloud, calib, width, height);
+  const ProjectedPoints& points = images.points;
+
+  images.sparse_alt = cv::Mat(height, width, CV_32F, cv::Scalar(kNaN));
+  float* sparse = images.sparse_alt.ptr<float>(0);
+  for (size_t i = 0; i < points.size(); ++i) sparse[points.pixel[i]] = points.velo_z[i];
+
+  std::vector<float> altitude = points.velo_z;
+  if (options.alt_clip_percentile > 0 && !altitude.empty()) {
+    std::vector<float> sorted = altitude;
+    const size_t rank = static_cast<size_t>(
+        std::floor(options.alt_clip_percentile / 100.0 * double(sorted.size() - 1)));
+    std::nth_element(sorted.begin(), sorted.begin() + rank, sorted.end());
+    const float floor_z = sorted[rank];
+    for (float& z : altitude) z = std::max(z, floor_z);
+  }
+
+  std::vector<cv::Mat> maps;
+  interpolate_linear(points.u, points.v, {&altitude, &points.cam_z, &points.intensity}, width,
+                     height, maps, images.valid);
+  const std::vector<int> source_row = nearest_inside_row(images.valid);
+  const std::vector<int> source_column = nearest_inside_column(images.valid);
+  for (auto& m : maps) fill_with_sources(m, images.valid, source_row, source_column);
+  images.alt = maps[0];
+  images.depth = maps[1];
+  images.intensity = maps[2];
+  images.adi = altitude_difference_image(images.alt, images.valid, options.adi_radius);
+  return images;
+}
+
+}  // namespace roadfuse::data

@@ -1,0 +1,82 @@
+#pragma once
+// Dense LiDAR images in the camera-2 view (thesis section 3.2): ALT (altitude), ADI (altitude
+// difference, thesis eq. 3.4), DEPTH (camera z) and INTENSITY, plus the frame loader that puts
+// them together with the RGB image and road ground truth.
+//
+// Densification: the z-buffered projected points (data/projection.h) are triangulated
+// (Delaunay, cv::Subdiv2D) at their continuous (u, v); each pixel centre (x + 0.5, y + 0.5) inside
+// a triangle gets the barycentric (linear) interpolation of the vertex values. This is the
+// semantics of scipy.interpolate.griddata(method='linear') evaluated at the pixel centres.
+//
+// Outside the convex hull (mostly the top of the image) `valid` is 0 and every map is filled
+// with the value of the nearest inside pixel in the same column (the hull is convex, so that is
+// the hull's top or bottom pixel of the column); columns that miss the hull entirely copy the
+// nearest column that has one. With fewer than 3 non-collinear points every map is 0.
+// ADI is 0 outside the hull.
+#include <opencv2/core.hpp>
+
+#include <string>
+#include <vector>
+
+#include "data/calib.h"
+#include "data/frame.h"
+#include "data/pointcloud.h"
+#include "data/projection.h"
+
+namespace roadfuse::data {
+
+struct LidarImageOptions {
+  int adi_radius = 3;  // ADI window is (2r+1)^2 (7x7 as PLARD)
+  // Outlier rule for points far below the road (e.g. under a bridge): when > 0, velodyne z of
+  // the projected points below this percentile (0..100) of their z is raised to it before the
+  // ALT is interpolated. Off (0) by default. Only the ALT (and so the ADI) is affected.
+  double alt_clip_percentile = 0;
+};
+
+struct LidarImages {
+  cv::Mat sparse_alt;  // CV_32F, velodyne z at the pixel of each kept point, NaN elsewhere
+  cv::Mat alt;         // CV_32F, m (velodyne z), dense
+  cv::Mat adi;         // CV_32F, m per pixel, dense, 0 outside the hull
+  cv::Mat depth;       // CV_32F, m (rectified camera z), dense
+  cv::Mat intensity;   // CV_32F, reflectance, dense
+  cv::Mat valid;       // CV_8U, 1 inside the convex hull of the projected points
+  ProjectedPoints points;  // the z-buffered points the maps were made from
+};
+
+LidarImages make_lidar_images(const PointCloud& cloud, const Calib& calib, int width, int height,
+                              const LidarImageOptions& options = {});
+
+// Linear interpolation over the Delaunay triangulation of (u[i], v[i]), evaluated at pixel
+// centres of a width x height grid, for each channel values[c] (values[c][i] belongs to point i).
+// out[c] is CV_32F with NaN outside the convex hull; inside is CV_8U 0/1. Duplicate (u, v)
+// keep the first point.
+void interpolate_linear(const std::vector<float>& u, const std::vector<float>& v,
+                        const std::vector<const std::vector<float>*>& values, int width,
+                        int height, std::vector<cv::Mat>& out, cv::Mat& inside);
+
+// Replaces the pixels with inside == 0 by the column fill described at the top of this file.
+void fill_outside_hull(cv::Mat& map, const cv::Mat& inside);
+
+// Thesis eq. 3.4 on a dense ALT: V(p) = (1/M) sum_n |Z(p) - Z(n)| / ||p - n|| over neighbours
+// n != p with valid(n) == 1 in the (2r+1)^2 window (clipped at the image border); M is their
+// count. V = 0 where valid(p) == 0 or M == 0. The fast version is tight row loops with a
+// precomputed 1/||p - n|| table; the reference is the plain definition (the test oracle).
+cv::Mat altitude_difference_image(const cv::Mat& alt, const cv::Mat& valid, int radius);
+cv::Mat altitude_difference_image_reference(const cv::Mat& alt, const cv::Mat& valid, int radius);
+
+// Maps a raw modality to the network's input range, CV_32F (raw values stay raw in Frame):
+//   "alt":       (z + 3) / 6            velodyne z in [-3, 3] m -> [0, 1] (road ~ 0.21)
+//   "adi":       min(adi / 0.2, 1)      0.2 m per pixel and more saturate at 1
+//   "depth":     depth / 80             0..80 m -> [0, 1]
+//   "intensity": unchanged              KITTI reflectance is already in [0, 1]
+//   "rgb":       CV_8UC3 BGR -> CV_32FC3 RGB / 255
+// Unknown modalities and wrong input types are errors naming the modality.
+cv::Mat normalize_modality(const std::string& modality, const cv::Mat& raw);
+
+// Reads ROOT/<split>/ frame `id`: rgb, road/valid when gt_image_2 has it (size must match the
+// image), calib, point cloud (.bin or .pcd) and the lidar maps "alt", "adi", "depth",
+// "intensity" with lidar_valid. Errors name the offending file.
+Frame load_frame(const std::string& root, const std::string& split, const std::string& id,
+                 const LidarImageOptions& options = {});
+
+}  // namespace roadfuse::data

@@ -1,0 +1,246 @@
+#include "data/pointcloud.h"
+
+#include <cctype>
+#include <cerrno>
+#include <cstdlib>
+#include <cstring>
+#include <sstream>
+#include <stdexcept>
+
+#include "nn/atomic_file.h"
+
+namespace roadfuse::data {
+
+namespace {
+
+bool ends_with(const std::string& s, const std::string& suffix) {
+  return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
+}
+
+std::string lowercase(std::string s) {
+  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return s;
+}
+
+struct PcdField {
+  std::string name;
+  int size = 4;
+  char type = 'F';
+  int count = 1;
+  size_t offset = 0;  // bytes from the start of a binary record
+  size_t column = 0;  // token index in an ascii record
+};
+
+struct PcdHeader {
+  std::vector<PcdField> fields;
+  size_t points = 0;
+  std::string data;
+  size_t record_bytes = 0;
+  size_t record_tokens = 0;
+};
+
+[[noreturn]] void pcd_error(const std::string& path, const std::string& what) {
+  throw std::runtime_error(path + ": PCD " + what);
+}
+
+size_t parse_count(const std::string& path, const std::string& key, const std::string& token) {
+  char* end = nullptr;
+  errno = 0;
+  const long long value = std::strtoll(token.c_str(), &end, 10);
+  if (end == token.c_str() || *end != '\0' || value < 0 || errno == ERANGE)
+    pcd_error(path, "header field '" + key + "': expected a non-negative integer, got '" + token + "'");
+  return static_cast<size_t>(value);
+}
+
+// Parses the header; `body_offset` is set to the first byte after the DATA line.
+PcdHeader parse_pcd_header(const std::string& path, const std::string& bytes, size_t& body_offset) {
+  PcdHeader header;
+  std::vector<std::string> sizes, types, counts;
+  size_t width = 0, height = 1;
+  bool have_points = false, have_width = false;
+  size_t pos = 0;
+  while (true) {
+    if (pos >= bytes.size()) pcd_error(path, "header: no DATA line");
+    size_t eol = bytes.find('\n', pos);
+    if (eol == std::string::npos) eol = bytes.size();
+    std::string line = bytes.substr(pos, eol - pos);
+    pos = eol + 1;
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream in(line);
+    std::string key;
+    in >> key;
+    std::vector<std::string> values;
+    for (std::string t; in >> t;) values.push_back(t);
+    if (key == "FIELDS" || key == "COLUMNS") {
+      for (const auto& v : values) header.fields.push_back({v});
+    } else if (key == "SIZE") {
+      sizes = values;
+    } else if (key == "TYPE") {
+      types = values;
+    } else if (key == "COUNT") {
+      counts = values;
+    } else if (key == "WIDTH" && !values.empty()) {
+      width = parse_count(path, key, values[0]);
+      have_width = true;
+    } else if (key == "HEIGHT" && !values.empty()) {
+      height = parse_count(path, key, values[0]);
+    } else if (key == "POINTS" && !values.empty()) {
+      header.points = parse_count(path, key, values[0]);
+      have_points = true;
+    } else if (key == "DATA") {
+      header.data = values.empty() ? "" : lowercase(values[0]);
+      break;
+    }
+    // VERSION, VIEWPOINT and unknown keys carry nothing we need.
+  }
+  body_offset = pos;
+  if (header.fields.empty()) pcd_error(path, "header: missing FIELDS");
+  const size_t n = header.fields.size();
+  if (sizes.size() != n)
+    pcd_error(path, "header field 'SIZE': expected " + std::to_string(n) + " values, got " +
+                        std::to_string(sizes.size()));
+  if (types.size() != n)
+    pcd_error(path, "header field 'TYPE': expected " + std::to_string(n) + " values, got " +
+                        std::to_string(types.size()));
+  if (!counts.empty() && counts.size() != n)
+    pcd_error(path, "header field 'COUNT': expected " + std::to_string(n) + " values, got " +
+                        std::to_string(counts.size()));
+  size_t offset = 0, column = 0;
+  for (size_t i = 0; i < n; ++i) {
+    PcdField& f = header.fields[i];
+    f.size = static_cast<int>(parse_count(path, "SIZE", sizes[i]));
+    if (types[i].size() != 1 || std::string("FIU").find(types[i][0]) == std::string::npos)
+      pcd_error(path, "header field 'TYPE': expected F, I or U for '" + f.name + "', got '" +
+                          types[i] + "'");
+    f.type = types[i][0];
+    f.count = counts.empty() ? 1 : static_cast<int>(parse_count(path, "COUNT", counts[i]));
+    f.offset = offset;
+    f.column = column;
+    offset += static_cast<size_t>(f.size) * f.count;
+    column += f.count;
+  }
+  header.record_bytes = offset;
+  header.record_tokens = column;
+  if (!have_points) {
+    if (!have_width) pcd_error(path, "header: missing POINTS (and WIDTH)");
+    header.points = width * height;
+  }
+  return header;
+}
+
+}  // namespace
+
+PointCloud read_velodyne_bin(const std::string& path) {
+  const std::string bytes = nn::read_file(path);
+  if (bytes.size() % 16 != 0)
+    throw std::runtime_error(path + ": velodyne .bin size " + std::to_string(bytes.size()) +
+                             " bytes is not a multiple of 16 (float32 x, y, z, intensity)");
+  PointCloud cloud;
+  cloud.xyzi.resize(bytes.size() / 4);
+  if (!bytes.empty()) std::memcpy(cloud.xyzi.data(), bytes.data(), bytes.size());
+  return cloud;
+}
+
+void write_velodyne_bin(const std::string& path, const PointCloud& cloud) {
+  if (cloud.xyzi.size() % 4 != 0)
+    throw std::runtime_error(path + ": point cloud has " + std::to_string(cloud.xyzi.size()) +
+                             " floats, expected a multiple of 4");
+  nn::write_file_atomic(path, std::string_view(reinterpret_cast<const char*>(cloud.xyzi.data()),
+                                               cloud.xyzi.size() * sizeof(float)));
+}
+
+PointCloud read_pcd(const std::string& path) {
+  const std::string bytes = nn::read_file(path);
+  size_t body = 0;
+  const PcdHeader header = parse_pcd_header(path, bytes, body);
+
+  // Which field feeds x, y, z, intensity (-1: absent).
+  int slot_field[4] = {-1, -1, -1, -1};
+  const char* slot_names[4] = {"x", "y", "z", "intensity"};
+  for (size_t i = 0; i < header.fields.size(); ++i) {
+    const std::string name = lowercase(header.fields[i].name);
+    int slot = -1;
+    if (name == "x") slot = 0;
+    else if (name == "y") slot = 1;
+    else if (name == "z") slot = 2;
+    else if (name == "intensity" || name == "i") slot = 3;
+    if (slot < 0) continue;
+    const PcdField& f = header.fields[i];
+    if (f.type != 'F' || (f.size != 4 && f.size != 8) || f.count != 1)
+      pcd_error(path, "field '" + f.name + "': expected TYPE F, SIZE 4 or 8, COUNT 1, got TYPE " +
+                          std::string(1, f.type) + " SIZE " + std::to_string(f.size) + " COUNT " +
+                          std::to_string(f.count));
+    slot_field[slot] = static_cast<int>(i);
+  }
+  for (int s = 0; s < 3; ++s)
+    if (slot_field[s] < 0) pcd_error(path, std::string("header: missing field '") + slot_names[s] + "'");
+
+  PointCloud cloud;
+  cloud.xyzi.assign(header.points * 4, 0.0f);
+  if (header.data == "binary") {
+    const size_t need = header.points * header.record_bytes;
+    if (bytes.size() - body < need)
+      pcd_error(path, "binary data: expected " + std::to_string(need) + " bytes for " +
+                          std::to_string(header.points) + " points, got " +
+                          std::to_string(bytes.size() - body));
+    const char* data = bytes.data() + body;
+    for (int s = 0; s < 4; ++s) {
+      if (slot_field[s] < 0) continue;
+      const PcdField& f = header.fields[slot_field[s]];
+      for (size_t p = 0; p < header.points; ++p) {
+        const char* src = data + p * header.record_bytes + f.offset;
+        float value;
+        if (f.size == 4) {
+          std::memcpy(&value, src, 4);
+        } else {
+          double d;
+          std::memcpy(&d, src, 8);
+          value = static_cast<float>(d);
+        }
+        cloud.xyzi[4 * p + s] = value;
+      }
+    }
+  } else if (header.data == "ascii") {
+    const char* cursor = bytes.data() + body;
+    const char* end = bytes.data() + bytes.size();
+    std::vector<double> record(header.record_tokens);
+    std::string token;
+    for (size_t p = 0; p < header.points; ++p) {
+      for (size_t t = 0; t < header.record_tokens; ++t) {
+        while (cursor < end && std::isspace(static_cast<unsigned char>(*cursor))) ++cursor;
+        const char* start = cursor;
+        while (cursor < end && !std::isspace(static_cast<unsigned char>(*cursor))) ++cursor;
+        if (start == cursor)
+          pcd_error(path, "ascii data: expected " + std::to_string(header.points) +
+                              " points, the data ends in point " + std::to_string(p));
+        token.assign(start, cursor);
+        char* stop = nullptr;
+        record[t] = std::strtod(token.c_str(), &stop);
+        if (stop == token.c_str() || *stop != '\0')
+          pcd_error(path, "ascii data: point " + std::to_string(p) + ": '" + token +
+                              "' is not a number");
+      }
+      for (int s = 0; s < 4; ++s)
+        if (slot_field[s] >= 0)
+          cloud.xyzi[4 * p + s] =
+              static_cast<float>(record[header.fields[slot_field[s]].column]);
+    }
+  } else if (header.data == "binary_compressed") {
+    pcd_error(path, "DATA binary_compressed is not supported; convert it with "
+                    "`pcl_convert_pcd_ascii_binary <in> <out> 1` (binary) first");
+  } else {
+    pcd_error(path, "header field 'DATA': expected ascii or binary, got '" + header.data + "'");
+  }
+  return cloud;
+}
+
+PointCloud read_point_cloud(const std::string& path) {
+  const std::string lower = lowercase(path);
+  if (ends_with(lower, ".bin")) return read_velodyne_bin(path);
+  if (ends_with(lower, ".pcd")) return read_pcd(path);
+  throw std::runtime_error(path + ": unknown point cloud format: expected a .bin (KITTI velodyne) "
+                                  "or .pcd file");
+}
+
+}  // namespace roadfuse::data

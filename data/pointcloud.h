@@ -1,0 +1,31 @@
+#pragma once
+// LiDAR point clouds: KITTI velodyne .bin (float32 x y z intensity, little-endian) and PCD.
+#include <cstddef>
+#include <string>
+#include <vector>
+
+namespace roadfuse::data {
+
+struct PointCloud {
+  std::vector<float> xyzi;  // N*4: x, y, z (metres, velodyne frame), intensity ([0, 1] in KITTI)
+  size_t size() const { return xyzi.size() / 4; }
+  float x(size_t i) const { return xyzi[4 * i]; }
+  float y(size_t i) const { return xyzi[4 * i + 1]; }
+  float z(size_t i) const { return xyzi[4 * i + 2]; }
+  float intensity(size_t i) const { return xyzi[4 * i + 3]; }
+};
+
+// A size that is not a multiple of 16 bytes is an error naming the file.
+PointCloud read_velodyne_bin(const std::string& path);
+void write_velodyne_bin(const std::string& path, const PointCloud& cloud);  // atomic
+
+// PCD v0.7 (and older headers without VERSION): DATA ascii or binary, fields x y z and an
+// optional intensity (any order, other fields skipped), TYPE F with SIZE 4 or 8, COUNT 1 for
+// x/y/z/intensity. Without an intensity field the intensity is 0. binary_compressed and
+// malformed headers are errors naming the file and the field.
+PointCloud read_pcd(const std::string& path);
+
+// By extension: ".bin" -> read_velodyne_bin, ".pcd" -> read_pcd, anything else is an error.
+PointCloud read_point_cloud(const std::string& path);
+
+}  // namespace roadfuse::data
