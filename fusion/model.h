@@ -1,0 +1,98 @@
+#pragma once
+// FusionModel: every topology (single, early, late, cross, cross_add) from one builder.
+//
+// A topology is a FusionPlan, a description rather than a class:
+//   - which streams exist and which input channels each reads;
+//   - for each stream, which stream's encoder provides the skips of its decoder
+//     (its own, or another one: cross fusion) and how the skip is merged
+//     (concatenated as is, or added to the stream's own skip first: cross_add);
+//   - the fusion point of the outputs: the last decoder maps of all streams are concatenated
+//     and a 1x1 conv ("head") maps them to one logit.
+// Early fusion is one stream over all input channels (fusion at the input).
+//
+// Inputs whose H or W is not divisible by 2^depth are padded at the bottom/right (model.padding:
+// zeros, replicate or reflect) before the streams and the logits are cropped back, so a
+// 125x414 frame runs at 128x416 and returns 125x414 logits.
+#include <nlohmann/json.hpp>
+
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "fusion/unet.h"
+#include "nn/module.h"
+#include "nn/ops.h"
+#include "nn/rng.h"
+
+namespace roadfuse::fusion {
+
+// Channels of one modality: rgb 3, every LiDAR image (alt, adi, depth, intensity) 1.
+int modality_channels(const std::string& modality);
+
+enum class SkipMerge {
+  Concat,  // the decoder concatenates the skip of stream skip_source[s] (its own in a plain U-Net)
+  Add,     // the decoder concatenates own skip + skip of stream skip_source[s]
+};
+
+struct StreamPlan {
+  std::string name;                     // "rgb", or "rgb_adi" for an early-fusion stream
+  std::vector<std::string> modalities;  // the inputs it reads
+  int channel_begin = 0, channel_end = 0;  // its slice of the model input's channels
+  int skip_source = 0;                  // stream whose encoder feeds this decoder's skips
+};
+
+struct FusionPlan {
+  std::string topology;
+  std::vector<StreamPlan> streams;
+  SkipMerge skip_merge = SkipMerge::Concat;
+};
+
+// The plan of a resolved config (fusion/config.h); throws on an impossible combination.
+FusionPlan plan_from_config(const nlohmann::json& resolved_config);
+
+class FusionModel : public nn::Module {
+ public:
+  // `resolved_config` is the output of load_config/validate_config. Initialisation uses
+  // train.seed, so the same config gives the same weights.
+  explicit FusionModel(const nlohmann::json& resolved_config);
+
+  // input [N, input_channels(), H, W], channels = data.inputs in order; returns logits [N,1,H,W].
+  nn::Tensor forward(const nn::Tensor& input);
+
+  // The forward pass keeping the intermediate maps, keyed "streams.<name>.enc.<i>",
+  // "streams.<name>.bottleneck", "streams.<name>.dec.<i>" (at the padded size) and "logits".
+  struct Trace {
+    nn::Tensor logits;
+    std::map<std::string, nn::Tensor> activations;
+  };
+  Trace forward_trace(const nn::Tensor& input);
+
+  int input_channels() const { return input_channels_; }
+  std::vector<std::string> modalities() const { return modalities_; }
+  const FusionPlan& plan() const { return plan_; }
+  int depth() const { return depth_; }
+  nn::PadMode padding() const { return padding_; }
+  // The size the streams run at for an input of height x width (next multiples of 2^depth).
+  std::pair<int64_t, int64_t> padded_size(int64_t height, int64_t width) const;
+
+  const std::vector<std::shared_ptr<UNetStream>>& streams() const { return streams_; }
+  const nn::Conv2d& head() const { return *head_; }
+  const nlohmann::json& config() const { return config_; }
+
+ private:
+  nn::Tensor run(const nn::Tensor& input, std::map<std::string, nn::Tensor>* activations);
+
+  nlohmann::json config_;
+  FusionPlan plan_;
+  std::vector<std::string> modalities_;
+  int input_channels_ = 0;
+  int depth_ = 4;
+  nn::PadMode padding_ = nn::PadMode::Replicate;
+  std::shared_ptr<ModuleDict<UNetStream>> stream_dict_;
+  std::vector<std::shared_ptr<UNetStream>> streams_;
+  std::shared_ptr<nn::Conv2d> head_;
+  nn::Rng dropout_rng_;
+};
+
+}  // namespace roadfuse::fusion

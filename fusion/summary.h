@@ -1,0 +1,44 @@
+#pragma once
+// A model summary computed analytically from shapes (the model is never run): every layer's
+// output shape, parameter count and multiply-accumulates for one image.
+//
+// MACs count the multiply-accumulates of the convolutions only, as ptflops/thop do for them:
+//   conv2d:           out_elems * C_in * k * k
+//   conv_transpose2d: in_elems * C_out * k * k
+// Bias adds, batch norm, ReLU, pooling, concat and pad/crop are listed with 0 MACs.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "fusion/model.h"
+#include "nn/tensor.h"
+
+namespace roadfuse::fusion {
+
+struct SummaryRow {
+  std::string name;   // the module path, "streams.rgb.enc.0.conv1", or an op ("streams.rgb.dec.0.concat")
+  std::string type;   // "Conv2d", "ConvTranspose2d", "BatchNorm2d", "MaxPool2d", "Concat", ...
+  nn::Shape output;   // [1, C, H, W]
+  int64_t params = 0;
+  int64_t macs = 0;
+  std::string note;   // e.g. "skip from streams.adi.enc.3"
+};
+
+struct Summary {
+  std::vector<SummaryRow> rows;
+  int64_t height = 0, width = 0;               // the input size asked for
+  int64_t padded_height = 0, padded_width = 0; // the size the streams run at
+  int64_t total_params = 0;
+  int64_t total_macs = 0;
+};
+
+// The layers of `model` for one [1, C, height, width] input.
+Summary summarize(const FusionModel& model, int64_t height, int64_t width);
+
+// A fixed-width table with totals ("31,032,321 parameters, 39.17 GMAC per 128x416 image").
+std::string format_summary(const Summary& summary);
+
+// 31032321 -> "31,032,321".
+std::string with_thousands(int64_t value);
+
+}  // namespace roadfuse::fusion

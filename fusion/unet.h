@@ -1,0 +1,106 @@
+#pragma once
+// One U-Net stream (thesis §3.4, Ronneberger et al. 2015), as a module tree named like PyTorch:
+//
+//   enc.<i>.conv1 [.bn1] .conv2 [.bn2]   i = 0..depth-1, each followed by a 2x2 max-pool
+//   bottleneck.conv1 [.bn1] .conv2 [.bn2] (+ dropout)
+//   dec.<i>.up .conv1 [.bn1] .conv2 [.bn2] i = 0..depth-1, dec.0 is the deepest (it upsamples
+//                                          the bottleneck and takes the skip of enc.<depth-1>)
+//
+// Widths are base x 2^level: level 0..depth-1 for the encoder, 2^depth at the bottleneck;
+// dec.<i> outputs the width of enc.<depth-1-i>. Convs are 3x3 with padding 1 followed by ReLU
+// (conv -> BN -> ReLU with batch norm, and then the conv has no bias, as usual in PyTorch U-Nets).
+// The stream does not pad: its input H and W must be divisible by 2^depth (FusionModel pads).
+// How a decoder's skip is chosen and merged is the model's business (fusion/model.h): the stream
+// only encodes and decodes one block at a time.
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "nn/layers.h"
+#include "nn/module.h"
+
+namespace roadfuse::fusion {
+
+// A module whose children are indexed "0", "1", ... (torch.nn.ModuleList).
+template <class M>
+class ModuleList : public nn::Module {
+ public:
+  std::shared_ptr<M> add(std::shared_ptr<M> m) {
+    items.push_back(register_module(std::to_string(items.size()), m));
+    return m;
+  }
+  std::size_t size() const { return items.size(); }
+  M& operator[](std::size_t i) const { return *items[i]; }
+  std::vector<std::shared_ptr<M>> items;
+};
+
+// A module whose children have chosen names (torch.nn.ModuleDict), in insertion order.
+template <class M>
+class ModuleDict : public nn::Module {
+ public:
+  std::shared_ptr<M> add(const std::string& name, std::shared_ptr<M> m) {
+    items.emplace_back(name, register_module(name, m));
+    return m;
+  }
+  std::vector<std::pair<std::string, std::shared_ptr<M>>> items;
+};
+
+// Two 3x3 conv (+ BN) + ReLU; with `upsample_from` > 0 first a 2x2 stride-2 transposed conv
+// named "up" from that many channels to `out_channels` (a decoder block).
+class ConvBlock : public nn::Module {
+ public:
+  ConvBlock(int in_channels, int out_channels, bool batch_norm, nn::Rng& rng,
+            int upsample_from = 0);
+  // x -> conv1 -> [bn1] -> relu -> conv2 -> [bn2] -> relu
+  nn::Tensor forward(const nn::Tensor& x);
+  nn::Tensor upsample(const nn::Tensor& x) const;  // the "up" layer (decoder blocks only)
+
+  std::shared_ptr<nn::ConvTranspose2d> up;  // null in encoder blocks and the bottleneck
+  std::shared_ptr<nn::Conv2d> conv1, conv2;
+  std::shared_ptr<nn::BatchNorm2d> bn1, bn2;  // null without batch norm
+  int in_channels, out_channels;
+};
+
+struct StreamOptions {
+  int in_channels = 3;
+  int depth = 4;
+  int base = 16;
+  bool batch_norm = false;
+  float dropout = 0.0f;
+  // Channels of the skip each decoder block concatenates, by decoder index; empty means the
+  // usual U-Net (the width of the matching encoder block).
+  std::vector<int> skip_channels;
+};
+
+class UNetStream : public nn::Module {
+ public:
+  UNetStream(const StreamOptions& options, nn::Rng& rng);
+
+  int width(int level) const { return options_.base << level; }
+  const StreamOptions& options() const { return options_; }
+
+  // Runs the encoder blocks (their outputs before pooling are the skips, shallowest first)
+  // and the bottleneck. `dropout_rng` is used only when training with dropout > 0.
+  struct Encoded {
+    std::vector<nn::Tensor> skips;  // skips[level], level 0 = full resolution
+    nn::Tensor bottleneck;
+  };
+  Encoded encode(const nn::Tensor& x, nn::Rng& dropout_rng);
+  // Decoder block i: up(below), concat [up, skip] along channels, two convs.
+  nn::Tensor decode(int block, const nn::Tensor& below, const nn::Tensor& skip);
+
+  ModuleList<ConvBlock>& encoder() { return *enc_; }
+  ConvBlock& bottleneck() { return *bottleneck_; }
+  ModuleList<ConvBlock>& decoder() { return *dec_; }
+  const ModuleList<ConvBlock>& encoder() const { return *enc_; }
+  const ConvBlock& bottleneck() const { return *bottleneck_; }
+  const ModuleList<ConvBlock>& decoder() const { return *dec_; }
+
+ private:
+  StreamOptions options_;
+  std::shared_ptr<ModuleList<ConvBlock>> enc_, dec_;
+  std::shared_ptr<ConvBlock> bottleneck_;
+};
+
+}  // namespace roadfuse::fusion
