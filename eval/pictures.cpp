@@ -1,0 +1,159 @@
+#include "eval/pictures.h"
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <stdexcept>
+
+#include "nn/atomic_file.h"
+
+namespace roadfuse::eval {
+
+namespace {
+
+// BGR
+const cv::Vec3b kGreen(0, 255, 0), kBlue(255, 0, 0), kRed(0, 0, 255);
+
+// Distinct curve colours (BGR), cycled.
+const cv::Scalar kPalette[] = {
+    {180, 119, 31}, {14, 127, 255}, {44, 160, 44}, {40, 39, 214},
+    {189, 103, 148}, {75, 86, 140}, {194, 119, 227}, {127, 127, 127},
+};
+
+cv::Vec3b blend(const cv::Vec3b& base, const cv::Vec3b& colour, double alpha) {
+  cv::Vec3b out;
+  for (int c = 0; c < 3; ++c)
+    out[c] = cv::saturate_cast<uint8_t>((1.0 - alpha) * base[c] + alpha * colour[c]);
+  return out;
+}
+
+std::string percent(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.2f", v * 100.0);
+  return buf;
+}
+
+}  // namespace
+
+cv::Mat overlay_outcome(const cv::Mat& image, const cv::Mat& probability, const cv::Mat& road,
+                        const cv::Mat& valid, int threshold_byte, double alpha,
+                        const std::string& what) {
+  if (image.empty()) throw std::runtime_error(what + ": empty image for the overlay");
+  if (threshold_byte < 0 || threshold_byte > 255)
+    throw std::runtime_error(what + ": overlay threshold must be a byte 0..255, got " +
+                             std::to_string(threshold_byte));
+  cv::Mat bgr;
+  if (image.type() == CV_8UC3)
+    bgr = image.clone();
+  else if (image.type() == CV_8U)
+    cv::cvtColor(image, bgr, cv::COLOR_GRAY2BGR);
+  else
+    throw std::runtime_error(what + ": overlay image: expected CV_8UC3 BGR or CV_8U grey");
+  cv::Mat bytes = quantise_probability(probability, what);
+  for (const cv::Mat* m : std::initializer_list<const cv::Mat*>{&bytes, &road, &valid})
+    if (m->size() != bgr.size() || m->type() != CV_8U)
+      throw std::runtime_error(what + ": overlay: probability, road and valid must be CV_8U of "
+                               "the image's size " + std::to_string(bgr.cols) + "x" +
+                               std::to_string(bgr.rows));
+  for (int r = 0; r < bgr.rows; ++r) {
+    cv::Vec3b* px = bgr.ptr<cv::Vec3b>(r);
+    const uint8_t* p = bytes.ptr<uint8_t>(r);
+    const uint8_t* g = road.ptr<uint8_t>(r);
+    const uint8_t* v = valid.ptr<uint8_t>(r);
+    for (int c = 0; c < bgr.cols; ++c) {
+      if (!v[c]) continue;
+      const bool predicted = p[c] >= threshold_byte;
+      if (predicted && g[c])
+        px[c] = blend(px[c], kGreen, alpha);
+      else if (predicted)
+        px[c] = blend(px[c], kBlue, alpha);
+      else if (g[c])
+        px[c] = blend(px[c], kRed, alpha);
+    }
+  }
+  return bgr;
+}
+
+cv::Mat pr_curve_image(const std::vector<PrSeries>& series, const std::string& title, int width,
+                       int height) {
+  if (width < 200 || height < 150)
+    throw std::runtime_error("pr_curve_image: at least 200x150 pixels, got " +
+                             std::to_string(width) + "x" + std::to_string(height));
+  cv::Mat img(height, width, CV_8UC3, cv::Scalar(255, 255, 255));
+  const int left = 70, right = 20, top = title.empty() ? 20 : 45, bottom = 60;
+  const int plot_w = width - left - right, plot_h = height - top - bottom;
+  auto to_px = [&](double recall, double precision) {
+    return cv::Point(left + static_cast<int>(std::lround(recall * plot_w)),
+                     top + static_cast<int>(std::lround((1.0 - precision) * plot_h)));
+  };
+  const auto font = cv::FONT_HERSHEY_SIMPLEX;
+  const cv::Scalar black(0, 0, 0), grid(225, 225, 225);
+
+  for (int i = 0; i <= 10; ++i) {
+    const double t = i / 10.0;
+    cv::line(img, to_px(t, 0), to_px(t, 1), grid, 1);
+    cv::line(img, to_px(0, t), to_px(1, t), grid, 1);
+    char label[8];
+    std::snprintf(label, sizeof label, "%.1f", t);
+    cv::Point x_tick = to_px(t, 0), y_tick = to_px(0, t);
+    cv::line(img, x_tick, x_tick + cv::Point(0, 5), black, 1);
+    cv::line(img, y_tick, y_tick - cv::Point(5, 0), black, 1);
+    cv::putText(img, label, x_tick + cv::Point(-12, 22), font, 0.45, black, 1, cv::LINE_AA);
+    cv::putText(img, label, y_tick + cv::Point(-38, 5), font, 0.45, black, 1, cv::LINE_AA);
+  }
+  cv::rectangle(img, to_px(0, 1), to_px(1, 0), black, 1);
+  cv::putText(img, "Recall", cv::Point(left + plot_w / 2 - 30, height - 15), font, 0.6, black, 1,
+              cv::LINE_AA);
+  // A vertical "Precision": draw horizontally on a strip and rotate it.
+  {
+    cv::Mat strip(30, 120, CV_8UC3, cv::Scalar(255, 255, 255));
+    cv::putText(strip, "Precision", cv::Point(5, 21), font, 0.6, black, 1, cv::LINE_AA);
+    cv::Mat rotated;
+    cv::rotate(strip, rotated, cv::ROTATE_90_COUNTERCLOCKWISE);
+    const int y0 = std::clamp(top + plot_h / 2 - rotated.rows / 2, 0, height - rotated.rows);
+    rotated.copyTo(img(cv::Rect(0, y0, rotated.cols, rotated.rows)));
+  }
+  if (!title.empty())
+    cv::putText(img, title, cv::Point(left, 28), font, 0.65, black, 1, cv::LINE_AA);
+
+  for (size_t s = 0; s < series.size(); ++s) {
+    const auto& one = series[s];
+    const cv::Scalar colour = kPalette[s % (sizeof kPalette / sizeof kPalette[0])];
+    // Thresholds from high to low trace recall upwards.
+    std::vector<cv::Point> points;
+    for (int k = kThresholdCount - 1; k >= 0; --k)
+      points.push_back(to_px(one.curve.recall[k], one.curve.precision[k]));
+    cv::polylines(img, points, false, colour, 2, cv::LINE_AA);
+    const int best = one.metrics.threshold_byte;
+    cv::Point mark = to_px(one.curve.recall[best], one.curve.precision[best]);
+    cv::circle(img, mark, 6, colour, 2, cv::LINE_AA);
+    cv::drawMarker(img, mark, colour, cv::MARKER_CROSS, 8, 1, cv::LINE_AA);
+    // Legend, bottom left of the plot (PR curves of good models hug the top right).
+    const int y = top + plot_h - 15 - 22 * static_cast<int>(series.size() - 1 - s);
+    cv::line(img, cv::Point(left + 12, y - 5), cv::Point(left + 40, y - 5), colour, 2, cv::LINE_AA);
+    cv::putText(img, one.label + "  MaxF " + percent(one.metrics.maxf) + "  AP " +
+                         percent(one.metrics.ap),
+                cv::Point(left + 48, y), font, 0.5, black, 1, cv::LINE_AA);
+  }
+  return img;
+}
+
+std::vector<PrSeries> pr_series_by_category(const RoadEvaluator& evaluator) {
+  std::vector<PrSeries> out;
+  for (const auto& name : evaluator.categories())
+    out.push_back({name, evaluator.curve(name), evaluator.metrics(name)});
+  return out;
+}
+
+void write_png_atomic(const std::string& path, const cv::Mat& image) {
+  std::vector<uint8_t> buffer;
+  if (image.empty() || !cv::imencode(".png", image, buffer))
+    throw std::runtime_error(path + ": cannot encode the image as PNG");
+  nn::write_file_atomic(path, std::string_view(reinterpret_cast<const char*>(buffer.data()),
+                                               buffer.size()));
+}
+
+}  // namespace roadfuse::eval

@@ -1,0 +1,38 @@
+#pragma once
+// Pictures of results: the per-frame overlay of the thesis' figure 4.2 and PR curves.
+#include <opencv2/core.hpp>
+
+#include <string>
+#include <vector>
+
+#include "eval/metrics.h"
+
+namespace roadfuse::eval {
+
+// Blends the outcome at threshold byte k onto the image: true positives green, false positives
+// blue, false negatives red; true negatives and invalid pixels are left as they are.
+// image: CV_8UC3 BGR (or CV_8U grey, shown as BGR); probability: CV_8U or CV_32F; road, valid:
+// CV_8U, same size. alpha is the colour's weight. Returns CV_8UC3 BGR.
+cv::Mat overlay_outcome(const cv::Mat& image, const cv::Mat& probability, const cv::Mat& road,
+                        const cv::Mat& valid, int threshold_byte, double alpha = 0.5,
+                        const std::string& what = "image");
+
+// One curve of a PR plot.
+struct PrSeries {
+  std::string label;  // "um", or a model name
+  PrCurve curve;
+  RoadMetrics metrics;  // its MaxF point is marked
+};
+
+// Precision (y) against recall (x), both on [0, 1], with axes, ticks, labels, a legend
+// ("label  MaxF 97.02") and each curve's MaxF point circled. Returns CV_8UC3 BGR.
+cv::Mat pr_curve_image(const std::vector<PrSeries>& series, const std::string& title = "",
+                       int width = 800, int height = 600);
+
+// One series per category of an evaluator (KITTI order, "all" last).
+std::vector<PrSeries> pr_series_by_category(const RoadEvaluator& evaluator);
+
+// PNG through a temp file and a rename (nn::write_file_atomic); throws naming the path.
+void write_png_atomic(const std::string& path, const cv::Mat& image);
+
+}  // namespace roadfuse::eval
