@@ -6,9 +6,13 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <cstdlib>
 #include <string>
 #include <vector>
 
+#include "nn/allocator.h"
+#include "nn/allocator_stats.h"
 #include "nn/conv_fast.h"
 #include "nn/conv_kernels.h"
 #include "nn/rng.h"
@@ -220,4 +224,33 @@ TEST_CASE("nn: fast conv kernels are deterministic for a thread count", "[nn][co
   CHECK(first.dw == second.dw);
   CHECK(first.db == second.db);
   set_num_threads(0);
+}
+
+TEST_CASE("nn: large buffers are aligned and reused from the pool", "[nn][allocator]") {
+  const std::size_t n = (std::size_t{3} << 20) + 123;  // 12 MiB + a bit: a huge-page buffer
+  float* first = alloc_floats(n);
+  REQUIRE(reinterpret_cast<std::uintptr_t>(first) % (std::size_t{2} << 20) == 0);
+  first[0] = 1.0f;
+  first[n - 1] = 2.0f;
+  free_floats(first, n);
+  const PoolStats before = pool_stats();
+  float* second = alloc_floats(n);
+  const PoolStats after = pool_stats();
+  if (const char* env = std::getenv("ROADFUSE_POOL"); !(env && std::string(env) == "0")) {
+    CHECK(second == first);
+    CHECK(after.reused_allocations == before.reused_allocations + 1);
+    CHECK(after.fresh_allocations == before.fresh_allocations);
+  }
+  // A much smaller request does not take the big buffer (it would pin 12 MiB for 1 MiB).
+  float* small = alloc_floats(std::size_t{1} << 18);
+  CHECK(small != second);
+  REQUIRE(reinterpret_cast<std::uintptr_t>(small) % 64 == 0);
+  free_floats(small, std::size_t{1} << 18);
+  free_floats(second, n);
+  float* tiny = alloc_floats(3);
+  REQUIRE(reinterpret_cast<std::uintptr_t>(tiny) % 64 == 0);
+  free_floats(tiny, 3);
+  CHECK(alloc_floats(0) == nullptr);
+  release_pooled_buffers();
+  CHECK(pool_stats().pooled_bytes == 0);
 }

@@ -1,0 +1,474 @@
+// bench_nn: speed of the nn engine on the thesis U-Nets, as JSON lines (one object per figure).
+//
+//   bench_nn [--threads T] [--reps R] [--layers] [--models early16,early32,...]
+//            [--passes train,infer] [--bases 16,32,64] [--no-gemm]
+//
+// First an Eigen sgemm 2048^2 on T threads gives the machine's GEMM peak for this run; every
+// figure then reports seconds (median of R timed repetitions after one warm-up), images/s,
+// GFLOP/s and GFLOP/s as a share of that peak. FLOPs count only convolutions (2*MACs), with a
+// training step counted as 3x the forward FLOPs, the same convention as bench/torch_unet.py.
+//
+// Per layer (--layers): every 3x3 conv shape of the U-Net at batch 4, 128x416, for each base,
+// forward and backward (dx + dw + db); the 2x2 stride-2 transposed convs; the max-pools.
+// Whole models (--models): a training step (forward, BCE with logits, backward, Adam) and an
+// inference forward pass. The last line of a model run carries the process's peak RSS.
+#include <sys/resource.h>
+
+#include <Eigen/Core>
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <functional>
+#include <map>
+#include <memory>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "nn/allocator_stats.h"
+#include "nn/autograd.h"
+#include "nn/conv_kernels.h"
+#include "nn/layers.h"
+#include "nn/ops.h"
+#include "nn/rng.h"
+#include "nn/tensor.h"
+#include "nn/threads.h"
+
+using namespace roadfuse;
+using nn::Tensor;
+
+namespace {
+
+constexpr int kBatch = 4, kHeight = 128, kWidth = 416, kDepth = 4;
+
+double now_seconds() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const std::size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+// Runs `body` once to warm up, then `reps` timed times; the median.
+double time_median(int reps, const std::function<void()>& body) {
+  body();
+  std::vector<double> times;
+  for (int r = 0; r < reps; ++r) {
+    const double t0 = now_seconds();
+    body();
+    times.push_back(now_seconds() - t0);
+  }
+  return median(times);
+}
+
+double peak_rss_mb() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return static_cast<double>(usage.ru_maxrss) / 1024.0;  // ru_maxrss is in KiB on Linux
+}
+
+std::vector<std::string> split(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  std::string item;
+  while (std::getline(ss, item, ','))
+    if (!item.empty()) out.push_back(item);
+  return out;
+}
+
+double g_gemm_peak = 0.0;
+
+void emit(const std::string& kind, const std::string& name, const std::string& pass,
+          double seconds, double gflop, const std::string& extra = "") {
+  const double gflops = seconds > 0 ? gflop / seconds : 0.0;
+  std::printf(
+      "{\"side\":\"ours\",\"kind\":\"%s\",\"name\":\"%s\",\"pass\":\"%s\",\"seconds\":%.6f,"
+      "\"images_per_s\":%.3f,\"gflop\":%.4f,\"gflops\":%.2f,\"peak_share\":%.4f%s}\n",
+      kind.c_str(), name.c_str(), pass.c_str(), seconds, kBatch / seconds, gflop, gflops,
+      g_gemm_peak > 0 ? gflops / g_gemm_peak : 0.0, extra.c_str());
+  std::fflush(stdout);
+}
+
+double measure_gemm_peak() {
+  const int n = 2048;
+  Eigen::MatrixXf a = Eigen::MatrixXf::Random(n, n), b = Eigen::MatrixXf::Random(n, n);
+  Eigen::MatrixXf c(n, n);
+  Eigen::setNbThreads(nn::num_threads());
+  c.noalias() = a * b;  // warm-up
+  double best = 1e30;
+  for (int r = 0; r < 5; ++r) {
+    const double t0 = now_seconds();
+    c.noalias() = a * b;
+    best = std::min(best, now_seconds() - t0);
+  }
+  const double gflop = 2.0 * n * n * n * 1e-9;
+  const double gflops = gflop / best;
+  std::printf(
+      "{\"side\":\"ours\",\"kind\":\"gemm\",\"name\":\"sgemm2048\",\"pass\":\"forward\","
+      "\"seconds\":%.6f,\"gflop\":%.4f,\"gflops\":%.2f,\"threads\":%d,\"checksum\":%.3f}\n",
+      best, gflop, gflops, nn::num_threads(), static_cast<double>(c(0, 0)));
+  std::fflush(stdout);
+  return gflops;
+}
+
+// --- per layer ---
+
+std::vector<float> random_floats(std::size_t n, nn::Rng& rng) {
+  std::vector<float> v(n);
+  for (float& x : v) x = rng.uniform(-1.0f, 1.0f);
+  return v;
+}
+
+void bench_conv3x3(int C, int O, int level, int reps, nn::Rng& rng) {
+  nn::ConvGeometry g{kBatch, C, kHeight >> level, kWidth >> level, O, 3, 1, 1, 1, 0, 0, 0};
+  g.OH = g.H;
+  g.OW = g.W;
+  const std::size_t xs = std::size_t{1} * g.N * C * g.H * g.W;
+  const std::size_t ws = std::size_t{1} * O * C * 9;
+  const std::size_t ys = std::size_t{1} * g.N * O * g.OH * g.OW;
+  std::vector<float> x = random_floats(xs, rng), w = random_floats(ws, rng),
+                     b = random_floats(O, rng), dy = random_floats(ys, rng);
+  std::vector<float> y(ys), dx(xs), dw(ws), db(O);
+  const double gflop = 2.0 * g.N * O * g.OH * g.OW * C * 9 * 1e-9;
+  char name[96];
+  std::snprintf(name, sizeof name, "conv3x3_c%d_o%d_%dx%d", C, O, g.H, g.W);
+  emit("layer", name, "forward",
+       time_median(reps, [&] { nn::conv2d_forward(x.data(), w.data(), b.data(), y.data(), g); }),
+       gflop);
+  emit("layer", name, "backward", time_median(reps, [&] {
+         nn::conv2d_backward(x.data(), w.data(), dy.data(), dx.data(), dw.data(), db.data(), g);
+       }),
+       2 * gflop);
+}
+
+void bench_up2x2(int C, int O, int level, int reps, nn::Rng& rng) {
+  // From level+1 (C channels) up to level (O channels).
+  nn::ConvGeometry g{kBatch, C, kHeight >> (level + 1), kWidth >> (level + 1), O, 2, 2, 0, 1, 0,
+                     kHeight >> level, kWidth >> level};
+  const std::size_t xs = std::size_t{1} * g.N * C * g.H * g.W;
+  const std::size_t ws = std::size_t{1} * C * O * 4;
+  const std::size_t ys = std::size_t{1} * g.N * O * g.OH * g.OW;
+  std::vector<float> x = random_floats(xs, rng), w = random_floats(ws, rng),
+                     b = random_floats(O, rng), dy = random_floats(ys, rng);
+  std::vector<float> y(ys), dx(xs), dw(ws), db(O);
+  const double gflop = 2.0 * g.N * C * g.H * g.W * O * 4 * 1e-9;
+  char name[96];
+  std::snprintf(name, sizeof name, "upconv2x2_c%d_o%d_%dx%d", C, O, g.H, g.W);
+  emit("layer", name, "forward", time_median(reps, [&] {
+         nn::conv_transpose2d_forward(x.data(), w.data(), b.data(), y.data(), g);
+       }),
+       gflop);
+  emit("layer", name, "backward", time_median(reps, [&] {
+         nn::conv_transpose2d_backward(x.data(), w.data(), dy.data(), dx.data(), dw.data(),
+                                       db.data(), g);
+       }),
+       2 * gflop);
+}
+
+void bench_maxpool(int C, int level, int reps, nn::Rng& rng) {
+  const int H = kHeight >> level, W = kWidth >> level;
+  Tensor x = Tensor::empty({kBatch, C, H, W}, true);
+  for (int64_t i = 0; i < x.numel(); ++i) x.data()[i] = rng.uniform(-1.0f, 1.0f);
+  char name[96];
+  std::snprintf(name, sizeof name, "maxpool2x2_c%d_%dx%d", C, H, W);
+  {
+    nn::NoGradGuard no_grad;
+    emit("layer", name, "forward", time_median(reps, [&] { nn::max_pool2d(x, 2); }), 0.0);
+  }
+  emit("layer", name, "train", time_median(reps, [&] {
+         x.zero_grad();
+         Tensor y = nn::max_pool2d(x, 2);
+         nn::sum(y).backward();
+       }),
+       0.0);
+}
+
+void bench_layers(const std::vector<int>& bases, int reps) {
+  nn::Rng rng(1);
+  for (const int base : bases) {
+    for (int level = 0; level <= kDepth; ++level) {
+      const int width = base << level;
+      const int in = level == 0 ? 4 : width / 2;
+      bench_conv3x3(in, width, level, reps, rng);         // encoder conv1
+      bench_conv3x3(width, width, level, reps, rng);      // encoder/decoder conv2
+      if (level < kDepth) {
+        bench_conv3x3(2 * width, width, level, reps, rng);  // decoder conv1 after the concat
+        bench_up2x2(2 * width, width, level, reps, rng);
+        bench_maxpool(width, level, reps, rng);
+      }
+    }
+  }
+}
+
+// --- whole models: the thesis U-Net built from nn layers ---
+
+// Sum of conv FLOPs of one forward pass (2 * MACs), accumulated while building.
+struct FlopCounter {
+  double forward = 0.0;
+  void conv(int C, int O, int K, int64_t out_pixels) { forward += 2.0 * C * O * K * K * out_pixels * kBatch; }
+};
+
+struct Block {
+  std::shared_ptr<nn::ConvTranspose2d> up;
+  std::shared_ptr<nn::Conv2d> conv1, conv2;
+  Tensor forward(const Tensor& x) const {
+    return nn::relu(conv2->forward(nn::relu(conv1->forward(x))));
+  }
+};
+
+// One U-Net stream: enc.0..3, bottleneck, dec.0..3 (dec.0 deepest), widths base * 2^level.
+struct Stream {
+  std::vector<Block> enc, dec;
+  Block bottleneck;
+
+  Stream(int in_channels, int base, nn::Rng& rng, FlopCounter& flops) {
+    const nn::Conv2dOptions same{1, 1, 1};
+    int channels = in_channels;
+    for (int level = 0; level <= kDepth; ++level) {
+      const int width = base << level;
+      const int64_t pixels = int64_t{kHeight >> level} * (kWidth >> level);
+      Block b;
+      b.conv1 = std::make_shared<nn::Conv2d>(channels, width, 3, rng, same);
+      b.conv2 = std::make_shared<nn::Conv2d>(width, width, 3, rng, same);
+      flops.conv(channels, width, 3, pixels);
+      flops.conv(width, width, 3, pixels);
+      (level < kDepth ? enc.emplace_back(b) : bottleneck) = b;
+      channels = width;
+    }
+    for (int level = kDepth - 1; level >= 0; --level) {
+      const int width = base << level;
+      const int64_t pixels = int64_t{kHeight >> level} * (kWidth >> level);
+      Block b;
+      b.up = std::make_shared<nn::ConvTranspose2d>(2 * width, width, 2, rng,
+                                                   nn::ConvTranspose2dOptions{2, 0, 0, 1});
+      b.conv1 = std::make_shared<nn::Conv2d>(2 * width, width, 3, rng, same);
+      b.conv2 = std::make_shared<nn::Conv2d>(width, width, 3, rng, same);
+      flops.conv(2 * width, width, 2, pixels / 4);
+      flops.conv(2 * width, width, 3, pixels);
+      flops.conv(width, width, 3, pixels);
+      dec.push_back(b);
+    }
+  }
+
+  // The encoder maps (before pooling), deepest last, and the bottleneck output.
+  std::vector<Tensor> encode(const Tensor& x, Tensor& deepest) const {
+    std::vector<Tensor> skips;
+    Tensor h = x;
+    for (const Block& b : enc) {
+      h = b.forward(h);
+      skips.push_back(h);
+      h = nn::max_pool2d(h, 2);
+    }
+    deepest = bottleneck.forward(h);
+    return skips;
+  }
+
+  Tensor decode(Tensor h, const std::vector<Tensor>& skips) const {
+    for (std::size_t i = 0; i < dec.size(); ++i) {
+      const Tensor& skip = skips[skips.size() - 1 - i];
+      h = dec[i].forward(nn::concat({dec[i].up->forward(h), skip}, 1));
+    }
+    return h;
+  }
+
+  void collect(std::vector<Tensor>& params) const {
+    auto add = [&](const Block& b) {
+      if (b.up) params.insert(params.end(), {b.up->weight, b.up->bias});
+      params.insert(params.end(), {b.conv1->weight, b.conv1->bias, b.conv2->weight, b.conv2->bias});
+    };
+    for (const Block& b : enc) add(b);
+    add(bottleneck);
+    for (const Block& b : dec) add(b);
+  }
+};
+
+// early: one stream over all channels. late: a stream per input, decoders use their own skips.
+// cross: the decoder of stream i takes the skips of stream (i + 1) mod 2. Every topology ends
+// with the last decoder maps concatenated and a 1x1 conv head to one logit.
+struct BenchModel {
+  std::string name, topology;
+  std::vector<std::pair<int, int>> stream_channels;  // [begin, end) of the input channels
+  std::vector<std::unique_ptr<Stream>> streams;
+  std::shared_ptr<nn::Conv2d> head;
+  FlopCounter flops;
+  int input_channels = 4;
+
+  BenchModel(const std::string& model_name, nn::Rng& rng) : name(model_name) {
+    topology = model_name.substr(0, model_name.find_first_of("0123456789"));
+    const int base = std::stoi(model_name.substr(topology.size()));
+    if (topology == "early") {
+      stream_channels = {{0, 4}};
+    } else if (topology == "late" || topology == "cross") {
+      stream_channels = {{0, 3}, {3, 4}};  // RGB + one LiDAR image
+    } else {
+      throw std::invalid_argument("--models: unknown model '" + model_name +
+                                  "' (expected early<base>, late<base> or cross<base>)");
+    }
+    for (const auto& [begin, end] : stream_channels)
+      streams.push_back(std::make_unique<Stream>(end - begin, base, rng, flops));
+    const int head_in = base * static_cast<int>(streams.size());
+    head = std::make_shared<nn::Conv2d>(head_in, 1, 1, rng);
+    flops.conv(head_in, 1, 1, int64_t{kHeight} * kWidth);
+  }
+
+  Tensor forward(const Tensor& x) const {
+    const std::size_t S = streams.size();
+    std::vector<Tensor> inputs(S), deepest(S), outputs(S);
+    std::vector<std::vector<Tensor>> skips(S);
+    for (std::size_t s = 0; s < S; ++s) {
+      inputs[s] = S == 1 ? x
+                         : nn::slice_channels(x, stream_channels[s].first,
+                                              stream_channels[s].second);
+      skips[s] = streams[s]->encode(inputs[s], deepest[s]);
+    }
+    for (std::size_t s = 0; s < S; ++s) {
+      const std::size_t source = topology == "cross" ? (s + 1) % S : s;
+      outputs[s] = streams[s]->decode(deepest[s], skips[source]);
+    }
+    return head->forward(S == 1 ? outputs[0] : nn::concat(outputs, 1));
+  }
+
+  std::vector<Tensor> parameters() const {
+    std::vector<Tensor> params;
+    for (const auto& s : streams) s->collect(params);
+    params.insert(params.end(), {head->weight, head->bias});
+    return params;
+  }
+};
+
+// torch.optim.Adam (lr 1e-4, betas 0.9/0.999, eps 1e-8), one loop over each parameter.
+class BenchAdam {
+ public:
+  explicit BenchAdam(std::vector<Tensor> params) : params_(std::move(params)) {
+    for (const Tensor& p : params_) {
+      m_.push_back(Tensor::zeros(p.shape()));
+      v_.push_back(Tensor::zeros(p.shape()));
+    }
+  }
+  void step() {
+    ++t_;
+    const float lr = 1e-4f, b1 = 0.9f, b2 = 0.999f, eps = 1e-8f;
+    const double bc1 = 1.0 - std::pow(0.9, t_), bc2 = 1.0 - std::pow(0.999, t_);
+    const float step_size = static_cast<float>(lr / bc1);
+    const float bc2_sqrt = static_cast<float>(std::sqrt(bc2));
+    for (std::size_t i = 0; i < params_.size(); ++i) {
+      Tensor& p = params_[i];
+      const float* g = p.grad();
+      float* w = p.data();
+      float* m = m_[i].data();
+      float* v = v_[i].data();
+      const int64_t n = p.numel();
+#pragma omp parallel for schedule(static) num_threads(nn::num_threads()) if (n > 65536)
+      for (int64_t k = 0; k < n; ++k) {
+        m[k] = b1 * m[k] + (1 - b1) * g[k];
+        v[k] = b2 * v[k] + (1 - b2) * g[k] * g[k];
+        w[k] -= step_size * m[k] / (std::sqrt(v[k]) / bc2_sqrt + eps);
+      }
+    }
+  }
+  void zero_grad() {
+    for (Tensor& p : params_) p.zero_grad();
+  }
+
+ private:
+  std::vector<Tensor> params_, m_, v_;
+  int t_ = 0;
+};
+
+void bench_model(const std::string& name, const std::vector<std::string>& passes, int reps) {
+  nn::Rng rng(0);
+  BenchModel model(name, rng);
+  const std::vector<Tensor> params = model.parameters();
+  int64_t param_count = 0;
+  for (const Tensor& p : params) param_count += p.numel();
+  Tensor x = Tensor::empty({kBatch, model.input_channels, kHeight, kWidth});
+  Tensor target = Tensor::empty({kBatch, 1, kHeight, kWidth});
+  for (int64_t i = 0; i < x.numel(); ++i) x.data()[i] = rng.uniform(0.0f, 1.0f);
+  for (int64_t i = 0; i < target.numel(); ++i) target.data()[i] = rng.uniform() < 0.3f ? 1.0f : 0.0f;
+  const double gflop = model.flops.forward * 1e-9;
+  for (const std::string& pass : passes) {
+    nn::PoolStats before{};
+    double seconds = 0.0;
+    float loss_value = 0.0f;
+    if (pass == "train") {
+      BenchAdam adam(params);
+      auto step = [&] {
+        adam.zero_grad();
+        Tensor loss = nn::binary_cross_entropy_with_logits(model.forward(x), target);
+        loss.backward();
+        adam.step();
+        loss_value = loss.item();
+      };
+      step();  // the first step sizes the pool; the timed ones should reuse it
+      before = nn::pool_stats();
+      seconds = time_median(reps, step);
+    } else if (pass == "infer") {
+      nn::NoGradGuard no_grad;
+      auto forward = [&] { loss_value = model.forward(x).data()[0]; };
+      forward();
+      before = nn::pool_stats();
+      seconds = time_median(reps, forward);
+    } else {
+      throw std::invalid_argument("--passes: unknown pass '" + pass + "' (train or infer)");
+    }
+    const nn::PoolStats after = nn::pool_stats();
+    char extra[320];
+    std::snprintf(extra, sizeof extra,
+                  ",\"params\":%lld,\"fresh_allocs_per_step\":%.1f,\"pool_mb\":%.1f,"
+                  "\"peak_rss_mb\":%.1f,\"value\":%.6f",
+                  static_cast<long long>(param_count),
+                  static_cast<double>(after.fresh_allocations - before.fresh_allocations) /
+                      (reps + 1),
+                  (after.pooled_bytes + after.live_bytes) / 1048576.0, peak_rss_mb(),
+                  static_cast<double>(loss_value));
+    emit("model", name, pass, seconds, pass == "train" ? 3 * gflop : gflop, extra);
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    int threads = 0, reps = 3;
+    bool layers = false, gemm = true;
+    std::vector<std::string> models, passes = {"train", "infer"};
+    std::vector<int> bases = {16, 32, 64};
+    for (int i = 1; i < argc; ++i) {
+      const std::string arg = argv[i];
+      auto value = [&]() -> std::string {
+        if (i + 1 >= argc) throw std::invalid_argument(arg + ": expected a value");
+        return argv[++i];
+      };
+      if (arg == "--threads") threads = std::stoi(value());
+      else if (arg == "--reps") reps = std::max(1, std::stoi(value()));
+      else if (arg == "--layers") layers = true;
+      else if (arg == "--no-gemm") gemm = false;
+      else if (arg == "--models") models = split(value());
+      else if (arg == "--passes") passes = split(value());
+      else if (arg == "--bases") {
+        bases.clear();
+        for (const std::string& b : split(value())) bases.push_back(std::stoi(b));
+      } else if (arg == "--help" || arg == "-h") {
+        std::printf(
+            "usage: bench_nn [--threads T] [--reps R] [--layers] [--models early16,early32,"
+            "early64,late32,cross32] [--passes train,infer] [--bases 16,32,64] [--no-gemm]\n");
+        return 0;
+      } else {
+        throw std::invalid_argument("unknown argument '" + arg + "' (see --help)");
+      }
+    }
+    nn::set_num_threads(threads);
+    if (gemm) g_gemm_peak = measure_gemm_peak();
+    if (layers) bench_layers(bases, reps);
+    for (const std::string& m : models) bench_model(m, passes, reps);
+    return 0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "bench_nn: error: %s\n", e.what());
+    return 1;
+  }
+}

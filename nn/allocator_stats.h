@@ -1,0 +1,19 @@
+#pragma once
+// Introspection of the buffer pool behind nn/allocator.h (for benchmarks and tests).
+#include <cstddef>
+#include <cstdint>
+
+namespace roadfuse::nn {
+
+struct PoolStats {
+  int64_t fresh_allocations = 0;  // large buffers that had to come from the OS
+  int64_t reused_allocations = 0; // large buffers served from the pool
+  std::size_t pooled_bytes = 0;   // idle bytes held for reuse right now
+  std::size_t live_bytes = 0;     // large-buffer bytes handed out right now
+};
+
+PoolStats pool_stats();
+// Returns every idle pooled buffer to the OS.
+void release_pooled_buffers();
+
+}  // namespace roadfuse::nn
