@@ -20,6 +20,12 @@ struct Registrar {
   Registrar(std::string name, int order, Setup setup);
 };
 
+// Thrown by a callback to end the program with `code` after it has said why (e.g. 130 after
+// an interrupted training run that wrote its checkpoint).
+struct ExitCode {
+  int code;
+};
+
 // Thread count from --threads (0 = from ROADFUSE_THREADS or all cores); applied before callbacks.
 int& threads_option();
 
