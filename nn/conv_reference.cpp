@@ -95,11 +95,22 @@ void add_bias_grad(const float* dy, float* db, int N, int channels, int64_t pixe
   }
 }
 
-// Runs body(n, thread) for every image; per-thread partial weight gradients are summed in
-// thread order afterwards, so the result depends only on the thread count.
+// Below this many multiply-adds a parallel region costs more than it saves (and on a busy
+// machine far more), so small convolutions run on one thread.
+constexpr int64_t kParallelWork = int64_t{1} << 18;
+
+// The number of threads for_each_image will use: never more than images.
+int image_threads(const ConvGeometry& g) {
+  const int64_t work = int64_t{g.N} * g.O * g.C * g.K * g.K * std::max(g.H * g.W, g.OH * g.OW);
+  if (work < kParallelWork) return 1;
+  return std::max(1, std::min(num_threads(), g.N));
+}
+
+// Runs body(n, thread) for every image with `threads` threads (thread < threads); per-thread
+// partial weight gradients are summed in thread order afterwards, so the result depends only
+// on the thread count.
 template <class Body>
-void for_each_image(int N, Body body) {
-  const int threads = std::max(1, std::min(num_threads(), N));
+void for_each_image(int N, int threads, Body body) {
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (int n = 0; n < N; ++n) body(n, omp_get_thread_num());
 }
@@ -127,9 +138,9 @@ void conv2d_forward_reference(const float* x, const float* w, const float* b, fl
   const int64_t in_size = int64_t{g.C} * g.H * g.W;
   const int64_t out_size = int64_t{g.O} * win.cols();
   const ConstMatrixMap weight(w, g.O, win.rows());
-  const int threads = std::max(1, std::min(num_threads(), g.N));
+  const int threads = image_threads(g);
   std::vector<RowMatrix> cols(static_cast<std::size_t>(threads), RowMatrix(win.rows(), win.cols()));
-  for_each_image(g.N, [&](int n, int t) {
+  for_each_image(g.N, threads, [&](int n, int t) {
     RowMatrix& col = cols[static_cast<std::size_t>(t)];
     im2col(x + n * in_size, col.data(), win);
     MatrixMap out(y + n * out_size, g.O, win.cols());
@@ -144,11 +155,11 @@ void conv2d_backward_reference(const float* x, const float* w, const float* dy, 
   const int64_t in_size = int64_t{g.C} * g.H * g.W;
   const int64_t out_size = int64_t{g.O} * win.cols();
   const ConstMatrixMap weight(w, g.O, win.rows());
-  const int threads = std::max(1, std::min(num_threads(), g.N));
+  const int threads = image_threads(g);
   std::vector<RowMatrix> cols(static_cast<std::size_t>(threads), RowMatrix(win.rows(), win.cols()));
   std::vector<RowMatrix> dw_partials;
   if (dw) dw_partials.assign(static_cast<std::size_t>(threads), RowMatrix::Zero(g.O, win.rows()));
-  for_each_image(g.N, [&](int n, int t) {
+  for_each_image(g.N, threads, [&](int n, int t) {
     RowMatrix& col = cols[static_cast<std::size_t>(t)];
     const ConstMatrixMap grad_out(dy + n * out_size, g.O, win.cols());
     if (dw) {
@@ -170,9 +181,9 @@ void conv_transpose2d_forward_reference(const float* x, const float* w, const fl
   const int64_t in_size = int64_t{g.C} * g.H * g.W;
   const int64_t out_size = int64_t{g.O} * g.OH * g.OW;
   const ConstMatrixMap weight(w, g.C, win.rows());  // [C, O*K*K]
-  const int threads = std::max(1, std::min(num_threads(), g.N));
+  const int threads = image_threads(g);
   std::vector<RowMatrix> cols(static_cast<std::size_t>(threads), RowMatrix(win.rows(), win.cols()));
-  for_each_image(g.N, [&](int n, int t) {
+  for_each_image(g.N, threads, [&](int n, int t) {
     RowMatrix& col = cols[static_cast<std::size_t>(t)];
     const ConstMatrixMap input(x + n * in_size, g.C, win.cols());
     col.noalias() = weight.transpose() * input;
@@ -189,11 +200,11 @@ void conv_transpose2d_backward_reference(const float* x, const float* w, const f
   const int64_t in_size = int64_t{g.C} * g.H * g.W;
   const int64_t out_size = int64_t{g.O} * g.OH * g.OW;
   const ConstMatrixMap weight(w, g.C, win.rows());
-  const int threads = std::max(1, std::min(num_threads(), g.N));
+  const int threads = image_threads(g);
   std::vector<RowMatrix> cols(static_cast<std::size_t>(threads), RowMatrix(win.rows(), win.cols()));
   std::vector<RowMatrix> dw_partials;
   if (dw) dw_partials.assign(static_cast<std::size_t>(threads), RowMatrix::Zero(g.C, win.rows()));
-  for_each_image(g.N, [&](int n, int t) {
+  for_each_image(g.N, threads, [&](int n, int t) {
     if (!dx && !dw) return;
     RowMatrix& col = cols[static_cast<std::size_t>(t)];
     im2col(dy + n * out_size, col.data(), win);
