@@ -1,7 +1,7 @@
 // bench_nn: speed of the nn engine on the thesis U-Nets, as JSON lines (one object per figure).
 //
 //   bench_nn [--threads T] [--reps R] [--layers] [--models early16,early32,...]
-//            [--passes train,infer] [--bases 16,32,64] [--no-gemm]
+//            [--passes train,infer] [--bases 16,32,64] [--no-gemm] [--kernels]
 //
 // First an Eigen sgemm 2048^2 on T threads gives the machine's GEMM peak for this run; every
 // figure then reports seconds (median of R timed repetitions after one warm-up), images/s,
@@ -9,7 +9,8 @@
 // training step counted as 3x the forward FLOPs, the same convention as bench/torch_unet.py.
 //
 // Per layer (--layers): every 3x3 conv shape of the U-Net at batch 4, 128x416, for each base,
-// forward and backward (dx + dw + db); the 2x2 stride-2 transposed convs; the max-pools.
+// forward and backward (dx + dw + db), through the dispatchers (with --kernels also each
+// kernel alone: reference, tiled, Winograd; dx and dw separately); the 2x2 stride-2 transposed convs; the max-pools.
 // Whole models (--models): a training step (forward, BCE with logits, backward, Adam) and an
 // inference forward pass. The last line of a model run carries the process's peak RSS.
 #include <sys/resource.h>
@@ -29,7 +30,9 @@
 
 #include "nn/allocator_stats.h"
 #include "nn/autograd.h"
+#include "nn/conv_fast.h"
 #include "nn/conv_kernels.h"
+#include "nn/conv_winograd.h"
 #include "nn/layers.h"
 #include "nn/ops.h"
 #include "nn/rng.h"
@@ -82,6 +85,7 @@ std::vector<std::string> split(const std::string& s) {
 }
 
 double g_gemm_peak = 0.0;
+bool g_kernels = false;  // --kernels: also time each conv kernel, not only the dispatcher
 
 void emit(const std::string& kind, const std::string& name, const std::string& pass,
           double seconds, double gflop, const std::string& extra = "") {
@@ -144,6 +148,45 @@ void bench_conv3x3(int C, int O, int level, int reps, nn::Rng& rng) {
          nn::conv2d_backward(x.data(), w.data(), dy.data(), dx.data(), dw.data(), db.data(), g);
        }),
        2 * gflop);
+  if (!g_kernels) return;
+  emit("layer", name, "forward:reference", time_median(reps, [&] {
+         nn::conv2d_forward_reference(x.data(), w.data(), b.data(), y.data(), g);
+       }),
+       gflop);
+  emit("layer", name, "backward:reference", time_median(reps, [&] {
+         nn::conv2d_backward_reference(x.data(), w.data(), dy.data(), dx.data(), dw.data(),
+                                       db.data(), g);
+       }),
+       2 * gflop);
+  emit("layer", name, "forward:tiled", time_median(reps, [&] {
+         nn::conv2d_forward_tiled(x.data(), w.data(), b.data(), y.data(), g);
+       }),
+       gflop);
+  emit("layer", name, "backward:tiled", time_median(reps, [&] {
+         nn::conv2d_backward_tiled(x.data(), w.data(), dy.data(), dx.data(), dw.data(), db.data(),
+                                   g);
+       }),
+       2 * gflop);
+  emit("layer", name, "forward:winograd", time_median(reps, [&] {
+         nn::conv2d_forward_winograd(x.data(), w.data(), b.data(), y.data(), g);
+       }),
+       gflop);
+  emit("layer", name, "dx:tiled", time_median(reps, [&] {
+         nn::conv2d_backward_tiled(x.data(), w.data(), dy.data(), dx.data(), nullptr, nullptr, g);
+       }),
+       gflop);
+  emit("layer", name, "dx:winograd", time_median(reps, [&] {
+         nn::conv2d_input_grad_winograd(w.data(), dy.data(), dx.data(), g);
+       }),
+       gflop);
+  emit("layer", name, "dw:tiled", time_median(reps, [&] {
+         nn::conv2d_backward_tiled(x.data(), w.data(), dy.data(), nullptr, dw.data(), nullptr, g);
+       }),
+       gflop);
+  emit("layer", name, "dw:winograd", time_median(reps, [&] {
+         nn::conv2d_weight_grad_winograd(x.data(), dy.data(), dw.data(), g);
+       }),
+       gflop);
 }
 
 void bench_up2x2(int C, int O, int level, int reps, nn::Rng& rng) {
@@ -448,6 +491,7 @@ int main(int argc, char** argv) {
       else if (arg == "--reps") reps = std::max(1, std::stoi(value()));
       else if (arg == "--layers") layers = true;
       else if (arg == "--no-gemm") gemm = false;
+      else if (arg == "--kernels") g_kernels = true;
       else if (arg == "--models") models = split(value());
       else if (arg == "--passes") passes = split(value());
       else if (arg == "--bases") {
@@ -456,7 +500,7 @@ int main(int argc, char** argv) {
       } else if (arg == "--help" || arg == "-h") {
         std::printf(
             "usage: bench_nn [--threads T] [--reps R] [--layers] [--models early16,early32,"
-            "early64,late32,cross32] [--passes train,infer] [--bases 16,32,64] [--no-gemm]\n");
+            "early64,late32,cross32] [--passes train,infer] [--bases 16,32,64] [--no-gemm] [--kernels]\n");
         return 0;
       } else {
         throw std::invalid_argument("unknown argument '" + arg + "' (see --help)");

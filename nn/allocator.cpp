@@ -5,9 +5,11 @@
 // activation and gradient sizes every time, so large buffers (>= kPoolMin) freed by one step
 // are kept and handed to the next: after the first step a steady-state step takes nothing
 // fresh from the OS. Buffers of 2 MiB and more sit on 2 MiB boundaries and are advised onto
-// huge pages. A request is served by the smallest idle buffer that fits without wasting more
-// than an eighth; if the idle pool grows beyond kMaxIdle on a miss (the shapes changed), it is
-// returned to the OS first, so a change of model or resolution does not pin old memory.
+// huge pages. Requests are rounded up (to 64 KiB, or 2 MiB from 2 MiB on) and served only by an
+// idle buffer of exactly that size: best-fit would let a small request steal the buffer a later,
+// larger one needs, and one step would then never settle. With exact sizes, a repeated step
+// finds every size it needs idle. If the idle pool exceeds kMaxIdle on a miss (the shapes
+// changed), it is returned to the OS first, so a new model or resolution does not pin old memory.
 // ROADFUSE_POOL=0 turns pooling off (for measurements).
 #include <sys/mman.h>
 
@@ -28,7 +30,7 @@ constexpr std::size_t kAlign = 64;
 constexpr std::size_t kHugePage = std::size_t{2} << 20;
 constexpr std::size_t kPoolMin = std::size_t{256} << 10;
 constexpr std::size_t kPoolGranule = std::size_t{64} << 10;
-constexpr std::size_t kMaxIdle = std::size_t{512} << 20;
+constexpr std::size_t kMaxIdle = std::size_t{1} << 30;
 
 void* allocate_from_os(std::size_t bytes) {
   const bool huge = bytes >= kHugePage;
@@ -53,8 +55,8 @@ class Pool {
     bytes = (bytes + granule - 1) / granule * granule;
     std::lock_guard<std::mutex> lock(mutex_);
     if (enabled_) {
-      auto it = idle_.lower_bound(bytes);
-      if (it != idle_.end() && it->first <= bytes + bytes / 8) {
+      auto it = idle_.find(bytes);
+      if (it != idle_.end()) {
         void* p = it->second;
         const std::size_t size = it->first;
         idle_.erase(it);

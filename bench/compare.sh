@@ -1,0 +1,117 @@
+#!/bin/bash
+# Side-by-side speed of our engine and a tuned PyTorch on the same machine (see bench/README.md).
+#
+#   bench/compare.sh                # models, 2 rounds
+#   ROUNDS=3 LAYERS=1 bench/compare.sh
+#
+# Environment: THREADS (default: all cores), ROUNDS (alternations, default 2), REPS (timed
+# repetitions per figure, default 3), LAYERS=1 (also the per-layer figures), MODELS (default
+# early16,early32,early64,late32,cross32), BENCH_NN (a prebuilt bench_nn), OUT (result folder).
+# Each model runs in its own process, ours then PyTorch's, round after round (A B A B), so both
+# see the same machine load; the peak RSS of a model's process is that of its training step.
+# Prints a ratio table (ratio = PyTorch time / our time, > 1 means we are faster) and, as the
+# last line, one JSON object with the training and inference ratios per model.
+set -euo pipefail
+
+ROOT=$(cd "$(dirname "$0")/.." && pwd)
+THREADS=${THREADS:-$(nproc)}
+ROUNDS=${ROUNDS:-2}
+REPS=${REPS:-3}
+LAYERS=${LAYERS:-0}
+MODELS=${MODELS:-early16,early32,early64,late32,cross32}
+OUT=${OUT:-$(mktemp -d /tmp/roadfuse-compare.XXXXXX)}
+PYTHON=/usr/bin/python3  # Debian's interpreter, where python3-torch lives
+mkdir -p "$OUT"
+log() { echo "compare.sh: $*" >&2; }
+
+# --- the PyTorch side: Debian's python3-torch with OpenBLAS ---
+if ! "$PYTHON" -c "import torch" 2>/dev/null || ! ls /usr/lib/x86_64-linux-gnu/openblas-pthread/libblas.so.3 >/dev/null 2>&1; then
+  log "installing python3-torch and OpenBLAS (apt-get)"
+  SUDO=""
+  [ "$(id -u)" -ne 0 ] && SUDO=sudo
+  $SUDO apt-get install -y python3-torch python3-numpy libopenblas0-pthread >&2
+fi
+OPENBLAS=/usr/lib/x86_64-linux-gnu/openblas-pthread/libblas.so.3
+[ -f "$OPENBLAS" ] || { log "error: $OPENBLAS not found (package libopenblas0-pthread)"; exit 1; }
+# Tuned = OpenBLAS instead of the reference BLAS (preloaded, whatever update-alternatives says),
+# OpenBLAS's own CPU detection (no OPENBLAS_CORETYPE / OPENBLAS_L2_SIZE) and glibc malloc on
+# transparent huge pages.
+torch_side() {
+  env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE LD_PRELOAD="$OPENBLAS" \
+    GLIBC_TUNABLES=glibc.malloc.hugetlb=1 "$PYTHON" "$ROOT/bench/torch_unet.py" --threads "$THREADS" "$@"
+}
+
+# --- our side ---
+if [ -z "${BENCH_NN:-}" ]; then
+  log "building bench_nn (Release, -j2)"
+  cmake -S "$ROOT" -B "$ROOT/build-bench" -DCMAKE_BUILD_TYPE=Release >/dev/null
+  cmake --build "$ROOT/build-bench" -j2 --target bench_nn >&2
+  BENCH_NN="$ROOT/build-bench/bench_nn"
+fi
+ours_side() { "$BENCH_NN" --threads "$THREADS" "$@"; }
+
+log "results in $OUT; threads $THREADS, rounds $ROUNDS, reps $REPS"
+ours_side --reps 1 > "$OUT/gemm_ours.jsonl"
+torch_side --reps 1 > "$OUT/gemm_torch.jsonl"
+for round in $(seq 1 "$ROUNDS"); do
+  if [ "$LAYERS" = 1 ]; then
+    log "round $round: layers"
+    ours_side --no-gemm --layers --reps "$REPS" >> "$OUT/layers_ours.jsonl"
+    torch_side --no-gemm --layers --reps "$REPS" >> "$OUT/layers_torch.jsonl"
+  fi
+  for model in ${MODELS//,/ }; do
+    log "round $round: $model"
+    ours_side --no-gemm --models "$model" --reps "$REPS" >> "$OUT/models_ours.jsonl"
+    torch_side --no-gemm --models "$model" --reps "$REPS" >> "$OUT/models_torch.jsonl"
+  done
+done
+
+"$PYTHON" - "$OUT" <<'PY'
+import glob, json, os, statistics, sys
+out = sys.argv[1]
+def load(pattern):
+    rows = []
+    for path in sorted(glob.glob(os.path.join(out, pattern))):
+        rows += [json.loads(line) for line in open(path) if line.startswith("{")]
+    return rows
+def by_key(rows):
+    groups = {}
+    for r in rows:
+        groups.setdefault((r["name"], r["pass"]), []).append(r)
+    return groups
+peak_ours = load("gemm_ours.jsonl")[0]["gflops"]
+peak_torch = load("gemm_torch.jsonl")[0]["gflops"]
+print(f"GEMM peak (sgemm 2048^2): ours (Eigen) {peak_ours:.1f} GFLOP/s, PyTorch (OpenBLAS) {peak_torch:.1f} GFLOP/s")
+def table(kind_rows_ours, kind_rows_torch, title):
+    ours, torch = by_key(kind_rows_ours), by_key(kind_rows_torch)
+    print(f"\n{title}")
+    print(f"{'name':30s} {'pass':9s} {'ours s':>9s} {'torch s':>9s} {'ratio':>6s} {'ours GF/s':>9s} {'share':>6s} {'torch GF/s':>10s} {'share':>6s}")
+    ratios = {}
+    for key in ours:
+        if key not in torch:
+            continue
+        o = statistics.median(r["seconds"] for r in ours[key])
+        t = statistics.median(r["seconds"] for r in torch[key])
+        gflop = ours[key][0]["gflop"]
+        og, tg = (gflop / o if o else 0), (gflop / t if t else 0)
+        ratios[key] = t / o
+        print(f"{key[0]:30s} {key[1]:9s} {o:9.4f} {t:9.4f} {t / o:6.2f} {og:9.1f} {og / peak_ours:6.2f} {tg:10.1f} {tg / peak_torch:6.2f}")
+    return ratios, ours, torch
+layer_ours = [r for r in load("layers_ours.jsonl") if ":" not in r["pass"]]
+if layer_ours:
+    table(layer_ours, load("layers_torch.jsonl"), "Per layer (batch 4), median over rounds")
+ratios, ours, torch = table(load("models_ours.jsonl"), load("models_torch.jsonl"),
+                            "Whole models (batch 4, 128x416), median over rounds")
+def rss(groups, name):
+    rows = [r for (n, p), rs in groups.items() if n == name for r in rs]
+    return round(statistics.median(r["peak_rss_mb"] for r in rows), 1) if rows else None
+names = ["early16", "early32", "early64", "late32", "cross32"]
+summary = {
+    "train_ratio": {n: round(ratios[(n, "train")], 3) for n in names if (n, "train") in ratios},
+    "infer_ratio": {n: round(ratios[(n, "infer")], 3) for n in names if (n, "infer") in ratios},
+    "peak_rss_mb": {"ours_early64": rss(ours, "early64"), "torch_early64": rss(torch, "early64")},
+    "gemm_peak_gflops": round(peak_ours, 1),
+}
+print(f"\npeak RSS of the early64 process (its training step): ours {summary['peak_rss_mb']['ours_early64']} MB, PyTorch {summary['peak_rss_mb']['torch_early64']} MB")
+print(json.dumps(summary, separators=(", ", ": ")))
+PY
