@@ -1,0 +1,108 @@
+#pragma once
+// Synthetic KITTI-road-format scenes: the embedded default dataset.
+//
+// Each frame is one procedurally generated 3-D street scene in velodyne coordinates (x forward,
+// y left, z up, LiDAR at the origin). The road plane is the one given by KITTI's Tr_cam_to_road
+// of um_000000 (about 1.67 m below the LiDAR), with per-frame slight undulation on top.
+// The scene holds a road of varying width and curvature (lane markings on um/umm frames),
+// 10-15 cm curbs and sidewalks or gravel shoulders, uneven grass, embankments and bridges whose
+// ground lies metres below the road (the ALT outlier case), cars, buildings, walls, poles and
+// trees. The camera image is ray-cast through P2 (the KITTI chain P2 * R0_rect * Tr_velo_to_cam
+// inverted per pixel) with a sun casting hard shadows; the 64-beam LiDAR is ray-cast into the
+// same scene from the velodyne origin. Pixel (x, y) is the ray through (x + 0.5, y + 0.5), the
+// pixel-centre convention of data/projection.h, so every point lies on a surface the image shows.
+//
+// Ground truth: a pixel is road when the camera ray hits the road surface or its lane paint
+// (sidewalks, curbs and shoulders are not road). Pixels within `invalid_band_px` (Chebyshev
+// distance) of a road/non-road label change are invalid (black), like the thin unlabelled
+// borders of KITTI's annotations; everything else is valid non-road (red).
+//
+// Determinism: frame i is generated from an nn::Rng seeded by mixing (seed, i) only, so the
+// files do not depend on the thread count and are byte-identical for the same seed.
+#include <opencv2/core.hpp>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "data/calib.h"
+#include "data/pointcloud.h"
+
+namespace roadfuse::data {
+
+struct SynthOptions {
+  int frames = 289;
+  uint64_t seed = 0;
+  int width = 1242, height = 375;  // P0..P3 are scaled from KITTI's 1242x375 intrinsics
+  // LiDAR: 64 beams from +2 deg to -24.8 deg (KITTI HDL-64E layout), azimuth step and the
+  // horizontal field covered, centred on the camera axis (the camera sees about +-41 deg).
+  double lidar_azimuth_step_deg = 0.09;
+  double lidar_azimuth_fov_deg = 100.0;  // 360 for a full sweep (4x bigger .bin files)
+  double lidar_range_noise_m = 0.02;     // Gaussian sigma along the beam
+  double lidar_dropout = 0.02;           // fraction of returns lost
+  double lidar_max_range_m = 120.0;
+  double image_noise_sigma = 2.5;        // sensor noise in 8-bit levels
+  int invalid_band_px = 1;               // 0 disables the invalid band
+};
+
+// Material of the surface a ray hit; stored per pixel and per LiDAR point.
+enum SurfaceId : uint8_t {
+  kSky = 0,
+  kRoad = 1,
+  kLaneMarking = 2,
+  kCurb = 3,
+  kSidewalk = 4,
+  kGrass = 5,
+  kGravel = 6,
+  kLowGround = 7,  // embankment/ditch slope and bottom, ground under a bridge
+  kCar = 8,
+  kBuilding = 9,
+  kWall = 10,
+  kPole = 11,
+  kTrunk = 12,
+  kFoliage = 13,
+  kRailing = 14,
+  kSurfaceCount = 15,
+};
+const char* surface_name(SurfaceId id);
+inline bool is_road_surface(int id) { return id == kRoad || id == kLaneMarking; }
+
+// KITTI's um_000000 calibration (with Tr_cam_to_road) and P0..P3 scaled to a width x height
+// image: resizing scales the continuous image coordinates.
+Calib kitti_um000000_calib(int width = 1242, int height = 375);
+
+// The road's footprint in velodyne x/y: centre line y = c0 + c1 x + c2 x^2, road where
+// |y - centre(x)| <= half_width, for x in [x_begin, x_end].
+struct SynthRoadGeometry {
+  double c0 = 0, c1 = 0, c2 = 0;
+  double half_width = 3.5;
+  double x_begin = -10, x_end = 200;
+  bool contains(double x, double y, double margin = 0.0) const;
+};
+
+struct SynthFrame {
+  std::string id;        // "um_000000"
+  std::string category;  // "um", "umm", "uu"
+  Calib calib;
+  SynthRoadGeometry road;
+  cv::Mat rgb;      // CV_8UC3, BGR
+  cv::Mat gt;       // CV_8UC3, BGR in KITTI colours: road (255,0,255), non-road (0,0,255), invalid 0
+  cv::Mat surface;  // CV_8U SurfaceId the pixel's camera ray hit
+  cv::Mat depth;    // CV_32F third coordinate of calib.velo_to_image()*[X 1] at the hit (0: sky)
+  PointCloud cloud;                    // velodyne points as written to velodyne/<id>.bin
+  std::vector<uint8_t> point_surface;  // SurfaceId each point was reflected by
+};
+
+// Frame ids for a dataset of `frames` frames: um_, umm_ and uu_ in KITTI's 95:96:98 proportions,
+// each numbered from 000000. Index i of the result is frame i.
+std::vector<std::string> synthetic_frame_ids(int frames);
+
+// Renders frame `index` (0 <= index < options.frames) in memory.
+SynthFrame render_synthetic_frame(const SynthOptions& options, int index);
+
+// Writes out_dir/training/{image_2,gt_image_2,calib,velodyne}/ in the KITTI road layout
+// (<id>.png, <cat>_road_<num>.png, <id>.txt, <id>.bin), frames in parallel (OpenMP).
+// Throws std::runtime_error naming the file on a write failure or bad options.
+void write_synthetic_dataset(const std::string& out_dir, const SynthOptions& options);
+
+}  // namespace roadfuse::data

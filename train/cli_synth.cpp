@@ -1,0 +1,45 @@
+// `roadfuse synth`: writes the synthetic KITTI-format road dataset (data/synth.h).
+#include <chrono>
+#include <cstdio>
+#include <iostream>
+#include <memory>
+
+#include "data/synth.h"
+#include "nn/threads.h"
+#include "train/cli.h"
+
+namespace {
+
+const roadfuse::cli::Registrar reg{"synth", 10, [](CLI::App& app) {
+  auto opt = std::make_shared<roadfuse::data::SynthOptions>();
+  auto out = std::make_shared<std::string>();
+  auto* cmd = app.add_subcommand(
+      "synth",
+      "Generate a synthetic dataset in the KITTI road layout: ray-cast 3-D street scenes with\n"
+      "camera images (through KITTI's P2), 64-beam LiDAR scans, calib files with KITTI's um_000000\n"
+      "values and road ground truth in KITTI's colours, over um_/umm_/uu_ ids.\n"
+      "Deterministic per seed, whatever the thread count.\n"
+      "Example: roadfuse synth --out datasets/synth --frames 289 --seed 0");
+  cmd->add_option("--out", *out, "Output folder (gets training/{image_2,gt_image_2,calib,velodyne})")
+      ->required();
+  cmd->add_option("--frames", opt->frames, "Number of frames (default 289, as KITTI road training)")
+      ->check(CLI::Range(1, 1000000));
+  cmd->add_option("--seed", opt->seed, "Random seed (default 0)");
+  cmd->add_option("--width", opt->width, "Image width (default 1242; the intrinsics are scaled)")
+      ->check(CLI::Range(16, 10000));
+  cmd->add_option("--height", opt->height, "Image height (default 375)")->check(CLI::Range(16, 10000));
+  cmd->add_option("--lidar-fov", opt->lidar_azimuth_fov_deg,
+                  "LiDAR azimuth field in degrees around the camera axis (default 100; 360 = full sweep)")
+      ->check(CLI::Range(1.0, 360.0));
+  cmd->callback([opt, out] {
+    const auto start = std::chrono::steady_clock::now();
+    roadfuse::data::write_synthetic_dataset(*out, *opt);
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    std::printf("synth: wrote %d frames (%dx%d, seed %llu) to %s/training in %.1f s on %d threads\n",
+                opt->frames, opt->width, opt->height, static_cast<unsigned long long>(opt->seed),
+                out->c_str(), seconds, roadfuse::nn::num_threads());
+  });
+}};
+
+}  // namespace
