@@ -1,0 +1,373 @@
+#include <catch2/catch.hpp>
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "fusion/config.h"
+#include "fusion/model.h"
+#include "fusion/summary.h"
+#include "nn/atomic_file.h"
+
+using namespace roadfuse::fusion;
+using nlohmann::json;
+namespace fs = std::filesystem;
+
+namespace {
+
+// A fresh folder under the temp dir, removed at the end of the test.
+struct TempDir {
+  fs::path path;
+  TempDir() {
+    static int counter = 0;
+    path = fs::temp_directory_path() /
+           ("roadfuse_fusion_config_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
+    fs::remove_all(path);
+    fs::create_directories(path);
+  }
+  ~TempDir() { fs::remove_all(path); }
+  std::string write(const std::string& name, const std::string& text) const {
+    fs::path p = path / name;
+    fs::create_directories(p.parent_path());
+    std::ofstream(p) << text;
+    return p.string();
+  }
+};
+
+// The message of the exception `f` throws ("" when it does not throw).
+template <class F>
+std::string error_of(F f) {
+  try {
+    f();
+  } catch (const std::exception& e) {
+    return e.what();
+  }
+  return "";
+}
+
+std::vector<std::string> config_files(const std::string& folder) {
+  std::vector<std::string> out;
+  for (const auto& e : fs::recursive_directory_iterator(folder))
+    if (e.path().extension() == ".json") out.push_back(e.path().string());
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("fusion: config inheritance deep-merges and fills every default", "[fusion][config]") {
+  TempDir dir;
+  dir.write("base.json", R"({"data": {"inputs": ["rgb", "adi"], "augment": {"copies": 4}},
+                            "model": {"topology": "late", "base": 32}})");
+  std::string child = dir.write("sub/child.json",
+                                R"({"base": "../base.json",
+                                    "data": {"augment": {"mirror": false}},
+                                    "model": {"base": 8}})");
+  json c = load_config(child);
+  CHECK(c["model"]["base"] == 8);                 // child overrides
+  CHECK(c["model"]["topology"] == "late");        // inherited
+  CHECK(c["data"]["augment"]["copies"] == 4);     // deep merge keeps the sibling
+  CHECK(c["data"]["augment"]["mirror"] == false);
+  CHECK(c["data"]["augment"]["mode"] == "offline");  // default
+  CHECK(c["train"]["lr"].get<double>() == Approx(1e-4));
+  CHECK(c["train"]["betas"] == json::array({0.9, 0.999}));
+  CHECK(c["eval"]["pictures"] == 8);
+  CHECK_FALSE(c.contains("base"));
+  // The resolved config has exactly the schema's keys.
+  json defaults = default_config();
+  for (const auto& [section, keys] : defaults.items())
+    for (const auto& [key, v] : keys.items()) CHECK(c[section].contains(key));
+  CHECK(c.size() == defaults.size());
+}
+
+TEST_CASE("fusion: arrays are replaced, not merged, by inheritance", "[fusion][config]") {
+  TempDir dir;
+  dir.write("base.json", R"({"data": {"inputs": ["rgb", "adi", "alt"]}, "model": {"topology": "early"}})");
+  std::string child = dir.write("child.json", R"({"base": "base.json", "data": {"inputs": ["alt"]}})");
+  CHECK(load_config(child)["data"]["inputs"] == json::array({"alt"}));
+}
+
+TEST_CASE("fusion: --set overrides parse JSON and fall back to strings", "[fusion][config]") {
+  TempDir dir;
+  std::string path = dir.write("c.json", R"({"model": {"topology": "single"}})");
+  json c = load_config(path, {"model.base=32", "data.root=/data/kitti", "train.lr=1e-3",
+                              "model.batch_norm=true", "data.inputs=[\"alt\"]",
+                              "data.augment={\"copies\": 3}"});
+  CHECK(c["model"]["base"] == 32);
+  CHECK(c["data"]["root"] == "/data/kitti");
+  CHECK(c["train"]["lr"].get<double>() == Approx(1e-3));
+  CHECK(c["model"]["batch_norm"] == true);
+  CHECK(c["data"]["inputs"] == json::array({"alt"}));
+  CHECK(c["data"]["augment"]["copies"] == 3);
+  CHECK(c["data"]["augment"]["mirror"] == true);  // a section override merges
+  // Later overrides win.
+  CHECK(load_config(path, {"model.base=32", "model.base=4"})["model"]["base"] == 4);
+}
+
+TEST_CASE("fusion: unknown keys are rejected naming the file, the path and a suggestion",
+          "[fusion][config]") {
+  TempDir dir;
+  std::string path = dir.write("typo.json", R"({"model": {"topologyy": "early"}})");
+  CHECK(error_of([&] { load_config(path); }) ==
+        path + ": model.topologyy: unknown key (did you mean model.topology?)");
+  std::string section = dir.write("section.json", R"({"modle": {}})");
+  CHECK(error_of([&] { load_config(section); }) ==
+        section + ": modle: unknown key (did you mean model?)");
+  // A key of another section is pointed to.
+  std::string moved = dir.write("moved.json", R"({"data": {"lr": 0.1}})");
+  CHECK(error_of([&] { load_config(moved); }) ==
+        moved + ": data.lr: unknown key (did you mean train.lr?)");
+  std::string far = dir.write("far.json", R"({"train": {"zzzzzz": 1}})");
+  CHECK(error_of([&] { load_config(far); }) == far + ": train.zzzzzz: unknown key");
+}
+
+TEST_CASE("fusion: wrong types are rejected with the expected and the actual type",
+          "[fusion][config]") {
+  TempDir dir;
+  std::string lr = dir.write("lr.json", R"({"train": {"lr": "fast"}})");
+  CHECK(error_of([&] { load_config(lr); }) ==
+        lr + ": train.lr: expected a number, got string \"fast\"");
+  std::string base = dir.write("base.json", R"({"model": {"base": 8.5}})");
+  CHECK(error_of([&] { load_config(base); }) ==
+        base + ": model.base: expected an integer, got number 8.5");
+  std::string bn = dir.write("bn.json", R"({"model": {"batch_norm": 1}})");
+  CHECK(error_of([&] { load_config(bn); }) ==
+        bn + ": model.batch_norm: expected a boolean, got integer 1");
+  std::string betas = dir.write("betas.json", R"({"train": {"betas": [0.9]}})");
+  CHECK(error_of([&] { load_config(betas); }) ==
+        betas + ": train.betas: expected an array of 2 numbers, got array [0.9]");
+  std::string section = dir.write("section.json", R"({"train": 3})");
+  CHECK(error_of([&] { load_config(section); }) ==
+        section + ": train: expected an object, got integer 3");
+  std::string choice = dir.write("choice.json", R"({"train": {"optimizer": "adamm"}})");
+  CHECK(error_of([&] { load_config(choice); }) ==
+        choice + ": train.optimizer: unknown value \"adamm\" (expected one of \"adam\", \"adamw\", "
+                 "\"sgd\"); did you mean \"adam\"?");
+  // An --set value is typed the same way and named by the override.
+  std::string ok = dir.write("ok.json", "{}");
+  CHECK(error_of([&] { load_config(ok, {"train.lr=fast"}); }) ==
+        "--set train.lr=fast: train.lr: expected a number, got string \"fast\"");
+}
+
+TEST_CASE("fusion: impossible combinations are rejected", "[fusion][config]") {
+  TempDir dir;
+  auto err = [&](const std::string& text) {
+    std::string path = dir.write("c.json", text);
+    std::string e = error_of([&] { load_config(path); });
+    REQUIRE(e.rfind(path + ": ", 0) == 0);  // names the file
+    return e.substr(path.size() + 2);
+  };
+  CHECK(err(R"({"data": {"inputs": ["rgb"]}, "model": {"topology": "cross"}})") ==
+        "model.topology: \"cross\" fuses one stream per input and needs at least two, "
+        "data.inputs has 1 (\"rgb\")");
+  CHECK(err(R"({"data": {"inputs": ["rgb"]}, "model": {"topology": "late"}})")
+            .rfind("model.topology: \"late\" fuses one stream per input", 0) == 0);
+  CHECK(err(R"({"data": {"inputs": ["rgb", "alt"]}, "model": {"topology": "single"}})")
+            .rfind("model.topology: \"single\" takes exactly one input, data.inputs has 2", 0) == 0);
+  CHECK(err(R"({"data": {"inputs": ["rgb", "lidar"]}})") ==
+        "data.inputs[1]: unknown modality \"lidar\" (expected one of \"rgb\", \"alt\", \"adi\", "
+        "\"depth\", \"intensity\")");
+  CHECK(err(R"({"data": {"inputs": ["rgb", "aid"]}})").find("did you mean \"adi\"?") !=
+        std::string::npos);
+  CHECK(err(R"({"data": {"inputs": ["rgb", "rgb"]}})") ==
+        "data.inputs[1]: \"rgb\" is listed twice");
+  CHECK(err(R"({"data": {"inputs": []}})").rfind("data.inputs: needs at least one modality", 0) == 0);
+  CHECK(err(R"({"model": {"depth": 0}})") == "model.depth: must be in [1, 6], got 0");
+  CHECK(err(R"({"model": {"depth": 9}})") == "model.depth: must be in [1, 6], got 9");
+  CHECK(err(R"({"model": {"base": 0}})") == "model.base: must be in [1, 512], got 0");
+  CHECK(err(R"({"data": {"height": 0}})") == "data.height: must be in [1, 8192], got 0");
+  CHECK(err(R"({"data": {"width": -3}})") == "data.width: must be in [1, 8192], got -3");
+  CHECK(err(R"({"train": {"lr": 0}})") == "train.lr: must be > 0, got 0");
+  CHECK(err(R"({"model": {"dropout": 1.0}})") == "model.dropout: must be in [0, 1), got 1.0");
+  CHECK(err(R"({"data": {"inputs": ["rgb", "adi"]},
+                "model": {"topology": "cross", "skip_routing": [1]}})") ==
+        "model.skip_routing: expected 2 entries (one per input), got 1");
+  CHECK(err(R"({"data": {"inputs": ["rgb", "adi"]},
+                "model": {"topology": "cross", "skip_routing": [1, 2]}})") ==
+        "model.skip_routing[1]: stream index must be in [0, 1], got 2");
+  CHECK(err(R"({"data": {"inputs": ["rgb", "adi"]},
+                "model": {"topology": "late", "skip_routing": [1, 0]}})")
+            .rfind("model.skip_routing: only used by the \"cross\" and \"cross_add\"", 0) == 0);
+  CHECK(err(R"({"model": {"skip_routing": ["a"]}})") ==
+        "model.skip_routing[0]: expected an integer, got string \"a\"");
+}
+
+TEST_CASE("fusion: inheritance problems name the files", "[fusion][config]") {
+  TempDir dir;
+  std::string a = dir.write("a.json", R"({"base": "b.json"})");
+  std::string b = dir.write("b.json", R"({"base": "a.json"})");
+  std::string e = error_of([&] { load_config(a); });
+  CHECK(e.find("inheritance cycle") != std::string::npos);
+  CHECK(e.find("a.json -> ") != std::string::npos);
+  CHECK(e.find("b.json -> ") != std::string::npos);
+  std::string self = dir.write("self.json", R"({"base": "./self.json"})");
+  CHECK(error_of([&] { load_config(self); }).find("inheritance cycle") != std::string::npos);
+
+  std::string missing = dir.write("missing.json", R"({"base": "../nowhere/base.json"})");
+  e = error_of([&] { load_config(missing); });
+  CHECK(e.rfind(missing + ": base: cannot find \"../nowhere/base.json\"", 0) == 0);
+
+  // An error in a base file names the base file.
+  std::string bad_base = dir.write("bad_base.json", R"({"train": {"epochs": "many"}})");
+  std::string child = dir.write("child.json", R"({"base": "bad_base.json"})");
+  CHECK(error_of([&] { load_config(child); }) ==
+        bad_base + ": train.epochs: expected an integer, got string \"many\"");
+
+  std::string not_json = dir.write("broken.json", R"({"model": )");
+  CHECK(error_of([&] { load_config(not_json); }).rfind(not_json + ": invalid JSON", 0) == 0);
+  CHECK(error_of([&] { load_config((dir.path / "absent.json").string()); }) ==
+        (dir.path / "absent.json").string() + ": no such config file");
+}
+
+TEST_CASE("fusion: --set on an unknown path is rejected with a suggestion", "[fusion][config]") {
+  TempDir dir;
+  std::string path = dir.write("c.json", "{}");
+  CHECK(error_of([&] { load_config(path, {"model.bsae=32"}); }) ==
+        "--set model.bsae=32: model.bsae: unknown key (did you mean model.base?)");
+  CHECK(error_of([&] { load_config(path, {"trian.lr=1"}); }) ==
+        "--set trian.lr=1: trian: unknown key (did you mean train?)");
+  CHECK(error_of([&] { load_config(path, {"model.base.x=1"}); }) ==
+        "--set model.base.x=1: model.base is a value, not a section");
+  CHECK(error_of([&] { load_config(path, {"model.base"}); }) ==
+        "--set model.base: expected KEY=VALUE, e.g. --set model.base=32");
+}
+
+TEST_CASE("fusion: resolved configs round-trip through a file and validate_config",
+          "[fusion][config]") {
+  TempDir dir;
+  std::string path = dir.write("c.json", R"({"data": {"inputs": ["rgb", "alt"]},
+                                             "model": {"topology": "cross_add", "base": 4}})");
+  json c = load_config(path);
+  std::string out = (dir.path / "run" / "config.resolved.json").string();
+  fs::create_directories(dir.path / "run");
+  write_resolved_config(out, c);
+  std::string text = roadfuse::nn::read_file(out);
+  CHECK(text.back() == '\n');
+  CHECK(text.find("\n  \"data\": {") != std::string::npos);  // pretty, 2-space indent
+  CHECK(json::parse(text) == c);
+  CHECK(load_config(out) == c);               // a resolved config is itself a valid config
+  CHECK(validate_config(c, "checkpoint metadata") == c);
+  json partial = {{"model", {{"topology", "single"}}}};
+  CHECK(validate_config(partial, "meta")["model"]["base"] == 16);
+  json broken = c;
+  broken["model"]["topologyy"] = "early";
+  CHECK(error_of([&] { validate_config(broken, "ckpt.safetensors metadata"); }) ==
+        "ckpt.safetensors metadata: model.topologyy: unknown key (did you mean model.topology?)");
+}
+
+TEST_CASE("fusion: edit distance", "[fusion][config]") {
+  CHECK(edit_distance("", "") == 0);
+  CHECK(edit_distance("topology", "topologyy") == 1);
+  CHECK(edit_distance("kitten", "sitting") == 3);
+  CHECK(edit_distance("abc", "") == 3);
+  CHECK(edit_distance("aid", "adi") == 1);  // a transposition
+}
+
+TEST_CASE("fusion: the thesis grid expands to exactly the thesis configs", "[fusion][config]") {
+  const std::string root = ROADFUSE_SOURCE_DIR "/configs/";
+  for (const std::string folder : {"thesis", "demo"}) {
+    std::vector<GridRun> runs = load_grid(root + folder + "/grid.json");
+    std::vector<std::string> expected_names;
+    for (const std::string t : {"single", "early", "late", "cross"}) {
+      if (t == "single") {
+        for (const std::string m : {"rgb", "adi", "alt"}) expected_names.push_back(t + "_" + m);
+        continue;
+      }
+      for (const std::string combo : {"rgb_adi", "rgb_alt", "adi_alt", "rgb_adi_alt"})
+        expected_names.push_back(t + "_" + combo);
+    }
+    std::vector<std::string> names;
+    for (const auto& r : runs) names.push_back(r.name);
+    if (folder == "demo") expected_names.push_back("cross_add_rgb_adi");
+    CHECK(names == expected_names);
+    // Each grid run is the same resolved config as the row's own file.
+    for (const auto& r : runs) {
+      std::string file = root + folder + "/" + r.name + ".json";
+      if (!fs::exists(file)) continue;  // the demo's extra cross_add run
+      INFO(file);
+      CHECK(r.config == load_config(file));
+    }
+  }
+  // Overrides reach every run.
+  for (const auto& r : load_grid(root + "thesis/grid.json", {"train.epochs=2"}))
+    CHECK(r.config["train"]["epochs"] == 2);
+}
+
+TEST_CASE("fusion: grid files are validated", "[fusion][config]") {
+  TempDir dir;
+  dir.write("base.json", R"({"model": {"base": 4}})");
+  std::string typo = dir.write("g1.json", R"({"base": "base.json", "topologies": ["late"],
+                                               "inputz": [["rgb", "alt"]]})");
+  CHECK(error_of([&] { load_grid(typo); }) ==
+        typo + ": inputz: unknown grid key (did you mean inputs?)");
+  std::string bad = dir.write("g2.json", R"({"base": "base.json", "topologies": ["lat"],
+                                             "inputs": [["rgb", "alt"]]})");
+  CHECK(error_of([&] { load_grid(bad); }).find("topologies[0]: model.topology: unknown value \"lat\"") !=
+        std::string::npos);
+  std::string runs = dir.write("g3.json", R"({"base": "base.json", "set": {"train": {"epochs": 3}},
+      "runs": [{"name": "a", "set": {"data": {"inputs": ["alt"]}, "model": {"topology": "single"}}},
+               {"name": "b", "set": {"model": {"topology": "cross", "skip_routing": [0, 0]},
+                                     "data": {"inputs": ["rgb", "adi"]}}}]})");
+  auto expanded = load_grid(runs);
+  REQUIRE(expanded.size() == 2);
+  CHECK(expanded[0].name == "a");
+  CHECK(expanded[0].config["model"]["base"] == 4);
+  CHECK(expanded[1].config["train"]["epochs"] == 3);
+  CHECK(expanded[1].config["model"]["skip_routing"] == json::array({0, 0}));
+  std::string dup = dir.write("g4.json", R"({"base": "base.json",
+      "runs": [{"name": "a"}, {"name": "a"}]})");
+  CHECK(error_of([&] { load_grid(dup); }) == dup + ": two runs are named \"a\"");
+}
+
+TEST_CASE("fusion: every config in configs/ loads and builds", "[fusion][config]") {
+  int configs = 0, grids = 0;
+  for (const auto& file : config_files(ROADFUSE_SOURCE_DIR "/configs")) {
+    INFO(file);
+    json doc = json::parse(roadfuse::nn::read_file(file));
+    if (is_grid(doc)) {
+      CHECK_FALSE(load_grid(file).empty());
+      ++grids;
+      continue;
+    }
+    json c;
+    REQUIRE_NOTHROW(c = load_config(file));
+    // Building allocates every weight: build the configured model only at small widths, and
+    // at base 64 check the architecture through the analytic summary of a base-4 twin.
+    const int base = c["model"]["base"];
+    json small = c;
+    small["model"]["base"] = std::min(base, 4);
+    FusionModel model(small);
+    CHECK(model.input_channels() > 0);
+    CHECK(model.modalities() == c["data"]["inputs"].get<std::vector<std::string>>());
+    CHECK(summarize(model, c["data"]["height"], c["data"]["width"]).total_params ==
+          model.parameter_count());
+    if (base <= 16) {
+      FusionModel full(c);
+      CHECK(full.parameter_count() > 0);
+    }
+    ++configs;
+  }
+  CHECK(configs >= 31);  // base.json, 15 thesis rows, demo/base.json and 15 demo rows
+  CHECK(grids == 2);
+}
+
+TEST_CASE("fusion: thesis configs carry the thesis hyper-parameters", "[fusion][config]") {
+  json c = load_config(ROADFUSE_SOURCE_DIR "/configs/thesis/early_rgb_adi.json");
+  CHECK(c["train"]["optimizer"] == "adam");
+  CHECK(c["train"]["lr"].get<double>() == Approx(1e-4));
+  CHECK(c["train"]["batch"] == 4);
+  CHECK(c["train"]["epochs"] == 60);
+  CHECK(c["data"]["height"] == 125);
+  CHECK(c["data"]["width"] == 414);
+  CHECK(c["data"]["folds"] == 5);
+  CHECK(c["model"]["base"] == 64);
+  CHECK(c["model"]["topology"] == "early");
+  CHECK(c["data"]["inputs"] == json::array({"rgb", "adi"}));
+  json d = load_config(ROADFUSE_SOURCE_DIR "/configs/demo/early_rgb_adi.json");
+  CHECK(d["data"]["folds"] == 5);
+  CHECK(d["data"]["root"] == "datasets/synth");
+  CHECK(d["model"]["base"].get<int>() <= 16);
+}

@@ -1,0 +1,315 @@
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "fusion/config.h"
+#include "fusion/model.h"
+#include "fusion/summary.h"
+#include "nn/autograd.h"
+#include "nn/ops.h"
+#include "nn/rng.h"
+
+using namespace roadfuse;
+using namespace roadfuse::fusion;
+using nlohmann::json;
+
+namespace {
+
+json make_config(const std::string& topology, const std::vector<std::string>& inputs, int base = 2,
+                 int depth = 4, bool batch_norm = false, json skip_routing = json::array()) {
+  json c = {{"data", {{"inputs", inputs}}},
+            {"model",
+             {{"topology", topology},
+              {"base", base},
+              {"depth", depth},
+              {"batch_norm", batch_norm},
+              {"skip_routing", skip_routing}}}};
+  return validate_config(c, "test");
+}
+
+nn::Tensor random_input(int64_t n, int64_t c, int64_t h, int64_t w, uint64_t seed) {
+  nn::Rng rng(seed);
+  nn::Tensor t = nn::Tensor::empty({n, c, h, w});
+  for (int64_t i = 0; i < t.numel(); ++i) t.data()[i] = rng.uniform(-1.0f, 1.0f);
+  return t;
+}
+
+double max_abs_diff(const nn::Tensor& a, const nn::Tensor& b) {
+  REQUIRE(a.shape() == b.shape());
+  double m = 0;
+  for (int64_t i = 0; i < a.numel(); ++i)
+    m = std::max(m, static_cast<double>(std::fabs(a.data()[i] - b.data()[i])));
+  return m;
+}
+
+// Adds noise to channels [begin, end) of a copy of x.
+nn::Tensor perturb_channels(const nn::Tensor& x, int64_t begin, int64_t end) {
+  nn::Tensor y = x.clone();
+  nn::Rng rng(99);
+  const int64_t n = x.size(0), c = x.size(1), hw = x.size(2) * x.size(3);
+  for (int64_t i = 0; i < n; ++i)
+    for (int64_t ch = begin; ch < end; ++ch)
+      for (int64_t p = 0; p < hw; ++p) y.data()[(i * c + ch) * hw + p] += rng.uniform(0.5f, 1.0f);
+  return y;
+}
+
+const std::vector<std::pair<std::string, std::vector<std::string>>> kTopologies = {
+    {"single", {"rgb"}},
+    {"early", {"rgb", "adi"}},
+    {"late", {"rgb", "alt"}},
+    {"cross", {"rgb", "adi"}},
+    {"cross", {"rgb", "adi", "alt"}},
+    {"cross_add", {"adi", "alt"}},
+};
+
+}  // namespace
+
+TEST_CASE("fusion: every topology maps [N,C,H,W] to [N,1,H,W] at any size", "[fusion][model]") {
+  nn::NoGradGuard no_grad;
+  for (const auto& [topology, inputs] : kTopologies) {
+    FusionModel model(make_config(topology, inputs));
+    for (auto [h, w] : std::vector<std::pair<int, int>>{{125, 414}, {128, 416}, {37, 61}, {16, 16}}) {
+      INFO(topology << " " << h << "x" << w);
+      nn::Tensor x = random_input(2, model.input_channels(), h, w, 1);
+      nn::Tensor y = model.forward(x);
+      CHECK(y.shape() == nn::Shape{2, 1, h, w});
+      for (int64_t i = 0; i < y.numel(); ++i) REQUIRE(std::isfinite(y.data()[i]));
+    }
+  }
+}
+
+TEST_CASE("fusion: input channels and stream names follow data.inputs", "[fusion][model]") {
+  FusionModel early(make_config("early", {"rgb", "adi", "alt"}));
+  CHECK(early.input_channels() == 5);
+  CHECK(early.modalities() == std::vector<std::string>{"rgb", "adi", "alt"});
+  REQUIRE(early.plan().streams.size() == 1);
+  CHECK(early.plan().streams[0].name == "rgb_adi_alt");
+  CHECK(early.streams()[0]->options().in_channels == 5);
+
+  FusionModel cross(make_config("cross", {"alt", "rgb", "intensity"}));
+  CHECK(cross.input_channels() == 5);
+  const auto& s = cross.plan().streams;
+  REQUIRE(s.size() == 3);
+  CHECK(s[0].name == "alt");
+  CHECK(s[0].channel_begin == 0);
+  CHECK(s[0].channel_end == 1);
+  CHECK(s[1].channel_begin == 1);
+  CHECK(s[1].channel_end == 4);
+  CHECK(s[2].channel_begin == 4);
+  // Default rotation i -> (i + 1) mod N.
+  CHECK(s[0].skip_source == 1);
+  CHECK(s[1].skip_source == 2);
+  CHECK(s[2].skip_source == 0);
+  FusionModel late(make_config("late", {"alt", "rgb"}));
+  CHECK(late.plan().streams[0].skip_source == 0);
+  CHECK(late.plan().streams[1].skip_source == 1);
+
+  nn::Tensor wrong = random_input(1, 4, 16, 16, 2);
+  std::string message;
+  try {
+    cross.forward(wrong);
+  } catch (const std::exception& e) {
+    message = e.what();
+  }
+  CHECK(message == "FusionModel: expected input [N, 5, H, W] (alt+rgb+intensity), got [1, 4, 16, 16]");
+}
+
+TEST_CASE("fusion: parameters are named like a PyTorch module tree", "[fusion][model]") {
+  FusionModel model(make_config("cross", {"rgb", "adi"}, 8, 4, true));
+  auto state = model.state_dict();
+  auto shape = [&](const std::string& name) {
+    INFO(name);
+    REQUIRE(state.count(name) == 1);
+    return state.at(name).shape();
+  };
+  CHECK(shape("streams.rgb.enc.0.conv1.weight") == nn::Shape{8, 3, 3, 3});
+  CHECK(shape("streams.adi.enc.0.conv1.weight") == nn::Shape{8, 1, 3, 3});
+  CHECK(shape("streams.rgb.enc.0.bn1.weight") == nn::Shape{8});
+  CHECK(shape("streams.rgb.enc.0.bn2.running_var") == nn::Shape{8});
+  CHECK(shape("streams.rgb.enc.3.conv2.weight") == nn::Shape{64, 64, 3, 3});
+  CHECK(shape("streams.rgb.bottleneck.conv1.weight") == nn::Shape{128, 64, 3, 3});
+  CHECK(shape("streams.rgb.dec.0.up.weight") == nn::Shape{128, 64, 2, 2});  // IOHW
+  CHECK(shape("streams.rgb.dec.0.up.bias") == nn::Shape{64});
+  CHECK(shape("streams.rgb.dec.0.conv1.weight") == nn::Shape{64, 128, 3, 3});
+  CHECK(shape("streams.rgb.dec.3.conv2.weight") == nn::Shape{8, 8, 3, 3});
+  CHECK(shape("head.weight") == nn::Shape{1, 16, 1, 1});  // two streams' last maps
+  CHECK(shape("head.bias") == nn::Shape{1});
+  // With batch norm the convs before it carry no bias.
+  CHECK(state.count("streams.rgb.enc.0.conv1.bias") == 0);
+
+  FusionModel plain(make_config("single", {"rgb"}, 8));
+  auto p = plain.state_dict();
+  CHECK(p.count("streams.rgb.enc.0.conv1.bias") == 1);
+  CHECK(p.count("streams.rgb.enc.0.bn1.weight") == 0);
+  CHECK(plain.named_parameters().front().first == "streams.rgb.enc.0.conv1.weight");
+  CHECK(plain.named_parameters().back().first == "head.bias");
+}
+
+TEST_CASE("fusion: the U-Net matches the PyTorch parameter counts", "[fusion][model][summary]") {
+  // Single stream on 4 channels (early rgb+adi): 31,032,321 at base 64, 1,941,249 at base 16.
+  FusionModel base64(make_config("early", {"rgb", "adi"}, 64));
+  CHECK(base64.parameter_count() == 31032321);
+  Summary s = summarize(base64, 128, 416);
+  CHECK(s.total_params == 31032321);
+  CHECK(std::round(s.total_macs / 1e7) / 100 == Approx(39.17));
+  CHECK(format_summary(s).find("31,032,321 parameters, 39.17 GMAC") != std::string::npos);
+  // 125x414 runs padded to 128x416: the same MACs.
+  Summary thesis = summarize(base64, 125, 414);
+  CHECK(thesis.total_macs == s.total_macs);
+  CHECK(thesis.padded_height == 128);
+  CHECK(thesis.padded_width == 416);
+
+  FusionModel base16(make_config("early", {"rgb", "adi"}, 16));
+  CHECK(base16.parameter_count() == 1941249);
+  CHECK(summarize(base16, 128, 416).total_params == 1941249);
+}
+
+TEST_CASE("fusion: padded inputs are cropped back", "[fusion][model]") {
+  nn::NoGradGuard no_grad;
+  for (const std::string mode : {"replicate", "zeros", "reflect"}) {
+    json c = make_config("early", {"rgb", "adi"});
+    c["model"]["padding"] = mode;
+    FusionModel model(c);
+    nn::Tensor x = random_input(1, 4, 29, 45, 3);
+    nn::PadMode pad = mode == "zeros" ? nn::PadMode::Zeros
+                      : mode == "reflect" ? nn::PadMode::Reflect
+                                          : nn::PadMode::Replicate;
+    nn::Tensor padded = nn::pad2d(x, 0, 3, 0, 3, pad);  // to 32x48
+    nn::Tensor full = model.forward(padded);
+    nn::Tensor expected = nn::crop2d(full, 0, 0, 29, 45);
+    INFO(mode);
+    CHECK(max_abs_diff(model.forward(x), expected) == 0.0);
+  }
+}
+
+TEST_CASE("fusion: cross fusion routes the other stream's skips, late fusion does not",
+          "[fusion][model]") {
+  nn::NoGradGuard no_grad;
+  nn::Tensor x = random_input(1, 4, 32, 48, 4);
+  nn::Tensor x_rgb_changed = perturb_channels(x, 0, 3);  // only stream rgb's input
+  for (const std::string topology : {"late", "cross", "cross_add"}) {
+    INFO(topology);
+    FusionModel model(make_config(topology, {"rgb", "adi"}, 8));
+    auto a = model.forward_trace(x).activations;
+    auto b = model.forward_trace(x_rgb_changed).activations;
+    // The adi encoder never sees rgb.
+    for (int l = 0; l < 4; ++l)
+      CHECK(max_abs_diff(a["streams.adi.enc." + std::to_string(l)],
+                         b["streams.adi.enc." + std::to_string(l)]) == 0.0);
+    CHECK(max_abs_diff(a["streams.adi.bottleneck"], b["streams.adi.bottleneck"]) == 0.0);
+    // (In cross fusion rgb's input reaches its own decoder only through the bottleneck,
+    // where the change is tiny at initialisation, so this is checked for late fusion only.)
+    if (topology == "late") CHECK(max_abs_diff(a["streams.rgb.dec.3"], b["streams.rgb.dec.3"]) > 1e-6);
+    for (int block = 0; block < 4; ++block) {
+      double d = max_abs_diff(a["streams.adi.dec." + std::to_string(block)],
+                              b["streams.adi.dec." + std::to_string(block)]);
+      if (topology == "late")
+        CHECK(d == 0.0);
+      else
+        CHECK(d > 1e-6);  // rgb's skips reach adi's decoder
+    }
+    CHECK(max_abs_diff(a["logits"], b["logits"]) > 1e-6);
+  }
+}
+
+TEST_CASE("fusion: three-stream cross fusion follows the skip routing", "[fusion][model]") {
+  nn::NoGradGuard no_grad;
+  // Inputs rgb(0..3), adi(3), alt(4). Perturb adi (stream 1) only.
+  nn::Tensor x = random_input(1, 5, 16, 32, 5);
+  nn::Tensor y = perturb_channels(x, 3, 4);
+  auto changed = [&](FusionModel& model, const std::string& stream) {
+    auto a = model.forward_trace(x).activations;
+    auto b = model.forward_trace(y).activations;
+    return max_abs_diff(a["streams." + stream + ".dec.3"], b["streams." + stream + ".dec.3"]) > 0.0;
+  };
+  // Default rotation: rgb <- adi, adi <- alt, alt <- rgb.
+  FusionModel rotation(make_config("cross", {"rgb", "adi", "alt"}, 8));
+  CHECK(changed(rotation, "rgb"));
+  CHECK(changed(rotation, "adi"));
+  CHECK_FALSE(changed(rotation, "alt"));
+  // Routing [2, 0, 1]: rgb <- alt, adi <- rgb, alt <- adi.
+  FusionModel custom(make_config("cross", {"rgb", "adi", "alt"}, 8, 4, false, {2, 0, 1}));
+  CHECK_FALSE(changed(custom, "rgb"));
+  CHECK(changed(custom, "alt"));
+}
+
+TEST_CASE("fusion: gradients reach every parameter of every stream", "[fusion][model]") {
+  for (bool batch_norm : {false, true}) {
+    for (const auto& [topology, inputs] : kTopologies) {
+      INFO(topology << (batch_norm ? " with batch norm" : ""));
+      // Narrow streams (base 2) can start with every ReLU of a layer dead; base 8 does not.
+      json c = make_config(topology, inputs, 8, 3, batch_norm);
+      c["model"]["dropout"] = 0.2;
+      FusionModel model(c);
+      model.train();
+      nn::Tensor x = random_input(2, model.input_channels(), 20, 28, 6);
+      nn::Tensor target = nn::Tensor::zeros({2, 1, 20, 28});
+      for (int64_t i = 0; i < target.numel(); i += 3) target.data()[i] = 1.0f;
+      nn::Tensor loss = nn::binary_cross_entropy_with_logits(model.forward(x), target);
+      loss.backward();
+      for (auto& [name, p] : model.named_parameters()) {
+        INFO(name);
+        REQUIRE(p.has_grad());
+        bool nonzero = false;
+        for (int64_t i = 0; i < p.numel(); ++i) nonzero |= p.grad()[i] != 0.0f;
+        CHECK(nonzero);
+      }
+      model.zero_grad();
+    }
+  }
+}
+
+TEST_CASE("fusion: the same seed builds the same weights", "[fusion][model]") {
+  json c = make_config("late", {"rgb", "adi"});
+  FusionModel a(c), b(c);
+  c["train"]["seed"] = 1;
+  FusionModel other(c);
+  auto sa = a.state_dict(), sb = b.state_dict(), so = other.state_dict();
+  bool any_different = false;
+  for (auto& [name, t] : sa) {
+    CHECK(max_abs_diff(t, sb.at(name)) == 0.0);
+    if (t.numel() > 1 && max_abs_diff(t, so.at(name)) > 0) any_different = true;
+  }
+  CHECK(any_different);
+  // Dropout draws do not shift the initial weights.
+  json with_dropout = make_config("late", {"rgb", "adi"});
+  with_dropout["model"]["dropout"] = 0.5;
+  FusionModel d(with_dropout);
+  for (auto& [name, t] : d.state_dict()) CHECK(max_abs_diff(t, sa.at(name)) == 0.0);
+}
+
+TEST_CASE("fusion: the summary lists every layer and sums to the model", "[fusion][summary]") {
+  FusionModel model(make_config("cross_add", {"rgb", "adi"}, 4, 3, true));
+  Summary s = summarize(model, 50, 70);
+  CHECK(s.total_params == model.parameter_count());
+  CHECK(s.padded_height == 56);
+  CHECK(s.padded_width == 72);
+  auto find = [&](const std::string& name) -> const SummaryRow& {
+    for (const auto& r : s.rows)
+      if (r.name == name) return r;
+    FAIL("no row " << name);
+    return s.rows.front();
+  };
+  const SummaryRow& conv = find("streams.rgb.enc.0.conv1");
+  CHECK(conv.output == nn::Shape{1, 4, 56, 72});
+  CHECK(conv.macs == 4LL * 56 * 72 * 3 * 9);
+  CHECK(conv.params == 4 * 3 * 9);  // no bias before batch norm
+  const SummaryRow& up = find("streams.adi.dec.0.up");
+  CHECK(up.output == nn::Shape{1, 16, 14, 18});
+  CHECK(up.macs == 32LL * 7 * 9 * 16 * 4);  // in_elems * C_out * k * k
+  CHECK(find("streams.adi.dec.0.concat").note == "skip: the sum");
+  CHECK(find("streams.adi.dec.0.skip_add").note == "streams.adi.enc.2 + streams.rgb.enc.2");
+  CHECK(find("fuse").output == nn::Shape{1, 8, 56, 72});
+  CHECK(find("head").output == nn::Shape{1, 1, 56, 72});
+  CHECK(find("crop").output == nn::Shape{1, 1, 50, 70});
+  CHECK(s.rows.back().name == "crop");
+  std::string table = format_summary(s);
+  CHECK(table.find("streams.rgb.bottleneck.conv2") != std::string::npos);
+  CHECK(table.find("(run at 56x72)") != std::string::npos);
+  CHECK(with_thousands(1941249) == "1,941,249");
+  CHECK(with_thousands(12) == "12");
+}
