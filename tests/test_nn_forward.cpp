@@ -11,6 +11,7 @@
 #include "nn/layers.h"
 #include "nn/ops.h"
 #include "nn/rng.h"
+#include "nn/threads.h"
 #include "tests/gradcheck.h"
 
 using namespace roadfuse::nn;
@@ -453,4 +454,72 @@ TEST_CASE("nn: a 125x414 input round-trips through four pools and four upsamplin
   for (float g : x.grad_tensor().to_vector()) nonzero += g != 0.0f;
   CHECK(nonzero > 0);
   CHECK(nonzero <= 2 * 8 * 26);
+}
+
+TEST_CASE("nn: reference conv kernels on a multi-threaded size", "[nn][conv]") {
+  // Large enough for the batch loop to run in parallel. Forward against the naive loop; the
+  // backward against the adjoint identities <x', dx> = <conv(x'), dy>, <w', dw> = <conv_w'(x), dy>
+  // and db = sum(dy); and two runs must agree bit for bit.
+  const int previous_threads = num_threads();
+  set_num_threads(2);
+  Rng rng(30);
+  ConvGeometry g{3, 6, 21, 19, 5, 3, 2, 1, 1, 0, 11, 10};
+  const Tensor x = random_tensor({g.N, g.C, g.H, g.W}, rng);
+  const Tensor w = random_tensor({g.O, g.C, g.K, g.K}, rng);
+  const Tensor b = random_tensor({g.O}, rng);
+  Tensor y = Tensor::empty({g.N, g.O, g.OH, g.OW});
+  conv2d_forward_reference(x.data(), w.data(), b.data(), y.data(), g);
+  const auto expected = naive_conv2d(x, w, b, g.stride, g.padding, g.dilation, g.OH, g.OW);
+  double worst = 0.0;
+  for (std::size_t i = 0; i < expected.size(); ++i)
+    worst = std::max(worst, std::abs(y.data()[i] - expected[i]));
+  CHECK(worst < 1e-5);
+
+  const Tensor dy = random_tensor(y.shape(), rng);
+  auto backward = [&](Tensor& dx, Tensor& dw, Tensor& db) {
+    dx = Tensor::zeros(x.shape());
+    dw = Tensor::zeros(w.shape());
+    db = Tensor::zeros(b.shape());
+    conv2d_backward_reference(x.data(), w.data(), dy.data(), dx.data(), dw.data(), db.data(), g);
+  };
+  Tensor dx, dw, db, dx2, dw2, db2;
+  backward(dx, dw, db);
+  backward(dx2, dw2, db2);
+  CHECK(dx.to_vector() == dx2.to_vector());
+  CHECK(dw.to_vector() == dw2.to_vector());
+
+  const Tensor other_x = random_tensor(x.shape(), rng);
+  const Tensor other_w = random_tensor(w.shape(), rng);
+  Tensor y_x = Tensor::empty(y.shape()), y_w = Tensor::empty(y.shape());
+  conv2d_forward_reference(other_x.data(), w.data(), nullptr, y_x.data(), g);
+  conv2d_forward_reference(x.data(), other_w.data(), nullptr, y_w.data(), g);
+  CHECK(dot(other_x, dx) == Approx(dot(y_x, dy)).epsilon(1e-5));
+  CHECK(dot(other_w, dw) == Approx(dot(y_w, dy)).epsilon(1e-5));
+  for (int o = 0; o < g.O; ++o) {
+    double total = 0.0;
+    for (int n = 0; n < g.N; ++n)
+      for (int p = 0; p < g.OH * g.OW; ++p) total += dy.data()[(n * g.O + o) * g.OH * g.OW + p];
+    CHECK(db.data()[o] == Approx(total).epsilon(1e-5));
+  }
+
+  // The transposed kernels: forward is conv2d's input-gradient (checked above against the
+  // identity), so with the same weight read as IOHW, conv_transpose2d(dy) must equal dx.
+  ConvGeometry t{g.N, g.O, g.OH, g.OW, g.C, g.K, g.stride, g.padding, g.dilation, 0, g.H, g.W};
+  Tensor transposed = Tensor::empty(x.shape());
+  conv_transpose2d_forward_reference(dy.data(), w.data(), nullptr, transposed.data(), t);
+  worst = 0.0;
+  for (int64_t i = 0; i < dx.numel(); ++i)
+    worst = std::max(worst, double{std::abs(transposed.data()[i] - dx.data()[i])});
+  CHECK(worst < 1e-5);
+  // And its backward's input-gradient is conv2d's forward.
+  Tensor t_dx = Tensor::zeros(dy.shape());
+  conv_transpose2d_backward_reference(dy.data(), w.data(), x.data(), t_dx.data(), nullptr, nullptr,
+                                      t);
+  Tensor y_plain = Tensor::empty(y.shape());
+  conv2d_forward_reference(x.data(), w.data(), nullptr, y_plain.data(), g);
+  worst = 0.0;
+  for (int64_t i = 0; i < y_plain.numel(); ++i)
+    worst = std::max(worst, double{std::abs(t_dx.data()[i] - y_plain.data()[i])});
+  CHECK(worst < 1e-5);
+  set_num_threads(previous_threads);
 }
