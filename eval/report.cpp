@@ -97,6 +97,9 @@ void summary_table(std::ostringstream& md, const std::vector<ModelResult>& model
   for (size_t i = 0; i < models.size(); ++i) {
     for (Metric metric : metrics) {
       Statistic s = fold_statistic(models[i], view, category, metric);
+      // Compare what the table shows (2 decimals), so equal-looking cells are bold together.
+      s.mean = std::stod(pct(s.mean)) / 100.0;
+      if (s.cv) s.cv = std::stod(fixed(*s.cv, 2));
       stats[i][metric] = s;
       if (s.count == 0) continue;
       if (!best_mean.count(metric) || s.mean > best_mean[metric]) best_mean[metric] = s.mean;

@@ -7,7 +7,7 @@
 // CV = s / mean x 100. With fewer than two folds std and CV are undefined: "–" in Markdown,
 // empty in CSV, null in JSON; likewise CV when the mean is 0.
 // Bold marks the best row of each column group of a summary table: the highest mean and the
-// lowest CV (ties all bold).
+// lowest CV, compared as shown (2 decimals; ties all bold).
 #include <nlohmann/json.hpp>
 
 #include <map>

@@ -1,0 +1,132 @@
+#include "eval/score.h"
+
+#include <omp.h>
+#include <opencv2/imgcodecs.hpp>
+
+#include <cstdio>
+#include <filesystem>
+#include <optional>
+#include <regex>
+#include <sstream>
+#include <stdexcept>
+
+#include "data/calib.h"
+#include "data/kitti.h"
+#include "eval/bev.h"
+#include "eval/report.h"
+#include "nn/threads.h"
+
+namespace roadfuse::eval {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct GtFile {
+  std::string id;        // um_000000
+  std::string category;  // um
+  std::string name;      // um_road_000000.png
+};
+
+std::vector<GtFile> list_ground_truth(const std::string& gt_dir) {
+  static const std::regex pattern(R"(([a-z]+)_road_([0-9]+)\.png)");
+  std::vector<GtFile> files;
+  for (const auto& entry : fs::directory_iterator(gt_dir)) {
+    const std::string name = entry.path().filename().string();
+    std::smatch m;
+    if (!std::regex_match(name, m, pattern)) continue;
+    files.push_back({m[1].str() + "_" + m[2].str(), m[1].str(), name});
+  }
+  std::sort(files.begin(), files.end(), [](const GtFile& a, const GtFile& b) { return a.id < b.id; });
+  if (files.empty())
+    throw std::runtime_error(gt_dir + ": no ground truth: expected files <cat>_road_<NNNNNN>.png");
+  return files;
+}
+
+}  // namespace
+
+ScoreResult score_directory(const ScoreOptions& options) {
+  const data::KittiLayout layout(options.kitti_dir, "training");
+  const std::string gt_dir = layout.split_dir() + "/gt_image_2";
+  if (!fs::is_directory(gt_dir))
+    throw std::runtime_error(gt_dir + ": ground-truth folder not found (the KITTI road layout "
+                             "has training/gt_image_2; see data_road.zip on the KITTI site)");
+  if (!fs::is_directory(options.pred_dir))
+    throw std::runtime_error(options.pred_dir + ": prediction folder not found");
+  const std::vector<GtFile> files = list_ground_truth(gt_dir);
+  // Fail on the first missing prediction before reading anything.
+  for (const auto& f : files) {
+    const std::string pred = options.pred_dir + "/" + f.name;
+    if (!fs::is_regular_file(pred))
+      throw std::runtime_error(pred + ": missing prediction for ground truth " + gt_dir + "/" +
+                               f.name + " (expected an 8-bit probability PNG of the same name)");
+  }
+
+  const int n = static_cast<int>(files.size());
+  const int threads = std::max(1, std::min(nn::num_threads(), n));
+  std::vector<RoadEvaluator> perspective(threads), bev(threads);
+  std::vector<std::optional<std::string>> errors(n);
+#pragma omp parallel for num_threads(threads) schedule(dynamic, 1)
+  for (int i = 0; i < n; ++i) {
+    const int t = omp_get_thread_num();
+    const GtFile& f = files[i];
+    try {
+      cv::Mat road, valid;
+      data::read_road_gt(gt_dir + "/" + f.name, road, valid);
+      const std::string pred_path = options.pred_dir + "/" + f.name;
+      cv::Mat prob = cv::imread(pred_path, cv::IMREAD_GRAYSCALE);
+      if (prob.empty())
+        throw std::runtime_error(pred_path + ": cannot read the prediction as a PNG image");
+      if (prob.size() != road.size())
+        throw std::runtime_error(pred_path + ": prediction is " + std::to_string(prob.cols) + "x" +
+                                 std::to_string(prob.rows) + " but the ground truth is " +
+                                 std::to_string(road.cols) + "x" + std::to_string(road.rows));
+      perspective[t].add(prob, road, valid, f.category, pred_path);
+      if (options.bev) {
+        const std::string calib_path = layout.calib_path(f.id);
+        const BevTransform transform(data::read_calib(calib_path), road.cols, road.rows,
+                                     calib_path);
+        add_in_bev(bev[t], transform, prob, road, valid, f.category, pred_path);
+      }
+    } catch (const std::exception& e) {
+      errors[i] = e.what();
+    }
+  }
+  for (const auto& e : errors)
+    if (e) throw std::runtime_error(*e);  // the first failing frame, whatever the threads did
+
+  ScoreResult result;
+  for (const auto& f : files) result.frame_ids.push_back(f.id);
+  for (int t = 0; t < threads; ++t) {
+    result.perspective.merge(perspective[t]);
+    result.bev.merge(bev[t]);
+  }
+  return result;
+}
+
+std::string metrics_table(const RoadEvaluator& evaluator) {
+  std::ostringstream out;
+  char line[256];
+  std::snprintf(line, sizeof line, "%-9s %8s %8s %8s %8s %8s %8s %8s %9s %7s\n", "category",
+                "MaxF", "AP", "PRE", "REC", "FPR", "FNR", "IoU", "threshold", "frames");
+  out << line;
+  for (const auto& name : evaluator.categories()) {
+    const RoadMetrics m = evaluator.metrics(name);
+    std::snprintf(line, sizeof line, "%-9s %8.2f %8.2f %8.2f %8.2f %8.2f %8.2f %8.2f %9.4f %7lld\n",
+                  name.c_str(), m.maxf * 100, m.ap * 100, m.precision * 100, m.recall * 100,
+                  m.fpr * 100, m.fnr * 100, m.iou * 100, m.threshold,
+                  static_cast<long long>(m.frames));
+    out << line;
+  }
+  return out.str();
+}
+
+nlohmann::json score_json(const ScoreResult& result) {
+  nlohmann::json j;
+  j["frames"] = result.frame_ids;
+  j["perspective"] = category_metrics_to_json(result.perspective.all_metrics());
+  if (!result.bev.empty()) j["bev"] = category_metrics_to_json(result.bev.all_metrics());
+  return j;
+}
+
+}  // namespace roadfuse::eval

@@ -1,0 +1,48 @@
+// `roadfuse score`: scores any method's probability PNGs like the KITTI devkit (eval/score.h).
+#include <cstdio>
+#include <iostream>
+#include <memory>
+
+#include "eval/score.h"
+#include "nn/atomic_file.h"
+#include "train/cli.h"
+
+namespace {
+
+struct ScoreArgs {
+  roadfuse::eval::ScoreOptions options;
+  std::string out;
+};
+
+const roadfuse::cli::Registrar reg{"score", 80, [](CLI::App& app) {
+  auto args = std::make_shared<ScoreArgs>();
+  auto* cmd = app.add_subcommand(
+      "score",
+      "Score a folder of probability PNGs from any method against KITTI road ground truth,\n"
+      "exactly as the devkit's evaluateRoad.py: 8-bit PNGs named <cat>_road_<NNNNNN>.png, one per\n"
+      "file in KITTI/training/gt_image_2, pooled per category (um, umm, uu) and overall; MaxF, AP,\n"
+      "PRE, REC, FPR, FNR and IoU at the MaxF threshold. --bev scores in the bird's-eye view the\n"
+      "KITTI server uses (needs Tr_cam_to_road in training/calib).\n"
+      "Example: roadfuse score --pred runs/early_rgb_adi/kitti --kitti /data/kitti_road --bev "
+      "--out scores.json");
+  cmd->add_option("--pred", args->options.pred_dir, "Folder of <cat>_road_<NNNNNN>.png probability maps")
+      ->required();
+  cmd->add_option("--kitti", args->options.kitti_dir, "KITTI road root holding training/gt_image_2")
+      ->required();
+  cmd->add_flag("--bev", args->options.bev, "Also score in bird's-eye view");
+  cmd->add_option("--out", args->out, "Write the metrics as JSON to this file");
+  cmd->callback([args] {
+    const auto result = roadfuse::eval::score_directory(args->options);
+    std::printf("score: %zu frames from %s\n\nperspective view\n%s", result.frame_ids.size(),
+                args->options.pred_dir.c_str(),
+                roadfuse::eval::metrics_table(result.perspective).c_str());
+    if (args->options.bev)
+      std::printf("\nbird's-eye view\n%s", roadfuse::eval::metrics_table(result.bev).c_str());
+    if (!args->out.empty()) {
+      roadfuse::nn::write_file_atomic(args->out, roadfuse::eval::score_json(result).dump(2) + "\n");
+      std::printf("\nwrote %s\n", args->out.c_str());
+    }
+  });
+}};
+
+}  // namespace
