@@ -1,6 +1,6 @@
 #include "data/lidar_images.h"
 
-#include <opencv2/imgproc.hpp>
+#include "data/delaunay.h"
 
 #include <algorithm>
 #include <cmath>
@@ -12,30 +12,6 @@ namespace roadfuse::data {
 namespace {
 
 constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
-
-// cv::Subdiv2D keeps its quad-edge store protected; this walks it to list the Delaunay
-// triangles as vertex ids (getTriangleList only gives coordinates).
-class DelaunayTriangulation : public cv::Subdiv2D {
- public:
-  using cv::Subdiv2D::Subdiv2D;
-
-  // Calls f(a, b, c) with the vertex ids of every triangle that has no virtual outer vertex.
-  template <typename F>
-  void for_each_triangle(F&& f) const {
-    const int total = static_cast<int>(qedges.size() * 4);
-    std::vector<uint8_t> seen(total, 0);
-    for (int edge = 4; edge < total; edge += 2) {
-      if (seen[edge] || qedges[edge >> 2].isfree()) continue;
-      const int edge_b = getEdge(edge, NEXT_AROUND_LEFT);
-      const int edge_c = getEdge(edge_b, NEXT_AROUND_LEFT);
-      seen[edge] = seen[edge_b] = seen[edge_c] = 1;
-      if (getEdge(edge_c, NEXT_AROUND_LEFT) != edge) continue;
-      const int a = edgeOrg(edge), b = edgeOrg(edge_b), c = edgeOrg(edge_c);
-      if (a < 4 || b < 4 || c < 4) continue;  // ids 0..3: dummy and the outer super-triangle
-      f(a, b, c);
-    }
-  }
-};
 
 struct Vertex2 {
   double x, y;
@@ -155,36 +131,18 @@ void interpolate_linear(const std::vector<float>& u, const std::vector<float>& v
   inside = cv::Mat::zeros(height, width, CV_8U);
   if (n < 3) return;
 
-  // Subdiv2D needs a bounding rectangle; a generous margin keeps its outer super-triangle far
-  // from the hull so the hull's triangles are all Delaunay and present.
-  float min_u = u[0], max_u = u[0], min_v = v[0], max_v = v[0];
-  for (size_t i = 1; i < n; ++i) {
-    min_u = std::min(min_u, u[i]);
-    max_u = std::max(max_u, u[i]);
-    min_v = std::min(min_v, v[i]);
-    max_v = std::max(max_v, v[i]);
-  }
-  const int extent = static_cast<int>(std::ceil(std::max(max_u - min_u, max_v - min_v))) + 2;
-  const int margin = 4 * extent;
-  DelaunayTriangulation triangulation(cv::Rect(static_cast<int>(std::floor(min_u)) - margin,
-                                               static_cast<int>(std::floor(min_v)) - margin,
-                                               extent + 2 * margin, extent + 2 * margin));
-  std::vector<int> point_of_vertex;  // vertex id -> point index (first point wins duplicates)
-  point_of_vertex.reserve(n + 4);
-  for (size_t i = 0; i < n; ++i) {
-    const int id = triangulation.insert(cv::Point2f(u[i], v[i]));
-    if (id >= static_cast<int>(point_of_vertex.size())) point_of_vertex.resize(id + 1, -1);
-    if (point_of_vertex[id] < 0) point_of_vertex[id] = static_cast<int>(i);
-  }
+  std::vector<double> xs(u.begin(), u.end()), ys(v.begin(), v.end());
+  const Triangulation triangulation = delaunay_triangulate(xs, ys);
 
   std::vector<double> coef_x(channels), coef_y(channels), base(channels);
   std::vector<float*> rows(channels);
-  triangulation.for_each_triangle([&](int id_a, int id_b, int id_c) {
-    const int ia = point_of_vertex[id_a], ib = point_of_vertex[id_b], ic = point_of_vertex[id_c];
+  for (size_t t = 0; t < triangulation.triangles.size(); t += 3) {
+    const int ia = triangulation.triangles[t], ib = triangulation.triangles[t + 1],
+              ic = triangulation.triangles[t + 2];
     const Vertex2 a{u[ia], v[ia]}, b{u[ib], v[ib]}, c{u[ic], v[ic]};
     const double abx = b.x - a.x, aby = b.y - a.y, acx = c.x - a.x, acy = c.y - a.y;
     const double det = abx * acy - acx * aby;
-    if (std::abs(det) < 1e-12) return;  // no area: nothing to rasterise
+    if (std::abs(det) < 1e-12) continue;  // no area: nothing to rasterise
     // Each channel is a plane over the triangle: f(x, y) = base + coef_x * x + coef_y * y.
     for (int k = 0; k < channels; ++k) {
       const std::vector<float>& f = *values[k];
@@ -215,7 +173,7 @@ void interpolate_linear(const std::vector<float>& u, const std::vector<float>& v
         for (int x = x_begin; x <= x_end; ++x) row[x] = static_cast<float>(row_base + cx * (x + 0.5));
       }
     }
-  });
+  }
 }
 
 void fill_outside_hull(cv::Mat& map, const cv::Mat& inside) {

@@ -4,7 +4,7 @@
 // them together with the RGB image and road ground truth.
 //
 // Densification: the z-buffered projected points (data/projection.h) are triangulated
-// (Delaunay, cv::Subdiv2D) at their continuous (u, v); each pixel centre (x + 0.5, y + 0.5) inside
+// (Delaunay, data/delaunay.h; cv::Subdiv2D is its test oracle) at their continuous (u, v); each pixel centre (x + 0.5, y + 0.5) inside
 // a triangle gets the barycentric (linear) interpolation of the vertex values. This is the
 // semantics of scipy.interpolate.griddata(method='linear') evaluated at the pixel centres.
 //

@@ -1,0 +1,90 @@
+#include "data/lidar_export.h"
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <filesystem>
+#include <stdexcept>
+
+#include "data/calib.h"
+#include "data/kitti.h"
+#include "data/npy.h"
+#include "data/pointcloud.h"
+#include "nn/atomic_file.h"
+
+namespace roadfuse::data {
+
+namespace {
+
+void write_png(const std::string& path, const cv::Mat& image) {
+  std::vector<uint8_t> bytes;
+  if (!cv::imencode(".png", image, bytes)) throw std::runtime_error(path + ": PNG encoding failed");
+  nn::write_file_atomic(path, std::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size()));
+}
+
+// normalize_modality's [0, 1] range to a colour map, black outside the hull.
+cv::Mat colour_preview(const std::string& modality, const cv::Mat& raw, const cv::Mat& valid) {
+  cv::Mat scaled, grey, colour;
+  normalize_modality(modality, raw).convertTo(scaled, CV_32F, 255.0);
+  scaled.convertTo(grey, CV_8U);  // saturates to [0, 255]
+  cv::applyColorMap(grey, colour, cv::COLORMAP_JET);
+  colour.setTo(cv::Scalar::all(0), valid == 0);
+  return colour;
+}
+
+}  // namespace
+
+LidarExportResult export_lidar_images(const std::string& kitti_root, const std::string& split,
+                                      const std::string& id, const std::string& out_dir,
+                                      const LidarImageOptions& options) {
+  const KittiLayout layout(kitti_root, split);
+  const cv::Mat image = read_image(layout.image_path(id));
+  const Calib calib = read_calib(layout.calib_path(id));
+  const PointCloud cloud = read_point_cloud(layout.velodyne_path(id));
+  const LidarImages images = make_lidar_images(cloud, calib, image.cols, image.rows, options);
+
+  std::error_code error;
+  std::filesystem::create_directories(out_dir, error);
+  if (!std::filesystem::is_directory(out_dir))
+    throw std::runtime_error(out_dir + ": cannot create the output folder: " + error.message());
+  LidarExportResult result;
+  result.width = image.cols;
+  result.height = image.rows;
+  result.in_image_points = images.points.in_image_count;
+  result.kept_points = images.points.size();
+  const std::string stem = (std::filesystem::path(out_dir) / id).string();
+  auto npy = [&](const std::string& suffix, const cv::Mat& m) {
+    write_npy(stem + suffix, m);
+    result.files.push_back(stem + suffix);
+  };
+  auto png = [&](const std::string& suffix, const cv::Mat& m) {
+    write_png(stem + suffix, m);
+    result.files.push_back(stem + suffix);
+  };
+  npy("_alt.npy", images.alt);
+  npy("_adi.npy", images.adi);
+  npy("_depth.npy", images.depth);
+  npy("_intensity.npy", images.intensity);
+  npy("_sparse_alt.npy", images.sparse_alt);
+  npy("_valid.npy", images.valid);
+  png("_alt.png", colour_preview("alt", images.alt, images.valid));
+  png("_adi.png", colour_preview("adi", images.adi, images.valid));
+  png("_depth.png", colour_preview("depth", images.depth, images.valid));
+  png("_intensity.png", colour_preview("intensity", images.intensity, images.valid));
+
+  // Overlay: each kept point as a small disc, JET over depth with near points red.
+  cv::Mat overlay = image.clone();
+  for (size_t i = 0; i < images.points.size(); ++i) {
+    const double t = std::clamp(1.0 - images.points.cam_z[i] / 40.0, 0.0, 1.0);
+    cv::Mat swatch(1, 1, CV_8U, cv::Scalar(t * 255)), colour;
+    cv::applyColorMap(swatch, colour, cv::COLORMAP_JET);
+    const cv::Vec3b c = colour.at<cv::Vec3b>(0, 0);
+    cv::circle(overlay, cv::Point(int(images.points.u[i]), int(images.points.v[i])), 1,
+               cv::Scalar(c[0], c[1], c[2]), cv::FILLED);
+  }
+  png("_overlay.png", overlay);
+  return result;
+}
+
+}  // namespace roadfuse::data
