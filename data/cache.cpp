@@ -1,0 +1,487 @@
+#include "data/cache.h"
+
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <cerrno>
+#include <cstring>
+#include <filesystem>
+#include <map>
+#include <set>
+#include <stdexcept>
+
+#include "data/config_fields.h"
+#include "data/hash.h"
+#include "nn/atomic_file.h"
+#include "nn/threads.h"
+
+namespace roadfuse::data {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr int kFormat = 1;
+constexpr std::size_t kRecordAlign = 64;
+const char* kIndexFile = "index.json";
+const char* kSamplesFile = "samples.bin";
+const char* kSplitsFile = "splits.json";
+
+const std::set<std::string> kModalities = {"rgb", "alt", "adi", "depth", "intensity"};
+
+int channels_of(const std::string& modality) { return modality == "rgb" ? 3 : 1; }
+
+// Every number as a double, so 34 and 34.0 give the same key.
+nlohmann::json canonical_numbers(const nlohmann::json& j) {
+  if (j.is_number()) return j.get<double>();
+  if (j.is_object()) {
+    nlohmann::json out = nlohmann::json::object();
+    for (auto it = j.begin(); it != j.end(); ++it) out[it.key()] = canonical_numbers(it.value());
+    return out;
+  }
+  if (j.is_array()) {
+    nlohmann::json out = nlohmann::json::array();
+    for (const auto& item : j) out.push_back(canonical_numbers(item));
+    return out;
+  }
+  return j;
+}
+
+struct Layout {
+  int channels = 0, height = 0, width = 0;
+  std::size_t input_bytes = 0, road_offset = 0, valid_offset = 0, record_bytes = 0;
+  Layout(int c, int h, int w) : channels(c), height(h), width(w) {
+    const std::size_t plane = static_cast<std::size_t>(h) * w;
+    input_bytes = static_cast<std::size_t>(c) * plane * sizeof(float);
+    road_offset = input_bytes;
+    valid_offset = road_offset + plane;
+    record_bytes = (valid_offset + plane + kRecordAlign - 1) / kRecordAlign * kRecordAlign;
+  }
+};
+
+std::vector<std::string> checked_inputs(const nlohmann::json& data_config) {
+  const auto inputs = config_fields::get_strings(data_config, "inputs");
+  if (inputs.empty()) throw std::runtime_error("data.inputs: expected at least one modality");
+  std::set<std::string> seen;
+  for (const auto& m : inputs) {
+    if (!kModalities.count(m))
+      throw std::runtime_error("data.inputs: unknown modality \"" + m +
+                               "\" (expected rgb, alt, adi, depth or intensity)");
+    if (!seen.insert(m).second) throw std::runtime_error("data.inputs: \"" + m + "\" appears twice");
+  }
+  return inputs;
+}
+
+std::string sample_id(const std::string& source, int copy) {
+  if (copy == 0) return source;
+  char suffix[16];
+  std::snprintf(suffix, sizeof suffix, "_c%02d", copy);
+  return source + suffix;
+}
+
+[[noreturn]] void sys_fail(const std::string& path, const std::string& what) {
+  throw std::runtime_error(path + ": " + what + ": " + std::strerror(errno));
+}
+
+void require_plane(const Frame& f, const cv::Mat& m, int type, const std::string& name) {
+  if (m.empty()) throw std::runtime_error("frame " + f.id + ": " + name + " is missing");
+  if (m.type() != type)
+    throw std::runtime_error("frame " + f.id + ": " + name + " has the wrong pixel type");
+  if (m.size() != f.rgb.size())
+    throw std::runtime_error("frame " + f.id + ": " + name + " size differs from the rgb image");
+}
+
+Frame resized(const Frame& f, int height, int width) {
+  const cv::Size size(width, height);
+  Frame out;
+  out.id = f.id;
+  out.category = f.category;
+  auto resize = [&](const cv::Mat& in, int interpolation) {
+    if (in.empty()) return cv::Mat();
+    cv::Mat r;
+    cv::resize(in, r, size, 0, 0, interpolation);
+    return r;
+  };
+  out.rgb = resize(f.rgb, cv::INTER_AREA);
+  out.road = resize(f.road, cv::INTER_NEAREST);
+  out.valid = resize(f.valid, cv::INTER_NEAREST);
+  out.lidar_valid = resize(f.lidar_valid, cv::INTER_NEAREST);
+  for (const auto& [name, map] : f.lidar) out.lidar[name] = resize(map, cv::INTER_LINEAR);
+  return out;
+}
+
+// Normalised planes, road and valid of one (resized, augmented) frame packed into a record.
+void pack_record(const Frame& f, const std::vector<std::string>& inputs, const FrameSource& source,
+                 const Layout& layout, std::vector<char>& record) {
+  record.assign(layout.record_bytes, 0);
+  const std::size_t plane = static_cast<std::size_t>(layout.height) * layout.width;
+  float* dst = reinterpret_cast<float*>(record.data());
+  for (const auto& modality : inputs) {
+    const cv::Mat& raw = modality == "rgb" ? f.rgb : f.lidar.at(modality);
+    const cv::Mat norm = source.normalize(modality, raw);
+    const int c = channels_of(modality);
+    if (norm.type() != CV_MAKETYPE(CV_32F, c) || norm.rows != layout.height || norm.cols != layout.width)
+      throw std::runtime_error("frame " + f.id + ": normalised " + modality + " is not " +
+                               std::to_string(layout.height) + "x" + std::to_string(layout.width) +
+                               " float32 with " + std::to_string(c) + " channel(s)");
+    std::vector<cv::Mat> planes;
+    cv::split(norm, planes);
+    for (const auto& p : planes) {
+      cv::Mat view(layout.height, layout.width, CV_32F, dst);
+      p.copyTo(view);
+      dst += plane;
+    }
+  }
+  cv::Mat road(layout.height, layout.width, CV_8U, record.data() + layout.road_offset);
+  cv::Mat valid(layout.height, layout.width, CV_8U, record.data() + layout.valid_offset);
+  f.road.copyTo(road);
+  f.valid.copyTo(valid);
+}
+
+void write_all_at(int fd, const char* data, std::size_t bytes, std::size_t offset,
+                  const std::string& path) {
+  std::size_t done = 0;
+  while (done < bytes) {
+    const ssize_t n = ::pwrite(fd, data + done, bytes - done, static_cast<off_t>(offset + done));
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      sys_fail(path, "write failed");
+    }
+    done += static_cast<std::size_t>(n);
+  }
+}
+
+nlohmann::json augment_json(const AugmentOptions& a) {
+  return {{"mode", a.mode},
+          {"copies", a.copies},
+          {"mirror", a.mirror},
+          {"elastic_alpha", a.elastic_alpha},
+          {"elastic_sigma", a.elastic_sigma},
+          {"brightness", a.brightness},
+          {"contrast", a.contrast}};
+}
+
+void build_cache(const nlohmann::json& data_config, const FrameSource& source, const std::string& dir) {
+  using namespace config_fields;
+  const auto inputs = checked_inputs(data_config);
+  const int height = get_int(data_config, "height"), width = get_int(data_config, "width");
+  if (height < 1 || width < 1)
+    throw std::runtime_error("data.height/data.width: expected positive sizes, got " +
+                             std::to_string(height) + "x" + std::to_string(width));
+  const AugmentOptions augment = augment_options_from_config(data_config);
+  const int64_t seed = get_int(data_config, "seed");
+  const Splits splits = make_splits(source.list_ids(), data_config);
+
+  int channels = 0;
+  for (const auto& m : inputs) channels += channels_of(m);
+  const Layout layout(channels, height, width);
+
+  // Sample list: source frames in sorted id order, copies in order.
+  std::vector<std::string> sources = splits.test;
+  sources.insert(sources.end(), splits.trainval.begin(), splits.trainval.end());
+  std::sort(sources.begin(), sources.end());
+  const std::set<std::string> test_set(splits.test.begin(), splits.test.end());
+  std::vector<SampleInfo> samples;
+  std::vector<std::size_t> first_sample(sources.size());
+  for (std::size_t f = 0; f < sources.size(); ++f) {
+    first_sample[f] = samples.size();
+    const bool is_test = test_set.count(sources[f]) > 0;
+    const int copies = (is_test || augment.mode != "offline") ? 1 : augment.copies;
+    for (int c = 0; c < copies; ++c)
+      samples.push_back({sample_id(sources[f], c), sources[f], category_of(sources[f]), c, is_test});
+  }
+  // Draw every plan up front so a config error surfaces before any work.
+  std::vector<AugmentPlan> plans(samples.size());
+  for (std::size_t i = 0; i < samples.size(); ++i)
+    plans[i] = offline_plan(augment, static_cast<uint64_t>(seed), samples[i].source, samples[i].copy);
+
+  fs::create_directories(dir);
+  fs::remove(fs::path(dir) / kIndexFile);  // from now on the folder is incomplete until the end
+  const std::string samples_path = (fs::path(dir) / kSamplesFile).string();
+  const std::string tmp_path = samples_path + ".tmp." + std::to_string(::getpid());
+  const int fd = ::open(tmp_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) sys_fail(tmp_path, "cannot create file");
+  const std::size_t total_bytes = layout.record_bytes * samples.size();
+  try {
+    if (::ftruncate(fd, static_cast<off_t>(total_bytes)) != 0) sys_fail(tmp_path, "cannot size file");
+    // Errors are kept per frame and the first by frame order is rethrown, so the message does not
+    // depend on thread timing.
+    std::vector<std::string> errors(sources.size());
+    const int n_frames = static_cast<int>(sources.size());
+#pragma omp parallel for schedule(dynamic, 1) num_threads(nn::num_threads())
+    for (int f = 0; f < n_frames; ++f) {
+      try {
+        const Frame full = source.load(sources[f]);
+        require_plane(full, full.rgb, CV_8UC3, "rgb");
+        require_plane(full, full.road, CV_8U, "road ground truth");
+        require_plane(full, full.valid, CV_8U, "valid mask");
+        for (const auto& m : inputs)
+          if (m != "rgb") {
+            if (!full.lidar.count(m)) throw std::runtime_error("frame " + full.id + ": no lidar map \"" + m + "\"");
+            require_plane(full, full.lidar.at(m), CV_32F, "lidar map " + m);
+          }
+        const Frame small = resized(full, height, width);
+        std::vector<char> record;
+        const std::size_t end = f + 1 < n_frames ? first_sample[f + 1] : samples.size();
+        for (std::size_t i = first_sample[f]; i < end; ++i) {
+          pack_record(apply_plan(small, plans[i], augment), inputs, source, layout, record);
+          write_all_at(fd, record.data(), record.size(), i * layout.record_bytes, tmp_path);
+        }
+      } catch (const std::exception& e) {
+        errors[f] = e.what();
+      }
+    }
+    for (const auto& e : errors)
+      if (!e.empty()) throw std::runtime_error(e);
+    if (::fsync(fd) != 0) sys_fail(tmp_path, "fsync failed");
+  } catch (...) {
+    ::close(fd);
+    ::unlink(tmp_path.c_str());
+    throw;
+  }
+  if (::close(fd) != 0) sys_fail(tmp_path, "close failed");
+  if (::rename(tmp_path.c_str(), samples_path.c_str()) != 0) sys_fail(samples_path, "rename failed");
+
+  save_splits((fs::path(dir) / kSplitsFile).string(), splits);
+  nlohmann::json index;
+  index["format"] = kFormat;
+  index["hash"] = cache_hash(data_config);
+  index["key"] = cache_key(data_config);
+  index["inputs"] = inputs;
+  index["channels"] = channels;
+  index["height"] = height;
+  index["width"] = width;
+  index["record_bytes"] = layout.record_bytes;
+  index["road_offset"] = layout.road_offset;
+  index["valid_offset"] = layout.valid_offset;
+  index["file_bytes"] = total_bytes;
+  index["augment"] = augment_json(augment);
+  nlohmann::json list = nlohmann::json::array();
+  for (const auto& s : samples)
+    list.push_back({{"id", s.id}, {"source", s.source}, {"category", s.category}, {"copy", s.copy},
+                    {"test", s.test}});
+  index["samples"] = list;
+  nn::write_file_atomic((fs::path(dir) / kIndexFile).string(), index.dump(1) + "\n");
+}
+
+}  // namespace
+
+nlohmann::json cache_key(const nlohmann::json& data_config) {
+  using namespace config_fields;
+  nlohmann::json key;
+  key["format"] = kFormat;
+  key["root"] = fs::absolute(get_string(data_config, "root")).lexically_normal().string();
+  std::string& root = key["root"].get_ref<std::string&>();
+  while (root.size() > 1 && root.back() == '/') root.pop_back();
+  key["inputs"] = checked_inputs(data_config);
+  for (const char* k : {"height", "width", "seed", "max_frames", "test_frames", "folds", "val_fraction"})
+    key[k] = canonical_numbers(field(data_config, k));
+  key["augment"] = canonical_numbers(field(data_config, "augment"));
+  key["lidar"] = canonical_numbers(field(data_config, "lidar"));
+  return key;
+}
+
+std::string cache_hash(const nlohmann::json& data_config) {
+  return hex64(fnv1a64(cache_key(data_config).dump()));
+}
+
+std::string cache_dir_for(const nlohmann::json& data_config) {
+  return (fs::path(config_fields::get_string(data_config, "cache_dir")) / cache_hash(data_config)).string();
+}
+
+// ---------------------------------------------------------------------------------------------
+
+struct CacheView::State {
+  std::string dir;
+  std::vector<std::string> inputs;
+  int channels = 0, height = 0, width = 0;
+  std::size_t record_bytes = 0, road_offset = 0, valid_offset = 0, file_bytes = 0;
+  std::vector<SampleInfo> samples;
+  Splits splits;
+  AugmentOptions augment;
+  std::vector<int> test;
+  std::map<std::string, std::vector<int>> by_source;
+  const char* data = nullptr;
+  ~State() {
+    if (data && file_bytes > 0) ::munmap(const_cast<char*>(data), file_bytes);
+  }
+};
+
+namespace {
+
+// Parses and checks index.json; nullopt-like via exception with a reason.
+nlohmann::json read_index(const std::string& dir) {
+  const std::string path = (fs::path(dir) / kIndexFile).string();
+  if (!fs::exists(path))
+    throw std::runtime_error(dir + ": not a complete cache (no " + kIndexFile +
+                             "; a build was interrupted or never ran: run `roadfuse prepare`)");
+  nlohmann::json index;
+  try {
+    index = nlohmann::json::parse(nn::read_file(path));
+  } catch (const nlohmann::json::exception& e) {
+    throw std::runtime_error(path + ": not valid JSON: " + e.what());
+  }
+  if (!index.is_object() || index.value("format", 0) != kFormat)
+    throw std::runtime_error(path + ": key 'format': expected cache format " + std::to_string(kFormat));
+  const std::string samples_path = (fs::path(dir) / kSamplesFile).string();
+  std::error_code ec;
+  const auto size = fs::file_size(samples_path, ec);
+  if (ec || size != index.at("file_bytes").get<std::size_t>())
+    throw std::runtime_error(samples_path + ": missing or its size differs from " + path);
+  return index;
+}
+
+}  // namespace
+
+bool CacheView::is_complete(const std::string& dir) {
+  try {
+    read_index(dir);
+    return fs::exists(fs::path(dir) / kSplitsFile);
+  } catch (const std::exception&) {
+    return false;
+  }
+}
+
+CacheView CacheView::open(const std::string& dir) {
+  const nlohmann::json index = read_index(dir);
+  const std::string index_path = (fs::path(dir) / kIndexFile).string();
+  auto state = std::make_shared<State>();
+  try {
+    state->dir = dir;
+    state->inputs = index.at("inputs").get<std::vector<std::string>>();
+    state->channels = index.at("channels").get<int>();
+    state->height = index.at("height").get<int>();
+    state->width = index.at("width").get<int>();
+    state->record_bytes = index.at("record_bytes").get<std::size_t>();
+    state->road_offset = index.at("road_offset").get<std::size_t>();
+    state->valid_offset = index.at("valid_offset").get<std::size_t>();
+    state->file_bytes = index.at("file_bytes").get<std::size_t>();
+    const auto& a = index.at("augment");
+    state->augment.mode = a.at("mode").get<std::string>();
+    state->augment.copies = a.at("copies").get<int>();
+    state->augment.mirror = a.at("mirror").get<bool>();
+    state->augment.elastic_alpha = a.at("elastic_alpha").get<double>();
+    state->augment.elastic_sigma = a.at("elastic_sigma").get<double>();
+    state->augment.brightness = a.at("brightness").get<double>();
+    state->augment.contrast = a.at("contrast").get<double>();
+    for (const auto& s : index.at("samples")) {
+      SampleInfo info{s.at("id").get<std::string>(), s.at("source").get<std::string>(),
+                      s.at("category").get<std::string>(), s.at("copy").get<int>(),
+                      s.at("test").get<bool>()};
+      const int i = static_cast<int>(state->samples.size());
+      state->by_source[info.source].push_back(i);
+      if (info.test) state->test.push_back(i);
+      state->samples.push_back(std::move(info));
+    }
+  } catch (const nlohmann::json::exception& e) {
+    throw std::runtime_error(index_path + ": malformed cache index: " + e.what());
+  }
+  if (state->samples.size() * state->record_bytes != state->file_bytes)
+    throw std::runtime_error(index_path + ": sample count and file size disagree");
+  state->splits = load_splits((fs::path(dir) / kSplitsFile).string());
+
+  const std::string samples_path = (fs::path(dir) / kSamplesFile).string();
+  if (state->file_bytes > 0) {
+    const int fd = ::open(samples_path.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd < 0) sys_fail(samples_path, "cannot open for reading");
+    void* p = ::mmap(nullptr, state->file_bytes, PROT_READ, MAP_SHARED, fd, 0);
+    const int err = errno;
+    ::close(fd);
+    errno = err;
+    if (p == MAP_FAILED) sys_fail(samples_path, "cannot map into memory");
+    state->data = static_cast<const char*>(p);
+  }
+  CacheView view;
+  view.state_ = std::move(state);
+  return view;
+}
+
+const std::string& CacheView::dir() const { return state_->dir; }
+int CacheView::size() const { return static_cast<int>(state_->samples.size()); }
+int CacheView::channels() const { return state_->channels; }
+int CacheView::height() const { return state_->height; }
+int CacheView::width() const { return state_->width; }
+const std::vector<std::string>& CacheView::inputs() const { return state_->inputs; }
+std::size_t CacheView::record_bytes() const { return state_->record_bytes; }
+
+const float* CacheView::input(int i) const {
+  return reinterpret_cast<const float*>(state_->data + static_cast<std::size_t>(i) * state_->record_bytes);
+}
+const uint8_t* CacheView::road(int i) const {
+  return reinterpret_cast<const uint8_t*>(state_->data + static_cast<std::size_t>(i) * state_->record_bytes +
+                                          state_->road_offset);
+}
+const uint8_t* CacheView::valid(int i) const {
+  return reinterpret_cast<const uint8_t*>(state_->data + static_cast<std::size_t>(i) * state_->record_bytes +
+                                          state_->valid_offset);
+}
+const SampleInfo& CacheView::info(int i) const { return state_->samples.at(static_cast<std::size_t>(i)); }
+
+const Splits& CacheView::splits() const { return state_->splits; }
+const AugmentOptions& CacheView::augment() const { return state_->augment; }
+int CacheView::num_folds() const { return static_cast<int>(state_->splits.folds.size()); }
+const std::vector<int>& CacheView::test() const { return state_->test; }
+
+std::vector<int> CacheView::samples_of(const std::vector<std::string>& sources) const {
+  std::vector<int> out;
+  for (const auto& s : sources) {
+    const auto it = state_->by_source.find(s);
+    if (it == state_->by_source.end())
+      throw std::runtime_error(state_->dir + ": frame " + s + " of the splits has no samples");
+    out.insert(out.end(), it->second.begin(), it->second.end());
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+std::vector<int> CacheView::trainval() const { return samples_of(state_->splits.trainval); }
+std::vector<int> CacheView::train() const { return samples_of(state_->splits.train); }
+std::vector<int> CacheView::val() const { return samples_of(state_->splits.val); }
+std::vector<int> CacheView::fold_train(int k) const { return samples_of(state_->splits.fold_train(k)); }
+std::vector<int> CacheView::fold_val(int k) const {
+  if (k < 0 || k >= num_folds())
+    throw std::runtime_error("cache: fold " + std::to_string(k) + " out of range (have " +
+                             std::to_string(num_folds()) + " folds)");
+  return samples_of(state_->splits.folds[static_cast<std::size_t>(k)]);
+}
+
+std::vector<int> CacheView::originals(const std::vector<int>& indices) const {
+  std::vector<int> out;
+  for (int i : indices)
+    if (info(i).copy == 0) out.push_back(i);
+  return out;
+}
+
+Sample CacheView::augmented(int i, uint64_t epoch_seed) const {
+  const std::size_t plane = static_cast<std::size_t>(height()) * width();
+  Sample s;
+  s.input.assign(input(i), input(i) + channels() * plane);
+  s.road.assign(road(i), road(i) + plane);
+  s.valid.assign(valid(i), valid(i) + plane);
+  const SampleInfo& meta = info(i);
+  if (state_->augment.mode != "online" || meta.test) return s;
+  int rgb_first = -1, channel = 0;
+  for (const auto& m : inputs()) {
+    if (m == "rgb") rgb_first = channel;
+    channel += channels_of(m);
+  }
+  apply_plan_to_planes(online_plan(state_->augment, epoch_seed, meta.source), state_->augment,
+                       s.input.data(), channels(), rgb_first, s.road.data(), s.valid.data(), height(),
+                       width());
+  return s;
+}
+
+CacheView prepare(const nlohmann::json& data_config, const FrameSource& source, bool* built) {
+  const std::string dir = cache_dir_for(data_config);
+  const bool complete = CacheView::is_complete(dir);
+  if (!complete) build_cache(data_config, source, dir);
+  if (built) *built = !complete;
+  return CacheView::open(dir);
+}
+
+}  // namespace roadfuse::data

@@ -1,0 +1,361 @@
+#include <catch2/catch.hpp>
+
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <cstdint>
+#include <filesystem>
+#include <set>
+
+#include "data/cache.h"
+#include "data/hash.h"
+#include "nn/atomic_file.h"
+#include "nn/threads.h"
+
+using namespace roadfuse;
+using namespace roadfuse::data;
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr int kFullHeight = 30, kFullWidth = 44;
+
+std::vector<std::string> tiny_ids() {
+  return {"um_000000", "um_000001", "um_000002", "umm_000000", "umm_000001",
+          "umm_000002", "uu_000000", "uu_000001", "uu_000002"};
+}
+
+// A frame whose content depends on its id, with rgb, "alt" and masks derived from one field.
+Frame tiny_frame(const std::string& id) {
+  const double phase = static_cast<double>(fnv1a64(id) % 1000) / 100.0;
+  Frame f;
+  f.id = id;
+  f.category = category_of(id);
+  f.rgb.create(kFullHeight, kFullWidth, CV_8UC3);
+  f.road.create(kFullHeight, kFullWidth, CV_8U);
+  f.valid.create(kFullHeight, kFullWidth, CV_8U);
+  f.lidar_valid = cv::Mat::ones(kFullHeight, kFullWidth, CV_8U);
+  cv::Mat alt(kFullHeight, kFullWidth, CV_32F);
+  for (int y = 0; y < kFullHeight; ++y)
+    for (int x = 0; x < kFullWidth; ++x) {
+      const double v = 0.5 + 0.45 * std::sin(0.2 * x + phase) * std::cos(0.17 * y - phase);
+      f.rgb.at<cv::Vec3b>(y, x) = cv::Vec3b(cv::saturate_cast<uint8_t>(255 * v),
+                                            cv::saturate_cast<uint8_t>(40 + x),
+                                            cv::saturate_cast<uint8_t>(255 * (1 - v)));
+      alt.at<float>(y, x) = static_cast<float>(-1.7 + v);
+      f.road.at<uint8_t>(y, x) = v > 0.5;
+      f.valid.at<uint8_t>(y, x) = y >= 3;
+    }
+  f.lidar["alt"] = alt;
+  return f;
+}
+
+cv::Mat tiny_normalize(const std::string& modality, const cv::Mat& raw) {
+  cv::Mat out;
+  if (modality == "rgb") {
+    cv::Mat rgb;
+    cv::cvtColor(raw, rgb, cv::COLOR_BGR2RGB);
+    rgb.convertTo(out, CV_32FC3, 1.0 / 255.0);
+  } else {
+    raw.convertTo(out, CV_32F, 1.0 / 6.0, 3.0 / 6.0);
+  }
+  return out;
+}
+
+struct TinySource {
+  std::shared_ptr<std::atomic<int>> loads = std::make_shared<std::atomic<int>>(0);
+  FrameSource source() const {
+    FrameSource s;
+    s.list_ids = [] { return tiny_ids(); };
+    auto counter = loads;
+    s.load = [counter](const std::string& id) {
+      ++*counter;
+      return tiny_frame(id);
+    };
+    s.normalize = tiny_normalize;
+    return s;
+  }
+};
+
+struct TempDir {
+  fs::path path;
+  explicit TempDir(const std::string& name) : path(fs::temp_directory_path() / name) {
+    fs::remove_all(path);
+    fs::create_directories(path);
+  }
+  ~TempDir() { fs::remove_all(path); }
+};
+
+nlohmann::json tiny_config(const fs::path& cache_dir) {
+  return {{"root", "datasets/tiny"},
+          {"inputs", {"rgb", "alt"}},
+          {"height", 15},
+          {"width", 22},
+          {"cache_dir", cache_dir.string()},
+          {"seed", 0},
+          {"test_frames", 89},  // 89 * 9 / 289 -> 3 test frames
+          {"folds", 2},
+          {"val_fraction", 0.3},
+          {"max_frames", 0},
+          {"augment",
+           {{"mode", "offline"}, {"copies", 4}, {"mirror", true}, {"elastic_alpha", 6.0},
+            {"elastic_sigma", 2.0}, {"brightness", 0.2}, {"contrast", 0.2}}},
+          {"lidar", {{"adi_radius", 3}, {"alt_clip_percentile", 0}}}};
+}
+
+// The sample the cache should hold, from the public pieces (resize, plan, normalise).
+std::vector<float> expected_input(const Frame& small, const AugmentPlan& plan, const AugmentOptions& o) {
+  const Frame f = apply_plan(small, plan, o);
+  std::vector<cv::Mat> planes;
+  cv::split(tiny_normalize("rgb", f.rgb), planes);
+  planes.push_back(tiny_normalize("alt", f.lidar.at("alt")));
+  std::vector<float> out;
+  for (const auto& p : planes) out.insert(out.end(), p.begin<float>(), p.end<float>());
+  return out;
+}
+
+Frame resized_tiny(const std::string& id, int h, int w) {
+  const Frame f = tiny_frame(id);
+  Frame s = f;
+  cv::resize(f.rgb, s.rgb, {w, h}, 0, 0, cv::INTER_AREA);
+  cv::resize(f.road, s.road, {w, h}, 0, 0, cv::INTER_NEAREST);
+  cv::resize(f.valid, s.valid, {w, h}, 0, 0, cv::INTER_NEAREST);
+  cv::resize(f.lidar_valid, s.lidar_valid, {w, h}, 0, 0, cv::INTER_NEAREST);
+  cv::resize(f.lidar.at("alt"), s.lidar["alt"], {w, h}, 0, 0, cv::INTER_LINEAR);
+  return s;
+}
+
+std::set<std::string> sources_of(const CacheView& c, const std::vector<int>& indices) {
+  std::set<std::string> out;
+  for (int i : indices) out.insert(c.info(i).source);
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("data: cache read back equals the samples written", "[data][cache]") {
+  TempDir tmp("roadfuse_test_cache_roundtrip");
+  const nlohmann::json cfg = tiny_config(tmp.path / "cache");
+  TinySource tiny;
+  bool built = false;
+  const CacheView cache = prepare(cfg, tiny.source(), &built);
+  REQUIRE(built);
+  REQUIRE(*tiny.loads == 9);
+  REQUIRE(cache.dir() == cache_dir_for(cfg));
+  REQUIRE(fs::path(cache.dir()).filename() == cache_hash(cfg));
+  REQUIRE(cache.channels() == 4);
+  REQUIRE(cache.height() == 15);
+  REQUIRE(cache.width() == 22);
+  REQUIRE(cache.splits().test.size() == 3);
+  REQUIRE(cache.size() == 3 + 6 * 4);  // test frames once, train/val frames x4
+  REQUIRE(cache.test().size() == 3);
+
+  const AugmentOptions o = augment_options_from_config(cfg);
+  const std::size_t plane = 15 * 22;
+  for (int i = 0; i < cache.size(); ++i) {
+    const SampleInfo& info = cache.info(i);
+    INFO("sample " << info.id);
+    REQUIRE(reinterpret_cast<std::uintptr_t>(cache.input(i)) % 64 == 0);
+    REQUIRE(info.category == category_of(info.source));
+    const Frame small = resized_tiny(info.source, 15, 22);
+    const auto expected = expected_input(small, offline_plan(o, 0, info.source, info.copy), o);
+    REQUIRE(std::equal(expected.begin(), expected.end(), cache.input(i)));
+    const Frame aug = apply_plan(small, offline_plan(o, 0, info.source, info.copy), o);
+    REQUIRE(std::equal(aug.road.begin<uint8_t>(), aug.road.end<uint8_t>(), cache.road(i)));
+    REQUIRE(std::equal(aug.valid.begin<uint8_t>(), aug.valid.end<uint8_t>(), cache.valid(i)));
+    if (info.copy == 0) {
+      // Independently of the augmentation code: the stored original is the resized frame.
+      const cv::Vec3b bgr = small.rgb.at<cv::Vec3b>(7, 5);
+      REQUIRE(std::abs(cache.input(i)[7 * 22 + 5] - bgr[2] / 255.0) < 1e-6);
+      REQUIRE(std::abs(cache.input(i)[3 * plane + 7 * 22 + 5] -
+                       (small.lidar.at("alt").at<float>(7, 5) / 6.0 + 0.5)) < 1e-6);
+      REQUIRE(cache.valid(i)[1 * 22 + 4] == 0);  // nearest: small row 1 <- full row 2 (invalid)
+      REQUIRE(cache.valid(i)[8 * 22 + 4] == 1);
+    }
+    if (info.copy == 1) {
+      // Copy 1 is the mirror of copy 0 (the previous sample).
+      for (int c = 0; c < 4; ++c)
+        for (int x = 0; x < 22; ++x)
+          REQUIRE(cache.input(i)[c * plane + 4 * 22 + x] == cache.input(i - 1)[c * plane + 4 * 22 + 21 - x]);
+    }
+  }
+  // Reopening reads the same bytes, with no loading.
+  const CacheView again = CacheView::open(cache.dir());
+  REQUIRE(again.size() == cache.size());
+  REQUIRE(std::equal(cache.input(5), cache.input(5) + 4 * plane, again.input(5)));
+  REQUIRE(nn::read_file(cache.dir() + "/splits.json").find(cache.splits().test.front()) != std::string::npos);
+}
+
+TEST_CASE("data: cache index lists keep every copy with its source frame", "[data][cache]") {
+  TempDir tmp("roadfuse_test_cache_grouping");
+  const CacheView cache = prepare(tiny_config(tmp.path / "cache"), TinySource{}.source());
+  const Splits& s = cache.splits();
+  const std::set<std::string> test_sources(s.test.begin(), s.test.end());
+  REQUIRE(sources_of(cache, cache.test()) == test_sources);
+  for (int i : cache.test()) REQUIRE(cache.info(i).copy == 0);
+  REQUIRE(cache.num_folds() == 2);
+  std::vector<int> all_val;
+  for (int k = 0; k < cache.num_folds(); ++k) {
+    const auto val = cache.fold_val(k), train = cache.fold_train(k);
+    REQUIRE(sources_of(cache, val) == std::set<std::string>(s.folds[k].begin(), s.folds[k].end()));
+    const auto train_sources = sources_of(cache, train);
+    for (const auto& src : sources_of(cache, val)) REQUIRE_FALSE(train_sources.count(src));
+    REQUIRE(val.size() + train.size() == cache.trainval().size());
+    REQUIRE(val.size() == s.folds[k].size() * 4);  // all four copies of each fold frame
+    for (const auto& src : test_sources) REQUIRE_FALSE(train_sources.count(src));
+    all_val.insert(all_val.end(), val.begin(), val.end());
+  }
+  std::sort(all_val.begin(), all_val.end());
+  REQUIRE(all_val == cache.trainval());
+  // Every sample of a source frame sits on the same side of every split.
+  for (int i = 0; i < cache.size(); ++i) {
+    const auto& src = cache.info(i).source;
+    const bool in_val = std::count(s.val.begin(), s.val.end(), src) > 0;
+    const auto val = cache.val();
+    REQUIRE((std::find(val.begin(), val.end(), i) != val.end()) == in_val);
+  }
+  const auto train = cache.train(), val = cache.val();
+  REQUIRE(train.size() + val.size() == 6 * 4);
+  REQUIRE(cache.originals(val).size() == s.val.size());
+  REQUIRE(sources_of(cache, train).size() + sources_of(cache, val).size() == 6);
+}
+
+TEST_CASE("data: cache key changes with sample-changing keys only", "[data][cache]") {
+  const nlohmann::json cfg = tiny_config("cache");
+  const std::string h = cache_hash(cfg);
+  REQUIRE(h.size() == 16);
+  auto with = [&](const std::string& dotted, const nlohmann::json& value) {
+    nlohmann::json c = cfg;
+    std::string pointer = "/" + dotted;
+    std::replace(pointer.begin(), pointer.end(), '.', '/');
+    c[nlohmann::json::json_pointer(pointer)] = value;
+    return cache_hash(c);
+  };
+  REQUIRE(with("augment.copies", 5) != h);
+  REQUIRE(with("augment.elastic_alpha", 7.0) != h);
+  REQUIRE(with("lidar.adi_radius", 2) != h);
+  REQUIRE(with("seed", 1) != h);
+  REQUIRE(with("height", 16) != h);
+  REQUIRE(with("inputs", nlohmann::json{"rgb"}) != h);
+  REQUIRE(with("root", "datasets/other") != h);
+  REQUIRE(with("test_frames", 10) != h);
+  REQUIRE(with("folds", 3) != h);
+  REQUIRE(with("val_fraction", 0.2) != h);
+  REQUIRE(with("max_frames", 4) != h);
+  // Not sample-changing, or the same value spelled differently.
+  REQUIRE(with("cache_dir", "elsewhere") == h);
+  REQUIRE(with("augment.elastic_alpha", 6) == h);
+  REQUIRE(with("root", "datasets/x/../tiny/") == h);
+  REQUIRE(with("root", (fs::current_path() / "datasets/tiny").string()) == h);
+}
+
+TEST_CASE("data: a changed config builds a new cache, an unchanged one is reused", "[data][cache]") {
+  TempDir tmp("roadfuse_test_cache_rebuild");
+  nlohmann::json cfg = tiny_config(tmp.path / "cache");
+  TinySource tiny;
+  bool built = false;
+  const CacheView first = prepare(cfg, tiny.source(), &built);
+  REQUIRE(built);
+  const CacheView reused = prepare(cfg, tiny.source(), &built);
+  REQUIRE_FALSE(built);
+  REQUIRE(*tiny.loads == 9);
+  REQUIRE(reused.dir() == first.dir());
+  cfg["augment"]["copies"] = 2;
+  const CacheView second = prepare(cfg, tiny.source(), &built);
+  REQUIRE(built);
+  REQUIRE(*tiny.loads == 18);
+  REQUIRE(second.dir() != first.dir());
+  REQUIRE(second.size() == 3 + 6 * 2);
+  REQUIRE(CacheView::is_complete(first.dir()));
+}
+
+TEST_CASE("data: an incomplete cache is never used", "[data][cache]") {
+  TempDir tmp("roadfuse_test_cache_partial");
+  const nlohmann::json cfg = tiny_config(tmp.path / "cache");
+  const std::string dir = cache_dir_for(cfg);
+  // A crash mid-build: samples and splits but no index.
+  fs::create_directories(dir);
+  nn::write_file_atomic(dir + "/samples.bin", std::string(1000, 'x'));
+  REQUIRE_FALSE(CacheView::is_complete(dir));
+  REQUIRE_THROWS_WITH(CacheView::open(dir), Catch::Contains(dir) && Catch::Contains("not a complete cache"));
+  TinySource tiny;
+  bool built = false;
+  CacheView cache = prepare(cfg, tiny.source(), &built);
+  REQUIRE(built);
+  REQUIRE(cache.size() == 27);
+  // A samples file that no longer matches its index (truncated) is rebuilt too.
+  fs::resize_file(dir + "/samples.bin", 100);
+  REQUIRE_FALSE(CacheView::is_complete(dir));
+  cache = prepare(cfg, tiny.source(), &built);
+  REQUIRE(built);
+  REQUIRE(CacheView::is_complete(dir));
+  // A loader that fails midway leaves no index and no temporary file behind.
+  fs::remove(dir + "/index.json");
+  FrameSource failing = tiny.source();
+  failing.load = [](const std::string& id) {
+    if (id == "umm_000001") throw std::runtime_error("image_2/umm_000001.png: cannot read");
+    return tiny_frame(id);
+  };
+  REQUIRE_THROWS_WITH(prepare(cfg, failing), Catch::Contains("umm_000001"));
+  REQUIRE_FALSE(CacheView::is_complete(dir));
+  for (const auto& entry : fs::directory_iterator(dir))
+    REQUIRE(entry.path().filename().string().find(".tmp.") == std::string::npos);
+}
+
+TEST_CASE("data: cache bytes do not depend on the thread count", "[data][cache]") {
+  TempDir tmp("roadfuse_test_cache_threads");
+  const int saved = nn::num_threads();
+  nn::set_num_threads(1);
+  const CacheView one = prepare(tiny_config(tmp.path / "one"), TinySource{}.source());
+  nn::set_num_threads(2);
+  const CacheView two = prepare(tiny_config(tmp.path / "two"), TinySource{}.source());
+  nn::set_num_threads(saved);
+  REQUIRE(nn::read_file(one.dir() + "/samples.bin") == nn::read_file(two.dir() + "/samples.bin"));
+  REQUIRE(nn::read_file(one.dir() + "/splits.json") == nn::read_file(two.dir() + "/splits.json"));
+}
+
+TEST_CASE("data: online mode stores originals and augments per epoch", "[data][cache]") {
+  TempDir tmp("roadfuse_test_cache_online");
+  nlohmann::json cfg = tiny_config(tmp.path / "cache");
+  cfg["augment"]["mode"] = "online";
+  const CacheView cache = prepare(cfg, TinySource{}.source());
+  REQUIRE(cache.size() == 9);
+  const std::size_t n = 4 * 15 * 22;
+  int changed = 0;
+  for (int i : cache.train())
+    for (uint64_t epoch = 0; epoch < 4; ++epoch) {
+      const Sample s = cache.augmented(i, epoch);
+      REQUIRE(s.input.size() == n);
+      const AugmentPlan plan = online_plan(cache.augment(), epoch, cache.info(i).source);
+      changed += !std::equal(s.input.begin(), s.input.end(), cache.input(i));
+      if (plan.identity()) REQUIRE(std::equal(s.input.begin(), s.input.end(), cache.input(i)));
+      REQUIRE(cache.augmented(i, epoch).input == s.input);
+    }
+  REQUIRE(changed > 0);
+  for (int i : cache.test()) {
+    const Sample s = cache.augmented(i, 3);
+    REQUIRE(std::equal(s.input.begin(), s.input.end(), cache.input(i)));
+  }
+}
+
+TEST_CASE("data: cache errors name the frame or the key", "[data][cache]") {
+  TempDir tmp("roadfuse_test_cache_errors");
+  nlohmann::json cfg = tiny_config(tmp.path / "cache");
+  cfg["inputs"] = {"rgb", "depth"};
+  REQUIRE_THROWS_WITH(prepare(cfg, TinySource{}.source()), Catch::Contains("depth") && Catch::Contains("um_000000"));
+  cfg["inputs"] = {"rgb", "lidar"};
+  REQUIRE_THROWS_WITH(prepare(cfg, TinySource{}.source()), Catch::Contains("data.inputs"));
+  cfg = tiny_config(tmp.path / "cache");
+  cfg.erase("height");
+  REQUIRE_THROWS_WITH(prepare(cfg, TinySource{}.source()), Catch::Contains("data.height"));
+  cfg = tiny_config(tmp.path / "cache");
+  FrameSource no_gt = TinySource{}.source();
+  no_gt.load = [](const std::string& id) {
+    Frame f = tiny_frame(id);
+    f.road = cv::Mat();
+    return f;
+  };
+  REQUIRE_THROWS_WITH(prepare(cfg, no_gt), Catch::Contains("road ground truth"));
+}
