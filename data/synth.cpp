@@ -403,16 +403,19 @@ bool hit_object(const Object& o, const Vec3& ro, const Vec3& rd, double tmax, do
   return false;
 }
 
-Hit trace(const Scene& sc, const Vec3& ro, const Vec3& rd, double tmax) {
+// Nearest hit among the ground and the candidate objects (ascending indices, so a subset that
+// holds every object the ray can hit gives exactly the result of testing them all).
+Hit trace(const Scene& sc, const Vec3& ro, const Vec3& rd, double tmax, const int* candidates, size_t count) {
   Hit hit;
   double t;
   Vec3 n;
-  for (size_t i = 0; i < sc.objects.size(); ++i) {
+  for (size_t k = 0; k < count; ++k) {
+    const int i = candidates[k];
     if (hit_object(sc.objects[i], ro, rd, std::min(hit.t, tmax), t, n)) {
       hit.t = t;
       hit.normal = n;
       hit.id = sc.objects[i].id;
-      hit.object = static_cast<int>(i);
+      hit.object = i;
     }
   }
   if (trace_ground(sc, ro, rd, std::min(hit.t, tmax), t)) {
@@ -425,11 +428,59 @@ Hit trace(const Scene& sc, const Vec3& ro, const Vec3& rd, double tmax) {
   return hit;
 }
 
-bool in_shadow(const Scene& sc, const Vec3& p) {
+// Objects binned by their bounding discs seen along the sun direction: a shadow ray from p can
+// only hit objects whose disc covers p's cell.
+struct SunGrid {
+  Vec3 e1, e2;
+  double a0 = 0, b0 = 0, cell = 1;
+  int na = 0, nb = 0;
+  std::vector<std::vector<int>> cells;
+
+  SunGrid(const Scene& sc) {
+    const Vec3 helper = std::abs(sc.sun.z()) < 0.9 ? Vec3(0, 0, 1) : Vec3(1, 0, 0);
+    e1 = sc.sun.cross(helper).normalized();
+    e2 = sc.sun.cross(e1);
+    if (sc.objects.empty()) return;
+    double a1 = -kInf, b1 = -kInf;
+    a0 = b0 = kInf;
+    for (const Object& o : sc.objects) {
+      const double a = o.bound_c.dot(e1), b = o.bound_c.dot(e2);
+      a0 = std::min(a0, a - o.bound_r);
+      b0 = std::min(b0, b - o.bound_r);
+      a1 = std::max(a1, a + o.bound_r);
+      b1 = std::max(b1, b + o.bound_r);
+    }
+    cell = std::max({0.5, (a1 - a0) / 256, (b1 - b0) / 256});
+    na = static_cast<int>((a1 - a0) / cell) + 1;
+    nb = static_cast<int>((b1 - b0) / cell) + 1;
+    cells.resize(static_cast<size_t>(na) * nb);
+    for (size_t i = 0; i < sc.objects.size(); ++i) {
+      const Object& o = sc.objects[i];
+      const double a = o.bound_c.dot(e1) - a0, b = o.bound_c.dot(e2) - b0;
+      const int ia0 = std::max(0, static_cast<int>((a - o.bound_r) / cell));
+      const int ia1 = std::min(na - 1, static_cast<int>((a + o.bound_r) / cell));
+      const int ib0 = std::max(0, static_cast<int>((b - o.bound_r) / cell));
+      const int ib1 = std::min(nb - 1, static_cast<int>((b + o.bound_r) / cell));
+      for (int ia = ia0; ia <= ia1; ++ia)
+        for (int ib = ib0; ib <= ib1; ++ib) cells[static_cast<size_t>(ia) * nb + ib].push_back(static_cast<int>(i));
+    }
+  }
+
+  const std::vector<int>* at(const Vec3& p) const {
+    if (cells.empty()) return nullptr;
+    const double a = (p.dot(e1) - a0) / cell, b = (p.dot(e2) - b0) / cell;
+    if (a < 0 || b < 0 || a >= na || b >= nb) return nullptr;
+    return &cells[static_cast<size_t>(a) * nb + static_cast<size_t>(b)];
+  }
+};
+
+bool in_shadow(const Scene& sc, const SunGrid& grid, const Vec3& p) {
+  const std::vector<int>* cell = grid.at(p);
+  if (!cell) return false;
   double t;
   Vec3 n;
-  for (const Object& o : sc.objects)
-    if (hit_object(o, p, sc.sun, 300.0, t, n)) return true;
+  for (int i : *cell)
+    if (hit_object(sc.objects[i], p, sc.sun, 300.0, t, n)) return true;
   return false;
 }
 
@@ -832,13 +883,47 @@ SynthFrame render_synthetic_frame(const SynthOptions& opt, int index) {
   fr.depth.create(H, W, CV_32F);
   nn::Rng pixel_noise(splitmix64(fseed + 1));
   const double sun_up = std::max(0.0, sc.sun.z());
+  const SunGrid sun_grid(sc);
+  // Image rectangle of each object (its bounding cube's projected corners; the whole image when
+  // the cube reaches behind the camera), and the objects that can cover each row.
+  struct ImageRect {
+    double u0, u1;
+  };
+  std::vector<ImageRect> rects(sc.objects.size());
+  std::vector<std::vector<int>> row_objects(H);
+  for (size_t i = 0; i < sc.objects.size(); ++i) {
+    const Object& o = sc.objects[i];
+    double u0 = kInf, u1 = -kInf, v0 = kInf, v1 = -kInf;
+    bool behind = false;
+    for (int corner = 0; corner < 8; ++corner) {
+      const Vec3 q = o.bound_c + o.bound_r * Vec3(corner & 1 ? 1 : -1, corner & 2 ? 1 : -1, corner & 4 ? 1 : -1);
+      const Eigen::Vector3d img = ch.A * Eigen::Vector4d(q.x(), q.y(), q.z(), 1.0);
+      if (img.z() < 0.05) {
+        behind = true;
+        break;
+      }
+      u0 = std::min(u0, img.x() / img.z());
+      u1 = std::max(u1, img.x() / img.z());
+      v0 = std::min(v0, img.y() / img.z());
+      v1 = std::max(v1, img.y() / img.z());
+    }
+    if (behind) u0 = v0 = -kInf, u1 = v1 = kInf;
+    rects[i] = {u0 - 1, u1 + 1};
+    const int r0 = static_cast<int>(std::max(0.0, std::floor(v0 - 1))), r1 = static_cast<int>(std::min(H - 1.0, std::ceil(v1 + 1)));
+    for (int r = r0; r <= r1; ++r) row_objects[r].push_back(static_cast<int>(i));
+  }
+  std::vector<int> candidates;
+  candidates.reserve(sc.objects.size());
   for (int v = 0; v < H; ++v) {
     cv::Vec3b* rgb_row = fr.rgb.ptr<cv::Vec3b>(v);
     uint8_t* id_row = fr.surface.ptr<uint8_t>(v);
     float* depth_row = fr.depth.ptr<float>(v);
     for (int u = 0; u < W; ++u) {
       const Vec3 rd = (ch.M_inv * Vec3(u + 0.5, v + 0.5, 1)).normalized();
-      const Hit hit = trace(sc, ch.centre, rd, 400.0);
+      candidates.clear();
+      for (int i : row_objects[v])
+        if (u + 0.5 >= rects[i].u0 && u + 0.5 <= rects[i].u1) candidates.push_back(i);
+      const Hit hit = trace(sc, ch.centre, rd, 400.0, candidates.data(), candidates.size());
       Rgb radiance;
       if (hit.id == kSky) {
         radiance = sky_colour(sc, rd);
@@ -849,7 +934,7 @@ SynthFrame render_synthetic_frame(const SynthOptions& opt, int index) {
         Vec3 n = hit.normal;
         if (n.dot(rd) > 0) n = -n;
         const double lambert = std::max(0.0, n.dot(sc.sun));
-        const bool shadow = lambert > 0 && in_shadow(sc, p + n * 0.02);
+        const bool shadow = lambert > 0 && in_shadow(sc, sun_grid, p + n * 0.02);
         const Rgb albedo = surface_albedo(sc, hit, p);
         const double sky_vis = 0.6 + 0.4 * std::max(0.0, n.z());
         radiance = albedo * (sc.ambient_rgb * sky_vis + sc.sun_rgb * (shadow ? 0.0 : lambert));
@@ -898,13 +983,15 @@ SynthFrame render_synthetic_frame(const SynthOptions& opt, int index) {
   const int n_az = static_cast<int>(std::lround(opt.lidar_azimuth_fov_deg / opt.lidar_azimuth_step_deg));
   nn::Rng lidar_noise(splitmix64(fseed + 2));
   const Vec3 origin(0, 0, 0);
+  std::vector<int> all_objects(sc.objects.size());
+  for (size_t i = 0; i < all_objects.size(); ++i) all_objects[i] = static_cast<int>(i);
   fr.cloud.xyzi.reserve(static_cast<size_t>(n_az) * 64 * 4);
   for (int a = 0; a < n_az; ++a) {
     const double az = (0.5 * opt.lidar_azimuth_fov_deg - (a + 0.5) * opt.lidar_azimuth_step_deg) * kPi / 180;
     for (int b = 0; b < 64; ++b) {
       const double el = elevations[b] * kPi / 180;
       const Vec3 rd(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el));
-      const Hit hit = trace(sc, origin, rd, opt.lidar_max_range_m);
+      const Hit hit = trace(sc, origin, rd, opt.lidar_max_range_m, all_objects.data(), all_objects.size());
       const double noise = lidar_noise.normal() * opt.lidar_range_noise_m;
       const double drop_draw = lidar_noise.uniform();
       const double intensity_noise = lidar_noise.normal();
