@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# roadfuse lidar-images on the real um_000000 frame: every output exists with the right size,
+# the OUT folder is created, and a missing dataset is a clear error.
+set -euo pipefail
+bin="$1"
+src="$2"
+tmp="$(mktemp -d)"
+trap 'rm -rf "$tmp"' EXIT
+out="$tmp/nested/out"  # does not exist yet: the command creates it
+
+"$bin" lidar-images --help | grep -q "Example: roadfuse lidar-images"
+"$bin" lidar-images --kitti "$src/tests/data/kitti" --frame um_000000 --out "$out" > "$tmp/log" 2>&1 || {
+  cat "$tmp/log"; exit 1; }
+grep -q "18932 points in the image" "$tmp/log"
+for name in alt adi depth intensity sparse_alt; do
+  f="$out/um_000000_$name.npy"
+  test -f "$f"
+  head -c 6 "$f" | od -An -c | grep -q "N   U   M   P   Y"
+  head -c 128 "$f" | grep -aq "'descr': '<f4', 'fortran_order': False, 'shape': (375, 1242)"
+  test "$(stat -c %s "$f")" -eq $((128 + 375 * 1242 * 4))
+done
+head -c 128 "$out/um_000000_valid.npy" | grep -aq "'descr': '|u1'"
+test "$(stat -c %s "$out/um_000000_valid.npy")" -eq $((128 + 375 * 1242))
+for name in alt adi depth intensity overlay; do
+  test -s "$out/um_000000_$name.png"
+done
+
+if "$bin" lidar-images --kitti "$out/no_such_dataset" --frame um_000000 --out "$out/x" 2> "$tmp/err"; then
+  echo "expected a missing dataset to fail"; exit 1
+fi
+grep -q "data_road_velodyne.zip" "$tmp/err"
+grep -q "roadfuse synth" "$tmp/err"
+echo "cli lidar_images: ok"
