@@ -90,8 +90,15 @@ cv::Mat BevTransform::to_bev(const cv::Mat& perspective, const std::string& what
   const size_t pixel_bytes = src.elemSize();
   const uint8_t* in = src.ptr<uint8_t>(0);
   uint8_t* dst = out.ptr<uint8_t>(0);
+  if (pixel_bytes == 1) {  // masks and probability bytes: the common case
+    for (size_t cell = 0; cell < lookup_.size(); ++cell) {
+      const int32_t s = lookup_[cell];
+      if (s >= 0) dst[cell] = in[s];
+    }
+    return out;
+  }
   for (size_t cell = 0; cell < lookup_.size(); ++cell) {
-    int32_t s = lookup_[cell];
+    const int32_t s = lookup_[cell];
     if (s >= 0) std::memcpy(dst + cell * pixel_bytes, in + size_t(s) * pixel_bytes, pixel_bytes);
   }
   return out;

@@ -84,18 +84,19 @@ RoadHistogram road_histogram(const cv::Mat& probability, const cv::Mat& road, co
   cv::Mat bytes = quantise_probability(probability, what);
   check_mask(road, bytes, what, "road");
   check_mask(valid, bytes, what, "valid");
-  RoadHistogram h;
+  // Branch-free: bin (road ? 256 : 0) + byte, counting 1 for valid pixels and 0 otherwise.
+  std::array<int64_t, 2 * kThresholdCount> counts{};
   for (int r = 0; r < bytes.rows; ++r) {
     const uint8_t* p = bytes.ptr<uint8_t>(r);
     const uint8_t* g = road.ptr<uint8_t>(r);
     const uint8_t* v = valid.ptr<uint8_t>(r);
-    for (int c = 0; c < bytes.cols; ++c) {
-      if (!v[c]) continue;
-      if (g[c])
-        ++h.road[p[c]];
-      else
-        ++h.non_road[p[c]];
-    }
+    for (int c = 0; c < bytes.cols; ++c)
+      counts[(g[c] != 0) * kThresholdCount + p[c]] += (v[c] != 0);
+  }
+  RoadHistogram h;
+  for (int b = 0; b < kThresholdCount; ++b) {
+    h.non_road[b] = counts[b];
+    h.road[b] = counts[kThresholdCount + b];
   }
   return h;
 }
