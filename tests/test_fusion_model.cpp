@@ -1,6 +1,7 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <cstdlib>
 #include <string>
 #include <vector>
 
@@ -12,12 +13,20 @@
 #include "nn/autograd.h"
 #include "nn/ops.h"
 #include "nn/rng.h"
+#include "nn/threads.h"
 
 using namespace roadfuse;
 using namespace roadfuse::fusion;
 using nlohmann::json;
 
 namespace {
+
+// These models are tiny, so OpenMP's thread start-up and contention on a busy machine cost more
+// than they save: run single-threaded unless ROADFUSE_THREADS asks otherwise.
+[[maybe_unused]] const bool kSingleThreaded = [] {
+  if (!std::getenv("ROADFUSE_THREADS")) nn::set_num_threads(1);
+  return true;
+}();
 
 json make_config(const std::string& topology, const std::vector<std::string>& inputs, int base = 2,
                  int depth = 4, bool batch_norm = false, json skip_routing = json::array()) {
@@ -77,7 +86,9 @@ TEST_CASE("fusion: every topology maps [N,C,H,W] to [N,1,H,W] at any size", "[fu
       nn::Tensor x = random_input(2, model.input_channels(), h, w, 1);
       nn::Tensor y = model.forward(x);
       CHECK(y.shape() == nn::Shape{2, 1, h, w});
-      for (int64_t i = 0; i < y.numel(); ++i) REQUIRE(std::isfinite(y.data()[i]));
+      int64_t finite = 0;
+      for (int64_t i = 0; i < y.numel(); ++i) finite += std::isfinite(y.data()[i]) ? 1 : 0;
+      CHECK(finite == y.numel());
     }
   }
 }
