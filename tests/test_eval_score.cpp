@@ -10,6 +10,7 @@
 
 #include "eval/score.h"
 #include "nn/atomic_file.h"
+#include "nn/threads.h"
 
 using namespace roadfuse;
 using namespace roadfuse::eval;
@@ -93,6 +94,16 @@ TEST_CASE("eval: score pools a prediction folder per category like the devkit", 
   CHECK(r.perspective.metrics("all").maxf == direct.metrics("all").maxf);
   CHECK(r.perspective.metrics("all").ap == direct.metrics("all").ap);
   CHECK(r.perspective.metrics("all").tp == direct.metrics("all").tp);
+
+  // Same pools whatever the thread count.
+  const int threads = nn::num_threads();
+  nn::set_num_threads(1);
+  const ScoreResult single = score_directory({t.pred, t.root, false});
+  nn::set_num_threads(threads);
+  for (const auto& name : {"um", "uu", "all"}) {
+    CHECK(single.perspective.histogram(name).road == r.perspective.histogram(name).road);
+    CHECK(single.perspective.histogram(name).non_road == r.perspective.histogram(name).non_road);
+  }
 
   const auto j = score_json(r);
   CHECK(j["frames"].size() == 2);
