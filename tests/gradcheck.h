@@ -204,7 +204,8 @@ inline GradcheckResult gradcheck(const OpFunction& op, std::vector<Tensor> input
   }
   std::ostringstream summary;
   summary << "worst norm-wise relative error " << result.worst_relative_error;
-  result.message = summary.str() + (result.ok ? "" : "\n" + report.str());
+  if (!result.ok) summary << "\n" << report.str();
+  result.message = summary.str();
   return result;
 }
 

@@ -109,9 +109,10 @@ struct ConvTransposeCase {
 }  // namespace
 
 TEST_CASE("nn: gradcheck rejects wrong backwards", "[nn][gradcheck]") {
-  // The checker itself must bite: y = 3x with a backward that is wrong in each of three ways.
+  // The checker itself must bite: y = 3x with a backward that is wrong in each of three ways: a
+  // flipped sign, assigning instead of adding, and skipping an element.
   Rng rng(7);
-  const Tensor x = random_tensor({2, 3}, rng);
+  const Tensor input = random_tensor({2, 3}, rng);
   auto op_with_backward = [](auto backward) {
     return [backward](const std::vector<Tensor>& in) {
       Tensor y = Tensor::empty(in[0].shape());
@@ -133,12 +134,12 @@ TEST_CASE("nn: gradcheck rejects wrong backwards", "[nn][gradcheck]") {
   const OpFunction forgets_one = op_with_backward([](Tensor& x, Tensor& y) {
     VecMap(x.grad(), x.numel() - 1) += 3.0f * ConstVecMap(y.grad(), y.numel() - 1);
   });
-  CHECK(gradcheck(right, {x}).ok);
-  const auto flipped = gradcheck(flipped_sign, {x});
+  CHECK(gradcheck(right, {input}).ok);
+  const auto flipped = gradcheck(flipped_sign, {input});
   CHECK_FALSE(flipped.ok);
   CHECK(flipped.worst_relative_error > 1.5);
-  CHECK_FALSE(gradcheck(assigns, {x}).ok);
-  CHECK_FALSE(gradcheck(forgets_one, {x}).ok);
+  CHECK_FALSE(gradcheck(assigns, {input}).ok);
+  CHECK_FALSE(gradcheck(forgets_one, {input}).ok);
 }
 
 TEST_CASE("nn: gradcheck conv2d", "[nn][gradcheck][conv]") {
@@ -154,16 +155,18 @@ TEST_CASE("nn: gradcheck conv2d", "[nn][gradcheck][conv]") {
   std::vector<Case> cases;
   Rng rng(11);
   for (const ConvCase& c : table) {
-    std::vector<Tensor> inputs = {random_tensor({c.N, c.C, c.H, c.W}, rng),
-                                  random_tensor({c.O, c.C, c.K, c.K}, rng)};
+    std::vector<Tensor> inputs;
+    inputs.reserve(3);
+    inputs.push_back(random_tensor({c.N, c.C, c.H, c.W}, rng));
+    inputs.push_back(random_tensor({c.O, c.C, c.K, c.K}, rng));
     if (c.bias) inputs.push_back(random_tensor({c.O}, rng));
     const Conv2dOptions o = c.options;
-    cases.push_back({"conv2d " + c.name,
+    cases.push_back({std::string("conv2d ").append(c.name),
                      [o](const std::vector<Tensor>& in) {
                        return conv2d(in[0], in[1], in.size() > 2 ? in[2] : Tensor(), o);
                      },
                      inputs});
-    cases.push_back({"conv2d reference kernel " + c.name,
+    cases.push_back({std::string("conv2d reference kernel ").append(c.name),
                      [o](const std::vector<Tensor>& in) {
                        return conv2d_via_reference(in[0], in[1], in.size() > 2 ? in[2] : Tensor(),
                                                    o);
@@ -185,16 +188,18 @@ TEST_CASE("nn: gradcheck conv_transpose2d", "[nn][gradcheck][conv]") {
   std::vector<Case> cases;
   Rng rng(12);
   for (const ConvTransposeCase& c : table) {
-    std::vector<Tensor> inputs = {random_tensor({c.N, c.C, c.H, c.W}, rng),
-                                  random_tensor({c.C, c.O, c.K, c.K}, rng)};
+    std::vector<Tensor> inputs;
+    inputs.reserve(3);
+    inputs.push_back(random_tensor({c.N, c.C, c.H, c.W}, rng));
+    inputs.push_back(random_tensor({c.C, c.O, c.K, c.K}, rng));
     if (c.bias) inputs.push_back(random_tensor({c.O}, rng));
     const ConvTranspose2dOptions o = c.options;
-    cases.push_back({"conv_transpose2d " + c.name,
+    cases.push_back({std::string("conv_transpose2d ").append(c.name),
                      [o](const std::vector<Tensor>& in) {
                        return conv_transpose2d(in[0], in[1], in.size() > 2 ? in[2] : Tensor(), o);
                      },
                      inputs});
-    cases.push_back({"conv_transpose2d reference kernel " + c.name,
+    cases.push_back({std::string("conv_transpose2d reference kernel ").append(c.name),
                      [o](const std::vector<Tensor>& in) {
                        return conv_transpose2d_via_reference(in[0], in[1],
                                                              in.size() > 2 ? in[2] : Tensor(), o);
