@@ -6,6 +6,19 @@
 
 namespace roadfuse::data {
 
+namespace {
+// The float nearest to c that still lies in c's pixel [floor(c), floor(c) + 1): rounding to float
+// must not move a point onto the next pixel (floor(float(u)) == the pixel it was binned in).
+float float_inside_pixel(double c) {
+  const double cell = std::floor(c);
+  float f = static_cast<float>(c);
+  const float upper = std::nextafter(static_cast<float>(cell + 1), static_cast<float>(cell));
+  if (f > upper) f = upper;
+  if (f < static_cast<float>(cell)) f = static_cast<float>(cell);
+  return f;
+}
+}  // namespace
+
 ProjectedPoints project_points(const PointCloud& cloud, const Calib& calib, int width, int height) {
   if (width <= 0 || height <= 0)
     throw std::runtime_error("project_points: image size " + std::to_string(width) + "x" +
@@ -37,18 +50,15 @@ ProjectedPoints project_points(const PointCloud& cloud, const Calib& calib, int 
     if (depth < nearest_depth[pixel]) {  // ties keep the first point: deterministic
       nearest_depth[pixel] = depth;
       nearest_point[pixel] = static_cast<int>(i);
-      point_u[pixel] = static_cast<float>(u);
-      point_v[pixel] = static_cast<float>(v);
+      point_u[pixel] = float_inside_pixel(u);
+      point_v[pixel] = float_inside_pixel(v);
     }
   }
-  // Float rounding can put u just at `width`; keep such points on the last pixel's edge.
-  const float max_u = std::nextafter(static_cast<float>(width), 0.0f);
-  const float max_v = std::nextafter(static_cast<float>(height), 0.0f);
   for (size_t pixel = 0; pixel < pixels; ++pixel) {
     const int i = nearest_point[pixel];
     if (i < 0) continue;
-    out.u.push_back(std::min(point_u[pixel], max_u));
-    out.v.push_back(std::min(point_v[pixel], max_v));
+    out.u.push_back(point_u[pixel]);
+    out.v.push_back(point_v[pixel]);
     out.cam_z.push_back(nearest_depth[pixel]);
     out.velo_z.push_back(cloud.z(i));
     out.intensity.push_back(cloud.intensity(i));
