@@ -881,6 +881,7 @@ SynthFrame render_synthetic_frame(const SynthOptions& opt, int index) {
   fr.rgb.create(H, W, CV_8UC3);
   fr.surface.create(H, W, CV_8U);
   fr.depth.create(H, W, CV_32F);
+  fr.shadow = cv::Mat::zeros(H, W, CV_8U);
   nn::Rng pixel_noise(splitmix64(fseed + 1));
   const double sun_up = std::max(0.0, sc.sun.z());
   const SunGrid sun_grid(sc);
@@ -918,6 +919,7 @@ SynthFrame render_synthetic_frame(const SynthOptions& opt, int index) {
     cv::Vec3b* rgb_row = fr.rgb.ptr<cv::Vec3b>(v);
     uint8_t* id_row = fr.surface.ptr<uint8_t>(v);
     float* depth_row = fr.depth.ptr<float>(v);
+    uint8_t* shadow_row = fr.shadow.ptr<uint8_t>(v);
     for (int u = 0; u < W; ++u) {
       const Vec3 rd = (ch.M_inv * Vec3(u + 0.5, v + 0.5, 1)).normalized();
       candidates.clear();
@@ -935,6 +937,7 @@ SynthFrame render_synthetic_frame(const SynthOptions& opt, int index) {
         if (n.dot(rd) > 0) n = -n;
         const double lambert = std::max(0.0, n.dot(sc.sun));
         const bool shadow = lambert > 0 && in_shadow(sc, sun_grid, p + n * 0.02);
+        shadow_row[u] = shadow;
         const Rgb albedo = surface_albedo(sc, hit, p);
         const double sky_vis = 0.6 + 0.4 * std::max(0.0, n.z());
         radiance = albedo * (sc.ambient_rgb * sky_vis + sc.sun_rgb * (shadow ? 0.0 : lambert));

@@ -89,6 +89,7 @@ struct SynthFrame {
   cv::Mat gt;       // CV_8UC3, BGR in KITTI colours: road (255,0,255), non-road (0,0,255), invalid 0
   cv::Mat surface;  // CV_8U SurfaceId the pixel's camera ray hit
   cv::Mat depth;    // CV_32F third coordinate of calib.velo_to_image()*[X 1] at the hit (0: sky)
+  cv::Mat shadow;   // CV_8U 1 where the sun faces the surface but an object blocks it (cast shadow)
   PointCloud cloud;                    // velodyne points as written to velodyne/<id>.bin
   std::vector<uint8_t> point_surface;  // SurfaceId each point was reflected by
 };

@@ -285,6 +285,7 @@ TEST_CASE("data: synthetic scenes hold the content the thesis' cases need", "[da
   opt.lidar_azimuth_fov_deg = 60;
   opt.lidar_azimuth_step_deg = 0.36;
   std::map<int, int> surface_frames;  // surface id -> frames showing it
+  int frames_with_road_shadow = 0, shadow_darker = 0;
   int frames_with_low_points = 0, marked_um = 0, marked_uu = 0, uu = 0, um = 0;
   for (int i = 0; i < opt.frames; ++i) {
     const SynthFrame fr = render_synthetic_frame(opt, i);
@@ -292,6 +293,21 @@ TEST_CASE("data: synthetic scenes hold the content the thesis' cases need", "[da
     for (int y = 0; y < fr.surface.rows; ++y)
       for (int x = 0; x < fr.surface.cols; ++x) seen.insert(fr.surface.at<uint8_t>(y, x));
     for (int id : seen) surface_frames[id]++;
+    // Hard cast shadows on the road, visibly darker than the sunlit road.
+    double lit_sum = 0, shadow_sum = 0;
+    int lit = 0, shadowed = 0;
+    for (int y = 0; y < fr.surface.rows; ++y)
+      for (int x = 0; x < fr.surface.cols; ++x) {
+        if (fr.surface.at<uint8_t>(y, x) != kRoad) continue;
+        const cv::Vec3b c = fr.rgb.at<cv::Vec3b>(y, x);
+        const double grey = (c[0] + c[1] + c[2]) / 3.0;
+        if (fr.shadow.at<uint8_t>(y, x)) shadow_sum += grey, ++shadowed;
+        else lit_sum += grey, ++lit;
+      }
+    if (shadowed > 20 && lit > 20) {
+      ++frames_with_road_shadow;
+      shadow_darker += shadow_sum / shadowed < 0.85 * lit_sum / lit;
+    }
     // The ALT outlier case: LiDAR returns metres below the road plane.
     int low = 0;
     for (size_t k = 0; k < fr.cloud.size(); ++k) {
@@ -308,6 +324,9 @@ TEST_CASE("data: synthetic scenes hold the content the thesis' cases need", "[da
       marked_um += marked;
     }
   }
+  // Most frames have shadows on the road; overcast frames (about 1 in 8) have faint ones.
+  CHECK(frames_with_road_shadow >= opt.frames / 2);
+  CHECK(shadow_darker >= opt.frames / 2);
   CHECK(marked_uu == 0);
   CHECK(marked_um >= um - 2);
   CHECK(uu > 5);
