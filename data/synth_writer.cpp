@@ -2,6 +2,7 @@
 #include <omp.h>
 
 #include <filesystem>
+#include <set>
 #include <opencv2/imgcodecs.hpp>
 #include <stdexcept>
 #include <string>
@@ -44,6 +45,22 @@ void write_synthetic_dataset(const std::string& out_dir, const SynthOptions& opt
     std::filesystem::create_directories(root + "/" + sub, ec);
     if (ec) throw std::runtime_error(root + "/" + sub + ": cannot create directory: " + ec.message());
   }
+  // A folder from an earlier, larger run would leave stray frames that the loader picks up.
+  std::set<std::string> ours;
+  for (const std::string& id : synthetic_frame_ids(options.frames)) {
+    const std::string cat = id.substr(0, id.find('_')), num = id.substr(id.find('_') + 1);
+    ours.insert("image_2/" + id + ".png");
+    ours.insert("gt_image_2/" + cat + "_road_" + num + ".png");
+    ours.insert("calib/" + id + ".txt");
+    ours.insert("velodyne/" + id + ".bin");
+  }
+  for (const char* sub : {"image_2", "gt_image_2", "calib", "velodyne"})
+    for (const auto& entry : std::filesystem::directory_iterator(root + "/" + sub)) {
+      const std::string name = std::string(sub) + "/" + entry.path().filename().string();
+      if (!ours.count(name))
+        throw std::runtime_error(root + "/" + name + ": not part of a " + std::to_string(options.frames) +
+                                 "-frame synthetic dataset; write into an empty folder (--out)");
+    }
   std::vector<std::string> errors(options.frames);
   const int threads = nn::num_threads();
   // Each frame depends only on (seed, index), so the schedule cannot change the bytes.

@@ -255,6 +255,10 @@ TEST_CASE("data: synthetic files parse in the KITTI road format", "[data][synth]
     CHECK(colours == std::set<std::tuple<int, int, int>>{{255, 0, 255}, {0, 0, 255}, {0, 0, 0}});
   }
   CHECK(categories == std::set<std::string>{"um", "umm", "uu"});
+  // Rewriting in place is fine; stray frames of an earlier, larger run are an error.
+  write_synthetic_dataset(dir.path.string(), opt);
+  REQUIRE_THROWS_WITH(write_synthetic_dataset(dir.path.string(), small_options(4)),
+                      Catch::Contains("_000001") && Catch::Contains("empty folder"));
 }
 
 TEST_CASE("data: synthetic datasets are byte-identical per seed, whatever the threads", "[data][synth]") {
