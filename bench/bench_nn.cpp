@@ -2,6 +2,7 @@
 //
 //   bench_nn [--threads T] [--reps R] [--layers] [--models early16,early32,...]
 //            [--passes train,infer] [--bases 16,32,64] [--no-gemm] [--kernels]
+//            [--builder fusion|bench]
 //
 // First an Eigen sgemm 2048^2 on T threads gives the machine's GEMM peak for this run; every
 // figure then reports seconds (median of R timed repetitions after one warm-up), images/s,
@@ -11,8 +12,11 @@
 // Per layer (--layers): every 3x3 conv shape of the U-Net at batch 4, 128x416, for each base,
 // forward and backward (dx + dw + db), through the dispatchers (with --kernels also each
 // kernel alone: reference, tiled, Winograd; dx and dw separately); the 2x2 stride-2 transposed convs; the max-pools.
-// Whole models (--models): a training step (forward, BCE with logits, backward, Adam) and an
-// inference forward pass. The last line of a model run carries the process's peak RSS.
+// Whole models (--models): a training step (forward, BCE with logits, backward, nn::Adam) and
+// an inference forward pass. The model is fusion::FusionModel built from a resolved config
+// (--builder fusion, the default: what `roadfuse train` runs), or the same network built here
+// from nn layers and initialised in PyTorch's order (--builder bench: its losses then match
+// bench/torch_unet.py's digit for digit, which checks that both sides run the same network). The last line of a model run carries the process's peak RSS.
 #include <sys/resource.h>
 
 #include <Eigen/Core>
@@ -28,6 +32,8 @@
 #include <string>
 #include <vector>
 
+#include "fusion/config.h"
+#include "fusion/model.h"
 #include "nn/allocator_stats.h"
 #include "nn/autograd.h"
 #include "nn/conv_fast.h"
@@ -35,6 +41,7 @@
 #include "nn/conv_winograd.h"
 #include "nn/layers.h"
 #include "nn/ops.h"
+#include "nn/optim.h"
 #include "nn/rng.h"
 #include "nn/tensor.h"
 #include "nn/threads.h"
@@ -57,9 +64,9 @@ double median(std::vector<double> v) {
   return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
-// Runs `body` once to warm up, then `reps` timed times; the median.
-double time_median(int reps, const std::function<void()>& body) {
-  body();
+// Runs `body` once to warm up (unless already warm), then `reps` timed times; the median.
+double time_median(int reps, const std::function<void()>& body, bool warmup = true) {
+  if (warmup) body();
   std::vector<double> times;
   for (int r = 0; r < reps; ++r) {
     const double t0 = now_seconds();
@@ -85,6 +92,7 @@ std::vector<std::string> split(const std::string& s) {
 }
 
 double g_gemm_peak = 0.0;
+std::string g_builder = "fusion";  // --builder fusion | bench
 bool g_kernels = false;  // --kernels: also time each conv kernel, not only the dispatcher
 
 void emit(const std::string& kind, const std::string& name, const std::string& pass,
@@ -384,89 +392,78 @@ struct BenchModel {
   }
 };
 
-// torch.optim.Adam (lr 1e-4, betas 0.9/0.999, eps 1e-8), one loop over each parameter.
-class BenchAdam {
- public:
-  explicit BenchAdam(std::vector<Tensor> params) : params_(std::move(params)) {
-    for (const Tensor& p : params_) {
-      m_.push_back(Tensor::zeros(p.shape()));
-      v_.push_back(Tensor::zeros(p.shape()));
-    }
-  }
-  void step() {
-    ++t_;
-    const float lr = 1e-4f, b1 = 0.9f, b2 = 0.999f, eps = 1e-8f;
-    const double bc1 = 1.0 - std::pow(0.9, t_), bc2 = 1.0 - std::pow(0.999, t_);
-    const float step_size = static_cast<float>(lr / bc1);
-    const float bc2_sqrt = static_cast<float>(std::sqrt(bc2));
-    for (std::size_t i = 0; i < params_.size(); ++i) {
-      Tensor& p = params_[i];
-      const float* g = p.grad();
-      float* w = p.data();
-      float* m = m_[i].data();
-      float* v = v_[i].data();
-      const int64_t n = p.numel();
-#pragma omp parallel for schedule(static) num_threads(nn::num_threads()) if (n > 65536)
-      for (int64_t k = 0; k < n; ++k) {
-        m[k] = b1 * m[k] + (1 - b1) * g[k];
-        v[k] = b2 * v[k] + (1 - b2) * g[k] * g[k];
-        w[k] -= step_size * m[k] / (std::sqrt(v[k]) / bc2_sqrt + eps);
-      }
-    }
-  }
-  void zero_grad() {
-    for (Tensor& p : params_) p.zero_grad();
-  }
-
- private:
-  std::vector<Tensor> params_, m_, v_;
-  int t_ = 0;
-};
+// The resolved config of a bench model: early<base> = RGB + ADI in one 4-channel stream,
+// late<base> / cross<base> = an RGB and an ADI stream; 128x416 (no padding needed), seed 0.
+nlohmann::json bench_config(const std::string& topology, int base) {
+  nlohmann::json c = fusion::default_config();
+  c["data"]["inputs"] = {"rgb", "adi"};
+  c["data"]["height"] = kHeight;
+  c["data"]["width"] = kWidth;
+  c["model"]["topology"] = topology;
+  c["model"]["base"] = base;
+  c["model"]["depth"] = kDepth;
+  c["train"]["batch"] = kBatch;
+  c["train"]["seed"] = 0;
+  return fusion::validate_config(c, "bench_nn");
+}
 
 void bench_model(const std::string& name, const std::vector<std::string>& passes, int reps) {
   nn::Rng rng(0);
-  BenchModel model(name, rng);
-  const std::vector<Tensor> params = model.parameters();
+  BenchModel reference(name, rng);  // also the FLOP count, shared by both builders
+  std::unique_ptr<fusion::FusionModel> fusion_model;
+  std::function<Tensor(const Tensor&)> forward;
+  nn::NamedTensors named;
+  if (g_builder == "fusion") {
+    const int base = std::stoi(name.substr(reference.topology.size()));
+    fusion_model = std::make_unique<fusion::FusionModel>(bench_config(reference.topology, base));
+    forward = [&](const Tensor& x) { return fusion_model->forward(x); };
+    named = fusion_model->named_parameters();
+  } else {
+    forward = [&](const Tensor& x) { return reference.forward(x); };
+    const std::vector<Tensor> params = reference.parameters();
+    for (std::size_t i = 0; i < params.size(); ++i) named.emplace_back("p" + std::to_string(i), params[i]);
+  }
   int64_t param_count = 0;
-  for (const Tensor& p : params) param_count += p.numel();
-  Tensor x = Tensor::empty({kBatch, model.input_channels, kHeight, kWidth});
+  for (const auto& [pname, p] : named) param_count += p.numel();
+  Tensor x = Tensor::empty({kBatch, reference.input_channels, kHeight, kWidth});
   Tensor target = Tensor::empty({kBatch, 1, kHeight, kWidth});
   for (int64_t i = 0; i < x.numel(); ++i) x.data()[i] = rng.uniform(0.0f, 1.0f);
   for (int64_t i = 0; i < target.numel(); ++i) target.data()[i] = rng.uniform() < 0.3f ? 1.0f : 0.0f;
-  const double gflop = model.flops.forward * 1e-9;
+  const double gflop = reference.flops.forward * 1e-9;
   for (const std::string& pass : passes) {
     nn::PoolStats before{};
     double seconds = 0.0;
     float loss_value = 0.0f;
     if (pass == "train") {
-      BenchAdam adam(params);
+      nn::AdamOptions options;
+      options.lr = 1e-4;
+      nn::Adam adam(named, options);
       auto step = [&] {
         adam.zero_grad();
-        Tensor loss = nn::binary_cross_entropy_with_logits(model.forward(x), target);
+        Tensor loss = nn::binary_cross_entropy_with_logits(forward(x), target);
         loss.backward();
         adam.step();
         loss_value = loss.item();
       };
-      step();  // the first step sizes the pool; the timed ones should reuse it
+      step();  // warm-up: sizes the buffer pool; the timed steps should reuse it
       before = nn::pool_stats();
-      seconds = time_median(reps, step);
+      seconds = time_median(reps, step, /*warmup=*/false);
     } else if (pass == "infer") {
       nn::NoGradGuard no_grad;
-      auto forward = [&] { loss_value = model.forward(x).data()[0]; };
-      forward();
+      auto infer = [&] { loss_value = forward(x).data()[0]; };
+      infer();
       before = nn::pool_stats();
-      seconds = time_median(reps, forward);
+      seconds = time_median(reps, infer, /*warmup=*/false);
     } else {
       throw std::invalid_argument("--passes: unknown pass '" + pass + "' (train or infer)");
     }
     const nn::PoolStats after = nn::pool_stats();
-    char extra[320];
+    char extra[360];
     std::snprintf(extra, sizeof extra,
-                  ",\"params\":%lld,\"fresh_allocs_per_step\":%.1f,\"pool_mb\":%.1f,"
-                  "\"peak_rss_mb\":%.1f,\"value\":%.6f",
-                  static_cast<long long>(param_count),
-                  static_cast<double>(after.fresh_allocations - before.fresh_allocations) /
-                      (reps + 1),
+                  ",\"builder\":\"%s\",\"params\":%lld,\"fresh_allocs_per_step\":%.1f,"
+                  "\"pool_mb\":%.1f,\"peak_rss_mb\":%.1f,\"value\":%.6f",
+                  g_builder.c_str(), static_cast<long long>(param_count),
+                  static_cast<double>(after.fresh_allocations - before.fresh_allocations) / reps,
                   (after.pooled_bytes + after.live_bytes) / 1048576.0, peak_rss_mb(),
                   static_cast<double>(loss_value));
     emit("model", name, pass, seconds, pass == "train" ? 3 * gflop : gflop, extra);
@@ -492,6 +489,11 @@ int main(int argc, char** argv) {
       else if (arg == "--layers") layers = true;
       else if (arg == "--no-gemm") gemm = false;
       else if (arg == "--kernels") g_kernels = true;
+      else if (arg == "--builder") {
+        g_builder = value();
+        if (g_builder != "fusion" && g_builder != "bench")
+          throw std::invalid_argument("--builder: expected fusion or bench, got '" + g_builder + "'");
+      }
       else if (arg == "--models") models = split(value());
       else if (arg == "--passes") passes = split(value());
       else if (arg == "--bases") {
@@ -500,7 +502,7 @@ int main(int argc, char** argv) {
       } else if (arg == "--help" || arg == "-h") {
         std::printf(
             "usage: bench_nn [--threads T] [--reps R] [--layers] [--models early16,early32,"
-            "early64,late32,cross32] [--passes train,infer] [--bases 16,32,64] [--no-gemm] [--kernels]\n");
+            "early64,late32,cross32] [--passes train,infer] [--bases 16,32,64] [--no-gemm] [--kernels] [--builder fusion|bench]\n");
         return 0;
       } else {
         throw std::invalid_argument("unknown argument '" + arg + "' (see --help)");

@@ -6,7 +6,8 @@
 #
 # Environment: THREADS (default: all cores), ROUNDS (alternations, default 2), REPS (timed
 # repetitions per figure, default 3), LAYERS=1 (also the per-layer figures), MODELS (default
-# early16,early32,early64,late32,cross32), BENCH_NN (a prebuilt bench_nn), OUT (result folder).
+# early16,early32,late32,cross32,early64), BENCH_NN (a prebuilt bench_nn), OUT (result folder),
+# REPORT_ONLY=1 (only print the tables of the results already in OUT, e.g. of an interrupted run).
 # Each model runs in its own process, ours then PyTorch's, round after round (A B A B), so both
 # see the same machine load; the peak RSS of a model's process is that of its training step.
 # Prints a ratio table (ratio = PyTorch time / our time, > 1 means we are faster) and, as the
@@ -18,13 +19,15 @@ THREADS=${THREADS:-$(nproc)}
 ROUNDS=${ROUNDS:-2}
 REPS=${REPS:-3}
 LAYERS=${LAYERS:-0}
-MODELS=${MODELS:-early16,early32,early64,late32,cross32}
+MODELS=${MODELS:-early16,early32,late32,cross32,early64}
+REPORT_ONLY=${REPORT_ONLY:-0}
 OUT=${OUT:-$(mktemp -d /tmp/roadfuse-compare.XXXXXX)}
 PYTHON=/usr/bin/python3  # Debian's interpreter, where python3-torch lives
 mkdir -p "$OUT"
 log() { echo "compare.sh: $*" >&2; }
 
 # --- the PyTorch side: Debian's python3-torch with OpenBLAS ---
+if [ "$REPORT_ONLY" != 1 ]; then
 if ! "$PYTHON" -c "import torch" 2>/dev/null || ! ls /usr/lib/x86_64-linux-gnu/openblas-pthread/libblas.so.3 >/dev/null 2>&1; then
   log "installing python3-torch and OpenBLAS (apt-get)"
   SUDO=""
@@ -65,6 +68,7 @@ for round in $(seq 1 "$ROUNDS"); do
     torch_side --no-gemm --models "$model" --reps "$REPS" >> "$OUT/models_torch.jsonl"
   done
 done
+fi
 
 "$PYTHON" - "$OUT" <<'PY'
 import glob, json, os, statistics, sys

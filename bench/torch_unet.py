@@ -36,8 +36,9 @@ def emit(kind, name, pass_, seconds, gflop, **extra):
     print(json.dumps(record, separators=(",", ":")), flush=True)
 
 
-def time_median(reps, body):
-    body()
+def time_median(reps, body, warmup=True):
+    if warmup:
+        body()
     times = []
     for _ in range(reps):
         t0 = time.perf_counter()
@@ -220,14 +221,14 @@ def bench_model(name, passes, reps):
                 loss.backward()
                 opt.step()
                 value[0] = loss.item()
-            step()
-            seconds = time_median(reps, step)
+            step()  # warm-up
+            seconds = time_median(reps, step, warmup=False)
         elif pass_ == "infer":
             def forward():
                 with torch.no_grad():
                     value[0] = float(model(x)[0, 0, 0, 0])
             forward()
-            seconds = time_median(reps, forward)
+            seconds = time_median(reps, forward, warmup=False)
         else:
             raise SystemExit(f"torch_unet.py: --passes: unknown pass '{pass_}'")
         emit("model", name, pass_, seconds, 3 * gflop if pass_ == "train" else gflop,

@@ -8,8 +8,10 @@
 // huge pages. Requests are rounded up (to 64 KiB, or 2 MiB from 2 MiB on) and served only by an
 // idle buffer of exactly that size: best-fit would let a small request steal the buffer a later,
 // larger one needs, and one step would then never settle. With exact sizes, a repeated step
-// finds every size it needs idle. If the idle pool exceeds kMaxIdle on a miss (the shapes
-// changed), it is returned to the OS first, so a new model or resolution does not pin old memory.
+// finds every size it needs idle. Between steps nearly everything is idle (all activations of
+// the last step), so the pool must not shrink just because it is large; only beyond kMaxIdle on
+// a miss (shapes changed a lot) is it returned to the OS first. release_pooled_buffers()
+// (nn/allocator_stats.h) hands idle memory back explicitly, e.g. after training a model.
 // ROADFUSE_POOL=0 turns pooling off (for measurements).
 #include <sys/mman.h>
 
@@ -30,7 +32,7 @@ constexpr std::size_t kAlign = 64;
 constexpr std::size_t kHugePage = std::size_t{2} << 20;
 constexpr std::size_t kPoolMin = std::size_t{256} << 10;
 constexpr std::size_t kPoolGranule = std::size_t{64} << 10;
-constexpr std::size_t kMaxIdle = std::size_t{1} << 30;
+constexpr std::size_t kMaxIdle = std::size_t{4} << 30;
 
 void* allocate_from_os(std::size_t bytes) {
   const bool huge = bytes >= kHugePage;
