@@ -12,6 +12,11 @@
 // same scene from the velodyne origin. Pixel (x, y) is the ray through (x + 0.5, y + 0.5), the
 // pixel-centre convention of data/projection.h, so every point lies on a surface the image shows.
 //
+// Frequencies per frame: about 15% embankments and 12% bridges (LiDAR returns metres below the
+// road), 30% sidewalks with an asphalt-like colour close to the road's (RGB-only hard case),
+// 12% overcast (soft light); otherwise the sun is mostly to the side, so buildings, trees, poles
+// and cars cast hard shadows across the road. uu frames have no lane paint and mostly no curbs.
+//
 // Ground truth: a pixel is road when the camera ray hits the road surface or its lane paint
 // (sidewalks, curbs and shoulders are not road). Pixels within `invalid_band_px` (Chebyshev
 // distance) of a road/non-road label change are invalid (black), like the thin unlabelled
