@@ -1,6 +1,9 @@
 // Dispatchers behind conv2d / conv_transpose2d: the fastest kernel that supports a geometry.
 // The row-tiled implicit GEMM (nn/conv_fast.cpp) handles every conv2d geometry; transposed
 // convs other than the non-overlapping stride == K case fall back to the reference kernels.
+// Winograd F(2x2,3x3) (nn/conv_winograd.h) is tested but not dispatched: with its scalar
+// transforms it measured no faster than the tiled GEMM on the U-Net's shapes (2-core Zen 5),
+// so it waits for vectorised transforms.
 #include "nn/conv_fast.h"
 #include "nn/conv_kernels.h"
 
