@@ -75,7 +75,7 @@ if(ROADFUSE_BUILD_TESTS)
         ROADFUSE_TEST_DATA="${CMAKE_SOURCE_DIR}/tests/data"
         ROADFUSE_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
         ROADFUSE_BINARY="$<TARGET_FILE:roadfuse>")
-      add_dependencies(test_${area} roadfuse)
+      # Tests that run the binary find it built: scripts/test.sh builds everything before ctest.
       catch_discover_tests(test_${area} WORKING_DIRECTORY ${CMAKE_BINARY_DIR} PROPERTIES TIMEOUT 600)
     endif()
   endforeach()
