@@ -1,0 +1,51 @@
+#!/usr/bin/env bash
+# Bad input to the training commands: each fails with a clear message and a non-zero status.
+# Usage: train_errors.sh ROADFUSE_BINARY SOURCE_DIR
+set -u
+bin="$1"
+src="$2"
+work="$(mktemp -d)"
+trap 'rm -rf "$work"' EXIT
+cd "$work"
+failures=0
+
+# expect_failure "what" "pattern" command...: the command must exit non-zero and print pattern.
+expect_failure() {
+  local what="$1" pattern="$2"
+  shift 2
+  local out status
+  out="$("$@" 2>&1)"
+  status=$?
+  if [ "$status" -eq 0 ]; then
+    echo "FAIL: $what: exited 0"; failures=$((failures + 1)); return
+  fi
+  if ! grep -qiF -- "$pattern" <<<"$out"; then
+    echo "FAIL: $what: output lacks '$pattern':"; echo "$out" | sed 's/^/    /'; failures=$((failures + 1)); return
+  fi
+  echo "ok: $what (status $status)"
+}
+
+config="$src/configs/demo/early_rgb_adi.json"
+
+expect_failure "missing dataset names KITTI and synth" "roadfuse synth" \
+  "$bin" train "$config" --set data.root="$work/no_such_dataset" --out "$work/run1"
+expect_failure "missing dataset names the folder" "no_such_dataset" \
+  "$bin" train "$config" --set data.root="$work/no_such_dataset" --out "$work/run1"
+expect_failure "unknown config key" "did you mean train.epochs" \
+  "$bin" train "$config" --set train.epoch=3
+expect_failure "wrong type" "train.lr" \
+  "$bin" train "$config" --set train.lr='"fast"'
+expect_failure "missing config file" "nope.json" \
+  "$bin" train "$work/nope.json"
+expect_failure "cv of an unknown key" "model.topologyy" \
+  "$bin" cv "$config" --set model.topologyy=early
+
+# An unwritable output folder: a file where the folder should be.
+"$bin" synth --out "$work/ds" --frames 6 --seed 1 --width 160 --height 64 >/dev/null
+touch "$work/blocked"
+expect_failure "unwritable output folder" "blocked" \
+  "$bin" train "$config" --set data.root="$work/ds" --set data.cache_dir="$work/cache" \
+  --set data.test_frames=30 --set train.epochs=1 --out "$work/blocked/run"
+
+if [ "$failures" -ne 0 ]; then echo "$failures check(s) failed"; exit 1; fi
+echo "all checks passed"

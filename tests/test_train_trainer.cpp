@@ -1,0 +1,181 @@
+// The trainer on small in-memory samples: it learns, checkpoints, resumes bit-exactly after an
+// interrupt, and stops with a clear message on a NaN loss.
+#include <catch2/catch.hpp>
+
+#include <csignal>
+#include <filesystem>
+#include <numeric>
+
+#include "fusion/config.h"
+#include "nn/atomic_file.h"
+#include "nn/rng.h"
+#include "nn/threads.h"
+#include "train/interrupt.h"
+#include "train/metrics_log.h"
+#include "train/trainer.h"
+
+using namespace roadfuse;
+namespace fs = std::filesystem;
+
+namespace {
+
+// Road is the lower part of the image below a random horizon; the single input channel is
+// brighter on the road, plus noise. Two categories so evaluation pools by category.
+class ToySamples : public train::SampleSet {
+ public:
+  ToySamples(int count, int h, int w, uint64_t seed) : h_(h), w_(w) {
+    nn::Rng rng(seed);
+    for (int i = 0; i < count; ++i) {
+      std::vector<float> x(static_cast<std::size_t>(h * w)), road(x.size()), valid(x.size(), 1.0f);
+      const int horizon = h / 3 + static_cast<int>(rng.below(static_cast<uint32_t>(h / 3)));
+      for (int r = 0; r < h; ++r)
+        for (int c = 0; c < w; ++c) {
+          const bool on_road = r >= horizon;
+          const std::size_t k = static_cast<std::size_t>(r * w + c);
+          road[k] = on_road ? 1.0f : 0.0f;
+          x[k] = (on_road ? 0.7f : 0.3f) + rng.uniform(-0.15f, 0.15f);
+        }
+      valid[0] = 0.0f;  // one invalid pixel per sample
+      inputs_.push_back(x);
+      roads_.push_back(road);
+      valids_.push_back(valid);
+    }
+  }
+  int64_t size() const override { return static_cast<int64_t>(inputs_.size()); }
+  int channels() const override { return 1; }
+  int height() const override { return h_; }
+  int width() const override { return w_; }
+  void copy(int64_t i, int, float* input, float* road, float* valid) const override {
+    const auto k = static_cast<std::size_t>(i);
+    std::copy(inputs_[k].begin(), inputs_[k].end(), input);
+    std::copy(roads_[k].begin(), roads_[k].end(), road);
+    std::copy(valids_[k].begin(), valids_[k].end(), valid);
+  }
+  std::string source_id(int64_t i) const override {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%s_%06lld", i % 2 ? "um" : "uu", static_cast<long long>(i));
+    return buf;
+  }
+  std::string category(int64_t i) const override { return i % 2 ? "um" : "uu"; }
+
+ private:
+  int h_, w_;
+  std::vector<std::vector<float>> inputs_, roads_, valids_;
+};
+
+nlohmann::json toy_config(int epochs) {
+  nlohmann::json c = fusion::default_config();
+  c["data"]["inputs"] = {"alt"};
+  c["data"]["height"] = 24;
+  c["data"]["width"] = 20;
+  c["model"]["topology"] = "single";
+  c["model"]["depth"] = 2;
+  c["model"]["base"] = 4;
+  c["train"]["epochs"] = epochs;
+  c["train"]["batch"] = 4;
+  c["train"]["lr"] = 3e-3;
+  c["train"]["log_every"] = 1;
+  return fusion::validate_config(c, "toy config");
+}
+
+train::Subset all_of(const train::SampleSet& set, int64_t begin, int64_t end) {
+  train::Subset s{&set, {}};
+  for (int64_t i = begin; i < end; ++i) s.indices.push_back(i);
+  return s;
+}
+
+std::string temp_dir(const std::string& name) {
+  const fs::path p = fs::temp_directory_path() / ("roadfuse_test_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(p);
+  return p.string();
+}
+
+std::vector<double> step_losses(const std::string& dir) {
+  std::vector<double> out;
+  const train::MetricsLog log(dir);
+  for (const auto& r : log.records())
+    if (r.at("kind") == "step") out.push_back(r.at("loss").get<double>());
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("train: a small U-Net learns the toy road and keeps best and last checkpoints",
+          "[train][trainer]") {
+  nn::set_num_threads(2);
+  ToySamples samples(24, 24, 20, 1);
+  train::TrainOptions o;
+  o.config = toy_config(6);
+  o.out_dir = temp_dir("learn");
+  const train::TrainResult r = train_model(o, all_of(samples, 0, 16), all_of(samples, 16, 24));
+  REQUIRE(r.finished);
+  REQUIRE(r.epochs_done == 6);
+  REQUIRE(r.steps == 6 * 4);
+  CHECK(r.best_val_maxf > 0.9);
+  CHECK(fs::exists(o.out_dir + "/best.safetensors"));
+  CHECK(fs::exists(o.out_dir + "/last.safetensors"));
+  CHECK(fs::exists(o.out_dir + "/last.optim.safetensors"));
+  CHECK(fs::exists(o.out_dir + "/config.resolved.json"));
+  CHECK(fs::exists(o.out_dir + "/metrics.csv"));
+  const std::vector<double> losses = step_losses(o.out_dir);
+  REQUIRE(losses.size() == 24);
+  const double first_epoch = std::accumulate(losses.begin(), losses.begin() + 4, 0.0) / 4;
+  const double last_epoch = std::accumulate(losses.end() - 4, losses.end(), 0.0) / 4;
+  CHECK(last_epoch < 0.9 * first_epoch);
+  fs::remove_all(o.out_dir);
+}
+
+TEST_CASE("train: an interrupted run resumes to the same numbers as an uninterrupted one",
+          "[train][trainer][resume]") {
+  nn::set_num_threads(2);
+  ToySamples samples(20, 24, 20, 2);
+  const train::Subset train = all_of(samples, 0, 14), val = all_of(samples, 14, 20);
+
+  train::TrainOptions straight;
+  straight.config = toy_config(3);
+  straight.out_dir = temp_dir("straight");
+  const train::TrainResult a = train_model(straight, train, val);
+  REQUIRE(a.finished);
+
+  train::TrainOptions broken = straight;
+  broken.out_dir = temp_dir("broken");
+  // A real SIGINT in the middle of epoch 2 (14 samples = 4 steps per epoch; step 6 is mid-epoch).
+  broken.after_step = [](int64_t step) {
+    if (step == 6) std::raise(SIGINT);
+  };
+  const train::TrainResult b = train_model(broken, train, val);
+  REQUIRE(b.interrupted);
+  REQUIRE_FALSE(b.finished);
+  train::clear_interrupt();
+
+  train::TrainOptions resumed = broken;
+  resumed.after_step = nullptr;
+  resumed.resume = true;
+  const train::TrainResult c = train_model(resumed, train, val);
+  REQUIRE(c.finished);
+  CHECK(c.steps == a.steps);
+  CHECK(c.best_val_maxf == a.best_val_maxf);
+  CHECK(step_losses(resumed.out_dir) == step_losses(straight.out_dir));
+  // The final weights are bit-identical: compare the tensor bytes (metadata holds no paths).
+  CHECK(nn::read_file(straight.out_dir + "/last.safetensors") ==
+        nn::read_file(resumed.out_dir + "/last.safetensors"));
+  fs::remove_all(straight.out_dir);
+  fs::remove_all(broken.out_dir);
+}
+
+TEST_CASE("train: resume without a checkpoint and a NaN loss are clear errors", "[train][trainer]") {
+  nn::set_num_threads(2);
+  ToySamples samples(8, 24, 20, 3);
+  train::TrainOptions o;
+  o.config = toy_config(1);
+  o.out_dir = temp_dir("errors");
+  o.resume = true;
+  REQUIRE_THROWS_WITH(train_model(o, all_of(samples, 0, 8), all_of(samples, 0, 0)),
+                      Catch::Contains("no checkpoint to resume from"));
+  o.resume = false;
+  o.config["train"]["lr"] = 1e30;  // diverges at once
+  o.config["train"]["epochs"] = 3;
+  REQUIRE_THROWS_WITH(train_model(o, all_of(samples, 0, 8), all_of(samples, 0, 0)),
+                      Catch::Contains("loss became") && Catch::Contains("train.lr"));
+  fs::remove_all(o.out_dir);
+}

@@ -1,0 +1,71 @@
+#include "train/checkpoint_io.h"
+
+#include <stdexcept>
+
+#include "nn/checkpoint.h"
+
+namespace roadfuse::train {
+
+namespace {
+
+constexpr char kStateKey[] = "trainer_state";
+
+// Two configs describe the same architecture when their model sections and inputs agree.
+std::string architecture_difference(const nlohmann::json& stored, const nlohmann::json& wanted) {
+  if (stored.at("model") != wanted.at("model"))
+    return "model section " + stored.at("model").dump() + " vs " + wanted.at("model").dump();
+  if (stored.at("data").at("inputs") != wanted.at("data").at("inputs"))
+    return "data.inputs " + stored.at("data").at("inputs").dump() + " vs " +
+           wanted.at("data").at("inputs").dump();
+  return "";
+}
+
+}  // namespace
+
+void save_run_checkpoint(const std::string& path, const fusion::FusionModel& model,
+                         const nn::Optimizer* optimizer, const nlohmann::json& config,
+                         const RunState& state) {
+  const nlohmann::json s = {{"step_in_epoch", state.step_in_epoch},
+                            {"best_val_maxf", state.best_val_maxf},
+                            {"best_epoch", state.best_epoch},
+                            {"stale_epochs", state.stale_epochs},
+                            {"finished", state.finished},
+                            {"fold", state.fold}};
+  nn::save_checkpoint(nn::checkpoint_paths_for(path), model, optimizer, config, state.epoch,
+                      state.step, {{kStateKey, s.dump()}});
+}
+
+nlohmann::json checkpoint_config(const std::string& path) {
+  return nn::read_checkpoint_info(path).config;
+}
+
+RunState load_run_checkpoint(const std::string& path, fusion::FusionModel& model,
+                             nn::Optimizer* optimizer, const nlohmann::json& config) {
+  const nn::CheckpointInfo stored = nn::read_checkpoint_info(path);
+  const std::string difference = architecture_difference(stored.config, config);
+  if (!difference.empty())
+    throw std::runtime_error(path + ": the checkpoint is of a different architecture than the config (" +
+                             difference + ")");
+  const nn::CheckpointInfo info = nn::load_checkpoint(nn::checkpoint_paths_for(path), model, optimizer);
+  RunState state;
+  state.epoch = info.epoch;
+  state.step = info.step;
+  const auto it = info.metadata.find(kStateKey);
+  if (it != info.metadata.end()) {
+    nlohmann::json s;
+    try {
+      s = nlohmann::json::parse(it->second);
+      state.step_in_epoch = s.at("step_in_epoch").get<int64_t>();
+      state.best_val_maxf = s.at("best_val_maxf").get<double>();
+      state.best_epoch = s.at("best_epoch").get<int>();
+      state.stale_epochs = s.at("stale_epochs").get<int>();
+      state.finished = s.at("finished").get<bool>();
+      state.fold = s.at("fold").get<int>();
+    } catch (const nlohmann::json::exception& e) {
+      throw std::runtime_error(path + ": metadata '" + kStateKey + "': " + e.what());
+    }
+  }
+  return state;
+}
+
+}  // namespace roadfuse::train

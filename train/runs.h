@@ -1,0 +1,47 @@
+#pragma once
+// The runs behind the CLI: one training run, a cross-validation, an ablation grid, and
+// evaluating or applying a checkpoint. Each writes into a run folder and can be resumed.
+#include <nlohmann/json.hpp>
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "train/samples.h"
+#include "train/trainer.h"
+
+namespace roadfuse::train {
+
+// The samples of a config's data section (from the cache, built if needed) and its splits as
+// sample indices. Training subsets hold every augmented copy; test holds originals only.
+struct Dataset {
+  std::string root;  // the KITTI layout root
+  std::unique_ptr<SampleSet> samples;
+  std::vector<int64_t> test, train, val;
+  std::vector<std::vector<int64_t>> fold_train, fold_val;
+  Subset subset(const std::vector<int64_t>& indices) const { return {samples.get(), indices}; }
+};
+Dataset open_dataset(const nlohmann::json& config);
+
+struct RunOutcome {
+  TrainResult training;
+  nlohmann::json test_scores;  // scores_to_json of the best checkpoint on the test frames
+};
+
+// Trains fold `fold` (or the plain train/val split when fold < 0) into out_dir, then scores the
+// best checkpoint on the test frames into out_dir/metrics.json. A finished run folder is not
+// trained again; an interrupted one continues when `resume` is set.
+RunOutcome run_training(const nlohmann::json& config, const Dataset& dataset, int fold,
+                        const std::string& out_dir, bool resume, const std::string& label);
+
+// Every fold into out_dir/fold_<k>, then out_dir/report.{md,csv,json}. Finished folds are skipped.
+nlohmann::json run_cross_validation(const nlohmann::json& config, const std::string& out_dir,
+                                    const std::string& model_name);
+
+// Every run of a grid file as a cross-validation into out_dir/<run name>/, then the ablation
+// table out_dir/ablation.{md,csv,json}. Finished runs are skipped; a failed run is reported
+// and the others go on. Returns the number of failed runs.
+int run_ablation(const std::string& grid_path, const std::vector<std::string>& overrides,
+                 const std::string& out_dir);
+
+}  // namespace roadfuse::train

@@ -1,0 +1,274 @@
+#include "train/trainer.h"
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <numeric>
+#include <stdexcept>
+
+#include "data/hash.h"
+#include "fusion/config.h"
+#include "nn/autograd.h"
+#include "nn/lr_schedule.h"
+#include "nn/optim.h"
+#include "nn/rng.h"
+#include "nn/threads.h"
+#include "train/checkpoint_io.h"
+#include "train/interrupt.h"
+#include "train/metrics_log.h"
+#include "train/progress.h"
+
+namespace roadfuse::train {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Batch {
+  nn::Tensor input, road, valid;
+};
+
+Batch make_batch(const Subset& subset, const std::vector<int64_t>& order, int64_t begin,
+                 int64_t end, int epoch = -1) {
+  const SampleSet& set = *subset.set;
+  const int64_t n = end - begin;
+  const int64_t c = set.channels(), h = set.height(), w = set.width();
+  Batch b{nn::Tensor::empty({n, c, h, w}), nn::Tensor::empty({n, 1, h, w}),
+          nn::Tensor::empty({n, 1, h, w})};
+  for (int64_t i = 0; i < n; ++i) {
+    const int64_t sample = subset.indices[static_cast<std::size_t>(order[static_cast<std::size_t>(begin + i)])];
+    set.copy(sample, epoch, b.input.data() + i * c * h * w, b.road.data() + i * h * w,
+             b.valid.data() + i * h * w);
+  }
+  return b;
+}
+
+std::vector<int64_t> identity_order(int64_t n) {
+  std::vector<int64_t> order(static_cast<std::size_t>(n));
+  std::iota(order.begin(), order.end(), 0);
+  return order;
+}
+
+// Fisher-Yates with our own RNG, seeded by (train.seed, epoch): independent of how the run
+// was interrupted and resumed.
+std::vector<int64_t> epoch_order(int64_t n, int64_t seed, int epoch) {
+  std::vector<int64_t> order = identity_order(n);
+  nn::Rng rng(data::seed_from_key("shuffle/" + std::to_string(seed) + "/" + std::to_string(epoch)));
+  for (int64_t i = n - 1; i > 0; --i)
+    std::swap(order[static_cast<std::size_t>(i)],
+              order[rng.below(static_cast<uint32_t>(i + 1))]);
+  return order;
+}
+
+void check_compatible(const Subset& subset, const fusion::FusionModel& model, const char* what) {
+  if (!subset.set) throw std::invalid_argument(std::string(what) + ": no sample set");
+  if (subset.set->channels() != model.input_channels())
+    throw std::runtime_error(std::string(what) + ": samples have " +
+                             std::to_string(subset.set->channels()) +
+                             " input channels, the model expects " +
+                             std::to_string(model.input_channels()));
+}
+
+}  // namespace
+
+nn::Tensor training_loss(const nn::Tensor& logits, const nn::Tensor& road, const nn::Tensor& valid,
+                         const nlohmann::json& train_config) {
+  const std::string kind = train_config.at("loss").get<std::string>();
+  const float pos_weight = train_config.at("pos_weight").get<float>();
+  if (kind == "bce") return nn::binary_cross_entropy_with_logits(logits, road, valid, pos_weight);
+  if (kind == "dice") return nn::soft_dice_loss(logits, road, valid);
+  if (kind == "bce_dice")
+    return nn::add(nn::binary_cross_entropy_with_logits(logits, road, valid, pos_weight),
+                   nn::soft_dice_loss(logits, road, valid));
+  throw std::runtime_error("train.loss: unknown loss '" + kind + "' (expected bce, dice or bce_dice)");
+}
+
+std::vector<cv::Mat> predict_subset(fusion::FusionModel& model, const Subset& subset,
+                                    int64_t begin, int64_t end) {
+  check_compatible(subset, model, "predict");
+  nn::NoGradGuard no_grad;
+  model.eval();
+  const std::vector<int64_t> order = identity_order(subset.size());
+  Batch b = make_batch(subset, order, begin, end);
+  nn::Tensor prob = nn::sigmoid(model.forward(b.input));
+  const int h = subset.set->height(), w = subset.set->width();
+  std::vector<cv::Mat> out;
+  for (int64_t i = 0; i < end - begin; ++i)
+    out.push_back(cv::Mat(h, w, CV_32F, prob.data() + i * h * w).clone());
+  return out;
+}
+
+double evaluate_subset(fusion::FusionModel& model, const Subset& subset, int batch,
+                       const nlohmann::json& train_config, eval::RoadEvaluator& evaluator) {
+  check_compatible(subset, model, "evaluate");
+  nn::NoGradGuard no_grad;
+  model.eval();
+  const std::vector<int64_t> order = identity_order(subset.size());
+  const int h = subset.set->height(), w = subset.set->width();
+  double loss_sum = 0.0, weight_sum = 0.0;
+  for (int64_t begin = 0; begin < subset.size(); begin += batch) {
+    const int64_t end = std::min<int64_t>(begin + batch, subset.size());
+    Batch b = make_batch(subset, order, begin, end);
+    nn::Tensor logits = model.forward(b.input);
+    const double valid_pixels = b.valid.vec().sum();
+    loss_sum += training_loss(logits, b.road, b.valid, train_config).item() * valid_pixels;
+    weight_sum += valid_pixels;
+    nn::Tensor prob = nn::sigmoid(logits);
+    for (int64_t i = 0; i < end - begin; ++i) {
+      const int64_t sample = subset.indices[static_cast<std::size_t>(begin + i)];
+      cv::Mat p(h, w, CV_32F, prob.data() + i * h * w);
+      cv::Mat road, valid;
+      cv::Mat(h, w, CV_32F, b.road.data() + i * h * w).convertTo(road, CV_8U);
+      cv::Mat(h, w, CV_32F, b.valid.data() + i * h * w).convertTo(valid, CV_8U);
+      evaluator.add(p, road, valid, subset.set->category(sample), subset.set->source_id(sample));
+    }
+  }
+  return weight_sum > 0 ? loss_sum / weight_sum : 0.0;
+}
+
+TrainResult train_model(const TrainOptions& options, const Subset& train, const Subset& val) {
+  const nlohmann::json& config = options.config;
+  const nlohmann::json& tc = config.at("train");
+  const int epochs = tc.at("epochs").get<int>();
+  const int batch = tc.at("batch").get<int>();
+  const int64_t seed = tc.at("seed").get<int64_t>();
+  const int log_every = std::max(1, tc.at("log_every").get<int>());
+  const int patience = tc.at("early_stopping").get<int>();
+  if (train.size() == 0) throw std::runtime_error("train: the training split has no samples");
+
+  std::error_code ec;
+  fs::create_directories(options.out_dir, ec);
+  if (ec || !fs::is_directory(options.out_dir))
+    throw std::runtime_error(options.out_dir + ": cannot create the run folder: " + ec.message());
+  fusion::write_resolved_config(options.out_dir + "/config.resolved.json", config);
+
+  fusion::FusionModel model(config);
+  check_compatible(train, model, "train");
+  auto optimizer = nn::make_optimizer(tc, model.named_parameters());
+  const nn::LrSchedule schedule = nn::LrSchedule::from_config(tc);
+  MetricsLog log(options.out_dir);
+
+  TrainResult result;
+  result.last_checkpoint = options.out_dir + "/last.safetensors";
+  result.best_checkpoint = options.out_dir + "/best.safetensors";
+  RunState state;
+  state.fold = options.fold;
+  if (options.resume) {
+    if (!fs::exists(result.last_checkpoint))
+      throw std::runtime_error(result.last_checkpoint +
+                               ": no checkpoint to resume from (run without --resume to start)");
+    state = load_run_checkpoint(result.last_checkpoint, model, optimizer.get(), config);
+    log.truncate_after(state.step);
+  } else {
+    log.truncate_after(-1);  // a fresh run starts a fresh log
+  }
+  result.best_epoch = state.best_epoch;
+  result.best_val_maxf = state.best_val_maxf;
+  result.steps = state.step;
+  if (state.finished) {
+    result.finished = true;
+    result.epochs_done = state.epoch;
+    return result;
+  }
+
+  install_interrupt_handlers();
+  Progress progress(options.label);
+  const int64_t steps_per_epoch = (train.size() + batch - 1) / batch;
+
+  for (int epoch = state.epoch; epoch < epochs; ++epoch) {
+    optimizer->set_lr(schedule.lr_at(epoch));
+    const std::vector<int64_t> order = epoch_order(train.size(), seed, epoch);
+    model.train();
+    double loss_window = 0.0;
+    int window = 0;
+    for (int64_t s = state.step_in_epoch; s < steps_per_epoch; ++s) {
+      if (interrupt_requested()) {
+        state.epoch = epoch;
+        state.step_in_epoch = s;
+        save_run_checkpoint(result.last_checkpoint, model, optimizer.get(), config, state);
+        progress.message("interrupted by signal " + std::to_string(interrupt_signal()) +
+                         ": checkpoint written to " + result.last_checkpoint +
+                         " (continue with --resume)");
+        result.interrupted = true;
+        result.epochs_done = epoch;
+        return result;
+      }
+      const int64_t begin = s * batch, end = std::min<int64_t>(begin + batch, train.size());
+      Batch b = make_batch(train, order, begin, end, epoch);
+      nn::Tensor logits = model.forward(b.input);
+      nn::Tensor loss = training_loss(logits, b.road, b.valid, tc);
+      const float value = loss.item();
+      if (!std::isfinite(value)) {
+        nn::autograd::clear_tape();
+        throw std::runtime_error(
+            "train: the loss became " + std::string(std::isnan(value) ? "NaN" : "infinite") +
+            " at epoch " + std::to_string(epoch + 1) + ", step " + std::to_string(s + 1) +
+            " (try a lower train.lr); the last good checkpoint is kept at " +
+            (fs::exists(result.last_checkpoint) ? result.last_checkpoint : std::string("(none yet)")));
+      }
+      loss.backward();
+      optimizer->step();
+      optimizer->zero_grad();
+      ++state.step;
+      loss_window += value;
+      ++window;
+      if (state.step % log_every == 0) {
+        log.append({{"kind", "step"}, {"epoch", epoch + 1}, {"step", state.step},
+                    {"loss", loss_window / window}, {"lr", optimizer->lr()}});
+        loss_window = 0.0;
+        window = 0;
+      }
+      progress.update(epoch, epochs, s + 1, steps_per_epoch, value, end);
+      if (options.after_step) options.after_step(state.step);
+    }
+    state.step_in_epoch = 0;
+
+    nlohmann::json record = {{"kind", "epoch"}, {"epoch", epoch + 1}, {"step", state.step},
+                             {"lr", optimizer->lr()}};
+    bool improved = false;
+    if (val.size() > 0) {
+      eval::RoadEvaluator evaluator;
+      const double val_loss = evaluate_subset(model, val, batch, tc, evaluator);
+      const eval::RoadMetrics m = evaluator.metrics(eval::RoadEvaluator::kAll);
+      record["val_loss"] = val_loss;
+      record["val_maxf"] = m.maxf;
+      record["val_ap"] = m.ap;
+      improved = m.maxf > state.best_val_maxf;
+      if (improved) {
+        state.best_val_maxf = m.maxf;
+        state.best_epoch = epoch;
+        state.stale_epochs = 0;
+      } else {
+        ++state.stale_epochs;
+      }
+    } else {
+      improved = true;  // without validation, the latest model is the best we know
+      state.best_epoch = epoch;
+    }
+    state.epoch = epoch + 1;
+    const bool stop_early = patience > 0 && state.stale_epochs >= patience;
+    state.finished = state.epoch >= epochs || stop_early;
+    if (improved) save_run_checkpoint(result.best_checkpoint, model, nullptr, config, state);
+    save_run_checkpoint(result.last_checkpoint, model, optimizer.get(), config, state);
+    log.append(record);
+    char line[160];
+    std::snprintf(line, sizeof line, "epoch %d/%d done: val MaxF %.4f (best %.4f at epoch %d)",
+                  epoch + 1, epochs, record.value("val_maxf", 0.0), state.best_val_maxf,
+                  state.best_epoch + 1);
+    progress.message(line);
+    if (stop_early) {
+      progress.message("early stopping: no better validation MaxF for " +
+                       std::to_string(patience) + " epochs");
+      break;
+    }
+  }
+  progress.finish();
+  result.finished = true;
+  result.epochs_done = state.epoch;
+  result.best_epoch = state.best_epoch;
+  result.best_val_maxf = state.best_val_maxf;
+  result.steps = state.step;
+  return result;
+}
+
+}  // namespace roadfuse::train

@@ -1,0 +1,56 @@
+#pragma once
+// One training run: epochs of Adam (or the configured optimizer) over a training subset,
+// validation MaxF every epoch, "best" and "last" checkpoints, logs, resume and clean interrupts.
+//
+// The run folder holds config.resolved.json, last.safetensors (+ last.optim.safetensors),
+// best.safetensors, metrics.jsonl / metrics.csv and, once evaluated, metrics.json.
+// Determinism: the batch order of epoch e is a shuffle seeded by (train.seed, e), so a resumed
+// run replays exactly the batches an uninterrupted run would have seen.
+#include <nlohmann/json.hpp>
+
+#include <functional>
+#include <string>
+
+#include "eval/metrics.h"
+#include "fusion/model.h"
+#include "train/samples.h"
+
+namespace roadfuse::train {
+
+struct TrainOptions {
+  nlohmann::json config;     // resolved (fusion::load_config)
+  std::string out_dir;       // the run folder; created if missing
+  bool resume = false;       // continue from out_dir/last.safetensors
+  std::string label = "train";  // prefixes progress lines ("fold 2")
+  int fold = -1;                // recorded in checkpoints: the CV fold, -1 for the plain split
+  // Called after every optimizer step with the global step count (tests use it to interrupt).
+  std::function<void(int64_t)> after_step;
+};
+
+struct TrainResult {
+  bool interrupted = false;
+  bool finished = false;       // all epochs done, or stopped early by early_stopping
+  int epochs_done = 0;
+  int best_epoch = -1;         // 0-based; -1 if no validation ran
+  double best_val_maxf = -1;
+  int64_t steps = 0;
+  std::string best_checkpoint, last_checkpoint;
+};
+
+TrainResult train_model(const TrainOptions& options, const Subset& train, const Subset& val);
+
+// Forward passes over a subset without recording: fills `evaluator` with the probabilities at
+// training resolution and returns the mean loss per valid pixel (as the training loss).
+double evaluate_subset(fusion::FusionModel& model, const Subset& subset, int batch,
+                       const nlohmann::json& train_config, eval::RoadEvaluator& evaluator);
+
+// The model's road probability (sigmoid of the logits) for samples [begin, end) of a subset,
+// one CV_32F height x width map each.
+std::vector<cv::Mat> predict_subset(fusion::FusionModel& model, const Subset& subset,
+                                    int64_t begin, int64_t end);
+
+// The loss named by train.loss ("bce", "dice", "bce_dice") on logits [N,1,H,W].
+nn::Tensor training_loss(const nn::Tensor& logits, const nn::Tensor& road, const nn::Tensor& valid,
+                         const nlohmann::json& train_config);
+
+}  // namespace roadfuse::train
