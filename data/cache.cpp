@@ -26,7 +26,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-constexpr int kFormat = 1;
+constexpr int kFormat = 2;  // 2: LiDAR maps shrunk with INTER_AREA
 constexpr std::size_t kRecordAlign = 64;
 const char* kIndexFile = "index.json";
 const char* kSamplesFile = "samples.bin";
@@ -111,7 +111,11 @@ Frame resized(const Frame& f, int height, int width) {
   out.road = resize(f.road, cv::INTER_NEAREST);
   out.valid = resize(f.valid, cv::INTER_NEAREST);
   out.lidar_valid = resize(f.lidar_valid, cv::INTER_NEAREST);
-  for (const auto& [name, map] : f.lidar) out.lidar[name] = resize(map, cv::INTER_LINEAR);
+  // Shrinking LiDAR maps by area averaging keeps thin structures such as the curb lines of the
+  // ADI, which point sampling (INTER_LINEAR at a 6x reduction) would mostly skip.
+  const bool shrinking = width < f.rgb.cols || height < f.rgb.rows;
+  for (const auto& [name, map] : f.lidar)
+    out.lidar[name] = resize(map, shrinking ? cv::INTER_AREA : cv::INTER_LINEAR);
   return out;
 }
 
@@ -482,6 +486,19 @@ CacheView prepare(const nlohmann::json& data_config, const FrameSource& source, 
   if (!complete) build_cache(data_config, source, dir);
   if (built) *built = !complete;
   return CacheView::open(dir);
+}
+
+std::vector<float> network_input(const Frame& frame, const nlohmann::json& data_config,
+                                 const FrameSource& source) {
+  const std::vector<std::string> inputs = checked_inputs(data_config);
+  int channels = 0;
+  for (const auto& m : inputs) channels += channels_of(m);
+  const Layout layout(channels, config_fields::get_int(data_config, "height"),
+                      config_fields::get_int(data_config, "width"));
+  std::vector<char> record;
+  pack_record(resized(frame, layout.height, layout.width), inputs, source, layout, record);
+  const float* planes = reinterpret_cast<const float*>(record.data());
+  return {planes, planes + layout.input_bytes / sizeof(float)};
 }
 
 }  // namespace roadfuse::data

@@ -15,7 +15,8 @@
 //   data::Sample s = cache.augmented(i, epoch_seed);
 //
 // What a sample is. For each source frame: resize to data.height x data.width (INTER_AREA for
-// rgb, INTER_LINEAR for LiDAR maps, INTER_NEAREST for masks), apply the augmentation plan of its
+// rgb, INTER_AREA for LiDAR maps when shrinking and INTER_LINEAR when enlarging, INTER_NEAREST
+// for masks), apply the augmentation plan of its
 // copy (data/augment.h; parameters such as elastic_alpha are in training-resolution pixels), then
 // normalise each modality (data/lidar_images.h normalize_modality). Offline mode stores
 // augment.copies samples per train/val frame (copy 0 the original, copy 1 the mirror, ...);
@@ -59,6 +60,10 @@ struct FrameSource {
 
 // ROOT/training of data.root, lidar options from data.lidar, normalize_modality.
 FrameSource kitti_frame_source(const nlohmann::json& data_config);
+// The same frames read from another KITTI layout folder and split ("training" or "testing"),
+// with the LiDAR options of data_config (for applying a model to new frames).
+FrameSource kitti_frame_source(const nlohmann::json& data_config, const std::string& root,
+                               const std::string& split);
 
 // The keys of the data section that change samples, canonical (sorted keys, numbers as doubles,
 // root as an absolute path), plus the cache format version.
@@ -126,5 +131,11 @@ class CacheView {
 CacheView prepare(const nlohmann::json& data_config, const FrameSource& source,
                   bool* built = nullptr);
 CacheView prepare(const nlohmann::json& data_config, bool* built = nullptr);  // kitti_frame_source
+
+// The network input of one full-resolution frame exactly as the cache stores an original
+// sample (resized, normalised with source.normalize, no augmentation): C x H x W float32 in
+// data.inputs order. For applying a trained model to new frames (roadfuse predict).
+std::vector<float> network_input(const Frame& frame, const nlohmann::json& data_config,
+                                 const FrameSource& source);
 
 }  // namespace roadfuse::data

@@ -7,13 +7,19 @@
 namespace roadfuse::data {
 
 FrameSource kitti_frame_source(const nlohmann::json& data_config) {
-  const std::string root = config_fields::get_string(data_config, "root");
+  return kitti_frame_source(data_config, config_fields::get_string(data_config, "root"), "training");
+}
+
+FrameSource kitti_frame_source(const nlohmann::json& data_config, const std::string& root,
+                               const std::string& split) {
   LidarImageOptions lidar;
   lidar.adi_radius = config_fields::get_int(data_config, "lidar.adi_radius");
   lidar.alt_clip_percentile = config_fields::get_number(data_config, "lidar.alt_clip_percentile");
   FrameSource source;
-  source.list_ids = [root] { return list_frames(root, "training"); };
-  source.load = [root, lidar](const std::string& id) { return load_frame(root, "training", id, lidar); };
+  source.list_ids = [root, split] { return list_frames(root, split); };
+  source.load = [root, split, lidar](const std::string& id) {
+    return load_frame(root, split, id, lidar);
+  };
   source.normalize = [](const std::string& modality, const cv::Mat& raw) {
     return normalize_modality(modality, raw);
   };

@@ -1,0 +1,91 @@
+// `roadfuse eval`: scores a checkpoint on its test frames (or validation samples).
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+
+#include "eval/report.h"
+#include "fusion/config.h"
+#include "nn/atomic_file.h"
+#include "train/checkpoint_io.h"
+#include "train/cli.h"
+#include "train/evaluate.h"
+#include "train/runs.h"
+
+namespace {
+
+struct EvalArgs {
+  std::string checkpoint;
+  std::string split = "test";
+  bool bev = false;
+  std::string out;
+  std::vector<std::string> overrides;
+};
+
+void print_table(const char* view, const nlohmann::json& by_category) {
+  std::printf("%-12s %-6s %7s %7s %7s %7s %7s %6s %7s\n", view, "cat", "MaxF", "AP", "PRE", "REC",
+              "IoU", "thr", "frames");
+  for (const auto& [cat, m] : by_category.items())
+    std::printf("%-12s %-6s %7.2f %7.2f %7.2f %7.2f %7.2f %6.3f %7lld\n", "", cat.c_str(),
+                100 * m.at("maxf").get<double>(), 100 * m.at("ap").get<double>(),
+                100 * m.at("precision").get<double>(), 100 * m.at("recall").get<double>(),
+                100 * m.at("iou").get<double>(), m.at("threshold").get<double>(),
+                static_cast<long long>(m.at("frames").get<int64_t>()));
+}
+
+const roadfuse::cli::Registrar reg{"eval", 50, [](CLI::App& app) {
+  auto a = std::make_shared<EvalArgs>();
+  auto* cmd = app.add_subcommand(
+      "eval",
+      "Score a checkpoint with the KITTI devkit's metrics. --split test (default) scores the\n"
+      "held-out test frames at full resolution, pooled per category, with overlays (TP green,\n"
+      "FP blue, FN red) and a PR curve; --split val scores the run's validation samples at\n"
+      "training resolution. The data config stored in the checkpoint is used; --set changes it.\n"
+      "Example: roadfuse eval runs/demo_cv/fold_0/best.safetensors --bev");
+  cmd->add_option("checkpoint", a->checkpoint, "Model checkpoint (.safetensors)")->required();
+  cmd->add_option("--split", a->split, "test or val")->check(CLI::IsMember({"test", "val"}));
+  cmd->add_flag("--bev", a->bev, "Also score in bird's-eye view (needs Tr_cam_to_road in calib)");
+  cmd->add_option("--out", a->out, "Output folder (default <checkpoint folder>/eval_<split>)");
+  cmd->add_option("--set", a->overrides, "Override a key of the stored config: --set data.root=DIR");
+  cmd->callback([a] {
+    using namespace roadfuse;
+    nlohmann::json config = train::checkpoint_config(a->checkpoint);
+    for (const auto& o : a->overrides) fusion::apply_override(config, o);
+    config = fusion::validate_config(config, a->checkpoint + " (stored config)");
+    fusion::FusionModel model(config);
+    const train::RunState state = train::load_run_checkpoint(a->checkpoint, model, nullptr, config);
+    const std::string out =
+        a->out.empty()
+            ? (std::filesystem::path(a->checkpoint).parent_path() / ("eval_" + a->split)).string()
+            : a->out;
+    std::filesystem::create_directories(out);
+    const train::Dataset dataset = train::open_dataset(config);
+    nlohmann::json result;
+    if (a->split == "test") {
+      train::FrameScoring scoring;
+      scoring.dataset_root = dataset.root;
+      scoring.bev = a->bev;
+      scoring.pictures = config.at("eval").at("pictures").get<int>();
+      scoring.pictures_dir = out + "/pictures";
+      scoring.batch = config.at("train").at("batch").get<int>();
+      result = train::scores_to_json(train::score_frames(model, dataset.subset(dataset.test), scoring));
+    } else {
+      const std::vector<int64_t>& val =
+          state.fold >= 0 ? dataset.fold_val.at(static_cast<std::size_t>(state.fold)) : dataset.val;
+      eval::RoadEvaluator evaluator;
+      train::evaluate_subset(model, dataset.subset(val), config.at("train").at("batch").get<int>(),
+                             config.at("train"), evaluator);
+      result["perspective"] = nlohmann::json::object();
+      for (const auto& c : evaluator.categories())
+        result["perspective"][c] = eval::metrics_to_json(evaluator.metrics(c));
+      if (a->bev) std::fprintf(stderr, "eval: --bev applies to --split test only (validation samples are augmented)\n");
+    }
+    result["checkpoint"] = a->checkpoint;
+    result["split"] = a->split;
+    nn::write_file_atomic(out + "/metrics.json", result.dump(2) + "\n");
+    print_table("perspective", result.at("perspective"));
+    if (result.contains("bev")) print_table("bev", result.at("bev"));
+    std::printf("eval: metrics written to %s/metrics.json\n", out.c_str());
+  });
+}};
+
+}  // namespace
