@@ -140,7 +140,6 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
   fs::create_directories(options.out_dir, ec);
   if (ec || !fs::is_directory(options.out_dir))
     throw std::runtime_error(options.out_dir + ": cannot create the run folder: " + ec.message());
-  fusion::write_resolved_config(options.out_dir + "/config.resolved.json", config);
 
   fusion::FusionModel model(config);
   check_compatible(train, model, "train");
@@ -162,6 +161,8 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
   } else {
     log.truncate_after(-1);  // a fresh run starts a fresh log
   }
+  // Written only now: a refused resume (another architecture) must not overwrite the run's config.
+  fusion::write_resolved_config(options.out_dir + "/config.resolved.json", config);
   result.best_epoch = state.best_epoch;
   result.best_val_maxf = state.best_val_maxf;
   result.steps = state.step;

@@ -1,0 +1,57 @@
+#!/usr/bin/env bash
+# A tiny end-to-end cycle on a small synthetic set: cv trains, checkpoints, evaluates and
+# reports; eval, predict and score work on its checkpoint; a second cv run skips finished folds.
+# Usage: train_cycle.sh ROADFUSE_BINARY SOURCE_DIR
+set -euo pipefail
+bin="$1"
+src="$2"
+work="$(mktemp -d)"
+trap 'rm -rf "$work"' EXIT
+cd "$work"
+fail() { echo "FAIL: $*"; exit 1; }
+
+"$bin" synth --out ds --frames 12 --seed 3 --width 208 --height 64 >/dev/null
+common=(--set data.root="$work/ds" --set data.cache_dir="$work/cache" --set data.height=32
+        --set data.width=96 --set data.folds=2 --set data.augment.copies=2 --set model.base=4
+        --set model.depth=2 --set train.epochs=2 --set train.log_every=1 --set eval.pictures=1)
+"$bin" --threads 2 cv "$src/configs/demo/early_rgb_adi.json" "${common[@]}" --out cv > cv.log 2>&1 \
+  || { cat cv.log; fail "cv exited non-zero"; }
+
+for f in cv/report.md cv/report.csv cv/report.json cv/config.resolved.json \
+         cv/fold_0/best.safetensors cv/fold_0/last.safetensors cv/fold_0/last.optim.safetensors \
+         cv/fold_0/metrics.json cv/fold_0/metrics.jsonl cv/fold_0/metrics.csv \
+         cv/fold_1/metrics.json cv/fold_0/pictures/pr_curve.png; do
+  [ -s "$f" ] || fail "missing $f"
+done
+grep -q "early_rgb_adi" cv/report.md || fail "report.md lacks the model row"
+grep -q "MaxF" cv/report.md || fail "report.md lacks MaxF"
+echo "ok: cv wrote checkpoints, logs, pictures and the report"
+
+# Re-running skips the finished folds and leaves the checkpoints untouched.
+before=$(sha256sum cv/fold_0/best.safetensors)
+"$bin" cv "$src/configs/demo/early_rgb_adi.json" "${common[@]}" --out cv > cv2.log 2>&1 || fail "second cv failed"
+grep -q "already finished" cv2.log || { cat cv2.log; fail "second cv did not skip finished folds"; }
+[ "$before" = "$(sha256sum cv/fold_0/best.safetensors)" ] || fail "second cv rewrote a finished fold"
+echo "ok: a second cv skips finished folds"
+
+"$bin" eval cv/fold_0/best.safetensors --out ev > ev.log 2>&1 || { cat ev.log; fail "eval failed"; }
+[ -s ev/metrics.json ] || fail "eval wrote no metrics.json"
+grep -q '"all"' ev/metrics.json || fail "eval metrics lack the pooled category"
+echo "ok: eval"
+
+"$bin" predict cv/fold_0/best.safetensors --kitti ds --split training --out pred > pr.log 2>&1 \
+  || { cat pr.log; fail "predict failed"; }
+n=$(ls pred/*_road_*.png | wc -l)
+[ "$n" -eq 12 ] || fail "predict wrote $n PNGs, expected 12"
+"$bin" score --pred pred --kitti ds > score.log 2>&1 || { cat score.log; fail "score failed"; }
+grep -q "all" score.log || fail "score printed no pooled row"
+echo "ok: predict and score"
+
+# A checkpoint of another architecture is refused with a clear message.
+if "$bin" train "$src/configs/demo/early_rgb_adi.json" "${common[@]}" --set model.base=8 \
+     --fold 0 --out cv/fold_0 --resume > arch.log 2>&1; then
+  fail "resuming with another architecture succeeded"
+fi
+grep -qi "different architecture" arch.log || { cat arch.log; fail "no architecture message"; }
+echo "ok: a checkpoint of another architecture is refused"
+echo "all checks passed"
