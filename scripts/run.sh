@@ -9,7 +9,7 @@ out="${ROADFUSE_RUN_DIR:-runs/demo_cv}"
 frames="${ROADFUSE_SYNTH_FRAMES:-100}"
 
 "$root/scripts/setup.sh"
-"$root/scripts/build.sh"
+"$root/scripts/build.sh" roadfuse  # the tool only; scripts/test.sh builds the tests
 bin="$build/roadfuse"
 cd "$root"
 
