@@ -13,6 +13,7 @@
 #include <cstring>
 
 #include "nn/allocator.h"
+#include "nn/tensor.h"
 #include "nn/conv_fast.h"
 #include "nn/threads.h"
 
@@ -24,20 +25,6 @@ using RowMatrix = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::Ro
 using Strided = Eigen::OuterStride<>;
 using MatrixMap = Eigen::Map<RowMatrix, Eigen::Unaligned, Strided>;
 using ConstMatrixMap = Eigen::Map<const RowMatrix, Eigen::Unaligned, Strided>;
-
-// A pooled float buffer that lives for one kernel call.
-class Scratch {
- public:
-  explicit Scratch(std::size_t n) : ptr_(alloc_floats(n)), n_(n) {}
-  ~Scratch() { free_floats(ptr_, n_); }
-  Scratch(const Scratch&) = delete;
-  Scratch& operator=(const Scratch&) = delete;
-  float* data() { return ptr_; }
-
- private:
-  float* ptr_;
-  std::size_t n_;
-};
 
 // Column tiles near this many floats keep the unfolded tile in L2/L3 ...
 constexpr int64_t kTileFloats = int64_t{1} << 18;
@@ -166,7 +153,7 @@ void conv2d_tiles(const float* x, const float* w, const float* b, float* y, cons
   const int tasks = tiling.tasks(g.N);
   const int threads = std::max(1, std::min(num_threads(), tasks));
   const int64_t col_floats = pointwise ? 0 : col_rows * tiling.rows * g.OW;
-  Scratch cols(static_cast<std::size_t>(col_floats * threads));
+  Buffer cols(static_cast<std::size_t>(col_floats * threads));
   const Eigen::Map<const RowMatrix> weight(w, g.O, col_rows);
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (int task = 0; task < tasks; ++task) {
@@ -208,8 +195,8 @@ void conv2d_weight_grad(const float* x, const float* dy, float* dw, const ConvGe
   const int tasks = tiling.tasks(g.N);
   const int threads = std::max(1, std::min(num_threads(), tasks));
   const int64_t col_floats = pointwise ? 0 : col_rows * tiling.rows * g.OW;
-  Scratch cols(static_cast<std::size_t>(col_floats * threads));
-  Scratch partials(static_cast<std::size_t>(dw_size * threads));
+  Buffer cols(static_cast<std::size_t>(col_floats * threads));
+  Buffer partials(static_cast<std::size_t>(dw_size * threads));
   std::memset(partials.data(), 0, sizeof(float) * static_cast<std::size_t>(dw_size * threads));
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (int task = 0; task < tasks; ++task) {
@@ -247,7 +234,7 @@ void conv2d_input_grad_col2im(const float* w, const float* dy, float* dx, const 
   const Tiling tiling = plan_tiles(col_rows, g.OH, g.OW, 1, 1);
   const int threads = std::max(1, std::min(num_threads(), g.N));
   const int64_t col_floats = col_rows * tiling.rows * g.OW;
-  Scratch cols(static_cast<std::size_t>(col_floats * threads));
+  Buffer cols(static_cast<std::size_t>(col_floats * threads));
   const Eigen::Map<const RowMatrix> weight(w, g.O, col_rows);
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (int n = 0; n < g.N; ++n) {
@@ -285,7 +272,7 @@ void conv2d_backward_tiled(const float* x, const float* w, const float* dy, floa
   // Stride 1: dx is the conv of dy with the flipped, transposed kernel and padding
   // d*(K-1) - p, which runs on the same tiled path and needs no scatter.
   const int KK = g.K * g.K;
-  Scratch flipped(static_cast<std::size_t>(int64_t{g.C} * g.O * KK));
+  Buffer flipped(static_cast<std::size_t>(int64_t{g.C} * g.O * KK));
   for (int c = 0; c < g.C; ++c)
     for (int o = 0; o < g.O; ++o) {
       const float* src = w + (int64_t{o} * g.C + c) * KK;
@@ -322,7 +309,7 @@ void conv_transpose2d_forward_gemm(const float* x, const float* w, const float* 
   const int tasks = tiling.tasks(g.N);
   const int threads = std::max(1, std::min(num_threads(), tasks));
   const int64_t col_floats = col_rows * tiling.rows * g.W;
-  Scratch cols(static_cast<std::size_t>(col_floats * threads));
+  Buffer cols(static_cast<std::size_t>(col_floats * threads));
   const Eigen::Map<const RowMatrix> weight(w, g.C, col_rows);  // [C, O*K*K]
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (int task = 0; task < tasks; ++task) {
@@ -363,8 +350,8 @@ void conv_transpose2d_backward_gemm(const float* x, const float* w, const float*
   const int tasks = tiling.tasks(g.N);
   const int threads = std::max(1, std::min(num_threads(), tasks));
   const int64_t col_floats = col_rows * tiling.rows * g.W;
-  Scratch cols(static_cast<std::size_t>(col_floats * threads));
-  Scratch partials(dw ? static_cast<std::size_t>(dw_size * threads) : 0);
+  Buffer cols(static_cast<std::size_t>(col_floats * threads));
+  Buffer partials(dw ? static_cast<std::size_t>(dw_size * threads) : 0);
   if (dw)
     std::memset(partials.data(), 0, sizeof(float) * static_cast<std::size_t>(dw_size * threads));
   const Eigen::Map<const RowMatrix> weight(w, g.C, col_rows);

@@ -17,6 +17,7 @@
 #include <cstring>
 
 #include "nn/allocator.h"
+#include "nn/tensor.h"
 #include "nn/conv_winograd.h"
 #include "nn/threads.h"
 
@@ -25,19 +26,6 @@ namespace roadfuse::nn {
 namespace {
 
 using RowMatrix = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-
-class Scratch {
- public:
-  explicit Scratch(std::size_t n) : ptr_(alloc_floats(n)), n_(n) {}
-  ~Scratch() { free_floats(ptr_, n_); }
-  Scratch(const Scratch&) = delete;
-  Scratch& operator=(const Scratch&) = delete;
-  float* data() { return ptr_; }
-
- private:
-  float* ptr_;
-  std::size_t n_;
-};
 
 struct TilePlan {
   int tiles_h = 0, tiles_w = 0;  // 2x2 output tiles per image
@@ -221,9 +209,9 @@ void winograd_forward(const float* x, const float* w, const float* b, float* y,
   const int threads = std::max(1, std::min(num_threads(), tasks));
   const int64_t T_max = int64_t{p.rows} * p.tiles_w;
   const int64_t v_floats = 16 * int64_t{g.C} * T_max, m_floats = 16 * int64_t{g.O} * T_max;
-  Scratch U(static_cast<std::size_t>(16 * int64_t{g.O} * g.C));
+  Buffer U(static_cast<std::size_t>(16 * int64_t{g.O} * g.C));
   transform_weights(w, U.data(), g.O, g.C);
-  Scratch work(static_cast<std::size_t>((v_floats + m_floats) * threads));
+  Buffer work(static_cast<std::size_t>((v_floats + m_floats) * threads));
   const int64_t in_size = int64_t{g.C} * g.H * g.W, out_size = int64_t{g.O} * g.OH * g.OW;
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (int task = 0; task < tasks; ++task) {
@@ -256,7 +244,7 @@ void conv2d_forward_winograd(const float* x, const float* w, const float* b, flo
 
 void conv2d_input_grad_winograd(const float* w, const float* dy, float* dx,
                                 const ConvGeometry& g) {
-  Scratch flipped(static_cast<std::size_t>(int64_t{g.C} * g.O * 9));
+  Buffer flipped(static_cast<std::size_t>(int64_t{g.C} * g.O * 9));
   for (int c = 0; c < g.C; ++c)
     for (int o = 0; o < g.O; ++o) {
       const float* src = w + (int64_t{o} * g.C + c) * 9;
@@ -286,8 +274,8 @@ void conv2d_weight_grad_winograd(const float* x, const float* dy, float* dw,
   const int64_t T_max = int64_t{p.rows} * p.tiles_w;
   const int64_t v_floats = 16 * int64_t{g.C} * T_max, d_floats = 16 * int64_t{g.O} * T_max;
   const int64_t du_floats = 16 * int64_t{g.O} * g.C;
-  Scratch work(static_cast<std::size_t>((v_floats + d_floats) * threads));
-  Scratch partials(static_cast<std::size_t>(du_floats * threads));
+  Buffer work(static_cast<std::size_t>((v_floats + d_floats) * threads));
+  Buffer partials(static_cast<std::size_t>(du_floats * threads));
   std::memset(partials.data(), 0, sizeof(float) * static_cast<std::size_t>(du_floats * threads));
   const int64_t in_size = int64_t{g.C} * g.H * g.W, out_size = int64_t{g.O} * g.OH * g.OW;
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
