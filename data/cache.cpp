@@ -26,7 +26,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-constexpr int kFormat = 2;  // 2: LiDAR maps shrunk with INTER_AREA
+constexpr int kFormat = 3;  // 2: LiDAR maps shrunk with INTER_AREA; 3: centred nearest for masks
 constexpr std::size_t kRecordAlign = 64;
 const char* kIndexFile = "index.json";
 const char* kSamplesFile = "samples.bin";
@@ -108,9 +108,11 @@ Frame resized(const Frame& f, int height, int width) {
     return r;
   };
   out.rgb = resize(f.rgb, cv::INTER_AREA);
-  out.road = resize(f.road, cv::INTER_NEAREST);
-  out.valid = resize(f.valid, cv::INTER_NEAREST);
-  out.lidar_valid = resize(f.lidar_valid, cv::INTER_NEAREST);
+  // Masks take the pixel nearest each target pixel's centre: plain INTER_NEAREST samples the
+  // top-left of each 6x6 block, which shifts the labels by ~2.5 pixels against the image.
+  out.road = resize(f.road, cv::INTER_NEAREST_EXACT);
+  out.valid = resize(f.valid, cv::INTER_NEAREST_EXACT);
+  out.lidar_valid = resize(f.lidar_valid, cv::INTER_NEAREST_EXACT);
   // Shrinking LiDAR maps by area averaging keeps thin structures such as the curb lines of the
   // ADI, which point sampling (INTER_LINEAR at a 6x reduction) would mostly skip.
   const bool shrinking = width < f.rgb.cols || height < f.rgb.rows;

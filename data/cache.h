@@ -15,8 +15,8 @@
 //   data::Sample s = cache.augmented(i, epoch_seed);
 //
 // What a sample is. For each source frame: resize to data.height x data.width (INTER_AREA for
-// rgb, INTER_AREA for LiDAR maps when shrinking and INTER_LINEAR when enlarging, INTER_NEAREST
-// for masks), apply the augmentation plan of its
+// rgb, INTER_AREA for LiDAR maps when shrinking and INTER_LINEAR when enlarging, INTER_NEAREST_EXACT
+// (centre-aligned) for masks), apply the augmentation plan of its
 // copy (data/augment.h; parameters such as elastic_alpha are in training-resolution pixels), then
 // normalise each modality (data/lidar_images.h normalize_modality). Offline mode stores
 // augment.copies samples per train/val frame (copy 0 the original, copy 1 the mirror, ...);

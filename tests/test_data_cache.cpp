@@ -120,9 +120,9 @@ Frame resized_tiny(const std::string& id, int h, int w) {
   const Frame f = tiny_frame(id);
   Frame s = f;
   cv::resize(f.rgb, s.rgb, {w, h}, 0, 0, cv::INTER_AREA);
-  cv::resize(f.road, s.road, {w, h}, 0, 0, cv::INTER_NEAREST);
-  cv::resize(f.valid, s.valid, {w, h}, 0, 0, cv::INTER_NEAREST);
-  cv::resize(f.lidar_valid, s.lidar_valid, {w, h}, 0, 0, cv::INTER_NEAREST);
+  cv::resize(f.road, s.road, {w, h}, 0, 0, cv::INTER_NEAREST_EXACT);
+  cv::resize(f.valid, s.valid, {w, h}, 0, 0, cv::INTER_NEAREST_EXACT);
+  cv::resize(f.lidar_valid, s.lidar_valid, {w, h}, 0, 0, cv::INTER_NEAREST_EXACT);
   cv::resize(f.lidar.at("alt"), s.lidar["alt"], {w, h}, 0, 0,
              w < f.rgb.cols || h < f.rgb.rows ? cv::INTER_AREA : cv::INTER_LINEAR);
   return s;

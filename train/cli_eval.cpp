@@ -3,7 +3,6 @@
 #include <filesystem>
 #include <memory>
 
-#include "eval/report.h"
 #include "fusion/config.h"
 #include "nn/atomic_file.h"
 #include "train/checkpoint_io.h"
@@ -71,12 +70,10 @@ const roadfuse::cli::Registrar reg{"eval", 50, [](CLI::App& app) {
     } else {
       const std::vector<int64_t>& val =
           state.fold >= 0 ? dataset.fold_val.at(static_cast<std::size_t>(state.fold)) : dataset.val;
-      eval::RoadEvaluator evaluator;
+      train::FrameScores scores;
       train::evaluate_subset(model, dataset.subset(val), config.at("train").at("batch").get<int>(),
-                             config.at("train"), evaluator);
-      result["perspective"] = nlohmann::json::object();
-      for (const auto& c : evaluator.categories())
-        result["perspective"][c] = eval::metrics_to_json(evaluator.metrics(c));
+                             config.at("train"), scores.perspective);
+      result = train::scores_to_json(scores);
       if (a->bev) std::fprintf(stderr, "eval: --bev applies to --split test only (validation samples are augmented)\n");
     }
     result["checkpoint"] = a->checkpoint;
