@@ -271,8 +271,14 @@ void conv2d_backward_tiled(const float* x, const float* w, const float* dy, floa
   }
   // Stride 1: dx is the conv of dy with the flipped, transposed kernel and padding
   // d*(K-1) - p, which runs on the same tiled path and needs no scatter.
+  Buffer flipped;
+  const ConvGeometry t = input_grad_as_conv(w, flipped, g);
+  conv2d_tiles(dy, flipped.data(), nullptr, dx, t, /*accumulate=*/true);
+}
+
+ConvGeometry input_grad_as_conv(const float* w, Buffer& flipped, const ConvGeometry& g) {
   const int KK = g.K * g.K;
-  Buffer flipped(static_cast<std::size_t>(int64_t{g.C} * g.O * KK));
+  flipped = Buffer(static_cast<std::size_t>(int64_t{g.C} * g.O * KK));
   for (int c = 0; c < g.C; ++c)
     for (int o = 0; o < g.O; ++o) {
       const float* src = w + (int64_t{o} * g.C + c) * KK;
@@ -287,11 +293,11 @@ void conv2d_backward_tiled(const float* x, const float* w, const float* dy, floa
   t.O = g.C;
   t.K = g.K;
   t.stride = 1;
-  t.padding = reach - g.padding;
+  t.padding = g.dilation * (g.K - 1) - g.padding;
   t.dilation = g.dilation;
   t.OH = g.H;
   t.OW = g.W;
-  conv2d_tiles(dy, flipped.data(), nullptr, dx, t, /*accumulate=*/true);
+  return t;
 }
 
 bool conv_transpose2d_gemm_supported(const ConvGeometry& g) {

@@ -11,6 +11,7 @@
 // dilation 1, no output padding; the U-Net's 2x2 stride-2 up-convolution) is exactly a GEMM,
 // [O*K*K, C] x [C, pixels], followed by a scatter of every column into its KxK output block.
 #include "nn/conv_kernels.h"
+#include "nn/tensor.h"
 
 namespace roadfuse::nn {
 
@@ -20,6 +21,11 @@ void conv2d_backward_tiled(const float* x, const float* w, const float* dy, floa
                            float* db, const ConvGeometry& g);
 
 // True when the transposed conv is a plain GEMM + scatter.
+// The stride-1 input gradient of conv2d as a forward conv: dx = conv(dy, w flipped and with
+// in/out swapped, padding dilation*(K-1) - padding). Fills `flipped` ([C, O, K, K]) and returns
+// that conv's geometry. Used by the tiled and the Winograd kernels.
+ConvGeometry input_grad_as_conv(const float* w, Buffer& flipped, const ConvGeometry& g);
+
 bool conv_transpose2d_gemm_supported(const ConvGeometry& g);
 void conv_transpose2d_forward_gemm(const float* x, const float* w, const float* b, float* y,
                                    const ConvGeometry& g);

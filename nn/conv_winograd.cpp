@@ -17,6 +17,7 @@
 #include <cstring>
 
 #include "nn/allocator.h"
+#include "nn/conv_fast.h"
 #include "nn/tensor.h"
 #include "nn/conv_winograd.h"
 #include "nn/threads.h"
@@ -244,25 +245,8 @@ void conv2d_forward_winograd(const float* x, const float* w, const float* b, flo
 
 void conv2d_input_grad_winograd(const float* w, const float* dy, float* dx,
                                 const ConvGeometry& g) {
-  Buffer flipped(static_cast<std::size_t>(int64_t{g.C} * g.O * 9));
-  for (int c = 0; c < g.C; ++c)
-    for (int o = 0; o < g.O; ++o) {
-      const float* src = w + (int64_t{o} * g.C + c) * 9;
-      float* dst = flipped.data() + (int64_t{c} * g.O + o) * 9;
-      for (int k = 0; k < 9; ++k) dst[k] = src[8 - k];
-    }
-  ConvGeometry t;
-  t.N = g.N;
-  t.C = g.O;
-  t.H = g.OH;
-  t.W = g.OW;
-  t.O = g.C;
-  t.K = 3;
-  t.stride = 1;
-  t.padding = 2 - g.padding;
-  t.dilation = 1;
-  t.OH = g.H;
-  t.OW = g.W;
+  Buffer flipped;
+  const ConvGeometry t = input_grad_as_conv(w, flipped, g);
   winograd_forward(dy, flipped.data(), nullptr, dx, t, /*accumulate=*/true);
 }
 
