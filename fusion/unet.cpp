@@ -25,12 +25,9 @@ ConvBlock::ConvBlock(int in, int out, bool batch_norm, nn::Rng& rng, int upsampl
 }
 
 nn::Tensor ConvBlock::forward(const nn::Tensor& x) {
-  nn::Tensor h = conv1->forward(x);
-  if (bn1) h = bn1->forward(h);
-  h = nn::relu(h);
-  h = conv2->forward(h);
-  if (bn2) h = bn2->forward(h);
-  return nn::relu(h);
+  // Without batch norm each conv + ReLU is one fused op, which keeps no pre-activation map.
+  nn::Tensor h = bn1 ? nn::relu(bn1->forward(conv1->forward(x))) : conv1->forward_relu(x);
+  return bn2 ? nn::relu(bn2->forward(conv2->forward(h))) : conv2->forward_relu(h);
 }
 
 nn::Tensor ConvBlock::upsample(const nn::Tensor& x) const {

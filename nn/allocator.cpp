@@ -3,18 +3,25 @@
 // Page faults dominate on the VMs we run on: a first write into fresh 4 KiB pages runs at about
 // 0.4 GB/s against about 28 GB/s into reused memory. A training step allocates the same
 // activation and gradient sizes every time, so large buffers (>= kPoolMin) freed by one step
-// are kept and handed to the next: after the first step a steady-state step takes nothing
-// fresh from the OS. Buffers of 2 MiB and more sit on 2 MiB boundaries and are advised onto
-// huge pages. Requests are rounded up (to 64 KiB, or 2 MiB from 2 MiB on) and served only by an
-// idle buffer of exactly that size: best-fit would let a small request steal the buffer a later,
-// larger one needs, and one step would then never settle. With exact sizes, a repeated step
-// finds every size it needs idle. Between steps nearly everything is idle (all activations of
-// the last step), so the pool must not shrink just because it is large; only beyond kMaxIdle on
-// a miss (shapes changed a lot) is it returned to the OS first. release_pooled_buffers()
-// (nn/allocator_stats.h) hands idle memory back explicitly, e.g. after training a model.
-// ROADFUSE_POOL=0 turns pooling off (for measurements).
+// are kept and handed to the next: a steady-state step takes little or nothing fresh from the
+// OS. Buffers of 2 MiB and more are mapped on 2 MiB boundaries and advised onto huge pages (a
+// fault then costs one 2 MiB clear, not 512 small faults). Requests are rounded up (to 64 KiB,
+// or 2 MiB from 2 MiB on) and served only by an idle buffer of exactly that size: best-fit
+// would let a small request steal the buffer a later, larger one needs, and one step would
+// then never settle.
+//
+// Exact sizes have a price: the pool ends up holding, for every size, the most buffers of that
+// size ever live at once, which is more than the most memory ever live at once (a training step
+// frees two maps of one size right before it needs one twice as large). So on a miss the pool
+// first hands idle buffers back to the OS, largest first, until what it keeps idle is at most
+// kIdleShare of the most memory ever live (plus kIdleMin): the memory held stays near the real
+// peak, at the cost of re-faulting (on huge pages, cheaply) the buffers given back.
+// release_pooled_buffers() (nn/allocator_stats.h) hands all idle memory back, e.g. after
+// training a model. ROADFUSE_POOL=0 turns pooling off (for measurements).
 #include <sys/mman.h>
 
+#include <algorithm>
+#include <cstdint>
 #include <cstdlib>
 #include <cstring>
 #include <map>
@@ -32,16 +39,36 @@ constexpr std::size_t kAlign = 64;
 constexpr std::size_t kHugePage = std::size_t{2} << 20;
 constexpr std::size_t kPoolMin = std::size_t{256} << 10;
 constexpr std::size_t kPoolGranule = std::size_t{64} << 10;
-constexpr std::size_t kMaxIdle = std::size_t{4} << 30;
+constexpr double kIdleShare = 0.125;
+constexpr std::size_t kIdleMin = std::size_t{64} << 20;
 
+// `bytes` is already rounded (a multiple of 2 MiB when >= kHugePage).
 void* allocate_from_os(std::size_t bytes) {
-  const bool huge = bytes >= kHugePage;
-  const std::size_t align = huge ? kHugePage : kAlign;
-  bytes = (bytes + align - 1) / align * align;
-  void* p = std::aligned_alloc(align, bytes);
-  if (!p) throw std::bad_alloc();
-  if (huge) madvise(p, bytes, MADV_HUGEPAGE);
+  if (bytes < kHugePage) {
+    void* p = std::aligned_alloc(kAlign, (bytes + kAlign - 1) / kAlign * kAlign);
+    if (!p) throw std::bad_alloc();
+    return p;
+  }
+  // mmap directly (glibc may keep a freed chunk in its heap): over-map by 2 MiB, keep the
+  // aligned middle.
+  const std::size_t mapped = bytes + kHugePage;
+  void* raw = mmap(nullptr, mapped, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+  if (raw == MAP_FAILED) throw std::bad_alloc();
+  const auto begin = reinterpret_cast<std::uintptr_t>(raw);
+  const std::uintptr_t aligned = (begin + kHugePage - 1) / kHugePage * kHugePage;
+  if (aligned > begin) munmap(raw, aligned - begin);
+  const std::uintptr_t tail = aligned + bytes, end = begin + mapped;
+  if (end > tail) munmap(reinterpret_cast<void*>(tail), end - tail);
+  void* p = reinterpret_cast<void*>(aligned);
+  madvise(p, bytes, MADV_HUGEPAGE);
   return p;
+}
+
+void release_to_os(void* p, std::size_t bytes) {
+  if (bytes < kHugePage)
+    std::free(p);
+  else
+    munmap(p, bytes);
 }
 
 class Pool {
@@ -60,19 +87,18 @@ class Pool {
       auto it = idle_.find(bytes);
       if (it != idle_.end()) {
         void* p = it->second;
-        const std::size_t size = it->first;
         idle_.erase(it);
-        idle_bytes_ -= size;
-        live_.emplace(p, size);
-        live_bytes_ += size;
+        idle_bytes_ -= bytes;
+        take(p, bytes);
         ++stats_.reused_allocations;
         return p;
       }
-      if (idle_bytes_ > kMaxIdle) release_idle_locked();
+      most_live_ = std::max(most_live_, live_bytes_ + bytes);
+      const auto keep = static_cast<std::size_t>(kIdleShare * static_cast<double>(most_live_));
+      trim_idle_locked(std::max(kIdleMin, keep));
     }
     void* p = allocate_from_os(bytes);
-    live_.emplace(p, bytes);
-    live_bytes_ += bytes;
+    take(p, bytes);
     ++stats_.fresh_allocations;
     return p;
   }
@@ -84,7 +110,7 @@ class Pool {
     live_.erase(it);
     live_bytes_ -= size;
     if (!enabled_) {
-      std::free(p);
+      release_to_os(p, size);
       return;
     }
     idle_.emplace(size, p);
@@ -99,16 +125,33 @@ class Pool {
     return s;
   }
 
+  void reset_peaks() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stats_.peak_live_bytes = live_bytes_;
+    stats_.peak_held_bytes = live_bytes_ + idle_bytes_;
+  }
+
   void release_idle() {
     std::lock_guard<std::mutex> lock(mutex_);
-    release_idle_locked();
+    trim_idle_locked(0);
   }
 
  private:
-  void release_idle_locked() {
-    for (auto& [size, p] : idle_) std::free(p);
-    idle_.clear();
-    idle_bytes_ = 0;
+  void take(void* p, std::size_t bytes) {
+    live_.emplace(p, bytes);
+    live_bytes_ += bytes;
+    stats_.peak_live_bytes = std::max(stats_.peak_live_bytes, live_bytes_);
+    stats_.peak_held_bytes = std::max(stats_.peak_held_bytes, live_bytes_ + idle_bytes_);
+  }
+
+  // Returns idle buffers to the OS, largest first, until at most `keep` bytes stay idle.
+  void trim_idle_locked(std::size_t keep) {
+    while (idle_bytes_ > keep && !idle_.empty()) {
+      auto last = std::prev(idle_.end());
+      release_to_os(last->second, last->first);
+      idle_bytes_ -= last->first;
+      idle_.erase(last);
+    }
   }
 
   std::mutex mutex_;
@@ -116,6 +159,7 @@ class Pool {
   std::multimap<std::size_t, void*> idle_;
   std::unordered_map<void*, std::size_t> live_;
   std::size_t idle_bytes_ = 0, live_bytes_ = 0;
+  std::size_t most_live_ = 0;  // the most bytes ever live at once (never reset)
   PoolStats stats_;
 };
 
@@ -146,6 +190,8 @@ void free_floats(float* p, std::size_t n) noexcept {
 }
 
 PoolStats pool_stats() { return pool().stats(); }
+
+void reset_pool_peaks() { pool().reset_peaks(); }
 
 void release_pooled_buffers() { pool().release_idle(); }
 

@@ -10,9 +10,13 @@ struct PoolStats {
   int64_t reused_allocations = 0; // large buffers served from the pool
   std::size_t pooled_bytes = 0;   // idle bytes held for reuse right now
   std::size_t live_bytes = 0;     // large-buffer bytes handed out right now
+  std::size_t peak_live_bytes = 0;  // the most live_bytes since the last reset_pool_peaks()
+  std::size_t peak_held_bytes = 0;  // the most live + pooled bytes (memory taken from the OS)
 };
 
 PoolStats pool_stats();
+// Restarts peak_live_bytes and peak_held_bytes from the current values.
+void reset_pool_peaks();
 // Returns every idle pooled buffer to the OS.
 void release_pooled_buffers();
 

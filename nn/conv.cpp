@@ -1,4 +1,4 @@
-// conv2d and conv_transpose2d: shape checks, output shape, and the tape entry. The arithmetic is in
+// conv2d, conv2d_relu and conv_transpose2d: shape checks, output shape, and the tape entry. The arithmetic is in
 // the kernels behind the dispatchers of nn/conv_kernels.h.
 #include <stdexcept>
 #include <string>
@@ -46,11 +46,8 @@ float* grad_if_required(Tensor& t) {
   return (t.defined() && t.requires_grad()) ? t.grad() : nullptr;
 }
 
-}  // namespace
-
-Tensor conv2d(const Tensor& input, const Tensor& weight, const Tensor& bias,
-              const Conv2dOptions& options) {
-  const char* op = "conv2d";
+ConvGeometry conv2d_geometry(const char* op, const Tensor& input, const Tensor& weight,
+                             const Tensor& bias, const Conv2dOptions& options) {
   check_conv_shapes(op, input, weight, bias, 0, options.stride, options.padding, options.dilation);
   ConvGeometry g;
   g.N = static_cast<int>(input.size(0));
@@ -68,13 +65,39 @@ Tensor conv2d(const Tensor& input, const Tensor& weight, const Tensor& bias,
   if (g.H + 2 * g.padding < span || g.W + 2 * g.padding < span)
     fail(op, "input " + shape_str(input.shape()) + " with padding " + std::to_string(g.padding) +
                  " is smaller than the dilated kernel (" + std::to_string(span) + ")");
+  return g;
+}
 
+}  // namespace
+
+Tensor conv2d(const Tensor& input, const Tensor& weight, const Tensor& bias,
+              const Conv2dOptions& options) {
+  const ConvGeometry g = conv2d_geometry("conv2d", input, weight, bias, options);
   Tensor output = Tensor::empty({g.N, g.O, g.OH, g.OW});
   conv2d_forward(input.data(), weight.data(), bias.defined() ? bias.data() : nullptr, output.data(),
                  g);
   if (autograd::should_record({&input, &weight, &bias})) {
     autograd::record(output, [input = input, weight = weight, bias = bias, output, g]() mutable {
       conv2d_backward(input.data(), weight.data(), output.grad(), grad_if_required(input),
+                      grad_if_required(weight), grad_if_required(bias), g);
+    });
+  }
+  return output;
+}
+
+Tensor conv2d_relu(const Tensor& input, const Tensor& weight, const Tensor& bias,
+                   const Conv2dOptions& options) {
+  const ConvGeometry g = conv2d_geometry("conv2d_relu", input, weight, bias, options);
+  Tensor output = Tensor::empty({g.N, g.O, g.OH, g.OW});
+  conv2d_relu_forward(input.data(), weight.data(), bias.defined() ? bias.data() : nullptr,
+                      output.data(), g);
+  if (autograd::should_record({&input, &weight, &bias})) {
+    autograd::record(output, [input = input, weight = weight, bias = bias, output, g]() mutable {
+      // relu'(pre) = [pre > 0] = [output > 0]. The output's gradient is read by this closure
+      // only, so it is masked in place instead of into a second map-sized buffer.
+      float* grad = output.grad();
+      mask_by_positive(grad, output.data(), output.numel());
+      conv2d_backward(input.data(), weight.data(), grad, grad_if_required(input),
                       grad_if_required(weight), grad_if_required(bias), g);
     });
   }

@@ -6,12 +6,25 @@
 // so it waits for vectorised transforms.
 #include "nn/conv_fast.h"
 #include "nn/conv_kernels.h"
+#include "nn/threads.h"
 
 namespace roadfuse::nn {
 
 void conv2d_forward(const float* x, const float* w, const float* b, float* y,
                     const ConvGeometry& g) {
   conv2d_forward_tiled(x, w, b, y, g);
+}
+
+void conv2d_relu_forward(const float* x, const float* w, const float* b, float* y,
+                         const ConvGeometry& g) {
+  conv2d_relu_forward_tiled(x, w, b, y, g);
+}
+
+void mask_by_positive(float* grad, const float* y, int64_t n) {
+  const int threads = n > (int64_t{1} << 18) ? num_threads() : 1;
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
+  for (int64_t i = 0; i < n; ++i)
+    grad[i] = y[i] > 0.0f ? grad[i] : 0.0f;
 }
 
 void conv2d_backward(const float* x, const float* w, const float* dy, float* dx, float* dw,

@@ -31,6 +31,16 @@ constexpr int64_t kTileFloats = int64_t{1} << 18;
 // ... but at least this many columns, so the GEMM's packing of the weight is amortised.
 constexpr int64_t kMinTileCols = 512;
 
+// Below this many multiply-adds a parallel region costs more than it saves (on a busy machine
+// far more: a gradcheck-sized conv took seconds on 2 threads), so such convs run on one thread.
+constexpr int64_t kParallelWork = int64_t{1} << 20;
+
+// The thread count for a conv of this geometry: 1 for tiny problems, else num_threads().
+int conv_threads(const ConvGeometry& g) {
+  const int64_t work = int64_t{g.N} * g.O * g.C * g.K * g.K * g.OH * g.OW;
+  return work < kParallelWork ? 1 : num_threads();
+}
+
 struct Tiling {
   int rows = 1;   // output rows per tile
   int tiles = 1;  // tiles per image
@@ -114,7 +124,9 @@ bool is_pointwise(const ConvGeometry& g) { return g.K == 1 && g.stride == 1 && g
 
 // db[o] += sum over batch and pixels of dy[n][o][:].
 void add_bias_grad(const float* dy, float* db, int N, int channels, int64_t pixels) {
-  const int threads = std::max(1, std::min(num_threads(), channels));
+  const int64_t work = int64_t{N} * channels * pixels;
+  const int threads =
+      work < kParallelWork ? 1 : std::max(1, std::min(num_threads(), channels));
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (int o = 0; o < channels; ++o) {
     double total = 0.0;
@@ -128,7 +140,7 @@ void add_bias_grad(const float* dy, float* db, int N, int channels, int64_t pixe
 
 // out += partials[0] + partials[1] + ... (in thread order), parallel over elements.
 void sum_partials_into(const float* partials, int count, int64_t size, float* out) {
-  const int threads = num_threads();
+  const int threads = size * count < kParallelWork ? 1 : num_threads();
   const int64_t chunk = 4096;
   const int64_t chunks = (size + chunk - 1) / chunk;
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1 && chunks > 1)
@@ -141,17 +153,19 @@ void sum_partials_into(const float* partials, int count, int64_t size, float* ou
   }
 }
 
-// y (+)= conv2d(x, w) + b over row tiles; `accumulate` adds into y instead of assigning.
+// y (+)= conv2d(x, w) + b over row tiles; `accumulate` adds into y instead of assigning, `relu`
+// clamps each finished tile at 0 (not with accumulate).
 void conv2d_tiles(const float* x, const float* w, const float* b, float* y, const ConvGeometry& g,
-                  bool accumulate) {
+                  bool accumulate, bool relu = false) {
   const int64_t col_rows = int64_t{g.C} * g.K * g.K;
   const int64_t out_pixels = int64_t{g.OH} * g.OW;
   const int64_t in_size = int64_t{g.C} * g.H * g.W;
   const int64_t out_size = int64_t{g.O} * out_pixels;
   const bool pointwise = is_pointwise(g);
-  const Tiling tiling = plan_tiles(col_rows, g.OH, g.OW, g.N, num_threads());
+  const int max_threads = conv_threads(g);
+  const Tiling tiling = plan_tiles(col_rows, g.OH, g.OW, g.N, max_threads);
   const int tasks = tiling.tasks(g.N);
-  const int threads = std::max(1, std::min(num_threads(), tasks));
+  const int threads = std::max(1, std::min(max_threads, tasks));
   const int64_t col_floats = pointwise ? 0 : col_rows * tiling.rows * g.OW;
   Buffer cols(static_cast<std::size_t>(col_floats * threads));
   const Eigen::Map<const RowMatrix> weight(w, g.O, col_rows);
@@ -178,12 +192,22 @@ void conv2d_tiles(const float* x, const float* w, const float* b, float* y, cons
       out.noalias() += weight * colm;
     else
       out.noalias() = weight * colm;
-    if (b)
+    if (b && relu)
+      for (int o = 0; o < g.O; ++o) out.row(o).array() = (out.row(o).array() + b[o]).max(0.0f);
+    else if (b)
       for (int o = 0; o < g.O; ++o) out.row(o).array() += b[o];
+    else if (relu)
+      out.array() = out.array().max(0.0f);
   }
 }
 
 // dw += sum over tiles of dy_tile [O, T] x col_tile^T [T, C*K*K].
+//
+// Two ways to share the work. With many output channels each thread owns a band of dw's rows
+// and walks every tile (unfolding each tile once per thread, cheap next to a GEMM with that many
+// rows), so no per-thread copy of dw is needed: for the deep layers of a base-64 U-Net those
+// partials would be 75 MB of extra memory. Otherwise threads split the tiles and their partial
+// sums are added in thread order. Either way the result depends only on the thread count.
 void conv2d_weight_grad(const float* x, const float* dy, float* dw, const ConvGeometry& g) {
   const int64_t col_rows = int64_t{g.C} * g.K * g.K;
   const int64_t out_pixels = int64_t{g.OH} * g.OW;
@@ -191,36 +215,56 @@ void conv2d_weight_grad(const float* x, const float* dy, float* dw, const ConvGe
   const int64_t out_size = int64_t{g.O} * out_pixels;
   const int64_t dw_size = int64_t{g.O} * col_rows;
   const bool pointwise = is_pointwise(g);
-  const Tiling tiling = plan_tiles(col_rows, g.OH, g.OW, g.N, num_threads());
+  const int max_threads = conv_threads(g);
+  const bool split_rows = max_threads > 1 && g.O >= 64 * max_threads && dw_size >= (1 << 16);
+  const Tiling tiling = plan_tiles(col_rows, g.OH, g.OW, g.N, split_rows ? 1 : max_threads);
   const int tasks = tiling.tasks(g.N);
-  const int threads = std::max(1, std::min(num_threads(), tasks));
+  const int threads = split_rows ? max_threads : std::max(1, std::min(max_threads, tasks));
   const int64_t col_floats = pointwise ? 0 : col_rows * tiling.rows * g.OW;
   Buffer cols(static_cast<std::size_t>(col_floats * threads));
+  // The column matrix of one task, unfolded into this thread's buffer unless pointwise.
+  auto task_cols = [&](int task, int thread, int64_t& T) {
+    const int n = task / tiling.tiles;
+    const int oh0 = (task % tiling.tiles) * tiling.rows;
+    const int oh1 = std::min(g.OH, oh0 + tiling.rows);
+    T = int64_t{oh1 - oh0} * g.OW;
+    if (pointwise)
+      return ConstMatrixMap(x + n * in_size + int64_t{oh0} * g.W, col_rows, T,
+                            Strided(int64_t{g.H} * g.W));
+    float* own = cols.data() + thread * col_floats;
+    im2col_rows(x + n * in_size, own, g, oh0, oh1);
+    return ConstMatrixMap(own, col_rows, T, Strided(T));
+  };
+  auto task_grad_out = [&](int task, int o0, int o1, int64_t T) {
+    const int n = task / tiling.tiles;
+    const int oh0 = (task % tiling.tiles) * tiling.rows;
+    return ConstMatrixMap(dy + n * out_size + int64_t{o0} * out_pixels + int64_t{oh0} * g.OW,
+                          o1 - o0, T, Strided(out_pixels));
+  };
+  if (split_rows) {
+#pragma omp parallel num_threads(threads)
+    {
+      const int thread = omp_get_thread_num();
+      const int o0 = static_cast<int>(int64_t{g.O} * thread / threads);
+      const int o1 = static_cast<int>(int64_t{g.O} * (thread + 1) / threads);
+      Eigen::Map<RowMatrix> band(dw + int64_t{o0} * col_rows, o1 - o0, col_rows);
+      for (int task = 0; task < tasks; ++task) {
+        int64_t T = 0;
+        const ConstMatrixMap colm = task_cols(task, thread, T);
+        band.noalias() += task_grad_out(task, o0, o1, T) * colm.transpose();
+      }
+    }
+    return;
+  }
   Buffer partials(static_cast<std::size_t>(dw_size * threads));
   std::memset(partials.data(), 0, sizeof(float) * static_cast<std::size_t>(dw_size * threads));
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (int task = 0; task < tasks; ++task) {
     const int thread = omp_get_thread_num();
-    const int n = task / tiling.tiles;
-    const int oh0 = (task % tiling.tiles) * tiling.rows;
-    const int oh1 = std::min(g.OH, oh0 + tiling.rows);
-    const int64_t T = int64_t{oh1 - oh0} * g.OW;
-    const float* col;
-    int64_t col_stride;
-    if (pointwise) {
-      col = x + n * in_size + int64_t{oh0} * g.W;
-      col_stride = int64_t{g.H} * g.W;
-    } else {
-      float* own = cols.data() + thread * col_floats;
-      im2col_rows(x + n * in_size, own, g, oh0, oh1);
-      col = own;
-      col_stride = T;
-    }
-    const ConstMatrixMap colm(col, col_rows, T, Strided(col_stride));
-    const ConstMatrixMap grad_out(dy + n * out_size + int64_t{oh0} * g.OW, g.O, T,
-                                  Strided(out_pixels));
+    int64_t T = 0;
+    const ConstMatrixMap colm = task_cols(task, thread, T);
     Eigen::Map<RowMatrix> partial(partials.data() + thread * dw_size, g.O, col_rows);
-    partial.noalias() += grad_out * colm.transpose();
+    partial.noalias() += task_grad_out(task, 0, g.O, T) * colm.transpose();
   }
   sum_partials_into(partials.data(), threads, dw_size, dw);
 }
@@ -232,7 +276,7 @@ void conv2d_input_grad_col2im(const float* w, const float* dy, float* dx, const 
   const int64_t in_size = int64_t{g.C} * g.H * g.W;
   const int64_t out_size = int64_t{g.O} * out_pixels;
   const Tiling tiling = plan_tiles(col_rows, g.OH, g.OW, 1, 1);
-  const int threads = std::max(1, std::min(num_threads(), g.N));
+  const int threads = std::max(1, std::min(conv_threads(g), g.N));
   const int64_t col_floats = col_rows * tiling.rows * g.OW;
   Buffer cols(static_cast<std::size_t>(col_floats * threads));
   const Eigen::Map<const RowMatrix> weight(w, g.O, col_rows);
@@ -257,6 +301,11 @@ void conv2d_input_grad_col2im(const float* w, const float* dy, float* dx, const 
 void conv2d_forward_tiled(const float* x, const float* w, const float* b, float* y,
                           const ConvGeometry& g) {
   conv2d_tiles(x, w, b, y, g, /*accumulate=*/false);
+}
+
+void conv2d_relu_forward_tiled(const float* x, const float* w, const float* b, float* y,
+                               const ConvGeometry& g) {
+  conv2d_tiles(x, w, b, y, g, /*accumulate=*/false, /*relu=*/true);
 }
 
 void conv2d_backward_tiled(const float* x, const float* w, const float* dy, float* dx, float* dw,
@@ -300,6 +349,16 @@ ConvGeometry input_grad_as_conv(const float* w, Buffer& flipped, const ConvGeome
   return t;
 }
 
+namespace {
+
+// conv_threads for a transposed conv: its multiply-adds scale with the input pixels.
+int conv_transpose_threads(const ConvGeometry& g) {
+  const int64_t work = int64_t{g.N} * g.O * g.C * g.K * g.K * g.H * g.W;
+  return work < kParallelWork ? 1 : num_threads();
+}
+
+}  // namespace
+
 bool conv_transpose2d_gemm_supported(const ConvGeometry& g) {
   return g.stride == g.K && g.padding == 0 && g.dilation == 1 && g.output_padding == 0;
 }
@@ -311,9 +370,10 @@ void conv_transpose2d_forward_gemm(const float* x, const float* w, const float* 
   const int64_t in_pixels = int64_t{g.H} * g.W;
   const int64_t in_size = int64_t{g.C} * in_pixels;
   const int64_t out_size = int64_t{g.O} * g.OH * g.OW;
-  const Tiling tiling = plan_tiles(col_rows, g.H, g.W, g.N, num_threads());
+  const int max_threads = conv_transpose_threads(g);
+  const Tiling tiling = plan_tiles(col_rows, g.H, g.W, g.N, max_threads);
   const int tasks = tiling.tasks(g.N);
-  const int threads = std::max(1, std::min(num_threads(), tasks));
+  const int threads = std::max(1, std::min(max_threads, tasks));
   const int64_t col_floats = col_rows * tiling.rows * g.W;
   Buffer cols(static_cast<std::size_t>(col_floats * threads));
   const Eigen::Map<const RowMatrix> weight(w, g.C, col_rows);  // [C, O*K*K]
@@ -352,9 +412,10 @@ void conv_transpose2d_backward_gemm(const float* x, const float* w, const float*
   const int64_t in_size = int64_t{g.C} * in_pixels;
   const int64_t out_size = int64_t{g.O} * g.OH * g.OW;
   const int64_t dw_size = int64_t{g.C} * col_rows;
-  const Tiling tiling = plan_tiles(col_rows, g.H, g.W, g.N, num_threads());
+  const int max_threads = conv_transpose_threads(g);
+  const Tiling tiling = plan_tiles(col_rows, g.H, g.W, g.N, max_threads);
   const int tasks = tiling.tasks(g.N);
-  const int threads = std::max(1, std::min(num_threads(), tasks));
+  const int threads = std::max(1, std::min(max_threads, tasks));
   const int64_t col_floats = col_rows * tiling.rows * g.W;
   Buffer cols(static_cast<std::size_t>(col_floats * threads));
   Buffer partials(dw ? static_cast<std::size_t>(dw_size * threads) : 0);

@@ -17,6 +17,9 @@ namespace roadfuse::nn {
 
 void conv2d_forward_tiled(const float* x, const float* w, const float* b, float* y,
                           const ConvGeometry& g);
+// conv2d_forward_tiled followed by a ReLU on each output tile.
+void conv2d_relu_forward_tiled(const float* x, const float* w, const float* b, float* y,
+                               const ConvGeometry& g);
 void conv2d_backward_tiled(const float* x, const float* w, const float* dy, float* dx, float* dw,
                            float* db, const ConvGeometry& g);
 

@@ -38,6 +38,11 @@ void conv2d_forward(const float* x, const float* w, const float* b, float* y,
                     const ConvGeometry& g);
 void conv2d_backward(const float* x, const float* w, const float* dy, float* dx, float* dw,
                      float* db, const ConvGeometry& g);
+// y = max(0, conv2d(x, w) + b), the ReLU applied while the output tile is hot.
+void conv2d_relu_forward(const float* x, const float* w, const float* b, float* y,
+                         const ConvGeometry& g);
+// grad[i] = 0 where y[i] <= 0 (the ReLU's backward from its output), parallel over large maps.
+void mask_by_positive(float* grad, const float* y, int64_t n);
 void conv_transpose2d_forward(const float* x, const float* w, const float* b, float* y,
                               const ConvGeometry& g);
 void conv_transpose2d_backward(const float* x, const float* w, const float* dy, float* dx,

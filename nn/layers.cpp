@@ -41,6 +41,8 @@ Conv2d::Conv2d(int in_channels_, int out_channels_, int kernel_, Rng& rng, Conv2
 
 Tensor Conv2d::forward(const Tensor& x) const { return conv2d(x, weight, bias, options); }
 
+Tensor Conv2d::forward_relu(const Tensor& x) const { return conv2d_relu(x, weight, bias, options); }
+
 ConvTranspose2d::ConvTranspose2d(int in_channels_, int out_channels_, int kernel_, Rng& rng,
                                  ConvTranspose2dOptions options_, bool with_bias)
     : in_channels(in_channels_), out_channels(out_channels_), kernel(kernel_), options(options_) {

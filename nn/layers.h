@@ -13,6 +13,8 @@ class Conv2d : public Module {
   Conv2d(int in_channels, int out_channels, int kernel, Rng& rng, Conv2dOptions options = {},
          bool bias = true);
   Tensor forward(const Tensor& x) const;
+  // relu(forward(x)) as one op (conv2d_relu): keeps no pre-activation map.
+  Tensor forward_relu(const Tensor& x) const;
   Tensor weight, bias;
   int in_channels, out_channels, kernel;
   Conv2dOptions options;

@@ -28,6 +28,12 @@ struct ConvTranspose2dOptions {
 // --- convolution and pooling (nn/conv.cpp, nn/pool.cpp) ---
 Tensor conv2d(const Tensor& input, const Tensor& weight, const Tensor& bias,
               const Conv2dOptions& options = {});
+// relu(conv2d(input, weight, bias)) as one op that keeps only its output (the pre-activation map
+// is never stored): the ReLU is applied inside the conv kernel, and backward masks the output
+// gradient by output > 0 and runs the conv backward. Same values and gradients as the two ops.
+// The output's own .grad is consumed (left masked) by its backward.
+Tensor conv2d_relu(const Tensor& input, const Tensor& weight, const Tensor& bias,
+                   const Conv2dOptions& options = {});
 Tensor conv_transpose2d(const Tensor& input, const Tensor& weight, const Tensor& bias,
                         const ConvTranspose2dOptions& options = {});
 // stride 0 means stride = kernel. Floor mode, no padding. Remembers the argmax for backward.

@@ -13,9 +13,11 @@
 
 #include "nn/allocator.h"
 #include "nn/allocator_stats.h"
+#include "nn/autograd.h"
 #include "nn/conv_fast.h"
 #include "nn/conv_kernels.h"
 #include "nn/conv_winograd.h"
+#include "nn/ops.h"
 #include "nn/rng.h"
 #include "nn/threads.h"
 
@@ -201,6 +203,8 @@ TEST_CASE("nn: tiled conv2d matches the reference kernel on many shapes", "[nn][
       conv_geometry(4, 4, 32, 104, 16, 3, 1, 1, 1),    // U-Net first layer, batch 4
       conv_geometry(1, 64, 16, 52, 128, 3, 1, 1, 1),   // deep, wide, non-square
       conv_geometry(3, 16, 3, 200, 5, 3, 1, 1, 1),     // fewer rows than threads want tiles
+      conv_geometry(2, 64, 8, 9, 128, 3, 1, 1, 1),     // weight grad split by output rows
+      conv_geometry(1, 56, 7, 12, 131, 3, 2, 1, 1),    // the same, odd O, stride 2
   };
   uint64_t seed = 1;
   for (const int threads : {1, 2})
@@ -298,4 +302,154 @@ TEST_CASE("nn: large buffers are aligned and reused from the pool", "[nn][alloca
   CHECK(alloc_floats(0) == nullptr);
   release_pooled_buffers();
   CHECK(pool_stats().pooled_bytes == 0);
+}
+
+// Exact-size pooling would keep every idle buffer forever; on a miss the pool gives idle memory
+// back first, so it never holds much more than the most memory ever live at once. The buffers
+// are never written, so they cost address space only.
+TEST_CASE("nn: the buffer pool gives idle memory back on a miss", "[nn][allocator]") {
+  if (const char* env = std::getenv("ROADFUSE_POOL"); env && std::string(env) == "0") return;
+  release_pooled_buffers();
+  const std::size_t mib = std::size_t{1} << 20;
+  const std::size_t n = 64 * mib / sizeof(float);
+  std::vector<float*> buffers;
+  for (int i = 0; i < 8; ++i) buffers.push_back(alloc_floats(n));
+  for (float* p : buffers) free_floats(p, n);
+  CHECK(pool_stats().pooled_bytes == 8 * 64 * mib);
+  // A same-size request is served from the pool ...
+  float* again = alloc_floats(n);
+  CHECK(pool_stats().pooled_bytes == 7 * 64 * mib);
+  free_floats(again, n);
+  // ... a new size misses, and the 512 MiB idle shrink to about an eighth of the peak.
+  const std::size_t m = 96 * mib / sizeof(float);
+  float* other = alloc_floats(m);
+  const PoolStats after = pool_stats();
+  CHECK(after.pooled_bytes <= 128 * mib);
+  CHECK(after.live_bytes >= 96 * mib);
+  free_floats(other, m);
+  release_pooled_buffers();
+  CHECK(pool_stats().pooled_bytes == 0);
+}
+
+// The reference conv followed by a ReLU: the oracle of the fused forward kernel.
+void conv2d_relu_forward_reference(const float* x, const float* w, const float* b, float* y,
+                                   const ConvGeometry& g) {
+  conv2d_forward_reference(x, w, b, y, g);
+  const std::size_t n = static_cast<std::size_t>(g.N) * g.O * g.OH * g.OW;
+  for (std::size_t i = 0; i < n; ++i) y[i] = std::max(y[i], 0.0f);
+}
+
+TEST_CASE("nn: fused conv2d + ReLU forward kernels match the reference", "[nn][conv][fast]") {
+  const std::vector<ConvGeometry> cases = {
+      conv_geometry(1, 3, 7, 9, 5, 3, 1, 1, 1),       // RGB, odd sizes
+      conv_geometry(2, 4, 13, 11, 8, 3, 1, 1, 1),     // 4 channels, batch 2
+      conv_geometry(2, 5, 12, 10, 6, 3, 2, 1, 1),     // stride 2
+      conv_geometry(3, 8, 6, 7, 16, 1, 1, 0, 1),      // 1x1
+      conv_geometry(1, 32, 80, 200, 8, 3, 1, 1, 1),   // many row tiles
+      conv_geometry(2, 64, 8, 9, 128, 3, 1, 1, 1),    // deep
+  };
+  uint64_t seed = 900;
+  for (const int threads : {1, 2})
+    for (const ConvGeometry& g : cases) {
+      set_num_threads(threads);
+      INFO("threads " << threads << " " << describe(g));
+      const auto x_size = static_cast<std::size_t>(g.N) * g.C * g.H * g.W;
+      const auto w_size = static_cast<std::size_t>(g.O) * g.C * g.K * g.K;
+      const auto y_size = static_cast<std::size_t>(g.N) * g.O * g.OH * g.OW;
+      const Buffers in = random_buffers(g, x_size, w_size, y_size, seed++);
+      for (const Forward fast : {conv2d_relu_forward_tiled, conv2d_relu_forward})
+        for (const bool with_bias : {true, false}) {
+          std::vector<float> y_fast(y_size, 7.0f), y_ref(y_size, -7.0f);
+          const float* b = with_bias ? in.b.data() : nullptr;
+          fast(in.x.data(), in.w.data(), b, y_fast.data(), g);
+          conv2d_relu_forward_reference(in.x.data(), in.w.data(), b, y_ref.data(), g);
+          INFO("bias " << with_bias);
+          CHECK(relative_error(y_fast, y_ref) < 1e-4);
+          // The ReLU really clamped: about half the outputs are exactly 0.
+          const auto zeros = std::count(y_fast.begin(), y_fast.end(), 0.0f);
+          CHECK(zeros > static_cast<long>(y_size / 5));
+          CHECK(*std::min_element(y_fast.begin(), y_fast.end()) == 0.0f);
+        }
+    }
+  set_num_threads(0);
+}
+
+namespace {
+
+Tensor tensor_from(const Shape& shape, Rng& rng) {
+  Tensor t = Tensor::empty(shape);
+  for (int64_t i = 0; i < t.numel(); ++i) t.data()[i] = rng.uniform(-1.0f, 1.0f);
+  return t;
+}
+
+double relative_error(const Tensor& a, const Tensor& b) {
+  return relative_error(a.to_vector(), b.to_vector());
+}
+
+}  // namespace
+
+// The op against the composition it replaces: same outputs, same gradients for the input, the
+// weight and the bias, with an upstream gradient that reaches every output.
+TEST_CASE("nn: conv2d_relu matches relu(conv2d) forward and backward", "[nn][conv][fast]") {
+  struct Shape4 {
+    int N, C, H, W, O, K;
+    Conv2dOptions o;
+    bool bias;
+  };
+  const std::vector<Shape4> shapes = {
+      {1, 3, 9, 11, 4, 3, {1, 1, 1}, true},
+      {2, 4, 16, 20, 8, 3, {1, 1, 1}, true},
+      {2, 5, 10, 9, 6, 3, {2, 1, 1}, false},
+      {1, 6, 7, 8, 3, 1, {}, true},
+      {4, 16, 12, 40, 32, 3, {1, 1, 1}, true},
+      {1, 64, 8, 10, 128, 3, {1, 1, 1}, true},
+  };
+  Rng rng(77);
+  for (const int threads : {1, 2})
+    for (const Shape4& s : shapes) {
+      set_num_threads(threads);
+      INFO("threads " << threads << " N" << s.N << " C" << s.C << " " << s.H << "x" << s.W
+                      << " O" << s.O << " K" << s.K << " s" << s.o.stride);
+      Tensor x = tensor_from({s.N, s.C, s.H, s.W}, rng).set_requires_grad(true);
+      Tensor w = tensor_from({s.O, s.C, s.K, s.K}, rng).set_requires_grad(true);
+      Tensor b = s.bias ? tensor_from({s.O}, rng).set_requires_grad(true) : Tensor();
+      // Two independent copies of the leaves, so each path collects its own gradients.
+      Tensor x2 = x.detach().set_requires_grad(true), w2 = w.detach().set_requires_grad(true);
+      Tensor b2 = s.bias ? b.detach().set_requires_grad(true) : Tensor();
+      // One path at a time: backward runs (and clears) the whole tape.
+      const Tensor fused = conv2d_relu(x, w, b, s.o);
+      const Tensor upstream = tensor_from(fused.shape(), rng);
+      sum(mul(fused, upstream)).backward();
+      const Tensor composed = relu(conv2d(x2, w2, b2, s.o));
+      sum(mul(composed, upstream)).backward();
+      REQUIRE(fused.shape() == composed.shape());
+      CHECK(relative_error(fused, composed) < 1e-5);
+      CHECK(relative_error(x.grad_tensor(), x2.grad_tensor()) < 1e-5);
+      CHECK(relative_error(w.grad_tensor(), w2.grad_tensor()) < 1e-5);
+      if (s.bias) CHECK(relative_error(b.grad_tensor(), b2.grad_tensor()) < 1e-5);
+      // Gradients are masked, not zero: some input gradient is nonzero.
+      CHECK(x.grad_tensor().vec().cwiseAbs().maxCoeff() > 1e-3f);
+    }
+  set_num_threads(0);
+}
+
+// Below the work threshold a conv runs on one thread, so 1 and 2 threads give the same bits
+// (with 2 threads the weight gradient would be summed from two partials).
+TEST_CASE("nn: tiny convs run on one thread", "[nn][conv][fast]") {
+  const ConvGeometry g = conv_geometry(2, 3, 6, 7, 4, 3, 1, 1, 1);
+  const auto x_size = static_cast<std::size_t>(g.N) * g.C * g.H * g.W;
+  const auto w_size = static_cast<std::size_t>(g.O) * g.C * 9;
+  const auto y_size = static_cast<std::size_t>(g.N) * g.O * g.OH * g.OW;
+  const Buffers in = random_buffers(g, x_size, w_size, y_size, 4242);
+  std::vector<Buffers> results;
+  for (const int threads : {1, 2}) {
+    set_num_threads(threads);
+    Buffers out = in;
+    conv2d_backward_tiled(in.x.data(), in.w.data(), in.dy.data(), out.dx.data(), out.dw.data(),
+                          out.db.data(), g);
+    results.push_back(out);
+  }
+  set_num_threads(0);
+  CHECK(results[0].dw == results[1].dw);
+  CHECK(results[0].dx == results[1].dx);
 }

@@ -176,6 +176,46 @@ TEST_CASE("nn: gradcheck conv2d", "[nn][gradcheck][conv]") {
   run_cases(cases);
 }
 
+// conv2d_relu has a kink where a pre-activation is 0. Inputs are redrawn (from a seeded Rng, so
+// always the same ones) until every pre-activation is further from 0 than a central difference
+// can move it: one input, weight or bias moved by eps moves a pre-activation by at most eps
+// (all values lie in [-1, 1)).
+TEST_CASE("nn: gradcheck conv2d_relu", "[nn][gradcheck][conv]") {
+  const std::vector<ConvCase> table = {
+      {"3x3 padding 1", 1, 2, 5, 6, 3, 3, {1, 1, 1}, true},
+      {"3x3 padding 1, batch 2, without bias", 2, 3, 4, 5, 2, 3, {1, 1, 1}, false},
+      {"3x3 stride 2 padding 1", 1, 2, 7, 6, 3, 3, {2, 1, 1}, true},
+      {"1x1", 2, 3, 3, 4, 2, 1, {}, true},
+  };
+  GradcheckOptions options;
+  options.eps = 1e-3;
+  std::vector<Case> cases;
+  Rng rng(14);
+  for (const ConvCase& c : table) {
+    const Conv2dOptions o = c.options;
+    std::vector<Tensor> inputs;
+    for (int attempt = 0;; ++attempt) {
+      REQUIRE(attempt < 200);
+      inputs.clear();
+      inputs.push_back(random_tensor({c.N, c.C, c.H, c.W}, rng));
+      inputs.push_back(random_tensor({c.O, c.C, c.K, c.K}, rng));
+      if (c.bias) inputs.push_back(random_tensor({c.O}, rng));
+      NoGradGuard no_grad;
+      const Tensor pre = conv2d(inputs[0], inputs[1], c.bias ? inputs[2] : Tensor(), o);
+      const double reach = options.eps;
+      float closest = 1e9f;
+      for (float v : pre.to_vector()) closest = std::min(closest, std::abs(v));
+      if (closest > 2.0 * reach) break;
+    }
+    cases.push_back({std::string("conv2d_relu ").append(c.name),
+                     [o](const std::vector<Tensor>& in) {
+                       return conv2d_relu(in[0], in[1], in.size() > 2 ? in[2] : Tensor(), o);
+                     },
+                     inputs, options});
+  }
+  run_cases(cases);
+}
+
 TEST_CASE("nn: gradcheck conv_transpose2d", "[nn][gradcheck][conv]") {
   const std::vector<ConvTransposeCase> table = {
       {"2x2 stride 2 (the U-Net upsampler)", 2, 3, 4, 5, 2, 2, {2, 0, 0, 1}, true},
