@@ -268,7 +268,7 @@ struct Block {
   std::shared_ptr<nn::ConvTranspose2d> up;
   std::shared_ptr<nn::Conv2d> conv1, conv2;
   Tensor forward(const Tensor& x) const {
-    return nn::relu(conv2->forward(nn::relu(conv1->forward(x))));
+    return conv2->forward_relu(conv1->forward_relu(x));
   }
 };
 
@@ -409,27 +409,31 @@ nlohmann::json bench_config(const std::string& topology, int base) {
 
 void bench_model(const std::string& name, const std::vector<std::string>& passes, int reps) {
   nn::Rng rng(0);
-  BenchModel reference(name, rng);  // also the FLOP count, shared by both builders
+  // Also the FLOP count, shared by both builders.
+  auto reference = std::make_unique<BenchModel>(name, rng);
+  const double gflop = reference->flops.forward * 1e-9;
+  const int input_channels = reference->input_channels;
   std::unique_ptr<fusion::FusionModel> fusion_model;
   std::function<Tensor(const Tensor&)> forward;
   nn::NamedTensors named;
   if (g_builder == "fusion") {
-    const int base = std::stoi(name.substr(reference.topology.size()));
-    fusion_model = std::make_unique<fusion::FusionModel>(bench_config(reference.topology, base));
+    const std::string topology = reference->topology;
+    const int base = std::stoi(name.substr(topology.size()));
+    reference.reset();  // its parameters would otherwise count in the peak RSS
+    fusion_model = std::make_unique<fusion::FusionModel>(bench_config(topology, base));
     forward = [&](const Tensor& x) { return fusion_model->forward(x); };
     named = fusion_model->named_parameters();
   } else {
-    forward = [&](const Tensor& x) { return reference.forward(x); };
-    const std::vector<Tensor> params = reference.parameters();
+    forward = [&](const Tensor& x) { return reference->forward(x); };
+    const std::vector<Tensor> params = reference->parameters();
     for (std::size_t i = 0; i < params.size(); ++i) named.emplace_back("p" + std::to_string(i), params[i]);
   }
   int64_t param_count = 0;
   for (const auto& [pname, p] : named) param_count += p.numel();
-  Tensor x = Tensor::empty({kBatch, reference.input_channels, kHeight, kWidth});
+  Tensor x = Tensor::empty({kBatch, input_channels, kHeight, kWidth});
   Tensor target = Tensor::empty({kBatch, 1, kHeight, kWidth});
   for (int64_t i = 0; i < x.numel(); ++i) x.data()[i] = rng.uniform(0.0f, 1.0f);
   for (int64_t i = 0; i < target.numel(); ++i) target.data()[i] = rng.uniform() < 0.3f ? 1.0f : 0.0f;
-  const double gflop = reference.flops.forward * 1e-9;
   for (const std::string& pass : passes) {
     nn::PoolStats before{};
     double seconds = 0.0;
@@ -446,25 +450,29 @@ void bench_model(const std::string& name, const std::vector<std::string>& passes
         loss_value = loss.item();
       };
       step();  // warm-up: sizes the buffer pool; the timed steps should reuse it
+      nn::reset_pool_peaks();
       before = nn::pool_stats();
       seconds = time_median(reps, step, /*warmup=*/false);
     } else if (pass == "infer") {
       nn::NoGradGuard no_grad;
       auto infer = [&] { loss_value = forward(x).data()[0]; };
       infer();
+      nn::reset_pool_peaks();
       before = nn::pool_stats();
       seconds = time_median(reps, infer, /*warmup=*/false);
     } else {
       throw std::invalid_argument("--passes: unknown pass '" + pass + "' (train or infer)");
     }
     const nn::PoolStats after = nn::pool_stats();
-    char extra[360];
+    char extra[480];
     std::snprintf(extra, sizeof extra,
                   ",\"builder\":\"%s\",\"params\":%lld,\"fresh_allocs_per_step\":%.1f,"
-                  "\"pool_mb\":%.1f,\"peak_rss_mb\":%.1f,\"value\":%.6f",
+                  "\"pool_mb\":%.1f,\"pool_peak_live_mb\":%.1f,\"pool_peak_held_mb\":%.1f,"
+                  "\"peak_rss_mb\":%.1f,\"value\":%.6f",
                   g_builder.c_str(), static_cast<long long>(param_count),
                   static_cast<double>(after.fresh_allocations - before.fresh_allocations) / reps,
-                  (after.pooled_bytes + after.live_bytes) / 1048576.0, peak_rss_mb(),
+                  (after.pooled_bytes + after.live_bytes) / 1048576.0,
+                  after.peak_live_bytes / 1048576.0, after.peak_held_bytes / 1048576.0, peak_rss_mb(),
                   static_cast<double>(loss_value));
     emit("model", name, pass, seconds, pass == "train" ? 3 * gflop : gflop, extra);
   }
