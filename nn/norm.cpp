@@ -24,6 +24,10 @@ void require_channel_vector(const char* field, const Tensor& t, int64_t channels
                                 std::to_string(channels) + "], got " + shape_str(t.shape()));
 }
 
+// One channel's plane of an NCHW tensor (not necessarily 64-byte aligned).
+using PlaneMap = Eigen::Map<const Eigen::VectorXf>;
+using PlaneOut = Eigen::Map<Eigen::VectorXf>;
+
 }  // namespace
 
 Tensor batch_norm2d(const Tensor& x, const Tensor& weight, const Tensor& bias, Tensor& running_mean,
@@ -43,84 +47,87 @@ Tensor batch_norm2d(const Tensor& x, const Tensor& weight, const Tensor& bias, T
         "got input " +
         shape_str(x.shape()));
 
-  // Per channel: the mean subtracted and 1/sqrt(var + eps), kept for backward.
+  // Per channel: the mean subtracted and 1/sqrt(var + eps), kept for backward. Channels are
+  // independent, so they are spread over threads; each channel's sums run in one fixed order
+  // (a float sum per plane, the planes added in double), whatever the thread count.
   auto mean = std::make_shared<std::vector<float>>(static_cast<std::size_t>(C));
   auto invstd = std::make_shared<std::vector<float>>(static_cast<std::size_t>(C));
   const float* in = x.data();
+  Tensor output = Tensor::empty(x.shape());
+  float* out = output.data();
+  const float* w_data = weight.defined() ? weight.data() : nullptr;
+  const float* b_data = bias.defined() ? bias.data() : nullptr;
+  float* rm_data = running_mean.data();
+  float* rv_data = running_var.data();
+  const bool parallel = N * C * plane > 65536;
+#pragma omp parallel for schedule(static) if (parallel)
   for (int64_t c = 0; c < C; ++c) {
     const std::size_t ci = static_cast<std::size_t>(c);
+    auto plane_of = [&](int64_t n) { return PlaneMap(in + (n * C + c) * plane, plane); };
     if (training) {
       double total = 0.0;
-      for (int64_t n = 0; n < N; ++n)
-        for (int64_t p = 0; p < plane; ++p) total += in[(n * C + c) * plane + p];
+      for (int64_t n = 0; n < N; ++n) total += plane_of(n).sum();
       const double mu = total / static_cast<double>(count);
+      const float mu_f = static_cast<float>(mu);
       double squares = 0.0;
-      for (int64_t n = 0; n < N; ++n)
-        for (int64_t p = 0; p < plane; ++p) {
-          const double d = in[(n * C + c) * plane + p] - mu;
-          squares += d * d;
-        }
+      for (int64_t n = 0; n < N; ++n) squares += (plane_of(n).array() - mu_f).square().sum();
       const double biased_var = squares / static_cast<double>(count);
-      (*mean)[ci] = static_cast<float>(mu);
+      (*mean)[ci] = mu_f;
       (*invstd)[ci] = static_cast<float>(1.0 / std::sqrt(biased_var + eps));
       // PyTorch normalises with the biased variance but tracks the unbiased one.
       const double unbiased_var = squares / static_cast<double>(count - 1);
-      float& rm = running_mean.data()[c];
-      float& rv = running_var.data()[c];
-      rm = static_cast<float>((1.0 - momentum) * rm + momentum * mu);
-      rv = static_cast<float>((1.0 - momentum) * rv + momentum * unbiased_var);
+      rm_data[c] = static_cast<float>((1.0 - momentum) * rm_data[c] + momentum * mu);
+      rv_data[c] = static_cast<float>((1.0 - momentum) * rv_data[c] + momentum * unbiased_var);
     } else {
-      (*mean)[ci] = running_mean.data()[c];
-      (*invstd)[ci] =
-          static_cast<float>(1.0 / std::sqrt(static_cast<double>(running_var.data()[c]) + eps));
+      (*mean)[ci] = rm_data[c];
+      (*invstd)[ci] = static_cast<float>(1.0 / std::sqrt(static_cast<double>(rv_data[c]) + eps));
     }
+    // y = (x - mu) * invstd * w + b = x * a + shift
+    const float a = (*invstd)[ci] * (w_data ? w_data[c] : 1.0f);
+    const float shift = (b_data ? b_data[c] : 0.0f) - (*mean)[ci] * a;
+    for (int64_t n = 0; n < N; ++n)
+      PlaneOut(out + (n * C + c) * plane, plane) = (plane_of(n).array() * a + shift).matrix();
   }
-
-  Tensor output = Tensor::empty(x.shape());
-  float* out = output.data();
-  for (int64_t n = 0; n < N; ++n)
-    for (int64_t c = 0; c < C; ++c) {
-      const std::size_t ci = static_cast<std::size_t>(c);
-      const float w = weight.defined() ? weight.data()[c] : 1.0f;
-      const float b = bias.defined() ? bias.data()[c] : 0.0f;
-      const float mu = (*mean)[ci], is = (*invstd)[ci];
-      const float* src = in + (n * C + c) * plane;
-      float* dst = out + (n * C + c) * plane;
-      for (int64_t p = 0; p < plane; ++p) dst[p] = (src[p] - mu) * is * w + b;
-    }
 
   if (autograd::should_record({&x, &weight, &bias})) {
     autograd::record(output, [x = x, weight = weight, bias = bias, output, mean, invstd, training,
-                              N, C, plane, count]() mutable {
+                              N, C, plane, count, parallel]() mutable {
       const float* dy = output.grad();
       const float* xv = x.data();
       float* dx = x.requires_grad() ? x.grad() : nullptr;
       float* dw = (weight.defined() && weight.requires_grad()) ? weight.grad() : nullptr;
       float* db = (bias.defined() && bias.requires_grad()) ? bias.grad() : nullptr;
+      const float* w_values = weight.defined() ? weight.data() : nullptr;
+#pragma omp parallel for schedule(static) if (parallel)
       for (int64_t c = 0; c < C; ++c) {
         const std::size_t ci = static_cast<std::size_t>(c);
         const double mu = (*mean)[ci], is = (*invstd)[ci];
-        double sum_dy = 0.0, sum_dy_xhat = 0.0;
-        for (int64_t n = 0; n < N; ++n)
-          for (int64_t p = 0; p < plane; ++p) {
-            const int64_t i = (n * C + c) * plane + p;
-            sum_dy += dy[i];
-            sum_dy_xhat += dy[i] * (xv[i] - mu) * is;
-          }
+        // sum(dy * xhat) = is * (sum(dy * x) - mu * sum(dy))
+        double sum_dy = 0.0, sum_dy_x = 0.0;
+        for (int64_t n = 0; n < N; ++n) {
+          const int64_t o = (n * C + c) * plane;
+          const PlaneMap g(dy + o, plane);
+          sum_dy += g.sum();
+          sum_dy_x += g.dot(PlaneMap(xv + o, plane));
+        }
+        const double sum_dy_xhat = is * (sum_dy_x - mu * sum_dy);
         if (db) db[c] += static_cast<float>(sum_dy);
         if (dw) dw[c] += static_cast<float>(sum_dy_xhat);
         if (!dx) continue;
-        const double w = weight.defined() ? weight.data()[c] : 1.0;
+        const double w = w_values ? w_values[c] : 1.0;
         // Training: the batch statistics depend on x too, which removes the mean of dy and its
         // component along xhat. Eval: the statistics are constants.
         const double mean_dy = training ? sum_dy / static_cast<double>(count) : 0.0;
         const double mean_dy_xhat = training ? sum_dy_xhat / static_cast<double>(count) : 0.0;
-        for (int64_t n = 0; n < N; ++n)
-          for (int64_t p = 0; p < plane; ++p) {
-            const int64_t i = (n * C + c) * plane + p;
-            const double xhat = (xv[i] - mu) * is;
-            dx[i] += static_cast<float>(w * is * (dy[i] - mean_dy - xhat * mean_dy_xhat));
-          }
+        // dx += w * is * (dy - mean_dy - xhat * mean_dy_xhat) = k_dy * dy + k_x * x + k_0
+        const float k_dy = static_cast<float>(w * is);
+        const float k_x = static_cast<float>(-w * is * is * mean_dy_xhat);
+        const float k_0 = static_cast<float>(w * is * (mu * is * mean_dy_xhat - mean_dy));
+        for (int64_t n = 0; n < N; ++n) {
+          const int64_t o = (n * C + c) * plane;
+          PlaneOut(dx + o, plane).array() += PlaneMap(dy + o, plane).array() * k_dy +
+                                              PlaneMap(xv + o, plane).array() * k_x + k_0;
+        }
       }
     });
   }
