@@ -466,11 +466,12 @@ void bench_model(const std::string& name, const std::vector<std::string>& passes
     const nn::PoolStats after = nn::pool_stats();
     char extra[480];
     std::snprintf(extra, sizeof extra,
-                  ",\"builder\":\"%s\",\"params\":%lld,\"fresh_allocs_per_step\":%.1f,"
+                  ",\"builder\":\"%s\",\"params\":%lld,\"fresh_allocs_per_step\":%.1f,\"fresh_mb_per_step\":%.1f,"
                   "\"pool_mb\":%.1f,\"pool_peak_live_mb\":%.1f,\"pool_peak_held_mb\":%.1f,"
                   "\"peak_rss_mb\":%.1f,\"value\":%.6f",
                   g_builder.c_str(), static_cast<long long>(param_count),
                   static_cast<double>(after.fresh_allocations - before.fresh_allocations) / reps,
+                  static_cast<double>(after.fresh_bytes - before.fresh_bytes) / reps / 1048576.0,
                   (after.pooled_bytes + after.live_bytes) / 1048576.0,
                   after.peak_live_bytes / 1048576.0, after.peak_held_bytes / 1048576.0, peak_rss_mb(),
                   static_cast<double>(loss_value));

@@ -10,12 +10,14 @@
 // would let a small request steal the buffer a later, larger one needs, and one step would
 // then never settle.
 //
-// Exact sizes have a price: the pool ends up holding, for every size, the most buffers of that
-// size ever live at once, which is more than the most memory ever live at once (a training step
-// frees two maps of one size right before it needs one twice as large). So on a miss the pool
-// first hands idle buffers back to the OS, largest first, until what it keeps idle is at most
-// kIdleShare of the most memory ever live (plus kIdleMin): the memory held stays near the real
-// peak, at the cost of re-faulting (on huge pages, cheaply) the buffers given back.
+// Exact sizes have a price: kept forever, the pool would end up holding, for every size, the
+// most buffers of that size ever live at once, which is more than the most memory ever live at
+// once (a training step frees two maps of one size right before it needs one twice as large;
+// for a base-64 U-Net 1.69 GB held for a 1.22 GB peak). So the pool holds at most the most
+// memory ever live plus an allowance (max(kIdleMin, kIdleShare of it)): when a miss would take
+// it past that, idle buffers go back to the OS first, the longest idle first. A steady step then
+// re-faults (on huge pages, at ~8 GB/s) only what did not fit, and nothing when all fits.
+// ROADFUSE_POOL_IDLE=<share> overrides kIdleShare (for measurements).
 // release_pooled_buffers() (nn/allocator_stats.h) hands all idle memory back, e.g. after
 // training a model. ROADFUSE_POOL=0 turns pooling off (for measurements).
 #include <sys/mman.h>
@@ -40,7 +42,7 @@ constexpr std::size_t kHugePage = std::size_t{2} << 20;
 constexpr std::size_t kPoolMin = std::size_t{256} << 10;
 constexpr std::size_t kPoolGranule = std::size_t{64} << 10;
 constexpr double kIdleShare = 0.125;
-constexpr std::size_t kIdleMin = std::size_t{64} << 20;
+constexpr std::size_t kIdleMin = std::size_t{192} << 20;
 
 // `bytes` is already rounded (a multiple of 2 MiB when >= kHugePage).
 void* allocate_from_os(std::size_t bytes) {
@@ -76,6 +78,7 @@ class Pool {
   Pool() {
     const char* env = std::getenv("ROADFUSE_POOL");
     enabled_ = !(env && std::strcmp(env, "0") == 0);
+    if (const char* share = std::getenv("ROADFUSE_POOL_IDLE")) idle_share_ = std::atof(share);
   }
 
   void* acquire(std::size_t bytes) {
@@ -86,20 +89,25 @@ class Pool {
     if (enabled_) {
       auto it = idle_.find(bytes);
       if (it != idle_.end()) {
-        void* p = it->second;
+        void* p = it->second.p;
         idle_.erase(it);
         idle_bytes_ -= bytes;
         take(p, bytes);
         ++stats_.reused_allocations;
         return p;
       }
+      // Hold at most the most memory ever live plus an allowance: give back idle buffers (the
+      // longest idle first) only as far as needed to stay under that with this new buffer.
       most_live_ = std::max(most_live_, live_bytes_ + bytes);
-      const auto keep = static_cast<std::size_t>(kIdleShare * static_cast<double>(most_live_));
-      trim_idle_locked(std::max(kIdleMin, keep));
+      const auto allowance = std::max(
+          kIdleMin, static_cast<std::size_t>(idle_share_ * static_cast<double>(most_live_)));
+      const std::size_t limit = most_live_ + allowance;
+      trim_idle_locked(live_bytes_ + bytes >= limit ? 0 : limit - live_bytes_ - bytes);
     }
     void* p = allocate_from_os(bytes);
     take(p, bytes);
     ++stats_.fresh_allocations;
+    stats_.fresh_bytes += bytes;
     return p;
   }
 
@@ -113,7 +121,7 @@ class Pool {
       release_to_os(p, size);
       return;
     }
-    idle_.emplace(size, p);
+    idle_.emplace(size, Idle{p, releases_++});
     idle_bytes_ += size;
   }
 
@@ -144,19 +152,29 @@ class Pool {
     stats_.peak_held_bytes = std::max(stats_.peak_held_bytes, live_bytes_ + idle_bytes_);
   }
 
-  // Returns idle buffers to the OS, largest first, until at most `keep` bytes stay idle.
+  // Returns idle buffers to the OS, the longest idle first, until at most `keep` bytes stay idle.
+  // (A buffer idle for long is one the step does not need again soon; the largest first would
+  // give back the activation sizes every layer asks for again.)
   void trim_idle_locked(std::size_t keep) {
     while (idle_bytes_ > keep && !idle_.empty()) {
-      auto last = std::prev(idle_.end());
-      release_to_os(last->second, last->first);
-      idle_bytes_ -= last->first;
-      idle_.erase(last);
+      auto oldest = idle_.begin();
+      for (auto it = idle_.begin(); it != idle_.end(); ++it)
+        if (it->second.since < oldest->second.since) oldest = it;
+      release_to_os(oldest->second.p, oldest->first);
+      idle_bytes_ -= oldest->first;
+      idle_.erase(oldest);
     }
   }
 
   std::mutex mutex_;
   bool enabled_ = true;
-  std::multimap<std::size_t, void*> idle_;
+  double idle_share_ = kIdleShare;
+  struct Idle {
+    void* p;
+    uint64_t since;  // release count when it became idle
+  };
+  std::multimap<std::size_t, Idle> idle_;
+  uint64_t releases_ = 0;
   std::unordered_map<void*, std::size_t> live_;
   std::size_t idle_bytes_ = 0, live_bytes_ = 0;
   std::size_t most_live_ = 0;  // the most bytes ever live at once (never reset)

@@ -7,6 +7,7 @@ namespace roadfuse::nn {
 
 struct PoolStats {
   int64_t fresh_allocations = 0;  // large buffers that had to come from the OS
+  std::size_t fresh_bytes = 0;    // their total size
   int64_t reused_allocations = 0; // large buffers served from the pool
   std::size_t pooled_bytes = 0;   // idle bytes held for reuse right now
   std::size_t live_bytes = 0;     // large-buffer bytes handed out right now
