@@ -42,7 +42,7 @@ constexpr std::size_t kHugePage = std::size_t{2} << 20;
 constexpr std::size_t kPoolMin = std::size_t{256} << 10;
 constexpr std::size_t kPoolGranule = std::size_t{64} << 10;
 constexpr double kIdleShare = 0.125;
-constexpr std::size_t kIdleMin = std::size_t{192} << 20;
+constexpr std::size_t kIdleMin = std::size_t{256} << 20;
 
 // `bytes` is already rounded (a multiple of 2 MiB when >= kHugePage).
 void* allocate_from_os(std::size_t bytes) {

@@ -306,7 +306,7 @@ TEST_CASE("nn: large buffers are aligned and reused from the pool", "[nn][alloca
 
 // Exact-size pooling would keep every idle buffer forever; on a miss the pool gives idle memory
 // back first, so it never holds much more than the most memory ever live at once (plus an
-// allowance of max(192 MiB, 1/8 of that)). The buffers are never written: address space only.
+// allowance of max(256 MiB, 1/8 of that)). The buffers are never written: address space only.
 TEST_CASE("nn: the buffer pool gives idle memory back on a miss", "[nn][allocator]") {
   if (const char* env = std::getenv("ROADFUSE_POOL"); env && std::string(env) == "0") return;
   release_pooled_buffers();
@@ -320,14 +320,14 @@ TEST_CASE("nn: the buffer pool gives idle memory back on a miss", "[nn][allocato
   float* again = alloc_floats(n);
   CHECK(pool_stats().pooled_bytes == 7 * 64 * mib);
   free_floats(again, n);
-  // ... a new size misses: keeping all 512 MiB idle would hold 768 MiB, more than the 512 MiB
-  // peak plus the 192 MiB allowance, so idle buffers go back to the OS first.
-  const std::size_t m = 256 * mib / sizeof(float);
+  // ... a new size misses: keeping all 512 MiB idle would hold 832 MiB, more than the 512 MiB
+  // peak plus the 256 MiB allowance, so idle buffers go back to the OS first.
+  const std::size_t m = 320 * mib / sizeof(float);
   float* other = alloc_floats(m);
   const PoolStats after = pool_stats();
-  CHECK(after.live_bytes == 256 * mib);
+  CHECK(after.live_bytes == 320 * mib);
   CHECK(after.pooled_bytes < 8 * 64 * mib);
-  CHECK(after.pooled_bytes + after.live_bytes <= (512 + 192) * mib);
+  CHECK(after.pooled_bytes + after.live_bytes <= (512 + 256) * mib);
   free_floats(other, m);
   release_pooled_buffers();
   CHECK(pool_stats().pooled_bytes == 0);
