@@ -243,8 +243,12 @@ void Adam::update(std::size_t index, std::map<std::string, Tensor>& fields) {
   const bool l2 = !decoupled_ && options_.weight_decay != 0.0;
   const float wd = static_cast<float>(options_.weight_decay);
   const float decay_factor = static_cast<float>(1.0 - lr_ * options_.weight_decay);
+  const bool decoupled = decoupled_;
+  // Each element's arithmetic is independent of the others, so splitting the loop over threads
+  // changes no bit.
+#pragma omp parallel for schedule(static) if (n > (int64_t{1} << 16))
   for (int64_t i = 0; i < n; ++i) {
-    if (decoupled_) p[i] = p[i] * decay_factor;             // param.mul_(1 - lr * wd)
+    if (decoupled) p[i] = p[i] * decay_factor;             // param.mul_(1 - lr * wd)
     const float gi = l2 ? add_scaled(g[i], wd, p[i]) : g[i];  // grad.add(param, alpha=wd)
     m[i] = add_scaled(m[i] * beta1, one_minus_beta1, gi);    // exp_avg.mul_(b1).add_(g, 1 - b1)
     v[i] = v[i] * beta2 + one_minus_beta2 * gi * gi;         // .mul_(b2).addcmul_(g, g, 1 - b2)

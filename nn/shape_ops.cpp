@@ -12,6 +12,9 @@ namespace roadfuse::nn {
 
 namespace {
 
+// Copies of more floats than this are split over the threads (by batch image or row).
+constexpr int64_t kParallelCopy = int64_t{1} << 18;
+
 void require_nchw(const char* op, const Tensor& x) {
   if (!x.defined() || x.rank() != 4)
     throw std::invalid_argument(std::string(op) + ": input must be 4-D NCHW, got " +
@@ -86,8 +89,10 @@ Tensor concat(const std::vector<Tensor>& inputs, int dim) {
   std::vector<int64_t> offsets;
   for (const Tensor& t : inputs) {
     const int64_t row = t.size(d) * inner;
-    for (int64_t o = 0; o < outer; ++o)
-      std::copy_n(t.data() + o * row, row, output.data() + o * out_row + offset);
+    const float* src = t.data();
+    float* dst = output.data() + offset;
+#pragma omp parallel for schedule(static) if (outer * row > kParallelCopy)
+    for (int64_t o = 0; o < outer; ++o) std::copy_n(src + o * row, row, dst + o * out_row);
     offsets.push_back(offset);
     offset += row;
   }
@@ -100,9 +105,11 @@ Tensor concat(const std::vector<Tensor>& inputs, int dim) {
                          if (!t.requires_grad()) continue;
                          const int64_t row = t.size(d) * inner;
                          float* dx = t.grad();
+                         const float* src = dy + offsets[i];
+#pragma omp parallel for schedule(static) if (outer * row > kParallelCopy)
                          for (int64_t o = 0; o < outer; ++o)
                            for (int64_t j = 0; j < row; ++j)
-                             dx[o * row + j] += dy[o * out_row + offsets[i] + j];
+                             dx[o * row + j] += src[o * out_row + j];
                        }
                      });
   }
@@ -118,12 +125,16 @@ Tensor slice_channels(const Tensor& x, int64_t begin, int64_t end) {
                                 std::to_string(C) + " channels of " + shape_str(x.shape()));
   const int64_t width = (end - begin) * plane;
   Tensor output = Tensor::empty({N, end - begin, x.size(2), x.size(3)});
+  const float* src = x.data();
+  float* dst = output.data();
+#pragma omp parallel for schedule(static) if (N * width > kParallelCopy)
   for (int64_t n = 0; n < N; ++n)
-    std::copy_n(x.data() + (n * C + begin) * plane, width, output.data() + n * width);
+    std::copy_n(src + (n * C + begin) * plane, width, dst + n * width);
   if (autograd::should_record({&x})) {
     autograd::record(output, [x = x, output, N, C, begin, plane, width]() mutable {
       const float* dy = output.grad();
       float* dx = x.grad();
+#pragma omp parallel for schedule(static) if (N * width > kParallelCopy)
       for (int64_t n = 0; n < N; ++n)
         for (int64_t j = 0; j < width; ++j) dx[(n * C + begin) * plane + j] += dy[n * width + j];
     });

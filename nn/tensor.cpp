@@ -129,7 +129,13 @@ bool Tensor::has_grad() const { return impl_ && !impl_->grad.empty(); }
 float* Tensor::grad() {
   if (impl_->grad.empty()) {
     impl_->grad = Buffer(impl_->data.size());
-    std::fill_n(impl_->grad.data(), impl_->grad.size(), 0.0f);
+    float* g = impl_->grad.data();
+    const auto n = static_cast<int64_t>(impl_->grad.size());
+    // Zero-filling a map-sized gradient is memory-bound: both threads' bandwidth helps.
+    const int64_t chunk = int64_t{1} << 16;
+#pragma omp parallel for schedule(static) if (n > 4 * chunk)
+    for (int64_t begin = 0; begin < n; begin += chunk)
+      std::fill_n(g + begin, std::min(chunk, n - begin), 0.0f);
   }
   return impl_->grad.data();
 }
