@@ -449,7 +449,10 @@ void bench_model(const std::string& name, const std::vector<std::string>& passes
         adam.step();
         loss_value = loss.item();
       };
-      step();  // warm-up: sizes the buffer pool; the timed steps should reuse it
+      // Two warm-up steps: the first sizes the buffer pool, the second settles which sizes the
+      // backward needs at once; the timed steps then reuse it (bench/torch_unet.py does the same).
+      step();
+      step();
       nn::reset_pool_peaks();
       before = nn::pool_stats();
       seconds = time_median(reps, step, /*warmup=*/false);

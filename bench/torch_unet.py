@@ -221,7 +221,8 @@ def bench_model(name, passes, reps):
                 loss.backward()
                 opt.step()
                 value[0] = loss.item()
-            step()  # warm-up
+            step()  # two warm-up steps, as bench_nn (whose buffer pool settles in two)
+            step()
             seconds = time_median(reps, step, warmup=False)
         elif pass_ == "infer":
             def forward():
