@@ -244,8 +244,12 @@ void bench_layers(const std::vector<int>& bases, int reps) {
   for (const int base : bases) {
     for (int level = 0; level <= kDepth; ++level) {
       const int width = base << level;
-      const int in = level == 0 ? 4 : width / 2;
-      bench_conv3x3(in, width, level, reps, rng);         // encoder conv1
+      if (level == 0) {
+        for (const int first_in : {4, 3, 1})  // early fusion; the RGB and LiDAR streams
+          bench_conv3x3(first_in, width, level, reps, rng);
+      } else {
+        bench_conv3x3(width / 2, width, level, reps, rng);  // encoder conv1
+      }
       bench_conv3x3(width, width, level, reps, rng);      // encoder/decoder conv2
       if (level < kDepth) {
         bench_conv3x3(2 * width, width, level, reps, rng);  // decoder conv1 after the concat

@@ -115,7 +115,11 @@ def bench_layers(bases, reps):
     for base in bases:
         for level in range(DEPTH + 1):
             width = base << level
-            bench_conv3x3(4 if level == 0 else width // 2, width, level, reps)
+            if level == 0:
+                for first_in in (4, 3, 1):  # early fusion; the RGB and LiDAR streams
+                    bench_conv3x3(first_in, width, level, reps)
+            else:
+                bench_conv3x3(width // 2, width, level, reps)
             bench_conv3x3(width, width, level, reps)
             if level < DEPTH:
                 bench_conv3x3(2 * width, width, level, reps)
