@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <map>
@@ -172,7 +173,9 @@ nlohmann::json augment_json(const AugmentOptions& a) {
           {"contrast", a.contrast}};
 }
 
-void build_cache(const nlohmann::json& data_config, const FrameSource& source, const std::string& dir) {
+// dataset_stamp: source.fingerprint() at build time (empty without one), kept in index.json.
+void build_cache(const nlohmann::json& data_config, const FrameSource& source, const std::string& dir,
+                 const std::string& dataset_stamp) {
   using namespace config_fields;
   const auto inputs = checked_inputs(data_config);
   const int height = get_int(data_config, "height"), width = get_int(data_config, "width");
@@ -267,6 +270,7 @@ void build_cache(const nlohmann::json& data_config, const FrameSource& source, c
   index["valid_offset"] = layout.valid_offset;
   index["file_bytes"] = total_bytes;
   index["augment"] = augment_json(augment);
+  index["dataset"] = dataset_stamp;
   nlohmann::json list = nlohmann::json::array();
   for (const auto& s : samples)
     list.push_back({{"id", s.id}, {"source", s.source}, {"category", s.category}, {"copy", s.copy},
@@ -484,9 +488,18 @@ Sample CacheView::augmented(int i, uint64_t epoch_seed) const {
 
 CacheView prepare(const nlohmann::json& data_config, const FrameSource& source, bool* built) {
   const std::string dir = cache_dir_for(data_config);
-  const bool complete = CacheView::is_complete(dir);
-  if (!complete) build_cache(data_config, source, dir);
-  if (built) *built = !complete;
+  const std::string stamp = source.fingerprint ? source.fingerprint() : std::string();
+  bool usable = CacheView::is_complete(dir);
+  if (usable && source.fingerprint) {
+    const std::string stored = read_index(dir).value("dataset", std::string());
+    if (stored != stamp) {
+      std::fprintf(stderr, "data: %s changed since the cache %s was built; rebuilding it\n",
+                   config_fields::get_string(data_config, "root").c_str(), dir.c_str());
+      usable = false;
+    }
+  }
+  if (!usable) build_cache(data_config, source, dir, stamp);
+  if (built) *built = !usable;
   return CacheView::open(dir);
 }
 

@@ -56,6 +56,10 @@ struct FrameSource {
   std::function<Frame(const std::string& id)> load;  // full resolution, raw units, with road/valid
   // Raw modality -> network range, CV_32F ("rgb": CV_8UC3 BGR -> CV_32FC3 RGB).
   std::function<cv::Mat(const std::string& modality, const cv::Mat& raw)> normalize;
+  // Optional: a stamp of the files behind the frames (kitti_frame_source: every frame's file
+  // sizes and modification times, hashed). A cache whose stored stamp differs is rebuilt, so a
+  // dataset regenerated or edited in place never trains from stale samples.
+  std::function<std::string()> fingerprint;
 };
 
 // ROOT/training of data.root, lidar options from data.lidar, normalize_modality.
@@ -126,8 +130,9 @@ class CacheView {
   std::vector<int> samples_of(const std::vector<std::string>& sources) const;
 };
 
-// Opens the cache for this data config, building it first when it is missing, incomplete or
-// from another config. `built` (optional) tells whether it was built now.
+// Opens the cache for this data config, building it first when it is missing, incomplete, from
+// another config, or (with source.fingerprint) from other files. `built` (optional) tells
+// whether it was built now.
 CacheView prepare(const nlohmann::json& data_config, const FrameSource& source,
                   bool* built = nullptr);
 CacheView prepare(const nlohmann::json& data_config, bool* built = nullptr);  // kitti_frame_source

@@ -1,6 +1,10 @@
 // The default FrameSource of the cache: KITTI road layout frames from data.root/training.
+#include <filesystem>
+#include <system_error>
+
 #include "data/cache.h"
 #include "data/config_fields.h"
+#include "data/hash.h"
 #include "data/kitti.h"
 #include "data/lidar_images.h"
 
@@ -22,6 +26,26 @@ FrameSource kitti_frame_source(const nlohmann::json& data_config, const std::str
   };
   source.normalize = [](const std::string& modality, const cv::Mat& raw) {
     return normalize_modality(modality, raw);
+  };
+  source.fingerprint = [root, split] {
+    const KittiLayout layout(root, split);
+    uint64_t h = fnv1a64(split);
+    for (const std::string& id : layout.frame_ids()) {
+      h = fnv1a64(id, h);
+      for (const std::string& path : {layout.image_path(id), layout.gt_path(id),
+                                      layout.calib_path(id), layout.velodyne_path(id)}) {
+        std::error_code size_error, time_error;
+        const auto size = std::filesystem::file_size(path, size_error);
+        const auto time = std::filesystem::last_write_time(path, time_error);
+        // A missing file stamps as missing; loading it later reports it by name.
+        const std::string stamp =
+            size_error || time_error
+                ? std::string("-")
+                : std::to_string(size) + ":" + std::to_string(time.time_since_epoch().count());
+        h = fnv1a64(stamp + ";", h);
+      }
+    }
+    return hex64(h);
   };
   return source;
 }

@@ -305,6 +305,56 @@ TEST_CASE("data: an incomplete cache is never used", "[data][cache]") {
     REQUIRE(entry.path().filename().string().find(".tmp.") == std::string::npos);
 }
 
+TEST_CASE("data: a cache from other dataset files is rebuilt", "[data][cache]") {
+  TempDir tmp("roadfuse_test_cache_stamp");
+  const nlohmann::json cfg = tiny_config(tmp.path / "cache");
+  TinySource tiny;
+  auto stamp = std::make_shared<std::string>("files v1");
+  FrameSource source = tiny.source();
+  source.fingerprint = [stamp] { return *stamp; };
+  bool built = false;
+  const CacheView first = prepare(cfg, source, &built);
+  REQUIRE(built);
+  prepare(cfg, source, &built);
+  REQUIRE_FALSE(built);
+  REQUIRE(*tiny.loads == 9);
+  // The same config over regenerated files: same folder, rebuilt, new stamp stored.
+  *stamp = "files v2";
+  const CacheView second = prepare(cfg, source, &built);
+  REQUIRE(built);
+  REQUIRE(*tiny.loads == 18);
+  REQUIRE(second.dir() == first.dir());
+  prepare(cfg, source, &built);
+  REQUIRE_FALSE(built);
+  // A source without a fingerprint (hand-made frames) trusts the config alone.
+  prepare(cfg, tiny.source(), &built);
+  REQUIRE_FALSE(built);
+}
+
+TEST_CASE("data: the KITTI source's fingerprint follows the dataset's files", "[data][cache]") {
+  TempDir tmp("roadfuse_test_cache_fingerprint");
+  const fs::path root = tmp.path / "kitti";
+  fs::create_directories(root);
+  fs::copy(std::string(ROADFUSE_TEST_DATA) + "/kitti/training", root / "training",
+           fs::copy_options::recursive);
+  const nlohmann::json cfg = {{"root", root.string()},
+                              {"lidar", {{"adi_radius", 3}, {"alt_clip_percentile", 0}}}};
+  const FrameSource source = kitti_frame_source(cfg);
+  REQUIRE(source.fingerprint);
+  const std::string original = source.fingerprint();
+  REQUIRE(original.size() == 16);
+  REQUIRE(source.fingerprint() == original);
+  // Rewriting a frame's calib with other content changes the stamp.
+  const fs::path calib = root / "training" / "calib" / "um_000000.txt";
+  const std::string text = nn::read_file(calib.string());
+  nn::write_file_atomic(calib.string(), text + "\n");
+  const std::string edited = source.fingerprint();
+  CHECK(edited != original);
+  // So does one more frame.
+  fs::copy_file(root / "training" / "image_2" / "um_000000.png", root / "training" / "image_2" / "um_000001.png");
+  CHECK(source.fingerprint() != edited);
+}
+
 TEST_CASE("data: cache bytes do not depend on the thread count", "[data][cache]") {
   TempDir tmp("roadfuse_test_cache_threads");
   const int saved = nn::num_threads();
