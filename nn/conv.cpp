@@ -95,10 +95,12 @@ Tensor conv2d_relu(const Tensor& input, const Tensor& weight, const Tensor& bias
     autograd::record(output, [input = input, weight = weight, bias = bias, output, g]() mutable {
       // relu'(pre) = [pre > 0] = [output > 0]. The output's gradient is read by this closure
       // only, so it is masked in place instead of into a second map-sized buffer.
+      // The bias gradient is summed in the same pass.
       float* grad = output.grad();
-      mask_by_positive(grad, output.data(), output.numel());
+      mask_by_positive(grad, output.data(), grad_if_required(bias), g.N, g.O,
+                       int64_t{g.OH} * g.OW);
       conv2d_backward(input.data(), weight.data(), grad, grad_if_required(input),
-                      grad_if_required(weight), grad_if_required(bias), g);
+                      grad_if_required(weight), nullptr, g);
     });
   }
   return output;

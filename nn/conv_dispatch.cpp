@@ -4,6 +4,9 @@
 // Winograd F(2x2,3x3) (nn/conv_winograd.h) is tested but not dispatched: with its scalar
 // transforms it measured no faster than the tiled GEMM on the U-Net's shapes (2-core Zen 5),
 // so it waits for vectorised transforms.
+#include <Eigen/Core>
+#include <algorithm>
+
 #include "nn/conv_fast.h"
 #include "nn/conv_kernels.h"
 #include "nn/threads.h"
@@ -20,11 +23,22 @@ void conv2d_relu_forward(const float* x, const float* w, const float* b, float* 
   conv2d_relu_forward_tiled(x, w, b, y, g);
 }
 
-void mask_by_positive(float* grad, const float* y, int64_t n) {
-  const int threads = n > (int64_t{1} << 18) ? num_threads() : 1;
+void mask_by_positive(float* grad, const float* y, float* db, int N, int channels,
+                      int64_t pixels) {
+  const int threads =
+      int64_t{N} * channels * pixels > (int64_t{1} << 18) ? std::min(num_threads(), channels) : 1;
+  // By channel, so each bias entry is summed by one thread in a fixed order.
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
-  for (int64_t i = 0; i < n; ++i)
-    grad[i] = y[i] > 0.0f ? grad[i] : 0.0f;
+  for (int c = 0; c < channels; ++c) {
+    double total = 0.0;
+    for (int n = 0; n < N; ++n) {
+      float* g = grad + (int64_t{n} * channels + c) * pixels;
+      const float* v = y + (int64_t{n} * channels + c) * pixels;
+      for (int64_t i = 0; i < pixels; ++i) g[i] = v[i] > 0.0f ? g[i] : 0.0f;
+      if (db) total += Eigen::Map<const Eigen::VectorXf>(g, pixels).sum();  // still in cache
+    }
+    if (db) db[c] += static_cast<float>(total);
+  }
 }
 
 void conv2d_backward(const float* x, const float* w, const float* dy, float* dx, float* dw,

@@ -41,8 +41,11 @@ void conv2d_backward(const float* x, const float* w, const float* dy, float* dx,
 // y = max(0, conv2d(x, w) + b), the ReLU applied while the output tile is hot.
 void conv2d_relu_forward(const float* x, const float* w, const float* b, float* y,
                          const ConvGeometry& g);
-// grad[i] = 0 where y[i] <= 0 (the ReLU's backward from its output), parallel over large maps.
-void mask_by_positive(float* grad, const float* y, int64_t n);
+// The ReLU's backward from its output, on [N, channels, pixels] maps: grad[i] = 0 where
+// y[i] <= 0; with db, also db[c] += the sum of the masked grad over batch and pixels of channel c
+// (the conv's bias gradient, taken in the same pass over the map).
+void mask_by_positive(float* grad, const float* y, float* db, int N, int channels,
+                      int64_t pixels);
 void conv_transpose2d_forward(const float* x, const float* w, const float* b, float* y,
                               const ConvGeometry& g);
 void conv_transpose2d_backward(const float* x, const float* w, const float* dy, float* dx,
