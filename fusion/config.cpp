@@ -154,7 +154,7 @@ const Field& schema() {
         {"log_every", int_field(10, 1)},
     });
     Field eval = object({
-        {"bev", bool_field(false)},
+        {"bev", bool_field(true)},
         {"pictures", int_field(8, 0)},
     });
     return object({{"data", data}, {"model", model}, {"train", train}, {"eval", eval}});

@@ -25,6 +25,9 @@ for f in cv/report.md cv/report.csv cv/report.json cv/config.resolved.json \
 done
 grep -q "early_rgb_adi" cv/report.md || fail "report.md lacks the model row"
 grep -q "MaxF" cv/report.md || fail "report.md lacks MaxF"
+# The synthetic calib has Tr_cam_to_road and the demo scores in bird's-eye view too.
+grep -q "bird's-eye view" cv/report.md || fail "report.md lacks the bird's-eye view tables"
+grep -q '"bev"' cv/fold_0/metrics.json || fail "fold 0 metrics lack the bird's-eye view"
 echo "ok: cv wrote checkpoints, logs, pictures and the report"
 
 # Re-running skips the finished folds and leaves the checkpoints untouched.
