@@ -244,9 +244,10 @@ void conv2d_weight_grad(const float* x, const float* dy, float* dw, const ConvGe
   if (split_rows) {
 #pragma omp parallel num_threads(threads)
     {
-      const int thread = omp_get_thread_num();
-      const int o0 = static_cast<int>(int64_t{g.O} * thread / threads);
-      const int o1 = static_cast<int>(int64_t{g.O} * (thread + 1) / threads);
+      // Bands by the team actually running (fewer threads than asked for when nested).
+      const int thread = omp_get_thread_num(), team = omp_get_num_threads();
+      const int o0 = static_cast<int>(int64_t{g.O} * thread / team);
+      const int o1 = static_cast<int>(int64_t{g.O} * (thread + 1) / team);
       Eigen::Map<RowMatrix> band(dw + int64_t{o0} * col_rows, o1 - o0, col_rows);
       for (int task = 0; task < tasks; ++task) {
         int64_t T = 0;
