@@ -79,6 +79,9 @@ class FusionModel : public nn::Module {
   const std::vector<std::shared_ptr<UNetStream>>& streams() const { return streams_; }
   const nn::Conv2d& head() const { return *head_; }
   const nlohmann::json& config() const { return config_; }
+  // The dropout stream (checkpointed so a resumed run draws the same masks).
+  nn::Rng& dropout_rng() { return dropout_rng_; }
+  const nn::Rng& dropout_rng() const { return dropout_rng_; }
 
  private:
   nn::Tensor run(const nn::Tensor& input, std::map<std::string, nn::Tensor>* activations);

@@ -1,6 +1,10 @@
 #include "nn/rng.h"
 
+#include <algorithm>
 #include <cmath>
+#include <cstring>
+#include <stdexcept>
+#include <string>
 #include <numbers>
 
 namespace roadfuse::nn {
@@ -47,6 +51,31 @@ double Rng::normal(double mean, double stddev) {
   spare_ = r * std::sin(2.0 * std::numbers::pi * u2);
   has_spare_ = true;
   return mean + stddev * r * std::cos(2.0 * std::numbers::pi * u2);
+}
+
+std::vector<uint32_t> Rng::state() const {
+  std::vector<uint32_t> words(state_, state_ + 624);
+  uint64_t spare_bits = 0;
+  std::memcpy(&spare_bits, &spare_, sizeof spare_bits);
+  words.push_back(static_cast<uint32_t>(index_));
+  words.push_back(has_spare_ ? 1u : 0u);
+  words.push_back(static_cast<uint32_t>(spare_bits >> 32));
+  words.push_back(static_cast<uint32_t>(spare_bits & 0xffffffffu));
+  return words;
+}
+
+void Rng::set_state(const std::vector<uint32_t>& words) {
+  if (words.size() != kStateWords)
+    throw std::invalid_argument("Rng::set_state: expected " + std::to_string(kStateWords) +
+                                " words, got " + std::to_string(words.size()));
+  if (words[624] > 624 || words[625] > 1)
+    throw std::invalid_argument("Rng::set_state: position " + std::to_string(words[624]) +
+                                " or spare flag " + std::to_string(words[625]) + " out of range");
+  std::copy(words.begin(), words.begin() + 624, state_);
+  index_ = static_cast<int>(words[624]);
+  has_spare_ = words[625] == 1;
+  const uint64_t spare_bits = (static_cast<uint64_t>(words[626]) << 32) | words[627];
+  std::memcpy(&spare_, &spare_bits, sizeof spare_);
 }
 
 uint32_t Rng::below(uint32_t n) {

@@ -2,6 +2,7 @@
 // Our own seeded RNG: mt19937 (32-bit) with PyTorch's float conversions, so numbers never depend
 // on the C++ standard library's distributions.
 #include <cstdint>
+#include <vector>
 
 namespace roadfuse::nn {
 
@@ -16,6 +17,13 @@ class Rng {
   double normal(double mean = 0.0, double stddev = 1.0);
   // Uniform integer in [0, n).
   uint32_t below(uint32_t n);
+
+  // The whole generator state as 628 words (the 624 state words, the position, the Box-Muller
+  // spare flag and its double's two halves), so a resumed run continues the same stream.
+  // set_state throws std::invalid_argument on a wrong length or position.
+  static constexpr std::size_t kStateWords = 628;
+  std::vector<uint32_t> state() const;
+  void set_state(const std::vector<uint32_t>& words);
 
  private:
   uint32_t state_[624];

@@ -130,9 +130,13 @@ TEST_CASE("train: an interrupted run resumes to the same numbers as an uninterru
   nn::set_num_threads(2);
   ToySamples samples(20, 24, 20, 2);
   const train::Subset train = all_of(samples, 0, 14), val = all_of(samples, 14, 20);
+  // With dropout the masks must continue the same stream too (the checkpoint carries it).
+  const double dropout = GENERATE(0.0, 0.3);
+  INFO("dropout " << dropout);
 
   train::TrainOptions straight;
   straight.config = toy_config(3);
+  straight.config["model"]["dropout"] = dropout;
   straight.out_dir = temp_dir("straight");
   const train::TrainResult a = train_model(straight, train, val);
   REQUIRE(a.finished);

@@ -30,7 +30,8 @@ void save_run_checkpoint(const std::string& path, const fusion::FusionModel& mod
                             {"best_epoch", state.best_epoch},
                             {"stale_epochs", state.stale_epochs},
                             {"finished", state.finished},
-                            {"fold", state.fold}};
+                            {"fold", state.fold},
+                            {"dropout_rng", model.dropout_rng().state()}};
   nn::save_checkpoint(nn::checkpoint_paths_for(path), model, optimizer, config, state.epoch,
                       state.step, {{kStateKey, s.dump()}});
 }
@@ -61,8 +62,13 @@ RunState load_run_checkpoint(const std::string& path, fusion::FusionModel& model
       state.stale_epochs = s.at("stale_epochs").get<int>();
       state.finished = s.at("finished").get<bool>();
       state.fold = s.at("fold").get<int>();
+      // Checkpoints from before the dropout stream was saved resume with a fresh one.
+      if (s.contains("dropout_rng"))
+        model.dropout_rng().set_state(s.at("dropout_rng").get<std::vector<uint32_t>>());
     } catch (const nlohmann::json::exception& e) {
       throw std::runtime_error(path + ": metadata '" + kStateKey + "': " + e.what());
+    } catch (const std::invalid_argument& e) {
+      throw std::runtime_error(path + ": metadata '" + kStateKey + "': dropout_rng: " + e.what());
     }
   }
   return state;
