@@ -6,7 +6,7 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${ROADFUSE_BUILD_DIR:-$root/build}"
 config="${1:-configs/demo/early_rgb_adi.json}"
 out="${ROADFUSE_RUN_DIR:-runs/demo_cv}"
-frames="${ROADFUSE_SYNTH_FRAMES:-100}"
+frames="${ROADFUSE_SYNTH_FRAMES:-200}"
 
 "$root/scripts/setup.sh"
 "$root/scripts/build.sh" roadfuse  # the tool only; scripts/test.sh builds the tests
