@@ -35,10 +35,16 @@ constexpr int64_t kMinTileCols = 512;
 // far more: a gradcheck-sized conv took seconds on 2 threads), so such convs run on one thread.
 constexpr int64_t kParallelWork = int64_t{1} << 20;
 
-// The thread count for a conv of this geometry: 1 for tiny problems, else num_threads().
+// The thread count for `work` multiply-adds (or elements): 1 for tiny problems, else num_threads().
+int threads_for(int64_t work) { return work < kParallelWork ? 1 : num_threads(); }
+
 int conv_threads(const ConvGeometry& g) {
-  const int64_t work = int64_t{g.N} * g.O * g.C * g.K * g.K * g.OH * g.OW;
-  return work < kParallelWork ? 1 : num_threads();
+  return threads_for(int64_t{g.N} * g.O * g.C * g.K * g.K * g.OH * g.OW);
+}
+
+// A transposed conv's multiply-adds scale with its input pixels.
+int conv_transpose_threads(const ConvGeometry& g) {
+  return threads_for(int64_t{g.N} * g.O * g.C * g.K * g.K * g.H * g.W);
 }
 
 struct Tiling {
@@ -124,9 +130,7 @@ bool is_pointwise(const ConvGeometry& g) { return g.K == 1 && g.stride == 1 && g
 
 // db[o] += sum over batch and pixels of dy[n][o][:].
 void add_bias_grad(const float* dy, float* db, int N, int channels, int64_t pixels) {
-  const int64_t work = int64_t{N} * channels * pixels;
-  const int threads =
-      work < kParallelWork ? 1 : std::max(1, std::min(num_threads(), channels));
+  const int threads = std::max(1, std::min(threads_for(int64_t{N} * channels * pixels), channels));
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (int o = 0; o < channels; ++o) {
     double total = 0.0;
@@ -140,7 +144,7 @@ void add_bias_grad(const float* dy, float* db, int N, int channels, int64_t pixe
 
 // out += partials[0] + partials[1] + ... (in thread order), parallel over elements.
 void sum_partials_into(const float* partials, int count, int64_t size, float* out) {
-  const int threads = size * count < kParallelWork ? 1 : num_threads();
+  const int threads = threads_for(size * count);
   const int64_t chunk = 4096;
   const int64_t chunks = (size + chunk - 1) / chunk;
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1 && chunks > 1)
@@ -349,16 +353,6 @@ ConvGeometry input_grad_as_conv(const float* w, Buffer& flipped, const ConvGeome
   t.OW = g.W;
   return t;
 }
-
-namespace {
-
-// conv_threads for a transposed conv: its multiply-adds scale with the input pixels.
-int conv_transpose_threads(const ConvGeometry& g) {
-  const int64_t work = int64_t{g.N} * g.O * g.C * g.K * g.K * g.H * g.W;
-  return work < kParallelWork ? 1 : num_threads();
-}
-
-}  // namespace
 
 bool conv_transpose2d_gemm_supported(const ConvGeometry& g) {
   return g.stride == g.K && g.padding == 0 && g.dilation == 1 && g.output_padding == 0;
