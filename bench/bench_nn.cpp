@@ -36,6 +36,7 @@
 #include "fusion/model.h"
 #include "nn/allocator_stats.h"
 #include "nn/autograd.h"
+#include "nn/conv_direct.h"
 #include "nn/conv_fast.h"
 #include "nn/conv_kernels.h"
 #include "nn/conv_winograd.h"
@@ -175,6 +176,14 @@ void bench_conv3x3(int C, int O, int level, int reps, nn::Rng& rng) {
                                    g);
        }),
        2 * gflop);
+  emit("layer", name, "forward:direct", time_median(reps, [&] {
+         nn::conv2d_forward_direct(x.data(), w.data(), b.data(), y.data(), g);
+       }),
+       gflop);
+  emit("layer", name, "dx:direct", time_median(reps, [&] {
+         nn::conv2d_backward_direct(x.data(), w.data(), dy.data(), dx.data(), nullptr, nullptr, g);
+       }),
+       gflop);
   emit("layer", name, "forward:winograd", time_median(reps, [&] {
          nn::conv2d_forward_winograd(x.data(), w.data(), b.data(), y.data(), g);
        }),

@@ -7,6 +7,7 @@
 #include <Eigen/Core>
 #include <algorithm>
 
+#include "nn/conv_direct.h"
 #include "nn/conv_fast.h"
 #include "nn/conv_kernels.h"
 #include "nn/threads.h"
@@ -15,12 +16,18 @@ namespace roadfuse::nn {
 
 void conv2d_forward(const float* x, const float* w, const float* b, float* y,
                     const ConvGeometry& g) {
-  conv2d_forward_tiled(x, w, b, y, g);
+  if (conv2d_direct_supported(g))
+    conv2d_forward_direct(x, w, b, y, g);
+  else
+    conv2d_forward_tiled(x, w, b, y, g);
 }
 
 void conv2d_relu_forward(const float* x, const float* w, const float* b, float* y,
                          const ConvGeometry& g) {
-  conv2d_relu_forward_tiled(x, w, b, y, g);
+  if (conv2d_direct_supported(g))
+    conv2d_relu_forward_direct(x, w, b, y, g);
+  else
+    conv2d_relu_forward_tiled(x, w, b, y, g);
 }
 
 void mask_by_positive(float* grad, const float* y, float* db, int N, int channels,
@@ -43,7 +50,10 @@ void mask_by_positive(float* grad, const float* y, float* db, int N, int channel
 
 void conv2d_backward(const float* x, const float* w, const float* dy, float* dx, float* dw,
                      float* db, const ConvGeometry& g) {
-  conv2d_backward_tiled(x, w, dy, dx, dw, db, g);
+  if (conv2d_direct_supported(g))
+    conv2d_backward_direct(x, w, dy, dx, dw, db, g);
+  else
+    conv2d_backward_tiled(x, w, dy, dx, dw, db, g);
 }
 
 void conv_transpose2d_forward(const float* x, const float* w, const float* b, float* y,

@@ -16,12 +16,19 @@
 #include "nn/autograd.h"
 #include "nn/conv_fast.h"
 #include "nn/conv_kernels.h"
+#include "nn/conv_direct.h"
 #include "nn/conv_winograd.h"
 #include "nn/ops.h"
 #include "nn/rng.h"
 #include "nn/threads.h"
 
 using namespace roadfuse::nn;
+
+#if defined(__AVX512F__)
+#define CONV2D_DIRECT_EXPECTED true
+#else
+#define CONV2D_DIRECT_EXPECTED false  // the direct entry points fall back to the tiled kernels
+#endif
 
 namespace {
 
@@ -454,4 +461,56 @@ TEST_CASE("nn: tiny convs run on one thread", "[nn][conv][fast]") {
   set_num_threads(0);
   CHECK(results[0].dw == results[1].dw);
   CHECK(results[0].dx == results[1].dx);
+}
+
+// Stride-1 shapes for the direct kernel: narrow rows (one 16-lane vector spans several output
+// rows), widths around the micro-tile's 48 pixels, output channels that are not a multiple of
+// its 8, reductions longer than one 256-step pass, dilation, padding 0..3 and 1x1 / 5x5 kernels.
+TEST_CASE("nn: direct conv2d matches the reference kernel on many shapes", "[nn][conv][fast]") {
+  const std::vector<ConvGeometry> cases = {
+      //            N  C   H    W   O  K  s  p  d
+      conv_geometry(1, 3, 7, 9, 5, 3, 1, 1, 1),        // odd sizes, RGB
+      conv_geometry(2, 4, 13, 11, 8, 3, 1, 1, 1),      // 4-channel input
+      conv_geometry(1, 3, 9, 9, 4, 3, 1, 2, 2),        // dilation 2
+      conv_geometry(3, 8, 6, 7, 16, 1, 1, 0, 1),       // 1x1
+      conv_geometry(1, 4, 5, 6, 3, 1, 1, 1, 1),        // 1x1 with padding
+      conv_geometry(1, 2, 10, 17, 3, 5, 1, 2, 1),      // 5x5
+      conv_geometry(1, 2, 6, 6, 3, 3, 1, 3, 1),        // padding beyond the kernel's reach
+      conv_geometry(1, 3, 4, 4, 2, 3, 1, 0, 1),        // tiny output, no padding
+      conv_geometry(1, 1, 1, 1, 3, 1, 1, 0, 1),        // single pixel
+      conv_geometry(2, 5, 9, 1, 9, 3, 1, 1, 1),        // one column: a vector spans 5 rows
+      conv_geometry(1, 6, 11, 3, 17, 3, 1, 1, 1),      // Wp 5
+      conv_geometry(2, 7, 5, 46, 12, 3, 1, 1, 1),      // Wp 48 = the micro-tile width
+      conv_geometry(1, 9, 6, 47, 10, 3, 1, 1, 1),      // one pixel more than a micro-tile row
+      conv_geometry(1, 40, 9, 30, 24, 3, 1, 1, 1),     // 360 reduction steps: two passes
+      conv_geometry(1, 64, 16, 52, 128, 3, 1, 1, 1),   // deep, wide, non-square
+      conv_geometry(4, 4, 32, 104, 16, 3, 1, 1, 1),    // U-Net first layer, batch 4
+      conv_geometry(1, 32, 80, 200, 8, 3, 1, 1, 1),    // many row tiles per image
+      conv_geometry(3, 16, 3, 200, 5, 3, 1, 1, 1),     // fewer rows than threads want tiles
+      conv_geometry(2, 64, 8, 9, 131, 3, 1, 1, 1),     // odd O, 576 steps: three passes
+  };
+  uint64_t seed = 500;
+  for (const int threads : {1, 2})
+    for (const ConvGeometry& g : cases) {
+      set_num_threads(threads);
+      INFO("threads " << threads);
+      REQUIRE(conv2d_direct_supported(g) == CONV2D_DIRECT_EXPECTED);
+      const auto x_size = static_cast<std::size_t>(g.N) * g.C * g.H * g.W;
+      const auto w_size = static_cast<std::size_t>(g.O) * g.C * g.K * g.K;
+      const auto y_size = static_cast<std::size_t>(g.N) * g.O * g.OH * g.OW;
+      check_against_reference(g, x_size, w_size, y_size, conv2d_forward_direct,
+                              conv2d_forward_reference, conv2d_backward_direct,
+                              conv2d_backward_reference, seed++);
+      // The fused ReLU variant, and the output does not depend on the thread count.
+      const Buffers in = random_buffers(g, x_size, w_size, y_size, seed++);
+      std::vector<float> y_fast(y_size, 7.0f), y_ref(y_size, -7.0f), y_one(y_size, 3.0f);
+      conv2d_relu_forward_direct(in.x.data(), in.w.data(), in.b.data(), y_fast.data(), g);
+      conv2d_relu_forward_reference(in.x.data(), in.w.data(), in.b.data(), y_ref.data(), g);
+      CHECK(relative_error(y_fast, y_ref) < 1e-4);
+      set_num_threads(1);
+      conv2d_relu_forward_direct(in.x.data(), in.w.data(), in.b.data(), y_one.data(), g);
+      CHECK(y_one == y_fast);
+    }
+  set_num_threads(0);
+  CHECK_FALSE(conv2d_direct_supported(conv_geometry(1, 3, 9, 9, 4, 3, 2, 1, 1)));
 }

@@ -1,0 +1,30 @@
+#pragma once
+// Direct AVX-512 convolution for stride-1 conv2d (nn/conv_direct.cpp), same contracts as the
+// kernels in nn/conv_kernels.h.
+//
+// No im2col: each task copies the rows of one image it needs into a zero-padded slab, and a
+// register-blocked micro-kernel (8 output channels x 48 output pixels, 24 accumulators) reads
+// the slab directly. With the slab rows padded to Wp = W + 2p, the output pixel q = oh * Wp + ow
+// reads input q + kh*d*Wp + kw*d for every (kh, kw), so one 16-lane load serves 16 consecutive
+// pixels even across output rows; the d*(K-1) pad columns of each row are computed and never
+// stored (masked stores put each lane at its dense output address). Bias and ReLU are applied
+// in the micro-kernel's last pass. Each output's sum runs over the input channels in one fixed
+// order, so the result does not depend on the thread count.
+#include "nn/conv_kernels.h"
+
+namespace roadfuse::nn {
+
+// True when this build has the direct kernel (AVX-512) and g is a stride-1 conv2d.
+bool conv2d_direct_supported(const ConvGeometry& g);
+
+void conv2d_forward_direct(const float* x, const float* w, const float* b, float* y,
+                           const ConvGeometry& g);
+// y = max(0, conv2d(x, w) + b).
+void conv2d_relu_forward_direct(const float* x, const float* w, const float* b, float* y,
+                                const ConvGeometry& g);
+// The input gradient through the direct kernel (a stride-1 conv of dy with the flipped
+// weight); the weight and bias gradients through the tiled kernels (nn/conv_fast.h).
+void conv2d_backward_direct(const float* x, const float* w, const float* dy, float* dx, float* dw,
+                            float* db, const ConvGeometry& g);
+
+}  // namespace roadfuse::nn
