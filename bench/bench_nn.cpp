@@ -184,6 +184,10 @@ void bench_conv3x3(int C, int O, int level, int reps, nn::Rng& rng) {
          nn::conv2d_backward_direct(x.data(), w.data(), dy.data(), dx.data(), nullptr, nullptr, g);
        }),
        gflop);
+  emit("layer", name, "dw:direct", time_median(reps, [&] {
+         nn::conv2d_backward_direct(x.data(), w.data(), dy.data(), nullptr, dw.data(), nullptr, g);
+       }),
+       gflop);
   emit("layer", name, "forward:winograd", time_median(reps, [&] {
          nn::conv2d_forward_winograd(x.data(), w.data(), b.data(), y.data(), g);
        }),

@@ -92,11 +92,12 @@ struct Plan {
   int block_channels = 1;
 };
 
-Plan make_plan(const ConvGeometry& g, int threads) {
+// `out_per_row`: floats of output (or output gradient) a task keeps per output row.
+Plan make_plan(const ConvGeometry& g, int threads, int64_t out_per_row) {
   Plan p;
   p.reach = g.dilation * (g.K - 1);
   p.Wp = g.W + 2 * g.padding;
-  const int64_t per_row = int64_t{g.C} * p.Wp + int64_t{g.O} * g.OW;  // slab + output per row
+  const int64_t per_row = int64_t{g.C} * p.Wp + out_per_row;  // slab + output per row
   int rows = static_cast<int>(std::clamp<int64_t>(kSlabFloats / std::max<int64_t>(per_row, 1) -
                                                       p.reach, 1, g.OH));
   int tiles = (g.OH + rows - 1) / rows;
@@ -113,11 +114,12 @@ Plan make_plan(const ConvGeometry& g, int threads) {
 
 // Rows [oh0 - p, oh0 - p + rows + reach) of every channel of one image, zero outside the image,
 // each padded by p zeros on both sides to Wp.
+// Channels [c0, c1) only; the trailing slack with the last channel.
 void fill_slab(const float* image, float* slab, const ConvGeometry& g, const Plan& plan, int oh0,
-               int task_rows) {
+               int task_rows, int c0, int c1) {
   const int slab_rows = task_rows + plan.reach;
   const int pad = g.padding;
-  for (int c = 0; c < g.C; ++c) {
+  for (int c = c0; c < c1; ++c) {
     const float* plane = image + int64_t{c} * g.H * g.W;
     float* dst_plane = slab + c * plan.plane;
     for (int j = 0; j < slab_rows; ++j) {
@@ -135,8 +137,9 @@ void fill_slab(const float* image, float* slab, const ConvGeometry& g, const Pla
     const int64_t used = int64_t{slab_rows} * plan.Wp;
     std::memset(dst_plane + used, 0, sizeof(float) * static_cast<std::size_t>(plan.plane - used));
   }
-  std::memset(slab + g.C * plan.plane, 0,
-              sizeof(float) * static_cast<std::size_t>(plan.slab - g.C * plan.plane));
+  if (c1 == g.C)
+    std::memset(slab + g.C * plan.plane, 0,
+                sizeof(float) * static_cast<std::size_t>(plan.slab - g.C * plan.plane));
 }
 
 // The output addresses of the micro-tile starting at slab pixel q0 of a task whose first output
@@ -166,7 +169,7 @@ void conv2d_direct(const float* x, const float* w, const float* b, float* y, con
   const int64_t col_rows = int64_t{g.C} * KK;
   const int64_t work = int64_t{g.N} * g.O * col_rows * g.OH * g.OW;
   const int max_threads = work < kParallelWork ? 1 : num_threads();
-  const Plan plan = make_plan(g, max_threads);
+  const Plan plan = make_plan(g, max_threads, int64_t{g.O} * g.OW);
   const int tasks = g.N * plan.tiles;
   const int threads = std::max(1, std::min(max_threads, tasks));
 
@@ -206,7 +209,7 @@ void conv2d_direct(const float* x, const float* w, const float* b, float* y, con
       const int n = task / plan.tiles;
       const int oh0 = (task % plan.tiles) * plan.rows;
       const int task_rows = std::min(g.OH, oh0 + plan.rows) - oh0;
-      fill_slab(x + n * in_size, slab, g, plan, oh0, task_rows);
+      fill_slab(x + n * in_size, slab, g, plan, oh0, task_rows, 0, g.C);
       const int64_t end = int64_t{task_rows - 1} * plan.Wp + g.OW;
       float* out_image = y + n * out_size;
       for (int blk = 0; blk < blocks; ++blk) {
@@ -233,6 +236,190 @@ void conv2d_direct(const float* x, const float* w, const float* b, float* y, con
   }
 }
 
+// --- weight gradient ---
+//
+// dw[o][k] = sum over pixels q of dy[o][q] * slab[off[k] + q]. Lanes run over output channels:
+// dy is transposed per task into dyT[q][o] (o padded to the panel width), and the micro-kernel
+// broadcasts one slab value per k and step q against 16*NV channels of dyT[q], accumulating
+// dwT[k][o] in registers over the task's whole pixel range. Threads split the reduction rows k
+// of each task, so every dwT entry is summed by one thread over the tasks in order: the result
+// does not depend on the thread count.
+
+// In-register transpose of a 16x16 block: r[j][i] = r_in[i][j].
+inline void transpose16(__m512 r[16]) {
+  __m512 t[16];
+  for (int i = 0; i < 8; ++i) {
+    t[2 * i] = _mm512_unpacklo_ps(r[2 * i], r[2 * i + 1]);
+    t[2 * i + 1] = _mm512_unpackhi_ps(r[2 * i], r[2 * i + 1]);
+  }
+  for (int i = 0; i < 4; ++i) {
+    r[4 * i + 0] = _mm512_shuffle_ps(t[4 * i + 0], t[4 * i + 2], _MM_SHUFFLE(1, 0, 1, 0));
+    r[4 * i + 1] = _mm512_shuffle_ps(t[4 * i + 0], t[4 * i + 2], _MM_SHUFFLE(3, 2, 3, 2));
+    r[4 * i + 2] = _mm512_shuffle_ps(t[4 * i + 1], t[4 * i + 3], _MM_SHUFFLE(1, 0, 1, 0));
+    r[4 * i + 3] = _mm512_shuffle_ps(t[4 * i + 1], t[4 * i + 3], _MM_SHUFFLE(3, 2, 3, 2));
+  }
+  for (int i = 0; i < 4; ++i) {
+    t[i] = _mm512_shuffle_f32x4(r[i], r[4 + i], 0x88);
+    t[4 + i] = _mm512_shuffle_f32x4(r[i], r[4 + i], 0xdd);
+    t[8 + i] = _mm512_shuffle_f32x4(r[8 + i], r[12 + i], 0x88);
+    t[12 + i] = _mm512_shuffle_f32x4(r[8 + i], r[12 + i], 0xdd);
+  }
+  for (int i = 0; i < 4; ++i) {
+    r[i] = _mm512_shuffle_f32x4(t[i], t[8 + i], 0x88);
+    r[8 + i] = _mm512_shuffle_f32x4(t[i], t[8 + i], 0xdd);
+    r[4 + i] = _mm512_shuffle_f32x4(t[4 + i], t[12 + i], 0x88);
+    r[12 + i] = _mm512_shuffle_f32x4(t[4 + i], t[12 + i], 0xdd);
+  }
+}
+
+// dyT[(r * Wp + col) * ld + o] = dy[o][oh0 + r][col] for col < OW, 0 for the pad columns and for
+// o >= O; channel blocks [b0, b1) of 16.
+void fill_grad_transposed(const float* dy_image, float* dyT, int64_t ld, const ConvGeometry& g,
+                          const Plan& plan, int oh0, int task_rows, int b0, int b1) {
+  const int64_t out_pixels = int64_t{g.OH} * g.OW;
+  __m512 r[16];
+  for (int blk = b0; blk < b1; ++blk)
+    for (int row = 0; row < task_rows; ++row)
+      for (int col0 = 0; col0 < plan.Wp; col0 += 16) {
+        const int valid = std::clamp(g.OW - col0, 0, 16);
+        const __mmask16 mask = static_cast<__mmask16>((1u << valid) - 1u);
+        for (int i = 0; i < 16; ++i) {
+          const int o = blk * 16 + i;
+          r[i] = o < g.O && valid > 0
+                     ? _mm512_maskz_loadu_ps(mask, dy_image + o * out_pixels +
+                                                       int64_t{oh0 + row} * g.OW + col0)
+                     : _mm512_setzero_ps();
+        }
+        transpose16(r);
+        float* dst = dyT + (int64_t{row} * plan.Wp + col0) * ld + blk * 16;
+        const int rows_out = std::min(16, plan.Wp - col0);
+        for (int j = 0; j < rows_out; ++j) _mm512_storeu_ps(dst + j * ld, r[j]);
+      }
+}
+
+// dwT[kh*3 + kw][lanes] += sum_q row0[kh*Wp + kw + q] * dyT[q][lanes] for one channel of a 3x3,
+// dilation-1 conv: the nine slab reads are three row pointers with constant displacements.
+template <int NV>
+void grad_kernel_3x3(int64_t Q, const float* row0, int64_t Wp, const float* dyT, int64_t ld,
+                     float* dwT, int64_t ldw) {
+  __m512 acc[9][NV];
+  for (int j = 0; j < 9; ++j)
+    for (int v = 0; v < NV; ++v) acc[j][v] = _mm512_loadu_ps(dwT + j * ldw + 16 * v);
+  const float* p0 = row0;
+  const float* p1 = row0 + Wp;
+  const float* p2 = row0 + 2 * Wp;
+  for (int64_t q = 0; q < Q; ++q) {
+    __m512 d[NV];
+    for (int v = 0; v < NV; ++v) d[v] = _mm512_loadu_ps(dyT + q * ld + 16 * v);
+    const float* rows[3] = {p0 + q, p1 + q, p2 + q};
+#pragma GCC unroll 3
+    for (int kh = 0; kh < 3; ++kh)
+#pragma GCC unroll 3
+      for (int kw = 0; kw < 3; ++kw) {
+        const __m512 s = _mm512_set1_ps(rows[kh][kw]);
+        for (int v = 0; v < NV; ++v)
+          acc[kh * 3 + kw][v] = _mm512_fmadd_ps(s, d[v], acc[kh * 3 + kw][v]);
+      }
+  }
+  for (int j = 0; j < 9; ++j)
+    for (int v = 0; v < NV; ++v) _mm512_storeu_ps(dwT + j * ldw + 16 * v, acc[j][v]);
+}
+
+// The same for up to 8 arbitrary reduction rows k (slab offsets off[0..count)).
+template <int NV>
+void grad_kernel_generic(int64_t Q, const float* slab, const int32_t* off, int count,
+                         const float* dyT, int64_t ld, float* dwT, int64_t ldw) {
+  constexpr int kRows = 8;
+  __m512 acc[kRows][NV];
+  const float* src[kRows];
+  for (int j = 0; j < kRows; ++j) {
+    src[j] = slab + off[std::min(j, count - 1)];
+    for (int v = 0; v < NV; ++v)
+      acc[j][v] = j < count ? _mm512_loadu_ps(dwT + j * ldw + 16 * v) : _mm512_setzero_ps();
+  }
+  for (int64_t q = 0; q < Q; ++q) {
+    __m512 d[NV];
+    for (int v = 0; v < NV; ++v) d[v] = _mm512_loadu_ps(dyT + q * ld + 16 * v);
+    for (int j = 0; j < kRows; ++j) {
+      const __m512 s = _mm512_set1_ps(src[j][q]);
+      for (int v = 0; v < NV; ++v) acc[j][v] = _mm512_fmadd_ps(s, d[v], acc[j][v]);
+    }
+  }
+  for (int j = 0; j < count; ++j)
+    for (int v = 0; v < NV; ++v) _mm512_storeu_ps(dwT + j * ldw + 16 * v, acc[j][v]);
+}
+
+template <int NV>
+void weight_grad_direct(const float* x, const float* dy, float* dw, const ConvGeometry& g) {
+  constexpr int kPanel = 16 * NV;
+  const int KK = g.K * g.K;
+  const int64_t col_rows = int64_t{g.C} * KK;
+  const int64_t out_pixels = int64_t{g.OH} * g.OW;
+  const int64_t in_size = int64_t{g.C} * g.H * g.W;
+  const int64_t out_size = int64_t{g.O} * out_pixels;
+  const int64_t ld = (g.O + kPanel - 1) / kPanel * kPanel;
+  const int panels = static_cast<int>(ld / kPanel);
+  const int blocks16 = static_cast<int>(ld / 16);
+  const int64_t work = int64_t{g.N} * g.O * col_rows * g.OH * g.OW;
+  const int threads = work < kParallelWork ? 1 : num_threads();
+  // Threads share each task, so the plan needs no task count per thread.
+  const Plan plan = make_plan(g, 1, int64_t{ld} * (g.W + 2 * g.padding));
+  const int tasks = g.N * plan.tiles;
+  const bool by_rows3 = g.K == 3 && g.dilation == 1;
+  // Units of reduction rows the threads split: channels (3x3) or groups of 8 rows.
+  const int units = by_rows3 ? g.C : static_cast<int>((col_rows + 7) / 8);
+  std::vector<int32_t> off(static_cast<std::size_t>(col_rows));
+  for (int c = 0; c < g.C; ++c)
+    for (int kh = 0; kh < g.K; ++kh)
+      for (int kw = 0; kw < g.K; ++kw)
+        off[(c * g.K + kh) * g.K + kw] = static_cast<int32_t>(
+            c * plan.plane + int64_t{kh} * g.dilation * plan.Wp + int64_t{kw} * g.dilation);
+  Buffer slab(static_cast<std::size_t>(plan.slab));
+  Buffer dyT(static_cast<std::size_t>(int64_t{plan.rows} * plan.Wp * ld));
+  Buffer dwT(static_cast<std::size_t>(col_rows * ld));
+  std::memset(dwT.data(), 0, sizeof(float) * static_cast<std::size_t>(col_rows * ld));
+#pragma omp parallel num_threads(threads) if (threads > 1)
+  {
+    const int thread = omp_get_thread_num(), team = omp_get_num_threads();
+    auto share = [&](int total, int& lo, int& hi) {
+      lo = static_cast<int>(int64_t{total} * thread / team);
+      hi = static_cast<int>(int64_t{total} * (thread + 1) / team);
+    };
+    int c0, c1, b0, b1, u0, u1;
+    share(g.C, c0, c1);
+    share(blocks16, b0, b1);
+    share(units, u0, u1);
+    for (int task = 0; task < tasks; ++task) {
+      const int n = task / plan.tiles;
+      const int oh0 = (task % plan.tiles) * plan.rows;
+      const int task_rows = std::min(g.OH, oh0 + plan.rows) - oh0;
+      fill_slab(x + n * in_size, slab.data(), g, plan, oh0, task_rows, c0, c1);
+      fill_grad_transposed(dy + n * out_size, dyT.data(), ld, g, plan, oh0, task_rows, b0, b1);
+#pragma omp barrier
+      const int64_t Q = int64_t{task_rows} * plan.Wp;
+      for (int u = u0; u < u1; ++u)
+        for (int p = 0; p < panels; ++p) {
+          const float* d = dyT.data() + p * kPanel;
+          if (by_rows3) {
+            grad_kernel_3x3<NV>(Q, slab.data() + u * plan.plane, plan.Wp, d, ld,
+                                dwT.data() + int64_t{u} * 9 * ld + p * kPanel, ld);
+          } else {
+            const int64_t k0 = int64_t{u} * 8;
+            const int count = static_cast<int>(std::min<int64_t>(8, col_rows - k0));
+            grad_kernel_generic<NV>(Q, slab.data(), off.data() + k0, count, d, ld,
+                                    dwT.data() + k0 * ld + p * kPanel, ld);
+          }
+        }
+#pragma omp barrier
+    }
+  }
+  // dw[o][k] += dwT[k][o].
+  const int out_threads = std::max(1, std::min(threads, g.O));
+#pragma omp parallel for schedule(static) num_threads(out_threads) if (out_threads > 1)
+  for (int o = 0; o < g.O; ++o)
+    for (int64_t k = 0; k < col_rows; ++k) dw[o * col_rows + k] += dwT.data()[k * ld + o];
+}
+
 }  // namespace
 
 bool conv2d_direct_supported(const ConvGeometry& g) { return g.stride == 1; }
@@ -249,11 +436,19 @@ void conv2d_relu_forward_direct(const float* x, const float* w, const float* b, 
 
 void conv2d_backward_direct(const float* x, const float* w, const float* dy, float* dx, float* dw,
                             float* db, const ConvGeometry& g) {
-  if (!dx || g.padding > g.dilation * (g.K - 1)) {
-    conv2d_backward_tiled(x, w, dy, dx, dw, db, g);
+  if (db) conv2d_backward_tiled(x, w, dy, nullptr, nullptr, db, g);
+  // With few reduction rows (a first layer's 1-4 input channels) the tiled GEMM measured faster.
+  if (dw && int64_t{g.C} * g.K * g.K < 64)
+    conv2d_backward_tiled(x, w, dy, nullptr, dw, nullptr, g);
+  else if (dw && g.O <= 16)
+    weight_grad_direct<1>(x, dy, dw, g);
+  else if (dw)
+    weight_grad_direct<2>(x, dy, dw, g);
+  if (!dx) return;
+  if (g.padding > g.dilation * (g.K - 1)) {  // the input gradient is no stride-1 conv
+    conv2d_backward_tiled(x, w, dy, dx, nullptr, nullptr, g);
     return;
   }
-  conv2d_backward_tiled(x, w, dy, nullptr, dw, db, g);
   Buffer flipped;
   const ConvGeometry t = input_grad_as_conv(w, flipped, g);
   conv2d_direct(dy, flipped.data(), nullptr, dx, t, /*accumulate=*/true, /*relu=*/false);
