@@ -28,6 +28,7 @@ constexpr int kNV = 3;            // 16-lane vectors per micro-tile row
 constexpr int kNR = 16 * kNV;     // output pixels per micro-tile
 constexpr int kBlockK = 256;      // reduction depth per pass (about kBlockK / (K*K) channels)
 constexpr int64_t kSlabFloats = int64_t{1} << 18;  // target slab + output tile per task (1 MiB)
+constexpr int64_t kMaxSlabFloats = int64_t{1} << 20;  // ... and how far it may grow for a fuller tile
 constexpr int64_t kParallelWork = int64_t{1} << 20;  // multiply-adds below which one thread runs
 
 // The lanes of one 16-lane vector that land in one output row: lane l goes to out + offset + l.
@@ -98,13 +99,36 @@ Plan make_plan(const ConvGeometry& g, int threads, int64_t out_per_row) {
   p.reach = g.dilation * (g.K - 1);
   p.Wp = g.W + 2 * g.padding;
   const int64_t per_row = int64_t{g.C} * p.Wp + out_per_row;  // slab + output per row
-  int rows = static_cast<int>(std::clamp<int64_t>(kSlabFloats / std::max<int64_t>(per_row, 1) -
-                                                      p.reach, 1, g.OH));
-  int tiles = (g.OH + rows - 1) / rows;
-  // Enough tasks for every thread, and a multiple of the thread count when the rows allow.
-  while (tiles < g.OH && (int64_t{g.N} * tiles < threads || (int64_t{g.N} * tiles) % threads != 0))
-    ++tiles;
-  p.rows = (g.OH + tiles - 1) / tiles;
+  auto rows_within = [&](int64_t floats) {
+    return static_cast<int>(
+        std::clamp<int64_t>(floats / std::max<int64_t>(per_row, 1) - p.reach, 1, g.OH));
+  };
+  // The share of a task's micro-tile lanes that are real output pixels.
+  auto fill = [&](int r) {
+    const int64_t end = int64_t{r - 1} * p.Wp + g.OW;
+    return static_cast<double>(int64_t{r} * g.OW) / static_cast<double>((end + kNR - 1) / kNR * kNR);
+  };
+  // Tiles of ceil(OH / t) rows for t tiles per image. Wanted: enough tasks for every thread and a
+  // multiple of the thread count (when the rows allow), tiles within kSlabFloats (they stay in
+  // cache) and at least 90 % of the micro-tile lanes used. Narrow deep layers cannot have both,
+  // so there the fullest tiling up to kMaxSlabFloats wins.
+  const int small = rows_within(kSlabFloats), largest = rows_within(kMaxSlabFloats);
+  int best_rows = 0;
+  double best_fill = -1.0;
+  for (int t = (g.OH + largest - 1) / largest; t <= g.OH; ++t) {
+    const int r = (g.OH + t - 1) / t;
+    const int64_t tasks = int64_t{g.N} * ((g.OH + r - 1) / r);
+    if (t < g.OH && (tasks < threads || tasks % threads != 0)) continue;
+    if (r <= small && fill(r) >= 0.9) {
+      best_rows = r;
+      break;
+    }
+    if (fill(r) > best_fill + 1e-9) {
+      best_fill = fill(r);
+      best_rows = r;
+    }
+  }
+  p.rows = best_rows;
   p.tiles = (g.OH + p.rows - 1) / p.rows;
   p.plane = int64_t{p.rows + p.reach} * p.Wp;
   p.slab = int64_t{g.C} * p.plane + kNR + p.reach + 16;
