@@ -185,9 +185,11 @@ void segment_pieces(int64_t q0, int64_t end, int oh0, const ConvGeometry& g, con
   out.begin[kNV] = static_cast<int>(out.pieces.size());
 }
 
-// y (+)= conv2d(x, w) (+ b, ReLU) for a stride-1 geometry.
+// y (+)= conv2d(x, w) (+ b, ReLU) for a stride-1 geometry. With `flipped`, w is the weight
+// [C, O, K, K] of the conv whose input gradient this is, read as conv_weight[o][c][k] =
+// w[c][o][K*K - 1 - k] (input_grad_as_conv without the copy).
 void conv2d_direct(const float* x, const float* w, const float* b, float* y, const ConvGeometry& g,
-                   bool accumulate, bool relu) {
+                   bool accumulate, bool relu, bool flipped = false) {
   if (g.N == 0 || g.O == 0 || g.OH <= 0 || g.OW <= 0) return;
   const int KK = g.K * g.K;
   const int64_t col_rows = int64_t{g.C} * KK;
@@ -200,13 +202,23 @@ void conv2d_direct(const float* x, const float* w, const float* b, float* y, con
   // The weight in panels of kMR output channels: panel[k][i] = w[o0 + i][k], zero past O.
   const int panels = (g.O + kMR - 1) / kMR;
   Buffer packed(static_cast<std::size_t>(panels * col_rows * kMR));
+  const int pack_threads = std::max(1, std::min(threads, panels));
+#pragma omp parallel for schedule(static) num_threads(pack_threads) if (pack_threads > 1)
   for (int p = 0; p < panels; ++p) {
     float* dst = packed.data() + p * col_rows * kMR;
-    for (int64_t k = 0; k < col_rows; ++k)
-      for (int i = 0; i < kMR; ++i) {
-        const int o = p * kMR + i;
-        dst[k * kMR + i] = o < g.O ? w[o * col_rows + k] : 0.0f;
+    for (int i = 0; i < kMR; ++i) {
+      const int o = p * kMR + i;
+      if (o >= g.O) {
+        for (int64_t k = 0; k < col_rows; ++k) dst[k * kMR + i] = 0.0f;
+      } else if (!flipped) {
+        for (int64_t k = 0; k < col_rows; ++k) dst[k * kMR + i] = w[o * col_rows + k];
+      } else {
+        for (int c = 0; c < g.C; ++c) {
+          const float* src = w + (int64_t{c} * g.O + o) * KK;
+          for (int k = 0; k < KK; ++k) dst[(int64_t{c} * KK + k) * kMR + i] = src[KK - 1 - k];
+        }
       }
+    }
   }
   // Slab offset of each reduction step k = (c, kh, kw).
   std::vector<int32_t> off(static_cast<std::size_t>(col_rows));
@@ -437,11 +449,25 @@ void weight_grad_direct(const float* x, const float* dy, float* dw, const ConvGe
 #pragma omp barrier
     }
   }
-  // dw[o][k] += dwT[k][o].
-  const int out_threads = std::max(1, std::min(threads, g.O));
+  // dw[o][k] += dwT[k][o], in 16x16 blocks.
+  const int64_t k_blocks = (col_rows + 15) / 16;
+  const int out_threads = static_cast<int>(std::max<int64_t>(1, std::min<int64_t>(threads, k_blocks)));
 #pragma omp parallel for schedule(static) num_threads(out_threads) if (out_threads > 1)
-  for (int o = 0; o < g.O; ++o)
-    for (int64_t k = 0; k < col_rows; ++k) dw[o * col_rows + k] += dwT.data()[k * ld + o];
+  for (int64_t kb = 0; kb < k_blocks; ++kb) {
+    const int64_t k0 = kb * 16;
+    const int kn = static_cast<int>(std::min<int64_t>(16, col_rows - k0));
+    const __mmask16 kmask = static_cast<__mmask16>((1u << kn) - 1u);
+    __m512 r[16];
+    for (int ob = 0; ob < blocks16; ++ob) {
+      for (int j = 0; j < 16; ++j)
+        r[j] = j < kn ? _mm512_loadu_ps(dwT.data() + (k0 + j) * ld + ob * 16) : _mm512_setzero_ps();
+      transpose16(r);  // r[i] = dwT[k0 .. k0 + 16][o = ob * 16 + i]
+      for (int i = 0; i < 16 && ob * 16 + i < g.O; ++i) {
+        float* dst = dw + (int64_t{ob} * 16 + i) * col_rows + k0;
+        _mm512_mask_storeu_ps(dst, kmask, _mm512_add_ps(_mm512_maskz_loadu_ps(kmask, dst), r[i]));
+      }
+    }
+  }
 }
 
 }  // namespace
@@ -473,9 +499,18 @@ void conv2d_backward_direct(const float* x, const float* w, const float* dy, flo
     conv2d_backward_tiled(x, w, dy, dx, nullptr, nullptr, g);
     return;
   }
-  Buffer flipped;
-  const ConvGeometry t = input_grad_as_conv(w, flipped, g);
-  conv2d_direct(dy, flipped.data(), nullptr, dx, t, /*accumulate=*/true, /*relu=*/false);
+  ConvGeometry t;  // dx = conv(dy, w flipped and transposed), see input_grad_as_conv
+  t.N = g.N;
+  t.C = g.O;
+  t.H = g.OH;
+  t.W = g.OW;
+  t.O = g.C;
+  t.K = g.K;
+  t.padding = g.dilation * (g.K - 1) - g.padding;
+  t.dilation = g.dilation;
+  t.OH = g.H;
+  t.OW = g.W;
+  conv2d_direct(dy, w, nullptr, dx, t, /*accumulate=*/true, /*relu=*/false, /*flipped=*/true);
 }
 
 #else  // no AVX-512: the tiled kernels serve every geometry
