@@ -472,7 +472,11 @@ void weight_grad_direct(const float* x, const float* dy, float* dw, const ConvGe
 
 }  // namespace
 
-bool conv2d_direct_supported(const ConvGeometry& g) { return g.stride == 1; }
+bool conv2d_direct_supported(const ConvGeometry& g) {
+  // Slab offsets are 32-bit: a whole image's slab must stay below 2^31 floats.
+  const int64_t slab = int64_t{g.C} * (g.OH + g.dilation * (g.K - 1)) * (g.W + 2 * g.padding);
+  return g.stride == 1 && g.C > 0 && slab < (int64_t{1} << 31);
+}
 
 void conv2d_forward_direct(const float* x, const float* w, const float* b, float* y,
                            const ConvGeometry& g) {
