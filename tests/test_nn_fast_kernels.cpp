@@ -501,7 +501,8 @@ TEST_CASE("nn: direct conv2d matches the reference kernel on many shapes", "[nn]
       check_against_reference(g, x_size, w_size, y_size, conv2d_forward_direct,
                               conv2d_forward_reference, conv2d_backward_direct,
                               conv2d_backward_reference, seed++);
-      // The fused ReLU variant, and the output does not depend on the thread count.
+      // The fused ReLU variant, and the output does not depend on the thread count (a property
+      // of the direct kernel; the tiled fallback of a build without AVX-512 does not have it).
       const Buffers in = random_buffers(g, x_size, w_size, y_size, seed++);
       std::vector<float> y_fast(y_size, 7.0f), y_ref(y_size, -7.0f), y_one(y_size, 3.0f);
       conv2d_relu_forward_direct(in.x.data(), in.w.data(), in.b.data(), y_fast.data(), g);
@@ -509,8 +510,39 @@ TEST_CASE("nn: direct conv2d matches the reference kernel on many shapes", "[nn]
       CHECK(relative_error(y_fast, y_ref) < 1e-4);
       set_num_threads(1);
       conv2d_relu_forward_direct(in.x.data(), in.w.data(), in.b.data(), y_one.data(), g);
-      CHECK(y_one == y_fast);
+      if (CONV2D_DIRECT_EXPECTED) CHECK(y_one == y_fast);
     }
   set_num_threads(0);
   CHECK_FALSE(conv2d_direct_supported(conv_geometry(1, 3, 9, 9, 4, 3, 2, 1, 1)));
 }
+
+// The direct kernels sum each output in one order whatever the thread count: forward, input and
+// weight gradients are bit-identical on 1 and 2 threads (the tiled kernels only promise this
+// for a fixed thread count). Only in builds that have the direct kernel.
+#if defined(__AVX512F__)
+TEST_CASE("nn: direct conv2d gives the same bits on 1 and 2 threads", "[nn][conv][fast]") {
+  const ConvGeometry g = conv_geometry(4, 16, 20, 60, 24, 3, 1, 1, 1);
+  const auto x_size = static_cast<std::size_t>(g.N) * g.C * g.H * g.W;
+  const auto w_size = static_cast<std::size_t>(g.O) * g.C * 9;
+  const auto y_size = static_cast<std::size_t>(g.N) * g.O * g.OH * g.OW;
+  const Buffers in = random_buffers(g, x_size, w_size, y_size, 4343);
+  std::vector<Buffers> grads;
+  std::vector<std::vector<float>> outputs;
+  for (const int threads : {1, 2}) {
+    set_num_threads(threads);
+    Buffers out = in;
+    conv2d_backward_direct(in.x.data(), in.w.data(), in.dy.data(), out.dx.data(), out.dw.data(),
+                           out.db.data(), g);
+    grads.push_back(out);
+    std::vector<float> y(y_size);
+    conv2d_forward_direct(in.x.data(), in.w.data(), in.b.data(), y.data(), g);
+    outputs.push_back(y);
+  }
+  set_num_threads(0);
+  CHECK(outputs[0] == outputs[1]);
+  CHECK(grads[0].dx == grads[1].dx);
+  CHECK(grads[0].dw == grads[1].dw);
+  CHECK(grads[0].db == grads[1].db);
+  CHECK(grads[0].dw != in.dw);
+}
+#endif
