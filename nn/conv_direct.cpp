@@ -26,7 +26,10 @@ namespace {
 constexpr int kMR = 8;            // output channels per micro-tile
 constexpr int kNV = 3;            // 16-lane vectors per micro-tile row
 constexpr int kNR = 16 * kNV;     // output pixels per micro-tile
-constexpr int kBlockK = 256;      // reduction depth per pass (about kBlockK / (K*K) channels)
+// Reduction steps per pass over the output tile. Measured on the U-Net layers: one pass over
+// all input channels (acc kept in registers throughout, A and B streaming from L2) beats
+// blocking at 256-1024 steps by 5-15 %, so only very deep inputs (> 910 channels at 3x3) split.
+constexpr int kBlockK = 8192;
 constexpr int64_t kSlabFloats = int64_t{1} << 18;  // target slab + output tile per task (1 MiB)
 constexpr int64_t kMaxSlabFloats = int64_t{1} << 20;  // ... and how far it may grow for a fuller tile
 constexpr int64_t kParallelWork = int64_t{1} << 20;  // multiply-adds below which one thread runs

@@ -465,7 +465,7 @@ TEST_CASE("nn: tiny convs run on one thread", "[nn][conv][fast]") {
 
 // Stride-1 shapes for the direct kernel: narrow rows (one 16-lane vector spans several output
 // rows), widths around the micro-tile's 48 pixels, output channels that are not a multiple of
-// its 8, reductions longer than one 256-step pass, dilation, padding 0..3 and 1x1 / 5x5 kernels.
+// its 8, reductions longer than one 8192-step pass, dilation, padding 0..3 and 1x1 / 5x5 kernels.
 TEST_CASE("nn: direct conv2d matches the reference kernel on many shapes", "[nn][conv][fast]") {
   const std::vector<ConvGeometry> cases = {
       //            N  C   H    W   O  K  s  p  d
@@ -482,12 +482,14 @@ TEST_CASE("nn: direct conv2d matches the reference kernel on many shapes", "[nn]
       conv_geometry(1, 6, 11, 3, 17, 3, 1, 1, 1),      // Wp 5
       conv_geometry(2, 7, 5, 46, 12, 3, 1, 1, 1),      // Wp 48 = the micro-tile width
       conv_geometry(1, 9, 6, 47, 10, 3, 1, 1, 1),      // one pixel more than a micro-tile row
-      conv_geometry(1, 40, 9, 30, 24, 3, 1, 1, 1),     // 360 reduction steps: two passes
+      conv_geometry(1, 40, 9, 30, 24, 3, 1, 1, 1),     // 360 reduction steps
+      conv_geometry(1, 1000, 4, 7, 10, 3, 1, 1, 1),   // 9000 steps: two passes over the output
+      conv_geometry(1, 12, 4, 6, 1000, 3, 1, 1, 1),   // the same in the input gradient
       conv_geometry(1, 64, 16, 52, 128, 3, 1, 1, 1),   // deep, wide, non-square
       conv_geometry(4, 4, 32, 104, 16, 3, 1, 1, 1),    // U-Net first layer, batch 4
       conv_geometry(1, 32, 80, 200, 8, 3, 1, 1, 1),    // many row tiles per image
       conv_geometry(3, 16, 3, 200, 5, 3, 1, 1, 1),     // fewer rows than threads want tiles
-      conv_geometry(2, 64, 8, 9, 131, 3, 1, 1, 1),     // odd O, 576 steps: three passes
+      conv_geometry(2, 64, 8, 9, 131, 3, 1, 1, 1),     // odd O
   };
   uint64_t seed = 500;
   for (const int threads : {1, 2})
