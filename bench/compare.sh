@@ -85,7 +85,10 @@ def by_key(rows):
     return groups
 peak_ours = load("gemm_ours.jsonl")[0]["gflops"]
 peak_torch = load("gemm_torch.jsonl")[0]["gflops"]
-print(f"GEMM peak (sgemm 2048^2): ours (Eigen) {peak_ours:.1f} GFLOP/s, PyTorch (OpenBLAS) {peak_torch:.1f} GFLOP/s")
+# The machine's GEMM peak: the faster of the two sgemm runs (our direct conv kernels are not
+# bounded by Eigen's GEMM, so shares of Eigen's rate alone would exceed 1).
+peak = max(peak_ours, peak_torch)
+print(f"GEMM peak (sgemm 2048^2): ours (Eigen) {peak_ours:.1f} GFLOP/s, PyTorch (OpenBLAS) {peak_torch:.1f} GFLOP/s; shares are of the higher, {peak:.1f}")
 def table(kind_rows_ours, kind_rows_torch, title):
     ours, torch = by_key(kind_rows_ours), by_key(kind_rows_torch)
     print(f"\n{title}")
@@ -99,7 +102,7 @@ def table(kind_rows_ours, kind_rows_torch, title):
         gflop = ours[key][0]["gflop"]
         og, tg = (gflop / o if o else 0), (gflop / t if t else 0)
         ratios[key] = t / o
-        print(f"{key[0]:30s} {key[1]:9s} {o:9.4f} {t:9.4f} {t / o:6.2f} {og:9.1f} {og / peak_ours:6.2f} {tg:10.1f} {tg / peak_torch:6.2f}")
+        print(f"{key[0]:30s} {key[1]:9s} {o:9.4f} {t:9.4f} {t / o:6.2f} {og:9.1f} {og / peak:6.2f} {tg:10.1f} {tg / peak:6.2f}")
     return ratios, ours, torch
 layer_ours = [r for r in load("layers_ours.jsonl") if ":" not in r["pass"]]
 if layer_ours:
@@ -114,7 +117,7 @@ summary = {
     "train_ratio": {n: round(ratios[(n, "train")], 3) for n in names if (n, "train") in ratios},
     "infer_ratio": {n: round(ratios[(n, "infer")], 3) for n in names if (n, "infer") in ratios},
     "peak_rss_mb": {"ours_early64": rss(ours, "early64"), "torch_early64": rss(torch, "early64")},
-    "gemm_peak_gflops": round(peak_ours, 1),
+    "gemm_peak_gflops": round(peak, 1),
 }
 print(f"\npeak RSS of the early64 process (its training step): ours {summary['peak_rss_mb']['ours_early64']} MB, PyTorch {summary['peak_rss_mb']['torch_early64']} MB")
 print(json.dumps(summary, separators=(", ", ": ")))

@@ -40,7 +40,8 @@ struct Piece {
   __mmask16 mask;
 };
 
-// Up to this many pieces per vector (a vector spans 16 / Wp + 2 rows at most).
+// The pieces of a micro-tile's kNV vectors: vector v's are pieces[begin[v] .. begin[v + 1]), at
+// most 16 / Wp + 2 each (one per output row the vector's lanes fall in).
 struct VectorPieces {
   std::vector<Piece> pieces;
   int begin[kNV + 1];
