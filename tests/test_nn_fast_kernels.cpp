@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -49,10 +50,10 @@ double relative_error(const std::vector<float>& a, const std::vector<float>& b) 
 }
 
 std::string describe(const ConvGeometry& g) {
-  return "N" + std::to_string(g.N) + " C" + std::to_string(g.C) + " " + std::to_string(g.H) +
-         "x" + std::to_string(g.W) + " O" + std::to_string(g.O) + " K" + std::to_string(g.K) +
-         " s" + std::to_string(g.stride) + " p" + std::to_string(g.padding) + " d" +
-         std::to_string(g.dilation);
+  std::ostringstream out;  // (string + string chains trip a GCC 12 -Wrestrict false positive)
+  out << "N" << g.N << " C" << g.C << " " << g.H << "x" << g.W << " O" << g.O << " K" << g.K
+      << " s" << g.stride << " p" << g.padding << " d" << g.dilation;
+  return out.str();
 }
 
 ConvGeometry conv_geometry(int N, int C, int H, int W, int O, int K, int s, int p, int d) {
