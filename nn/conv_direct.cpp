@@ -140,6 +140,17 @@ Plan make_plan(const ConvGeometry& g, int threads, int64_t out_per_row) {
   return p;
 }
 
+// The slab offset of each reduction step k = (c, kh, kw): c * plane + kh*d * Wp + kw*d.
+std::vector<int32_t> slab_offsets(const ConvGeometry& g, const Plan& plan) {
+  std::vector<int32_t> off(static_cast<std::size_t>(g.C) * g.K * g.K);
+  for (int c = 0; c < g.C; ++c)
+    for (int kh = 0; kh < g.K; ++kh)
+      for (int kw = 0; kw < g.K; ++kw)
+        off[(c * g.K + kh) * g.K + kw] = static_cast<int32_t>(
+            c * plan.plane + int64_t{kh} * g.dilation * plan.Wp + int64_t{kw} * g.dilation);
+  return off;
+}
+
 // Rows [oh0 - p, oh0 - p + rows + reach) of every channel of one image, zero outside the image,
 // each padded by p zeros on both sides to Wp.
 // Channels [c0, c1) only; the trailing slack with the last channel.
@@ -224,13 +235,7 @@ void conv2d_direct(const float* x, const float* w, const float* b, float* y, con
       }
     }
   }
-  // Slab offset of each reduction step k = (c, kh, kw).
-  std::vector<int32_t> off(static_cast<std::size_t>(col_rows));
-  for (int c = 0; c < g.C; ++c)
-    for (int kh = 0; kh < g.K; ++kh)
-      for (int kw = 0; kw < g.K; ++kw)
-        off[(c * g.K + kh) * g.K + kw] = static_cast<int32_t>(
-            c * plan.plane + int64_t{kh} * g.dilation * plan.Wp + int64_t{kw} * g.dilation);
+  const std::vector<int32_t> off = slab_offsets(g, plan);
 
   const int64_t out_pixels = int64_t{g.OH} * g.OW;
   const int64_t in_size = int64_t{g.C} * g.H * g.W;
@@ -408,12 +413,7 @@ void weight_grad_direct(const float* x, const float* dy, float* dw, const ConvGe
   const bool by_rows3 = g.K == 3 && g.dilation == 1;
   // Units of reduction rows the threads split: channels (3x3) or groups of 8 rows.
   const int units = by_rows3 ? g.C : static_cast<int>((col_rows + 7) / 8);
-  std::vector<int32_t> off(static_cast<std::size_t>(col_rows));
-  for (int c = 0; c < g.C; ++c)
-    for (int kh = 0; kh < g.K; ++kh)
-      for (int kw = 0; kw < g.K; ++kw)
-        off[(c * g.K + kh) * g.K + kw] = static_cast<int32_t>(
-            c * plan.plane + int64_t{kh} * g.dilation * plan.Wp + int64_t{kw} * g.dilation);
+  const std::vector<int32_t> off = slab_offsets(g, plan);
   Buffer slab(static_cast<std::size_t>(plan.slab));
   Buffer dyT(static_cast<std::size_t>(int64_t{plan.rows} * plan.Wp * ld));
   Buffer dwT(static_cast<std::size_t>(col_rows * ld));
@@ -507,17 +507,7 @@ void conv2d_backward_direct(const float* x, const float* w, const float* dy, flo
     conv2d_backward_tiled(x, w, dy, dx, nullptr, nullptr, g);
     return;
   }
-  ConvGeometry t;  // dx = conv(dy, w flipped and transposed), see input_grad_as_conv
-  t.N = g.N;
-  t.C = g.O;
-  t.H = g.OH;
-  t.W = g.OW;
-  t.O = g.C;
-  t.K = g.K;
-  t.padding = g.dilation * (g.K - 1) - g.padding;
-  t.dilation = g.dilation;
-  t.OH = g.H;
-  t.OW = g.W;
+  const ConvGeometry t = input_grad_geometry(g);  // dx = conv(dy, w flipped, transposed)
   conv2d_direct(dy, w, nullptr, dx, t, /*accumulate=*/true, /*relu=*/false, /*flipped=*/true);
 }
 

@@ -339,6 +339,10 @@ ConvGeometry input_grad_as_conv(const float* w, Buffer& flipped, const ConvGeome
       float* dst = flipped.data() + (int64_t{c} * g.O + o) * KK;
       for (int k = 0; k < KK; ++k) dst[k] = src[KK - 1 - k];
     }
+  return input_grad_geometry(g);
+}
+
+ConvGeometry input_grad_geometry(const ConvGeometry& g) {
   ConvGeometry t;
   t.N = g.N;
   t.C = g.O;

@@ -28,6 +28,8 @@ void conv2d_backward_tiled(const float* x, const float* w, const float* dy, floa
 // in/out swapped, padding dilation*(K-1) - padding). Fills `flipped` ([C, O, K, K]) and returns
 // that conv's geometry. Used by the tiled and the Winograd kernels.
 ConvGeometry input_grad_as_conv(const float* w, Buffer& flipped, const ConvGeometry& g);
+// The geometry of that conv alone (stride 1, padding dilation*(K-1) - padding).
+ConvGeometry input_grad_geometry(const ConvGeometry& g);
 
 bool conv_transpose2d_gemm_supported(const ConvGeometry& g);
 void conv_transpose2d_forward_gemm(const float* x, const float* w, const float* b, float* y,
