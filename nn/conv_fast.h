@@ -23,14 +23,15 @@ void conv2d_relu_forward_tiled(const float* x, const float* w, const float* b, f
 void conv2d_backward_tiled(const float* x, const float* w, const float* dy, float* dx, float* dw,
                            float* db, const ConvGeometry& g);
 
-// True when the transposed conv is a plain GEMM + scatter.
 // The stride-1 input gradient of conv2d as a forward conv: dx = conv(dy, w flipped and with
 // in/out swapped, padding dilation*(K-1) - padding). Fills `flipped` ([C, O, K, K]) and returns
-// that conv's geometry. Used by the tiled and the Winograd kernels.
+// that conv's geometry. Used by the tiled and the Winograd kernels (the direct kernel reads w
+// flipped in place and needs only the geometry).
 ConvGeometry input_grad_as_conv(const float* w, Buffer& flipped, const ConvGeometry& g);
 // The geometry of that conv alone (stride 1, padding dilation*(K-1) - padding).
 ConvGeometry input_grad_geometry(const ConvGeometry& g);
 
+// True when the transposed conv is a plain GEMM + scatter.
 bool conv_transpose2d_gemm_supported(const ConvGeometry& g);
 void conv_transpose2d_forward_gemm(const float* x, const float* w, const float* b, float* y,
                                    const ConvGeometry& g);
