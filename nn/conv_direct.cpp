@@ -32,7 +32,6 @@ constexpr int kNR = 16 * kNV;     // output pixels per micro-tile
 constexpr int kBlockK = 8192;
 constexpr int64_t kSlabFloats = int64_t{1} << 18;  // target slab + output tile per task (1 MiB)
 constexpr int64_t kMaxSlabFloats = int64_t{1} << 20;  // ... and how far it may grow for a fuller tile
-constexpr int64_t kParallelWork = int64_t{1} << 20;  // multiply-adds below which one thread runs
 
 // The lanes of one 16-lane vector that land in one output row: lane l goes to out + offset + l.
 struct Piece {
@@ -209,7 +208,7 @@ void conv2d_direct(const float* x, const float* w, const float* b, float* y, con
   const int KK = g.K * g.K;
   const int64_t col_rows = int64_t{g.C} * KK;
   const int64_t work = int64_t{g.N} * g.O * col_rows * g.OH * g.OW;
-  const int max_threads = work < kParallelWork ? 1 : num_threads();
+  const int max_threads = threads_for(work);
   const Plan plan = make_plan(g, max_threads, int64_t{g.O} * g.OW);
   const int tasks = g.N * plan.tiles;
   const int threads = std::max(1, std::min(max_threads, tasks));
@@ -406,7 +405,7 @@ void weight_grad_direct(const float* x, const float* dy, float* dw, const ConvGe
   const int panels = static_cast<int>(ld / kPanel);
   const int blocks16 = static_cast<int>(ld / 16);
   const int64_t work = int64_t{g.N} * g.O * col_rows * g.OH * g.OW;
-  const int threads = work < kParallelWork ? 1 : num_threads();
+  const int threads = threads_for(work);
   // Threads share each task, so the plan needs no task count per thread.
   const Plan plan = make_plan(g, 1, int64_t{ld} * (g.W + 2 * g.padding));
   const int tasks = g.N * plan.tiles;
@@ -494,7 +493,7 @@ void conv2d_relu_forward_direct(const float* x, const float* w, const float* b, 
 
 void conv2d_backward_direct(const float* x, const float* w, const float* dy, float* dx, float* dw,
                             float* db, const ConvGeometry& g) {
-  if (db) conv2d_backward_tiled(x, w, dy, nullptr, nullptr, db, g);
+  if (db) add_bias_grad(dy, db, g.N, g.O, int64_t{g.OH} * g.OW);
   // With few reduction rows (a first layer's 1-4 input channels) the tiled GEMM measured faster.
   if (dw && int64_t{g.C} * g.K * g.K < 64)
     conv2d_backward_tiled(x, w, dy, nullptr, dw, nullptr, g);

@@ -19,6 +19,25 @@
 
 namespace roadfuse::nn {
 
+// Below this many multiply-adds a parallel region costs more than it saves (on a busy machine
+// far more: a gradcheck-sized conv took seconds on 2 threads), so such convs run on one thread.
+constexpr int64_t kParallelWork = int64_t{1} << 20;
+
+int threads_for(int64_t work) { return work < kParallelWork ? 1 : num_threads(); }
+
+void add_bias_grad(const float* dy, float* db, int N, int channels, int64_t pixels) {
+  const int threads = std::max(1, std::min(threads_for(int64_t{N} * channels * pixels), channels));
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
+  for (int o = 0; o < channels; ++o) {
+    double total = 0.0;
+    for (int n = 0; n < N; ++n) {
+      const float* plane = dy + (int64_t{n} * channels + o) * pixels;
+      total += Eigen::Map<const Eigen::VectorXf>(plane, pixels).sum();
+    }
+    db[o] += static_cast<float>(total);
+  }
+}
+
 namespace {
 
 using RowMatrix = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
@@ -30,13 +49,6 @@ using ConstMatrixMap = Eigen::Map<const RowMatrix, Eigen::Unaligned, Strided>;
 constexpr int64_t kTileFloats = int64_t{1} << 18;
 // ... but at least this many columns, so the GEMM's packing of the weight is amortised.
 constexpr int64_t kMinTileCols = 512;
-
-// Below this many multiply-adds a parallel region costs more than it saves (on a busy machine
-// far more: a gradcheck-sized conv took seconds on 2 threads), so such convs run on one thread.
-constexpr int64_t kParallelWork = int64_t{1} << 20;
-
-// The thread count for `work` multiply-adds (or elements): 1 for tiny problems, else num_threads().
-int threads_for(int64_t work) { return work < kParallelWork ? 1 : num_threads(); }
 
 int conv_threads(const ConvGeometry& g) {
   return threads_for(int64_t{g.N} * g.O * g.C * g.K * g.K * g.OH * g.OW);
@@ -128,19 +140,6 @@ void col2im_rows_add(const float* col, float* image, const ConvGeometry& g, int 
 // A 1x1, stride-1, unpadded conv reads its input directly as the column matrix.
 bool is_pointwise(const ConvGeometry& g) { return g.K == 1 && g.stride == 1 && g.padding == 0; }
 
-// db[o] += sum over batch and pixels of dy[n][o][:].
-void add_bias_grad(const float* dy, float* db, int N, int channels, int64_t pixels) {
-  const int threads = std::max(1, std::min(threads_for(int64_t{N} * channels * pixels), channels));
-#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
-  for (int o = 0; o < channels; ++o) {
-    double total = 0.0;
-    for (int n = 0; n < N; ++n) {
-      const float* plane = dy + (int64_t{n} * channels + o) * pixels;
-      total += Eigen::Map<const Eigen::VectorXf>(plane, pixels).sum();
-    }
-    db[o] += static_cast<float>(total);
-  }
-}
 
 // out += partials[0] + partials[1] + ... (in thread order), parallel over elements.
 void sum_partials_into(const float* partials, int count, int64_t size, float* out) {
