@@ -70,7 +70,8 @@ cv::Mat altitude_difference_image_reference(const cv::Mat& alt, const cv::Mat& v
 //   "depth":     depth / 80             0..80 m -> [0, 1]
 //   "intensity": unchanged              KITTI reflectance is already in [0, 1]
 //   "rgb":       CV_8UC3 BGR -> CV_32FC3 RGB / 255
-// Unknown modalities and wrong input types are errors naming the modality.
+// (the rows of data/modality.h). Unknown modalities and wrong input types are errors naming the
+// modality.
 cv::Mat normalize_modality(const std::string& modality, const cv::Mat& raw);
 
 // Reads ROOT/<split>/ frame `id`: rgb, road/valid when gt_image_2 has it (size must match the

@@ -1,49 +1,19 @@
 // normalize_modality and load_frame (declared in data/lidar_images.h).
-#include <opencv2/imgproc.hpp>
-
 #include <stdexcept>
 
 #include "data/calib.h"
 #include "data/kitti.h"
 #include "data/lidar_images.h"
+#include "data/modality.h"
 #include "data/pointcloud.h"
 
 namespace roadfuse::data {
 
-namespace {
-
-cv::Mat require_single_float(const std::string& modality, const cv::Mat& raw) {
-  if (raw.type() != CV_32F)
-    throw std::runtime_error("normalize_modality '" + modality +
-                             "': expected a CV_32F map, got OpenCV type " + std::to_string(raw.type()));
-  return raw;
-}
-
-}  // namespace
-
-cv::Mat normalize_modality(const std::string& modality, const cv::Mat& raw) {
-  cv::Mat out;
-  if (modality == "rgb") {
-    if (raw.type() != CV_8UC3)
-      throw std::runtime_error("normalize_modality 'rgb': expected CV_8UC3 BGR, got OpenCV type " +
-                               std::to_string(raw.type()));
-    cv::Mat rgb;
-    cv::cvtColor(raw, rgb, cv::COLOR_BGR2RGB);
-    rgb.convertTo(out, CV_32FC3, 1.0 / 255.0);
-  } else if (modality == "alt") {
-    require_single_float(modality, raw).convertTo(out, CV_32F, 1.0 / 6.0, 3.0 / 6.0);
-  } else if (modality == "adi") {
-    require_single_float(modality, raw).convertTo(out, CV_32F, 1.0 / 0.2);
-    cv::min(out, 1.0, out);
-  } else if (modality == "depth") {
-    require_single_float(modality, raw).convertTo(out, CV_32F, 1.0 / 80.0);
-  } else if (modality == "intensity") {
-    out = require_single_float(modality, raw).clone();
-  } else {
-    throw std::runtime_error("normalize_modality: unknown modality '" + modality +
-                             "': expected rgb, alt, adi, depth or intensity");
-  }
-  return out;
+cv::Mat normalize_modality(const std::string& name, const cv::Mat& raw) {
+  if (const Modality* m = find_modality(name)) return m->normalize(raw);
+  std::string names;
+  for (const auto& known : modality_names()) names += (names.empty() ? "" : ", ") + known;
+  throw std::runtime_error("normalize_modality: unknown modality '" + name + "': expected one of " + names);
 }
 
 Frame load_frame(const std::string& root, const std::string& split, const std::string& id,
@@ -66,10 +36,8 @@ Frame load_frame(const std::string& root, const std::string& split, const std::s
   const Calib calib = read_calib(layout.calib_path(id));
   const PointCloud cloud = read_point_cloud(layout.velodyne_path(id));
   LidarImages images = make_lidar_images(cloud, calib, frame.rgb.cols, frame.rgb.rows, options);
-  frame.lidar["alt"] = images.alt;
-  frame.lidar["adi"] = images.adi;
-  frame.lidar["depth"] = images.depth;
-  frame.lidar["intensity"] = images.intensity;
+  for (const Modality& m : modalities())
+    if (m.lidar_map) frame.lidar[std::string(m.name)] = images.*m.lidar_map;
   frame.lidar_valid = images.valid;
   return frame;
 }

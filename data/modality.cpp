@@ -1,0 +1,111 @@
+#include "data/modality.h"
+
+#include <opencv2/imgproc.hpp>
+
+#include <set>
+#include <stdexcept>
+
+#include "data/lidar_images.h"
+
+namespace roadfuse::data {
+
+namespace {
+
+cv::Mat require_single_float(std::string_view modality, const cv::Mat& raw) {
+  if (raw.type() != CV_32F)
+    throw std::runtime_error("normalize_modality '" + std::string(modality) +
+                             "': expected a CV_32F map, got OpenCV type " + std::to_string(raw.type()));
+  return raw;
+}
+
+cv::Mat normalize_rgb(const cv::Mat& raw) {
+  if (raw.type() != CV_8UC3)
+    throw std::runtime_error("normalize_modality 'rgb': expected CV_8UC3 BGR, got OpenCV type " +
+                             std::to_string(raw.type()));
+  cv::Mat rgb, out;
+  cv::cvtColor(raw, rgb, cv::COLOR_BGR2RGB);
+  rgb.convertTo(out, CV_32FC3, 1.0 / 255.0);
+  return out;
+}
+
+cv::Mat normalize_alt(const cv::Mat& raw) {
+  cv::Mat out;
+  require_single_float("alt", raw).convertTo(out, CV_32F, 1.0 / 6.0, 3.0 / 6.0);
+  return out;
+}
+
+cv::Mat normalize_adi(const cv::Mat& raw) {
+  cv::Mat out;
+  require_single_float("adi", raw).convertTo(out, CV_32F, 1.0 / 0.2);
+  cv::min(out, 1.0, out);
+  return out;
+}
+
+cv::Mat normalize_depth(const cv::Mat& raw) {
+  cv::Mat out;
+  require_single_float("depth", raw).convertTo(out, CV_32F, 1.0 / 80.0);
+  return out;
+}
+
+cv::Mat normalize_intensity(const cv::Mat& raw) { return require_single_float("intensity", raw).clone(); }
+
+std::string quoted_names() {
+  std::string out;
+  for (const Modality& m : modalities()) out += (out.empty() ? "\"" : ", \"") + std::string(m.name) + "\"";
+  return out;
+}
+
+}  // namespace
+
+const std::vector<Modality>& modalities() {
+  static const std::vector<Modality> table = {
+      {"rgb", 3, Sensor::Camera, "camera image, RGB / 255", nullptr, normalize_rgb},
+      {"alt", 1, Sensor::Lidar, "altitude: velodyne z interpolated, (z + 3) / 6", &LidarImages::alt,
+       normalize_alt},
+      {"adi", 1, Sensor::Lidar, "altitude difference (thesis eq. 3.4), min(adi / 0.2, 1)",
+       &LidarImages::adi, normalize_adi},
+      {"depth", 1, Sensor::Lidar, "camera z interpolated, depth / 80", &LidarImages::depth,
+       normalize_depth},
+      {"intensity", 1, Sensor::Lidar, "reflectance interpolated, unchanged", &LidarImages::intensity,
+       normalize_intensity},
+  };
+  return table;
+}
+
+std::vector<std::string> modality_names() {
+  std::vector<std::string> out;
+  for (const Modality& m : modalities()) out.emplace_back(m.name);
+  return out;
+}
+
+const Modality* find_modality(std::string_view name) {
+  for (const Modality& m : modalities())
+    if (m.name == name) return &m;
+  return nullptr;
+}
+
+const Modality& modality(std::string_view name) {
+  if (const Modality* m = find_modality(name)) return *m;
+  throw std::runtime_error("unknown modality \"" + std::string(name) + "\" (expected one of " +
+                           quoted_names() + ")");
+}
+
+int input_channels(const std::vector<std::string>& inputs) {
+  int channels = 0;
+  for (const auto& name : inputs) channels += modality(name).channels;
+  return channels;
+}
+
+void check_inputs(const std::vector<std::string>& inputs) {
+  if (inputs.empty())
+    throw std::runtime_error("data.inputs: needs at least one modality (one of " + quoted_names() + ")");
+  std::set<std::string> seen;
+  for (const auto& m : inputs) {
+    if (!find_modality(m))
+      throw std::runtime_error("data.inputs: unknown modality \"" + m + "\" (expected one of " +
+                               quoted_names() + ")");
+    if (!seen.insert(m).second) throw std::runtime_error("data.inputs: \"" + m + "\" appears twice");
+  }
+}
+
+}  // namespace roadfuse::data
