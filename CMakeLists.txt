@@ -48,7 +48,7 @@ endfunction()
 
 roadfuse_library(roadfuse_nn nn Eigen3::Eigen OpenMP::OpenMP_CXX nlohmann_json::nlohmann_json)
 roadfuse_library(roadfuse_data data roadfuse_nn opencv_core opencv_imgproc opencv_imgcodecs)
-roadfuse_library(roadfuse_fusion fusion roadfuse_nn nlohmann_json::nlohmann_json)
+roadfuse_library(roadfuse_fusion fusion roadfuse_data)
 roadfuse_library(roadfuse_eval eval roadfuse_data)
 roadfuse_library(roadfuse_train train roadfuse_fusion roadfuse_data roadfuse_eval)
 

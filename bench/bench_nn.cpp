@@ -13,7 +13,7 @@
 // forward and backward (dx + dw + db), through the dispatchers (with --kernels also each
 // kernel alone: reference, tiled, Winograd; dx and dw separately); the 2x2 stride-2 transposed convs; the max-pools.
 // Whole models (--models): a training step (forward, BCE with logits, backward, nn::Adam) and
-// an inference forward pass. The model is fusion::FusionModel built from a resolved config
+// an inference forward pass. The model is fusion::FusionModel built from its options
 // (--builder fusion, the default: what `roadfuse train` runs), or the same network built here
 // from nn layers and initialised in PyTorch's order (--builder bench: its losses then match
 // bench/torch_unet.py's digit for digit, which checks that both sides run the same network). The last line of a model run carries the process's peak RSS.
@@ -32,7 +32,6 @@
 #include <string>
 #include <vector>
 
-#include "fusion/config.h"
 #include "fusion/model.h"
 #include "nn/allocator_stats.h"
 #include "nn/autograd.h"
@@ -409,19 +408,16 @@ struct BenchModel {
   }
 };
 
-// The resolved config of a bench model: early<base> = RGB + ADI in one 4-channel stream,
+// The model of a bench run: early<base> = RGB + ADI in one 4-channel stream,
 // late<base> / cross<base> = an RGB and an ADI stream; 128x416 (no padding needed), seed 0.
-nlohmann::json bench_config(const std::string& topology, int base) {
-  nlohmann::json c = fusion::default_config();
-  c["data"]["inputs"] = {"rgb", "adi"};
-  c["data"]["height"] = kHeight;
-  c["data"]["width"] = kWidth;
-  c["model"]["topology"] = topology;
-  c["model"]["base"] = base;
-  c["model"]["depth"] = kDepth;
-  c["train"]["batch"] = kBatch;
-  c["train"]["seed"] = 0;
-  return fusion::validate_config(c, "bench_nn");
+fusion::ModelOptions bench_model_options(const std::string& topology, int base) {
+  fusion::ModelOptions o;
+  o.inputs = {"rgb", "adi"};
+  o.topology = topology;
+  o.base = base;
+  o.depth = kDepth;
+  o.seed = 0;
+  return o;
 }
 
 void bench_model(const std::string& name, const std::vector<std::string>& passes, int reps) {
@@ -437,7 +433,7 @@ void bench_model(const std::string& name, const std::vector<std::string>& passes
     const std::string topology = reference->topology;
     const int base = std::stoi(name.substr(topology.size()));
     reference.reset();  // its parameters would otherwise count in the peak RSS
-    fusion_model = std::make_unique<fusion::FusionModel>(bench_config(topology, base));
+    fusion_model = std::make_unique<fusion::FusionModel>(bench_model_options(topology, base));
     forward = [&](const Tensor& x) { return fusion_model->forward(x); };
     named = fusion_model->named_parameters();
   } else {

@@ -5,7 +5,6 @@
 #include <algorithm>
 #include <stdexcept>
 
-#include "data/config_fields.h"
 #include "data/hash.h"
 
 namespace roadfuse::data {
@@ -92,29 +91,6 @@ Frame brightness_contrast(const Frame& frame, double alpha, double beta) {
   Frame out = map_planes(frame, [](const cv::Mat& in, cv::Mat& result, bool) { result = in.clone(); });
   if (!frame.rgb.empty()) frame.rgb.convertTo(out.rgb, frame.rgb.depth(), alpha, beta * 255.0);
   return out;
-}
-
-AugmentOptions augment_options_from_config(const nlohmann::json& data_config) {
-  using namespace config_fields;
-  AugmentOptions o;
-  o.mode = get_string(data_config, "augment.mode");
-  if (o.mode != "offline" && o.mode != "online" && o.mode != "none")
-    throw std::runtime_error("data.augment.mode: expected \"offline\", \"online\" or \"none\", got \"" +
-                             o.mode + "\"");
-  o.copies = get_int(data_config, "augment.copies");
-  if (o.copies < 1)
-    throw std::runtime_error("data.augment.copies: expected at least 1, got " + std::to_string(o.copies));
-  o.mirror = get_bool(data_config, "augment.mirror");
-  o.elastic_alpha = get_number(data_config, "augment.elastic_alpha");
-  o.elastic_sigma = get_number(data_config, "augment.elastic_sigma");
-  o.brightness = get_number(data_config, "augment.brightness");
-  o.contrast = get_number(data_config, "augment.contrast");
-  if (o.elastic_alpha < 0) throw std::runtime_error("data.augment.elastic_alpha: expected >= 0");
-  if (o.elastic_sigma < 0) throw std::runtime_error("data.augment.elastic_sigma: expected >= 0");
-  if (o.brightness < 0) throw std::runtime_error("data.augment.brightness: expected >= 0");
-  if (o.contrast < 0 || o.contrast >= 1)
-    throw std::runtime_error("data.augment.contrast: expected a number in [0, 1)");
-  return o;
 }
 
 AugmentPlan offline_plan(const AugmentOptions& options, uint64_t seed,

@@ -7,7 +7,6 @@
 // only. Randomness comes only from nn::Rng; a plan (which transforms, with what parameters) is
 // drawn from a seed derived from (seed, source id, copy index) or (epoch seed, source id), so a
 // sample does not depend on the order in which samples are built or on the thread count.
-#include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 
 #include <cstdint>
@@ -30,7 +29,7 @@ Frame elastic(const Frame& frame, double alpha, double sigma, nn::Rng& rng);
 // to an 8-bit value), rounded. LiDAR maps and masks are copied unchanged.
 Frame brightness_contrast(const Frame& frame, double alpha, double beta);
 
-// data.augment.* of the resolved config.
+// data.augment.* of a run config (checked by the schema in train/config.cpp).
 struct AugmentOptions {
   std::string mode = "offline";  // "offline", "online" or "none"
   int copies = 10;               // offline: samples per source frame, original and mirror included
@@ -40,9 +39,6 @@ struct AugmentOptions {
   double brightness = 0.2;  // beta in +-brightness
   double contrast = 0.2;    // alpha in 1 +- contrast
 };
-
-// Reads data.augment from the resolved data section; errors name the key ("data.augment.copies").
-AugmentOptions augment_options_from_config(const nlohmann::json& data_config);
 
 // Which transforms one sample gets, in the order they are applied: mirror, elastic, colour.
 struct AugmentPlan {

@@ -16,7 +16,7 @@
 #include <set>
 #include <stdexcept>
 
-#include "data/config_fields.h"
+#include "data/modality.h"
 #include "data/hash.h"
 #include "nn/atomic_file.h"
 #include "nn/threads.h"
@@ -32,10 +32,6 @@ constexpr std::size_t kRecordAlign = 64;
 const char* kIndexFile = "index.json";
 const char* kSamplesFile = "samples.bin";
 const char* kSplitsFile = "splits.json";
-
-const std::set<std::string> kModalities = {"rgb", "alt", "adi", "depth", "intensity"};
-
-int channels_of(const std::string& modality) { return modality == "rgb" ? 3 : 1; }
 
 // Every number as a double, so 34 and 34.0 give the same key.
 nlohmann::json canonical_numbers(const nlohmann::json& j) {
@@ -64,19 +60,6 @@ struct Layout {
     record_bytes = (valid_offset + plane + kRecordAlign - 1) / kRecordAlign * kRecordAlign;
   }
 };
-
-std::vector<std::string> checked_inputs(const nlohmann::json& data_config) {
-  const auto inputs = config_fields::get_strings(data_config, "inputs");
-  if (inputs.empty()) throw std::runtime_error("data.inputs: expected at least one modality");
-  std::set<std::string> seen;
-  for (const auto& m : inputs) {
-    if (!kModalities.count(m))
-      throw std::runtime_error("data.inputs: unknown modality \"" + m +
-                               "\" (expected rgb, alt, adi, depth or intensity)");
-    if (!seen.insert(m).second) throw std::runtime_error("data.inputs: \"" + m + "\" appears twice");
-  }
-  return inputs;
-}
 
 std::string sample_id(const std::string& source, int copy) {
   if (copy == 0) return source;
@@ -131,7 +114,7 @@ void pack_record(const Frame& f, const std::vector<std::string>& inputs, const F
   for (const auto& modality : inputs) {
     const cv::Mat& raw = modality == "rgb" ? f.rgb : f.lidar.at(modality);
     const cv::Mat norm = source.normalize(modality, raw);
-    const int c = channels_of(modality);
+    const int c = data::modality(modality).channels;
     if (norm.type() != CV_MAKETYPE(CV_32F, c) || norm.rows != layout.height || norm.cols != layout.width)
       throw std::runtime_error("frame " + f.id + ": normalised " + modality + " is not " +
                                std::to_string(layout.height) + "x" + std::to_string(layout.width) +
@@ -174,20 +157,16 @@ nlohmann::json augment_json(const AugmentOptions& a) {
 }
 
 // dataset_stamp: source.fingerprint() at build time (empty without one), kept in index.json.
-void build_cache(const nlohmann::json& data_config, const FrameSource& source, const std::string& dir,
+void build_cache(const DataOptions& options, const FrameSource& source, const std::string& dir,
                  const std::string& dataset_stamp) {
-  using namespace config_fields;
-  const auto inputs = checked_inputs(data_config);
-  const int height = get_int(data_config, "height"), width = get_int(data_config, "width");
-  if (height < 1 || width < 1)
-    throw std::runtime_error("data.height/data.width: expected positive sizes, got " +
-                             std::to_string(height) + "x" + std::to_string(width));
-  const AugmentOptions augment = augment_options_from_config(data_config);
-  const int64_t seed = get_int(data_config, "seed");
-  const Splits splits = make_splits(source.list_ids(), data_config);
+  check_data_options(options);
+  const std::vector<std::string>& inputs = options.inputs;
+  const int height = options.height, width = options.width;
+  const AugmentOptions& augment = options.augment;
+  const int64_t seed = options.split.seed;
+  const Splits splits = make_splits(source.list_ids(), options.split);
 
-  int channels = 0;
-  for (const auto& m : inputs) channels += channels_of(m);
+  const int channels = input_channels(inputs);
   const Layout layout(channels, height, width);
 
   // Sample list: source frames in sorted id order, copies in order.
@@ -259,8 +238,8 @@ void build_cache(const nlohmann::json& data_config, const FrameSource& source, c
   save_splits((fs::path(dir) / kSplitsFile).string(), splits);
   nlohmann::json index;
   index["format"] = kFormat;
-  index["hash"] = cache_hash(data_config);
-  index["key"] = cache_key(data_config);
+  index["hash"] = cache_hash(options);
+  index["key"] = cache_key(options);
   index["inputs"] = inputs;
   index["channels"] = channels;
   index["height"] = height;
@@ -281,27 +260,37 @@ void build_cache(const nlohmann::json& data_config, const FrameSource& source, c
 
 }  // namespace
 
-nlohmann::json cache_key(const nlohmann::json& data_config) {
-  using namespace config_fields;
+nlohmann::json cache_key(const DataOptions& options) {
+  check_inputs(options.inputs);
   nlohmann::json key;
-  key["format"] = kFormat;
-  key["root"] = fs::absolute(get_string(data_config, "root")).lexically_normal().string();
+  key["root"] = fs::absolute(options.root).lexically_normal().string();
   std::string& root = key["root"].get_ref<std::string&>();
   while (root.size() > 1 && root.back() == '/') root.pop_back();
-  key["inputs"] = checked_inputs(data_config);
-  for (const char* k : {"height", "width", "seed", "max_frames", "test_frames", "folds", "val_fraction"})
-    key[k] = canonical_numbers(field(data_config, k));
-  key["augment"] = canonical_numbers(field(data_config, "augment"));
-  key["lidar"] = canonical_numbers(field(data_config, "lidar"));
+  key["inputs"] = options.inputs;
+  const SplitOptions& split = options.split;
+  key["height"] = options.height;
+  key["width"] = options.width;
+  key["seed"] = split.seed;
+  key["max_frames"] = split.max_frames;
+  key["test_frames"] = split.test_frames;
+  key["folds"] = split.folds;
+  key["val_fraction"] = split.val_fraction;
+  key["augment"] = augment_json(options.augment);
+  key["lidar"] = {{"adi_radius", options.lidar.adi_radius},
+                  {"alt_clip_percentile", options.lidar.alt_clip_percentile}};
+  // Numbers as doubles, as they were when the key was read from the JSON config (34 and 34.0
+  // give the same key); the format stays an integer.
+  key = canonical_numbers(key);
+  key["format"] = kFormat;
   return key;
 }
 
-std::string cache_hash(const nlohmann::json& data_config) {
-  return hex64(fnv1a64(cache_key(data_config).dump()));
+std::string cache_hash(const DataOptions& options) {
+  return hex64(fnv1a64(cache_key(options).dump()));
 }
 
-std::string cache_dir_for(const nlohmann::json& data_config) {
-  return (fs::path(config_fields::get_string(data_config, "cache_dir")) / cache_hash(data_config)).string();
+std::string cache_dir_for(const DataOptions& options) {
+  return (fs::path(options.cache_dir) / cache_hash(options)).string();
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -478,7 +467,7 @@ Sample CacheView::augmented(int i, uint64_t epoch_seed) const {
   int rgb_first = -1, channel = 0;
   for (const auto& m : inputs()) {
     if (m == "rgb") rgb_first = channel;
-    channel += channels_of(m);
+    channel += data::modality(m).channels;
   }
   apply_plan_to_planes(online_plan(state_->augment, epoch_seed, meta.source), state_->augment,
                        s.input.data(), channels(), rgb_first, s.road.data(), s.valid.data(), height(),
@@ -486,30 +475,28 @@ Sample CacheView::augmented(int i, uint64_t epoch_seed) const {
   return s;
 }
 
-CacheView prepare(const nlohmann::json& data_config, const FrameSource& source, bool* built) {
-  const std::string dir = cache_dir_for(data_config);
+CacheView prepare(const DataOptions& options, const FrameSource& source, bool* built) {
+  const std::string dir = cache_dir_for(options);
   const std::string stamp = source.fingerprint ? source.fingerprint() : std::string();
   bool usable = CacheView::is_complete(dir);
   if (usable && source.fingerprint) {
     const std::string stored = read_index(dir).value("dataset", std::string());
     if (stored != stamp) {
       std::fprintf(stderr, "data: %s changed since the cache %s was built; rebuilding it\n",
-                   config_fields::get_string(data_config, "root").c_str(), dir.c_str());
+                   options.root.c_str(), dir.c_str());
       usable = false;
     }
   }
-  if (!usable) build_cache(data_config, source, dir, stamp);
+  if (!usable) build_cache(options, source, dir, stamp);
   if (built) *built = !usable;
   return CacheView::open(dir);
 }
 
-std::vector<float> network_input(const Frame& frame, const nlohmann::json& data_config,
+std::vector<float> network_input(const Frame& frame, const DataOptions& options,
                                  const FrameSource& source) {
-  const std::vector<std::string> inputs = checked_inputs(data_config);
-  int channels = 0;
-  for (const auto& m : inputs) channels += channels_of(m);
-  const Layout layout(channels, config_fields::get_int(data_config, "height"),
-                      config_fields::get_int(data_config, "width"));
+  check_inputs(options.inputs);
+  const std::vector<std::string>& inputs = options.inputs;
+  const Layout layout(input_channels(inputs), options.height, options.width);
   std::vector<char> record;
   pack_record(resized(frame, layout.height, layout.width), inputs, source, layout, record);
   const float* planes = reinterpret_cast<const float*>(record.data());

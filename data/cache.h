@@ -3,7 +3,7 @@
 // resolution, in one flat binary file that a multi-epoch run maps into memory.
 //
 // Usage (training code):
-//   data::CacheView cache = data::prepare(resolved["data"]);      // builds on first use
+//   data::CacheView cache = data::prepare(run_config.data);       // builds on first use
 //   for (int i : cache.fold_train(k)) {                            // or cache.train(), ...
 //     const float* x = cache.input(i);      // C x H x W float32, contiguous, channels in
 //                                           // data.inputs order ("rgb" = 3 planes R, G, B)
@@ -45,6 +45,7 @@
 
 #include "data/augment.h"
 #include "data/frame.h"
+#include "data/options.h"
 #include "data/splits.h"
 
 namespace roadfuse::data {
@@ -63,17 +64,17 @@ struct FrameSource {
 };
 
 // ROOT/training of data.root, lidar options from data.lidar, normalize_modality.
-FrameSource kitti_frame_source(const nlohmann::json& data_config);
+FrameSource kitti_frame_source(const DataOptions& options);
 // The same frames read from another KITTI layout folder and split ("training" or "testing"),
-// with the LiDAR options of data_config (for applying a model to new frames).
-FrameSource kitti_frame_source(const nlohmann::json& data_config, const std::string& root,
+// with the LiDAR options of `options` (for applying a model to new frames).
+FrameSource kitti_frame_source(const DataOptions& options, const std::string& root,
                                const std::string& split);
 
 // The keys of the data section that change samples, canonical (sorted keys, numbers as doubles,
 // root as an absolute path), plus the cache format version.
-nlohmann::json cache_key(const nlohmann::json& data_config);
-std::string cache_hash(const nlohmann::json& data_config);  // FNV-1a 64 of cache_key, 16 hex
-std::string cache_dir_for(const nlohmann::json& data_config);  // data.cache_dir/<hash>
+nlohmann::json cache_key(const DataOptions& options);
+std::string cache_hash(const DataOptions& options);     // FNV-1a 64 of cache_key, 16 hex
+std::string cache_dir_for(const DataOptions& options);  // data.cache_dir/<hash>
 
 struct SampleInfo {
   std::string id;        // "um_000000" for copy 0, "um_000000_c03" for copy 3
@@ -133,14 +134,13 @@ class CacheView {
 // Opens the cache for this data config, building it first when it is missing, incomplete, from
 // another config, or (with source.fingerprint) from other files. `built` (optional) tells
 // whether it was built now.
-CacheView prepare(const nlohmann::json& data_config, const FrameSource& source,
-                  bool* built = nullptr);
-CacheView prepare(const nlohmann::json& data_config, bool* built = nullptr);  // kitti_frame_source
+CacheView prepare(const DataOptions& options, const FrameSource& source, bool* built = nullptr);
+CacheView prepare(const DataOptions& options, bool* built = nullptr);  // kitti_frame_source
 
 // The network input of one full-resolution frame exactly as the cache stores an original
 // sample (resized, normalised with source.normalize, no augmentation): C x H x W float32 in
 // data.inputs order. For applying a trained model to new frames (roadfuse predict).
-std::vector<float> network_input(const Frame& frame, const nlohmann::json& data_config,
+std::vector<float> network_input(const Frame& frame, const DataOptions& options,
                                  const FrameSource& source);
 
 }  // namespace roadfuse::data

@@ -3,22 +3,19 @@
 #include <system_error>
 
 #include "data/cache.h"
-#include "data/config_fields.h"
 #include "data/hash.h"
 #include "data/kitti.h"
 #include "data/lidar_images.h"
 
 namespace roadfuse::data {
 
-FrameSource kitti_frame_source(const nlohmann::json& data_config) {
-  return kitti_frame_source(data_config, config_fields::get_string(data_config, "root"), "training");
+FrameSource kitti_frame_source(const DataOptions& options) {
+  return kitti_frame_source(options, options.root, "training");
 }
 
-FrameSource kitti_frame_source(const nlohmann::json& data_config, const std::string& root,
+FrameSource kitti_frame_source(const DataOptions& options, const std::string& root,
                                const std::string& split) {
-  LidarImageOptions lidar;
-  lidar.adi_radius = config_fields::get_int(data_config, "lidar.adi_radius");
-  lidar.alt_clip_percentile = config_fields::get_number(data_config, "lidar.alt_clip_percentile");
+  const LidarImageOptions lidar = options.lidar;
   FrameSource source;
   source.list_ids = [root, split] { return list_frames(root, split); };
   source.load = [root, split, lidar](const std::string& id) {
@@ -50,8 +47,8 @@ FrameSource kitti_frame_source(const nlohmann::json& data_config, const std::str
   return source;
 }
 
-CacheView prepare(const nlohmann::json& data_config, bool* built) {
-  return prepare(data_config, kitti_frame_source(data_config), built);
+CacheView prepare(const DataOptions& options, bool* built) {
+  return prepare(options, kitti_frame_source(options), built);
 }
 
 }  // namespace roadfuse::data

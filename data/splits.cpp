@@ -6,7 +6,6 @@
 #include <set>
 #include <stdexcept>
 
-#include "data/config_fields.h"
 #include "data/hash.h"
 #include "nn/atomic_file.h"
 #include "nn/rng.h"
@@ -105,21 +104,6 @@ std::vector<std::string> select_frames(std::vector<std::string> frame_ids, int m
 int scaled_test_frames(int test_frames, int n_frames) {
   if (n_frames >= kReferenceFrames) return test_frames;
   return static_cast<int>(std::lround(static_cast<double>(test_frames) * n_frames / kReferenceFrames));
-}
-
-SplitOptions split_options_from_config(const nlohmann::json& data_config) {
-  using namespace config_fields;
-  SplitOptions o;
-  o.seed = get_int(data_config, "seed");
-  o.test_frames = get_int(data_config, "test_frames");
-  o.folds = get_int(data_config, "folds");
-  o.val_fraction = get_number(data_config, "val_fraction");
-  o.max_frames = get_int(data_config, "max_frames");
-  return o;
-}
-
-Splits make_splits(const std::vector<std::string>& frame_ids, const nlohmann::json& data_config) {
-  return make_splits(frame_ids, split_options_from_config(data_config));
 }
 
 Splits make_splits(const std::vector<std::string>& frame_ids, const SplitOptions& options) {

@@ -54,9 +54,7 @@ std::vector<std::string> select_frames(std::vector<std::string> frame_ids, int m
 // The test-set size for a dataset of n frames (the scaling rule above, before the error checks).
 int scaled_test_frames(int test_frames, int n_frames);
 
-SplitOptions split_options_from_config(const nlohmann::json& data_config);
 Splits make_splits(const std::vector<std::string>& frame_ids, const SplitOptions& options);
-Splits make_splits(const std::vector<std::string>& frame_ids, const nlohmann::json& data_config);
 
 nlohmann::json splits_to_json(const Splits& splits);
 // `origin` names the file in error messages.

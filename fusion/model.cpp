@@ -1,38 +1,95 @@
 #include "fusion/model.h"
 
+#include <algorithm>
 #include <stdexcept>
 
-#include "fusion/config.h"
+#include "data/modality.h"
 
 namespace roadfuse::fusion {
 
-using nlohmann::json;
+namespace {
 
-int modality_channels(const std::string& modality) {
-  if (modality == "rgb") return 3;
-  if (modality == "alt" || modality == "adi" || modality == "depth" || modality == "intensity")
-    return 1;
-  throw std::runtime_error("unknown modality \"" + modality +
-                           "\" (expected rgb, alt, adi, depth or intensity)");
+std::string quoted_list(const std::vector<std::string>& items) {
+  std::string out;
+  for (const auto& s : items) out += (out.empty() ? "\"" : ", \"") + s + "\"";
+  return out;
 }
 
-FusionPlan plan_from_config(const json& c) {
-  FusionPlan plan;
-  plan.topology = c.at("model").at("topology").get<std::string>();
-  std::vector<std::string> inputs = c.at("data").at("inputs").get<std::vector<std::string>>();
-  if (inputs.empty()) throw std::runtime_error("data.inputs: needs at least one modality");
+bool multi_stream(const std::string& topology) {
+  return topology == "late" || topology == "cross" || topology == "cross_add";
+}
 
+bool routed(const std::string& topology) { return topology == "cross" || topology == "cross_add"; }
+
+}  // namespace
+
+const std::vector<std::string>& topology_names() {
+  static const std::vector<std::string> names = {"single", "early", "late", "cross", "cross_add"};
+  return names;
+}
+
+const std::vector<std::string>& padding_names() {
+  static const std::vector<std::string> names = {"zeros", "replicate", "reflect"};
+  return names;
+}
+
+nn::PadMode padding_mode(const std::string& name) {
+  if (name == "zeros") return nn::PadMode::Zeros;
+  if (name == "replicate") return nn::PadMode::Replicate;
+  if (name == "reflect") return nn::PadMode::Reflect;
+  throw std::runtime_error("model.padding: unknown mode \"" + name + "\" (expected one of " +
+                           quoted_list(padding_names()) + ")");
+}
+
+void check_model_options(const ModelOptions& o) {
+  auto fail = [](const std::string& msg) { throw std::runtime_error(msg); };
+  data::check_inputs(o.inputs);
+  const std::string& topology = o.topology;
+  if (std::find(topology_names().begin(), topology_names().end(), topology) == topology_names().end())
+    fail("model.topology: unknown topology \"" + topology + "\" (expected one of " +
+         quoted_list(topology_names()) + ")");
+  const int n = static_cast<int>(o.inputs.size());
+  if (topology == "single" && n != 1)
+    fail("model.topology: \"single\" takes exactly one input, data.inputs has " +
+         std::to_string(n) + " (" + quoted_list(o.inputs) +
+         "); use \"early\" to stack several modalities into one stream");
+  if (multi_stream(topology) && n < 2)
+    fail("model.topology: \"" + topology + "\" fuses one stream per input and needs at least two, "
+         "data.inputs has " + std::to_string(n) + " (" + quoted_list(o.inputs) + ")");
+  const std::vector<int>& routing = o.skip_routing;
+  if (!routing.empty()) {
+    if (!routed(topology))
+      fail("model.skip_routing: only used by the \"cross\" and \"cross_add\" topologies, not \"" +
+           topology + "\" (leave it [])");
+    if (static_cast<int>(routing.size()) != n)
+      fail("model.skip_routing: expected " + std::to_string(n) + " entries (one per input), got " +
+           std::to_string(routing.size()));
+    for (std::size_t i = 0; i < routing.size(); ++i)
+      if (routing[i] < 0 || routing[i] >= n)
+        fail("model.skip_routing[" + std::to_string(i) + "]: stream index must be in [0, " +
+             std::to_string(n - 1) + "], got " + std::to_string(routing[i]));
+  }
+  if (o.depth < 1 || o.base < 1)
+    fail("model.depth/model.base: expected positive values, got " + std::to_string(o.depth) + " and " +
+         std::to_string(o.base));
+  if (int64_t{o.base} << o.depth > 8192)
+    fail("model.base: " + std::to_string(o.base) + " x 2^" + std::to_string(o.depth) +
+         " channels at the bottleneck is too wide (at most 8192)");
+}
+
+FusionPlan plan_from_options(const ModelOptions& options) {
+  check_model_options(options);
+  FusionPlan plan;
+  plan.topology = options.topology;
+  const std::vector<std::string>& inputs = options.inputs;
   std::vector<int> begins;
   int channels = 0;
   for (const auto& m : inputs) {
     begins.push_back(channels);
-    channels += modality_channels(m);
+    channels += data::modality(m).channels;
   }
-  const std::string& t = plan.topology;
-  if (t == "single" || t == "early") {
-    // Fusion at the input: one stream over every channel.
-    if (t == "single" && inputs.size() != 1)
-      throw std::runtime_error("model.topology: \"single\" takes exactly one input");
+  if (!multi_stream(plan.topology)) {
+    // Fusion at the input (single, early): one stream over every channel.
     StreamPlan s;
     for (std::size_t i = 0; i < inputs.size(); ++i) s.name += (i ? "_" : "") + inputs[i];
     s.modalities = inputs;
@@ -42,67 +99,44 @@ FusionPlan plan_from_config(const json& c) {
     plan.streams.push_back(s);
     return plan;
   }
-  if (t != "late" && t != "cross" && t != "cross_add")
-    throw std::runtime_error("model.topology: unknown topology \"" + t + "\"");
   const int n = static_cast<int>(inputs.size());
-  if (n < 2)
-    throw std::runtime_error("model.topology: \"" + t + "\" needs at least two inputs");
-  std::vector<int> routing;
-  const json& r = c.at("model").at("skip_routing");
-  bool routed = t != "late";
-  for (int s = 0; s < n; ++s) {
-    // late: each decoder uses its own encoder; cross: by default the rotation s -> (s+1) mod N.
-    int source = !routed ? s : r.empty() ? (s + 1) % n : r.at(s).get<int>();
-    if (source < 0 || source >= n)
-      throw std::runtime_error("model.skip_routing[" + std::to_string(s) + "]: out of range");
-    routing.push_back(source);
-  }
   for (int s = 0; s < n; ++s) {
     StreamPlan sp;
     sp.name = inputs[s];
     sp.modalities = {inputs[s]};
     sp.channel_begin = begins[s];
-    sp.channel_end = begins[s] + modality_channels(inputs[s]);
-    sp.skip_source = routing[s];
+    sp.channel_end = begins[s] + data::modality(inputs[s]).channels;
+    // late: each decoder uses its own encoder; cross: by default the rotation s -> (s+1) mod N.
+    sp.skip_source = !routed(plan.topology)       ? s
+                     : options.skip_routing.empty() ? (s + 1) % n
+                                                    : options.skip_routing[s];
     plan.streams.push_back(sp);
   }
-  plan.skip_merge = t == "cross_add" ? SkipMerge::Add : SkipMerge::Concat;
+  plan.skip_merge = plan.topology == "cross_add" ? SkipMerge::Add : SkipMerge::Concat;
   return plan;
 }
 
-namespace {
-nn::PadMode pad_mode(const std::string& name) {
-  if (name == "zeros") return nn::PadMode::Zeros;
-  if (name == "replicate") return nn::PadMode::Replicate;
-  if (name == "reflect") return nn::PadMode::Reflect;
-  throw std::runtime_error("model.padding: unknown mode \"" + name +
-                           "\" (expected zeros, replicate or reflect)");
-}
-}  // namespace
-
-FusionModel::FusionModel(const json& resolved_config)
-    : config_(resolved_config), dropout_rng_(0) {
-  plan_ = plan_from_config(config_);
-  const json& m = config_.at("model");
-  modalities_ = config_.at("data").at("inputs").get<std::vector<std::string>>();
-  for (const auto& mod : modalities_) input_channels_ += modality_channels(mod);
-  depth_ = m.at("depth").get<int>();
-  padding_ = pad_mode(m.at("padding").get<std::string>());
-  const uint64_t seed = config_.at("train").at("seed").get<uint64_t>();
+FusionModel::FusionModel(const ModelOptions& options) : options_(options), dropout_rng_(0) {
+  plan_ = plan_from_options(options_);
+  modalities_ = options_.inputs;
+  input_channels_ = data::input_channels(modalities_);
+  depth_ = options_.depth;
+  padding_ = options_.padding;
+  const uint64_t seed = options_.seed;
   nn::Rng init_rng(seed);
   // Dropout masks get their own stream, so enabling dropout never changes the initial weights.
   dropout_rng_.seed_with(seed ^ 0x9E3779B97F4A7C15ull);
 
   stream_dict_ = register_module("streams", std::make_shared<ModuleDict<UNetStream>>());
   for (const auto& sp : plan_.streams) {
-    StreamOptions options;
-    options.in_channels = sp.channel_end - sp.channel_begin;
-    options.depth = depth_;
-    options.base = m.at("base").get<int>();
-    options.batch_norm = m.at("batch_norm").get<bool>();
-    options.dropout = m.at("dropout").get<float>();
+    StreamOptions stream;
+    stream.in_channels = sp.channel_end - sp.channel_begin;
+    stream.depth = depth_;
+    stream.base = options_.base;
+    stream.batch_norm = options_.batch_norm;
+    stream.dropout = static_cast<float>(options_.dropout);
     // Every stream has the same widths, so a routed or added skip has the own skip's channels.
-    streams_.push_back(stream_dict_->add(sp.name, std::make_shared<UNetStream>(options, init_rng)));
+    streams_.push_back(stream_dict_->add(sp.name, std::make_shared<UNetStream>(stream, init_rng)));
   }
   const int head_in = static_cast<int>(streams_.size()) * streams_.front()->width(0);
   head_ = register_module("head", std::make_shared<nn::Conv2d>(head_in, 1, 1, init_rng));

@@ -13,8 +13,6 @@
 // Inputs whose H or W is not divisible by 2^depth are padded at the bottom/right (model.padding:
 // zeros, replicate or reflect) before the streams and the logits are cropped back, so a
 // 125x414 frame runs at 128x416 and returns 125x414 logits.
-#include <nlohmann/json.hpp>
-
 #include <map>
 #include <memory>
 #include <string>
@@ -27,8 +25,30 @@
 
 namespace roadfuse::fusion {
 
-// Channels of one modality: rgb 3, every LiDAR image (alt, adi, depth, intensity) 1.
-int modality_channels(const std::string& modality);
+// The model section of a run config (model.*), plus the two keys of other sections a model is
+// built from. train/config.h fills it from the JSON; the defaults are the schema's.
+struct ModelOptions {
+  std::string topology = "early";             // one of topology_names()
+  std::vector<std::string> inputs = {"rgb"};  // data.inputs: rows of data/modality.h, channel order
+  int depth = 4;                              // encoder blocks (2^depth divides the padded size)
+  int base = 16;                              // channels of the first block; x2 per level
+  bool batch_norm = false;
+  double dropout = 0.0;                       // at the bottleneck
+  nn::PadMode padding = nn::PadMode::Replicate;  // of the input up to a multiple of 2^depth
+  std::vector<int> skip_routing;  // cross/cross_add: skip source of each stream; [] = s -> s+1 mod N
+  uint64_t seed = 0;              // train.seed: initialises the weights (and the dropout stream)
+};
+
+// "single", "early", "late", "cross", "cross_add".
+const std::vector<std::string>& topology_names();
+// model.padding: "zeros", "replicate", "reflect" and the mode each names (throws on another).
+const std::vector<std::string>& padding_names();
+nn::PadMode padding_mode(const std::string& name);
+
+// The rules between keys that the schema's per-key types and ranges cannot express: inputs for
+// the topology, skip_routing, the bottleneck width. Errors start with the key
+// ("model.topology: \"single\" takes exactly one input, ...").
+void check_model_options(const ModelOptions& options);
 
 enum class SkipMerge {
   Concat,  // the decoder concatenates the skip of stream skip_source[s] (its own in a plain U-Net)
@@ -48,14 +68,13 @@ struct FusionPlan {
   SkipMerge skip_merge = SkipMerge::Concat;
 };
 
-// The plan of a resolved config (fusion/config.h); throws on an impossible combination.
-FusionPlan plan_from_config(const nlohmann::json& resolved_config);
+// The plan of `options` (check_model_options first).
+FusionPlan plan_from_options(const ModelOptions& options);
 
 class FusionModel : public nn::Module {
  public:
-  // `resolved_config` is the output of load_config/validate_config. Initialisation uses
-  // train.seed, so the same config gives the same weights.
-  explicit FusionModel(const nlohmann::json& resolved_config);
+  // Initialisation uses options.seed, so the same options give the same weights.
+  explicit FusionModel(const ModelOptions& options);
 
   // input [N, input_channels(), H, W], channels = data.inputs in order; returns logits [N,1,H,W].
   nn::Tensor forward(const nn::Tensor& input);
@@ -78,7 +97,7 @@ class FusionModel : public nn::Module {
 
   const std::vector<std::shared_ptr<UNetStream>>& streams() const { return streams_; }
   const nn::Conv2d& head() const { return *head_; }
-  const nlohmann::json& config() const { return config_; }
+  const ModelOptions& options() const { return options_; }
   // The dropout stream (checkpointed so a resumed run draws the same masks).
   nn::Rng& dropout_rng() { return dropout_rng_; }
   const nn::Rng& dropout_rng() const { return dropout_rng_; }
@@ -86,7 +105,7 @@ class FusionModel : public nn::Module {
  private:
   nn::Tensor run(const nn::Tensor& input, std::map<std::string, nn::Tensor>* activations);
 
-  nlohmann::json config_;
+  ModelOptions options_;
   FusionPlan plan_;
   std::vector<std::string> modalities_;
   int input_channels_ = 0;

@@ -5,7 +5,6 @@
 #include <numbers>
 #include <stdexcept>
 
-#include <nlohmann/json.hpp>
 
 namespace roadfuse::nn {
 
@@ -90,62 +89,13 @@ std::string LrSchedule::name() const {
   return "?";
 }
 
-namespace {
-
-const nlohmann::json& key_of(const nlohmann::json& cfg, const std::string& key) {
-  if (!cfg.is_object()) throw std::runtime_error("train: expected an object");
-  auto it = cfg.find(key);
-  if (it == cfg.end()) throw std::runtime_error("train." + key + ": missing");
-  return *it;
-}
-
-double number_of(const nlohmann::json& cfg, const std::string& key) {
-  const auto& v = key_of(cfg, key);
-  if (!v.is_number()) throw std::runtime_error("train." + key + ": expected a number, got " + v.dump());
-  return v.get<double>();
-}
-
-int int_of(const nlohmann::json& cfg, const std::string& key) {
-  const auto& v = key_of(cfg, key);
-  if (!v.is_number_integer())
-    throw std::runtime_error("train." + key + ": expected an integer, got " + v.dump());
-  return v.get<int>();
-}
-
-template <class F>
-LrSchedule keyed(const std::string& key, F&& f) {
-  try {
-    return f();
-  } catch (const std::invalid_argument& e) {
-    throw std::runtime_error("train." + key + ": " + e.what());
-  }
-}
-
-}  // namespace
-
-LrSchedule LrSchedule::from_config(const nlohmann::json& cfg) {
-  const auto& kind_json = key_of(cfg, "schedule");
-  if (!kind_json.is_string())
-    throw std::runtime_error("train.schedule: expected a string, got " + kind_json.dump());
-  const std::string kind = kind_json.get<std::string>();
-  const double lr = number_of(cfg, "lr");
-  if (kind == "constant") return keyed("lr", [&] { return constant(lr); });
-  if (kind == "step") {
-    const int step_size = int_of(cfg, "step_size");
-    const double gamma = number_of(cfg, "gamma");
-    return keyed("step_size", [&] { return step(lr, step_size, gamma); });
-  }
-  if (kind == "cosine") {
-    const int epochs = int_of(cfg, "epochs");
-    return keyed("epochs", [&] { return cosine(lr, epochs, 0.0); });
-  }
-  if (kind == "poly") {
-    const int epochs = int_of(cfg, "epochs");
-    const double power = number_of(cfg, "power");
-    return keyed("power", [&] { return poly(lr, epochs, power); });
-  }
-  throw std::runtime_error(
-      "train.schedule: expected \"constant\", \"step\", \"cosine\" or \"poly\", got \"" + kind + "\"");
+LrSchedule LrSchedule::from_options(const ScheduleOptions& options, double base_lr, int epochs) {
+  if (options.kind == "constant") return constant(base_lr);
+  if (options.kind == "step") return step(base_lr, options.step_size, options.gamma);
+  if (options.kind == "cosine") return cosine(base_lr, epochs, 0.0);
+  if (options.kind == "poly") return poly(base_lr, epochs, options.power);
+  throw std::invalid_argument("unknown schedule \"" + options.kind +
+                              "\" (expected \"constant\", \"step\", \"cosine\" or \"poly\")");
 }
 
 }  // namespace roadfuse::nn

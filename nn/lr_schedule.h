@@ -7,9 +7,16 @@
 // Epochs count from 0, the epoch before any decay, as torch's last_epoch.
 #include <string>
 
-#include <nlohmann/json_fwd.hpp>
-
 namespace roadfuse::nn {
+
+// The schedule of a run config's train section (train.schedule, step_size, gamma, power); the
+// base rate is train.lr and the cosine and poly horizons are train.epochs (eta_min 0).
+struct ScheduleOptions {
+  std::string kind = "constant";  // "constant", "step", "cosine" or "poly"
+  int step_size = 20;             // step
+  double gamma = 0.1;             // step
+  double power = 0.9;             // poly
+};
 
 class LrSchedule {
  public:
@@ -20,9 +27,9 @@ class LrSchedule {
   static LrSchedule cosine(double base_lr, int t_max, double eta_min = 0.0);
   static LrSchedule poly(double base_lr, int total_iters, double power);
 
-  // From a resolved config's "train" section: schedule, lr, step_size, gamma, power; the cosine
-  // and poly horizons are train.epochs (eta_min 0). Errors name the key ("train.schedule").
-  static LrSchedule from_config(const nlohmann::json& train_config);
+  // The schedule `options.kind` names over `epochs` epochs from `base_lr`. Throws
+  // std::invalid_argument on an unknown kind or a parameter out of range.
+  static LrSchedule from_options(const ScheduleOptions& options, double base_lr, int epochs);
 
   // The learning rate of epoch `epoch` (>= 0; throws std::invalid_argument if negative).
   double lr_at(int epoch) const;

@@ -257,69 +257,29 @@ void Adam::update(std::size_t index, std::map<std::string, Tensor>& fields) {
   }
 }
 
-// --- from a config ---
+// --- from options ---
 
-namespace {
-
-const nlohmann::json& field(const nlohmann::json& cfg, const std::string& key) {
-  if (!cfg.is_object()) throw std::runtime_error("train: expected an object");
-  auto it = cfg.find(key);
-  if (it == cfg.end()) throw std::runtime_error("train." + key + ": missing");
-  return *it;
-}
-
-double number_field(const nlohmann::json& cfg, const std::string& key) {
-  const auto& v = field(cfg, key);
-  if (!v.is_number()) throw std::runtime_error("train." + key + ": expected a number, got " + v.dump());
-  return v.get<double>();
-}
-
-template <class F>
-auto with_key(const std::string& key, F&& f) {
-  try {
-    return f();
-  } catch (const std::invalid_argument& e) {
-    throw std::runtime_error("train." + key + ": " + e.what());
-  }
-}
-
-}  // namespace
-
-std::unique_ptr<Optimizer> make_optimizer(const nlohmann::json& train_config, NamedTensors params) {
-  const auto& kind_json = field(train_config, "optimizer");
-  if (!kind_json.is_string())
-    throw std::runtime_error("train.optimizer: expected a string, got " + kind_json.dump());
-  const std::string kind = kind_json.get<std::string>();
-  const double lr = number_field(train_config, "lr");
-  const double weight_decay = number_field(train_config, "weight_decay");
-  if (kind == "sgd") {
+std::unique_ptr<Optimizer> make_optimizer(const OptimizerOptions& options, NamedTensors params) {
+  if (options.kind == "sgd") {
     SgdOptions o;
-    o.lr = lr;
-    o.weight_decay = weight_decay;
-    o.momentum = number_field(train_config, "momentum");
-    const auto& nesterov = field(train_config, "nesterov");
-    if (!nesterov.is_boolean())
-      throw std::runtime_error("train.nesterov: expected true or false, got " + nesterov.dump());
-    o.nesterov = nesterov.get<bool>();
-    return with_key("optimizer", [&] { return std::make_unique<SGD>(std::move(params), o); });
+    o.lr = options.lr;
+    o.weight_decay = options.weight_decay;
+    o.momentum = options.momentum;
+    o.nesterov = options.nesterov;
+    return std::make_unique<SGD>(std::move(params), o);
   }
-  if (kind == "adam" || kind == "adamw") {
+  if (options.kind == "adam" || options.kind == "adamw") {
     AdamOptions o;
-    o.lr = lr;
-    o.weight_decay = weight_decay;
-    o.eps = number_field(train_config, "eps");
-    const auto& betas = field(train_config, "betas");
-    if (!betas.is_array() || betas.size() != 2 || !betas[0].is_number() || !betas[1].is_number())
-      throw std::runtime_error("train.betas: expected an array of 2 numbers, got " + betas.dump());
-    o.beta1 = betas[0].get<double>();
-    o.beta2 = betas[1].get<double>();
-    return with_key("optimizer", [&]() -> std::unique_ptr<Optimizer> {
-      if (kind == "adam") return std::make_unique<Adam>(std::move(params), o);
-      return std::make_unique<AdamW>(std::move(params), o);
-    });
+    o.lr = options.lr;
+    o.weight_decay = options.weight_decay;
+    o.eps = options.eps;
+    o.beta1 = options.beta1;
+    o.beta2 = options.beta2;
+    if (options.kind == "adam") return std::make_unique<Adam>(std::move(params), o);
+    return std::make_unique<AdamW>(std::move(params), o);
   }
-  throw std::runtime_error("train.optimizer: expected \"adam\", \"adamw\" or \"sgd\", got \"" + kind +
-                           "\"");
+  throw std::invalid_argument("unknown optimizer \"" + options.kind +
+                              "\" (expected \"adam\", \"adamw\" or \"sgd\")");
 }
 
 }  // namespace roadfuse::nn

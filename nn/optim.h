@@ -133,8 +133,19 @@ class AdamW : public Adam {
   AdamW(NamedTensors params, AdamOptions options) : Adam(std::move(params), options, true) {}
 };
 
-// Builds the optimizer named by a resolved config's "train" section (docs/CONFIG.md: optimizer,
-// lr, weight_decay, momentum, nesterov, betas, eps). Errors name the key, e.g. "train.optimizer".
-std::unique_ptr<Optimizer> make_optimizer(const nlohmann::json& train_config, NamedTensors params);
+// The optimizer of a run config's train section (train.optimizer, lr, weight_decay, momentum,
+// nesterov, betas, eps); the defaults are the schema's (docs/CONFIG.md), the thesis' Adam.
+struct OptimizerOptions {
+  std::string kind = "adam";  // "adam", "adamw" or "sgd"
+  double lr = 1e-4;
+  double weight_decay = 0.0;
+  double momentum = 0.9;      // sgd
+  bool nesterov = false;      // sgd
+  double beta1 = 0.9, beta2 = 0.999, eps = 1e-8;  // adam, adamw
+};
+
+// Builds the optimizer `options.kind` names. Throws std::invalid_argument on an unknown kind or a
+// hyperparameter the optimizer refuses.
+std::unique_ptr<Optimizer> make_optimizer(const OptimizerOptions& options, NamedTensors params);
 
 }  // namespace roadfuse::nn

@@ -55,10 +55,16 @@ void require_identical(const Frame& a, const Frame& b, double float_tolerance = 
   for (const auto& [name, map] : a.lidar) REQUIRE(max_diff(map, b.lidar.at(name)) <= float_tolerance);
 }
 
-nlohmann::json augment_config() {
-  return {{"augment",
-           {{"mode", "offline"}, {"copies", 10}, {"mirror", true}, {"elastic_alpha", 34.0},
-            {"elastic_sigma", 4.0}, {"brightness", 0.2}, {"contrast", 0.2}}}};
+AugmentOptions augment_config() {
+  AugmentOptions o;
+  o.mode = "offline";
+  o.copies = 10;
+  o.mirror = true;
+  o.elastic_alpha = 34.0;
+  o.elastic_sigma = 4.0;
+  o.brightness = 0.2;
+  o.contrast = 0.2;
+  return o;
 }
 
 }  // namespace
@@ -142,7 +148,7 @@ TEST_CASE("data: brightness/contrast changes rgb only, saturating", "[data][augm
 }
 
 TEST_CASE("data: offline plans: original, mirror, then deterministic random combos", "[data][augment]") {
-  const AugmentOptions o = augment_options_from_config(augment_config());
+  const AugmentOptions o = augment_config();
   REQUIRE(o.copies == 10);
   REQUIRE(offline_plan(o, 0, "um_000001", 0).identity());
   const AugmentPlan m = offline_plan(o, 0, "um_000001", 1);
@@ -174,7 +180,7 @@ TEST_CASE("data: offline plans: original, mirror, then deterministic random comb
 }
 
 TEST_CASE("data: online plans vary with the epoch seed; mode none is the identity", "[data][augment]") {
-  AugmentOptions o = augment_options_from_config(augment_config());
+  AugmentOptions o = augment_config();
   o.mode = "online";
   int identities = 0, mirrors = 0;
   for (uint64_t epoch = 0; epoch < 64; ++epoch) {
@@ -192,7 +198,7 @@ TEST_CASE("data: online plans vary with the epoch seed; mode none is the identit
 }
 
 TEST_CASE("data: a plan on normalised planes matches the plan on the frame", "[data][augment]") {
-  const AugmentOptions o = augment_options_from_config(augment_config());
+  const AugmentOptions o = augment_config();
   const Frame f = patterned_frame(40, 56);
   AugmentPlan plan;
   plan.mirror = plan.elastic = plan.color = true;
@@ -226,14 +232,4 @@ TEST_CASE("data: a plan on normalised planes matches the plan on the frame", "[d
     }
 }
 
-TEST_CASE("data: augment options errors name the key", "[data][augment]") {
-  nlohmann::json cfg = augment_config();
-  cfg["augment"]["mode"] = "sometimes";
-  REQUIRE_THROWS_WITH(augment_options_from_config(cfg), Catch::Contains("data.augment.mode"));
-  cfg = augment_config();
-  cfg["augment"]["copies"] = "ten";
-  REQUIRE_THROWS_WITH(augment_options_from_config(cfg), Catch::Contains("data.augment.copies"));
-  cfg = augment_config();
-  cfg["augment"].erase("elastic_sigma");
-  REQUIRE_THROWS_WITH(augment_options_from_config(cfg), Catch::Contains("data.augment.elastic_sigma"));
-}
+

@@ -88,21 +88,28 @@ struct TempDir {
   ~TempDir() { fs::remove_all(path); }
 };
 
-nlohmann::json tiny_config(const fs::path& cache_dir) {
-  return {{"root", "datasets/tiny"},
-          {"inputs", {"rgb", "alt"}},
-          {"height", 15},
-          {"width", 22},
-          {"cache_dir", cache_dir.string()},
-          {"seed", 0},
-          {"test_frames", 89},  // 89 * 9 / 289 -> 3 test frames
-          {"folds", 2},
-          {"val_fraction", 0.3},
-          {"max_frames", 0},
-          {"augment",
-           {{"mode", "offline"}, {"copies", 4}, {"mirror", true}, {"elastic_alpha", 6.0},
-            {"elastic_sigma", 2.0}, {"brightness", 0.2}, {"contrast", 0.2}}},
-          {"lidar", {{"adi_radius", 3}, {"alt_clip_percentile", 0}}}};
+DataOptions tiny_config(const fs::path& cache_dir) {
+  DataOptions o;
+  o.root = "datasets/tiny";
+  o.inputs = {"rgb", "alt"};
+  o.height = 15;
+  o.width = 22;
+  o.cache_dir = cache_dir.string();
+  o.split.seed = 0;
+  o.split.test_frames = 89;  // 89 * 9 / 289 -> 3 test frames
+  o.split.folds = 2;
+  o.split.val_fraction = 0.3;
+  o.split.max_frames = 0;
+  o.augment.mode = "offline";
+  o.augment.copies = 4;
+  o.augment.mirror = true;
+  o.augment.elastic_alpha = 6.0;
+  o.augment.elastic_sigma = 2.0;
+  o.augment.brightness = 0.2;
+  o.augment.contrast = 0.2;
+  o.lidar.adi_radius = 3;
+  o.lidar.alt_clip_percentile = 0;
+  return o;
 }
 
 // The sample the cache should hold, from the public pieces (resize, plan, normalise).
@@ -138,7 +145,7 @@ std::set<std::string> sources_of(const CacheView& c, const std::vector<int>& ind
 
 TEST_CASE("data: cache read back equals the samples written", "[data][cache]") {
   TempDir tmp("roadfuse_test_cache_roundtrip");
-  const nlohmann::json cfg = tiny_config(tmp.path / "cache");
+  const DataOptions cfg = tiny_config(tmp.path / "cache");
   TinySource tiny;
   bool built = false;
   const CacheView cache = prepare(cfg, tiny.source(), &built);
@@ -153,7 +160,7 @@ TEST_CASE("data: cache read back equals the samples written", "[data][cache]") {
   REQUIRE(cache.size() == 3 + 6 * 4);  // test frames once, train/val frames x4
   REQUIRE(cache.test().size() == 3);
 
-  const AugmentOptions o = augment_options_from_config(cfg);
+  const AugmentOptions o = cfg.augment;
   const std::size_t plane = 15 * 22;
   for (int i = 0; i < cache.size(); ++i) {
     const SampleInfo& info = cache.info(i);
@@ -224,37 +231,37 @@ TEST_CASE("data: cache index lists keep every copy with its source frame", "[dat
 }
 
 TEST_CASE("data: cache key changes with sample-changing keys only", "[data][cache]") {
-  const nlohmann::json cfg = tiny_config("cache");
+  const DataOptions cfg = tiny_config("cache");
   const std::string h = cache_hash(cfg);
   REQUIRE(h.size() == 16);
-  auto with = [&](const std::string& dotted, const nlohmann::json& value) {
-    nlohmann::json c = cfg;
-    std::string pointer = "/" + dotted;
-    std::replace(pointer.begin(), pointer.end(), '.', '/');
-    c[nlohmann::json::json_pointer(pointer)] = value;
+  auto with = [&](auto change) {
+    DataOptions c = cfg;
+    change(c);
     return cache_hash(c);
   };
-  REQUIRE(with("augment.copies", 5) != h);
-  REQUIRE(with("augment.elastic_alpha", 7.0) != h);
-  REQUIRE(with("lidar.adi_radius", 2) != h);
-  REQUIRE(with("seed", 1) != h);
-  REQUIRE(with("height", 16) != h);
-  REQUIRE(with("inputs", nlohmann::json{"rgb"}) != h);
-  REQUIRE(with("root", "datasets/other") != h);
-  REQUIRE(with("test_frames", 10) != h);
-  REQUIRE(with("folds", 3) != h);
-  REQUIRE(with("val_fraction", 0.2) != h);
-  REQUIRE(with("max_frames", 4) != h);
-  // Not sample-changing, or the same value spelled differently.
-  REQUIRE(with("cache_dir", "elsewhere") == h);
-  REQUIRE(with("augment.elastic_alpha", 6) == h);
-  REQUIRE(with("root", "datasets/x/../tiny/") == h);
-  REQUIRE(with("root", (fs::current_path() / "datasets/tiny").string()) == h);
+  REQUIRE(with([](DataOptions& c) { c.augment.copies = 5; }) != h);
+  REQUIRE(with([](DataOptions& c) { c.augment.elastic_alpha = 7.0; }) != h);
+  REQUIRE(with([](DataOptions& c) { c.augment.mode = "online"; }) != h);
+  REQUIRE(with([](DataOptions& c) { c.lidar.adi_radius = 2; }) != h);
+  REQUIRE(with([](DataOptions& c) { c.lidar.alt_clip_percentile = 5; }) != h);
+  REQUIRE(with([](DataOptions& c) { c.split.seed = 1; }) != h);
+  REQUIRE(with([](DataOptions& c) { c.height = 16; }) != h);
+  REQUIRE(with([](DataOptions& c) { c.inputs = {"rgb"}; }) != h);
+  REQUIRE(with([](DataOptions& c) { c.root = "datasets/other"; }) != h);
+  REQUIRE(with([](DataOptions& c) { c.split.test_frames = 10; }) != h);
+  REQUIRE(with([](DataOptions& c) { c.split.folds = 3; }) != h);
+  REQUIRE(with([](DataOptions& c) { c.split.val_fraction = 0.2; }) != h);
+  REQUIRE(with([](DataOptions& c) { c.split.max_frames = 4; }) != h);
+  // Not sample-changing, or the same folder spelled differently (6 and 6.0 in a config file:
+  // test_train_config).
+  REQUIRE(with([](DataOptions& c) { c.cache_dir = "elsewhere"; }) == h);
+  REQUIRE(with([](DataOptions& c) { c.root = "datasets/x/../tiny/"; }) == h);
+  REQUIRE(with([](DataOptions& c) { c.root = (fs::current_path() / "datasets/tiny").string(); }) == h);
 }
 
 TEST_CASE("data: a changed config builds a new cache, an unchanged one is reused", "[data][cache]") {
   TempDir tmp("roadfuse_test_cache_rebuild");
-  nlohmann::json cfg = tiny_config(tmp.path / "cache");
+  DataOptions cfg = tiny_config(tmp.path / "cache");
   TinySource tiny;
   bool built = false;
   const CacheView first = prepare(cfg, tiny.source(), &built);
@@ -263,7 +270,7 @@ TEST_CASE("data: a changed config builds a new cache, an unchanged one is reused
   REQUIRE_FALSE(built);
   REQUIRE(*tiny.loads == 9);
   REQUIRE(reused.dir() == first.dir());
-  cfg["augment"]["copies"] = 2;
+  cfg.augment.copies = 2;
   const CacheView second = prepare(cfg, tiny.source(), &built);
   REQUIRE(built);
   REQUIRE(*tiny.loads == 18);
@@ -274,7 +281,7 @@ TEST_CASE("data: a changed config builds a new cache, an unchanged one is reused
 
 TEST_CASE("data: an incomplete cache is never used", "[data][cache]") {
   TempDir tmp("roadfuse_test_cache_partial");
-  const nlohmann::json cfg = tiny_config(tmp.path / "cache");
+  const DataOptions cfg = tiny_config(tmp.path / "cache");
   const std::string dir = cache_dir_for(cfg);
   // A crash mid-build: samples and splits but no index.
   fs::create_directories(dir);
@@ -307,7 +314,7 @@ TEST_CASE("data: an incomplete cache is never used", "[data][cache]") {
 
 TEST_CASE("data: a cache from other dataset files is rebuilt", "[data][cache]") {
   TempDir tmp("roadfuse_test_cache_stamp");
-  const nlohmann::json cfg = tiny_config(tmp.path / "cache");
+  const DataOptions cfg = tiny_config(tmp.path / "cache");
   TinySource tiny;
   auto stamp = std::make_shared<std::string>("files v1");
   FrameSource source = tiny.source();
@@ -337,8 +344,8 @@ TEST_CASE("data: the KITTI source's fingerprint follows the dataset's files", "[
   fs::create_directories(root);
   fs::copy(std::string(ROADFUSE_TEST_DATA) + "/kitti/training", root / "training",
            fs::copy_options::recursive);
-  const nlohmann::json cfg = {{"root", root.string()},
-                              {"lidar", {{"adi_radius", 3}, {"alt_clip_percentile", 0}}}};
+  DataOptions cfg;
+  cfg.root = root.string();
   const FrameSource source = kitti_frame_source(cfg);
   REQUIRE(source.fingerprint);
   const std::string original = source.fingerprint();
@@ -369,8 +376,8 @@ TEST_CASE("data: cache bytes do not depend on the thread count", "[data][cache]"
 
 TEST_CASE("data: online mode stores originals and augments per epoch", "[data][cache]") {
   TempDir tmp("roadfuse_test_cache_online");
-  nlohmann::json cfg = tiny_config(tmp.path / "cache");
-  cfg["augment"]["mode"] = "online";
+  DataOptions cfg = tiny_config(tmp.path / "cache");
+  cfg.augment.mode = "online";
   const CacheView cache = prepare(cfg, TinySource{}.source());
   REQUIRE(cache.size() == 9);
   const std::size_t n = 4 * 15 * 22;
@@ -393,13 +400,15 @@ TEST_CASE("data: online mode stores originals and augments per epoch", "[data][c
 
 TEST_CASE("data: cache errors name the frame or the key", "[data][cache]") {
   TempDir tmp("roadfuse_test_cache_errors");
-  nlohmann::json cfg = tiny_config(tmp.path / "cache");
-  cfg["inputs"] = {"rgb", "depth"};
+  DataOptions cfg = tiny_config(tmp.path / "cache");
+  cfg.inputs = {"rgb", "depth"};
   REQUIRE_THROWS_WITH(prepare(cfg, TinySource{}.source()), Catch::Contains("depth") && Catch::Contains("um_000000"));
-  cfg["inputs"] = {"rgb", "lidar"};
+  cfg.inputs = {"rgb", "lidar"};
+  REQUIRE_THROWS_WITH(prepare(cfg, TinySource{}.source()), Catch::Contains("data.inputs"));
+  cfg.inputs = {"rgb", "rgb"};
   REQUIRE_THROWS_WITH(prepare(cfg, TinySource{}.source()), Catch::Contains("data.inputs"));
   cfg = tiny_config(tmp.path / "cache");
-  cfg.erase("height");
+  cfg.height = 0;
   REQUIRE_THROWS_WITH(prepare(cfg, TinySource{}.source()), Catch::Contains("data.height"));
   cfg = tiny_config(tmp.path / "cache");
   FrameSource no_gt = TinySource{}.source();

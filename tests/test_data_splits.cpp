@@ -180,8 +180,6 @@ TEST_CASE("data: bad split inputs are errors naming the key", "[data][splits]") 
   REQUIRE_THROWS_WITH(make_splits({"um_000001", "um_000001", "um_000002"}, SplitOptions{}),
                       Catch::Contains("um_000001"));
   REQUIRE_THROWS_WITH(category_of("000123"), Catch::Contains("000123"));
-  const nlohmann::json cfg = {{"seed", 0}, {"test_frames", 89}, {"folds", 5}, {"max_frames", 0}};
-  REQUIRE_THROWS_WITH(make_splits(kitti_like_ids(), cfg), Catch::Contains("data.val_fraction"));
 }
 
 TEST_CASE("data: splits round-trip through an atomically written JSON file", "[data][splits]") {
@@ -189,8 +187,12 @@ TEST_CASE("data: splits round-trip through an atomically written JSON file", "[d
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
   const std::string path = (dir / "splits.json").string();
-  const nlohmann::json cfg = {{"seed", 9}, {"test_frames", 89}, {"folds", 5}, {"val_fraction", 0.3},
-                              {"max_frames", 0}};
+  SplitOptions cfg;
+  cfg.seed = 9;
+  cfg.test_frames = 89;
+  cfg.folds = 5;
+  cfg.val_fraction = 0.3;
+  cfg.max_frames = 0;
   const Splits s = make_splits(kitti_like_ids(), cfg);
   save_splits(path, s);
   const Splits back = load_splits(path);

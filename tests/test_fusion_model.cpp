@@ -5,9 +5,6 @@
 #include <string>
 #include <vector>
 
-#include <nlohmann/json.hpp>
-
-#include "fusion/config.h"
 #include "fusion/model.h"
 #include "fusion/summary.h"
 #include "nn/autograd.h"
@@ -17,7 +14,6 @@
 
 using namespace roadfuse;
 using namespace roadfuse::fusion;
-using nlohmann::json;
 
 namespace {
 
@@ -28,16 +24,17 @@ namespace {
   return true;
 }();
 
-json make_config(const std::string& topology, const std::vector<std::string>& inputs, int base = 2,
-                 int depth = 4, bool batch_norm = false, json skip_routing = json::array()) {
-  json c = {{"data", {{"inputs", inputs}}},
-            {"model",
-             {{"topology", topology},
-              {"base", base},
-              {"depth", depth},
-              {"batch_norm", batch_norm},
-              {"skip_routing", skip_routing}}}};
-  return validate_config(c, "test");
+ModelOptions make_config(const std::string& topology, const std::vector<std::string>& inputs,
+                         int base = 2, int depth = 4, bool batch_norm = false,
+                         std::vector<int> skip_routing = {}) {
+  ModelOptions c;
+  c.inputs = inputs;
+  c.topology = topology;
+  c.base = base;
+  c.depth = depth;
+  c.batch_norm = batch_norm;
+  c.skip_routing = std::move(skip_routing);
+  return c;
 }
 
 nn::Tensor random_input(int64_t n, int64_t c, int64_t h, int64_t w, uint64_t seed) {
@@ -182,13 +179,13 @@ TEST_CASE("fusion: the U-Net matches the PyTorch parameter counts", "[fusion][mo
 TEST_CASE("fusion: padded inputs are cropped back", "[fusion][model]") {
   nn::NoGradGuard no_grad;
   for (const std::string mode : {"replicate", "zeros", "reflect"}) {
-    json c = make_config("early", {"rgb", "adi"});
-    c["model"]["padding"] = mode;
-    FusionModel model(c);
-    nn::Tensor x = random_input(1, 4, 29, 45, 3);
+    ModelOptions c = make_config("early", {"rgb", "adi"});
     nn::PadMode pad = mode == "zeros" ? nn::PadMode::Zeros
                       : mode == "reflect" ? nn::PadMode::Reflect
                                           : nn::PadMode::Replicate;
+    c.padding = padding_mode(mode);
+    FusionModel model(c);
+    nn::Tensor x = random_input(1, 4, 29, 45, 3);
     nn::Tensor padded = nn::pad2d(x, 0, 3, 0, 3, pad);  // to 32x48
     nn::Tensor full = model.forward(padded);
     nn::Tensor expected = nn::crop2d(full, 0, 0, 29, 45);
@@ -253,8 +250,8 @@ TEST_CASE("fusion: gradients reach every parameter of every stream", "[fusion][m
     for (const auto& [topology, inputs] : kTopologies) {
       INFO(topology << (batch_norm ? " with batch norm" : ""));
       // Narrow streams (base 2) can start with every ReLU of a layer dead; base 8 does not.
-      json c = make_config(topology, inputs, 8, 3, batch_norm);
-      c["model"]["dropout"] = 0.2;
+      ModelOptions c = make_config(topology, inputs, 8, 3, batch_norm);
+      c.dropout = 0.2;
       FusionModel model(c);
       model.train();
       nn::Tensor x = random_input(2, model.input_channels(), 20, 28, 6);
@@ -275,9 +272,9 @@ TEST_CASE("fusion: gradients reach every parameter of every stream", "[fusion][m
 }
 
 TEST_CASE("fusion: the same seed builds the same weights", "[fusion][model]") {
-  json c = make_config("late", {"rgb", "adi"});
+  ModelOptions c = make_config("late", {"rgb", "adi"});
   FusionModel a(c), b(c);
-  c["train"]["seed"] = 1;
+  c.seed = 1;
   FusionModel other(c);
   auto sa = a.state_dict(), sb = b.state_dict(), so = other.state_dict();
   bool any_different = false;
@@ -287,8 +284,8 @@ TEST_CASE("fusion: the same seed builds the same weights", "[fusion][model]") {
   }
   CHECK(any_different);
   // Dropout draws do not shift the initial weights.
-  json with_dropout = make_config("late", {"rgb", "adi"});
-  with_dropout["model"]["dropout"] = 0.5;
+  ModelOptions with_dropout = make_config("late", {"rgb", "adi"});
+  with_dropout.dropout = 0.5;
   FusionModel d(with_dropout);
   for (auto& [name, t] : d.state_dict()) CHECK(max_abs_diff(t, sa.at(name)) == 0.0);
 }

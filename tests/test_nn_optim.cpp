@@ -282,10 +282,14 @@ TEST_CASE("nn: optimizers reject bad parameters and hyperparameters", "[nn][opti
   REQUIRE(opt.hyperparameters()["lr"] == 0.5);
 }
 
-TEST_CASE("nn: make_optimizer reads the train section of a config", "[nn][optim]") {
-  nlohmann::json train = {{"optimizer", "adamw"}, {"lr", 1e-3},       {"weight_decay", 0.01},
-                          {"momentum", 0.9},      {"nesterov", false}, {"betas", {0.8, 0.99}},
-                          {"eps", 1e-6}};
+TEST_CASE("nn: make_optimizer builds the optimizer its options name", "[nn][optim]") {
+  OptimizerOptions train;
+  train.kind = "adamw";
+  train.lr = 1e-3;
+  train.weight_decay = 0.01;
+  train.beta1 = 0.8;
+  train.beta2 = 0.99;
+  train.eps = 1e-6;
   Tensor p = make_param();
   auto opt = make_optimizer(train, {{"w", p}});
   REQUIRE(opt->kind() == "adamw");
@@ -293,18 +297,17 @@ TEST_CASE("nn: make_optimizer reads the train section of a config", "[nn][optim]
   auto* adam = dynamic_cast<Adam*>(opt.get());
   REQUIRE(adam);
   REQUIRE(adam->options().beta1 == 0.8);
+  REQUIRE(adam->options().beta2 == 0.99);
   REQUIRE(adam->options().eps == 1e-6);
-  train["optimizer"] = "sgd";
-  train["nesterov"] = true;
+  REQUIRE(adam->options().weight_decay == 0.01);
+  train.kind = "sgd";
+  train.nesterov = true;
   auto sgd = make_optimizer(train, {{"w", p}});
   REQUIRE(dynamic_cast<SGD&>(*sgd).options().nesterov);
-  train["optimizer"] = "adagrad";
-  REQUIRE_THROWS_WITH(make_optimizer(train, {{"w", p}}), Catch::Contains("train.optimizer"));
-  train["optimizer"] = "adam";
-  train["betas"] = {0.9};
-  REQUIRE_THROWS_WITH(make_optimizer(train, {{"w", p}}), Catch::Contains("train.betas"));
-  train.erase("betas");
-  REQUIRE_THROWS_WITH(make_optimizer(train, {{"w", p}}), Catch::Contains("train.betas: missing"));
+  REQUIRE(dynamic_cast<SGD&>(*sgd).options().momentum == 0.9);
+  train.kind = "adagrad";
+  REQUIRE_THROWS_WITH(make_optimizer(train, {{"w", p}}), Catch::Contains("adagrad"));
+  // (Wrong types and missing keys of a config file are the config loader's: test_train_config.)
 }
 
 TEST_CASE("nn: LR schedules follow PyTorch's closed forms", "[nn][optim][schedule]") {
@@ -349,23 +352,22 @@ TEST_CASE("nn: LR schedules follow PyTorch's closed forms", "[nn][optim][schedul
   REQUIRE_THROWS(LrSchedule::cosine(0.1, 0));
 }
 
-TEST_CASE("nn: LR schedules are built from the train config", "[nn][optim][schedule]") {
-  nlohmann::json train = {{"schedule", "cosine"}, {"lr", 0.01}, {"epochs", 20},
-                          {"step_size", 5},       {"gamma", 0.1}, {"power", 0.9}};
-  auto cosine = LrSchedule::from_config(train);
+TEST_CASE("nn: LR schedules are built from their options", "[nn][optim][schedule]") {
+  ScheduleOptions train;
+  train.kind = "cosine";
+  train.step_size = 5;
+  auto cosine = LrSchedule::from_options(train, 0.01, 20);
   REQUIRE(cosine.name() == "cosine");
   REQUIRE(cosine.lr_at(10) == Approx(0.005).epsilon(1e-12));
-  train["schedule"] = "step";
-  REQUIRE(LrSchedule::from_config(train).lr_at(5) == Approx(0.001).epsilon(1e-12));
-  train["schedule"] = "poly";
-  REQUIRE(LrSchedule::from_config(train).lr_at(20) == 0.0);
-  train["schedule"] = "constant";
-  REQUIRE(LrSchedule::from_config(train).lr_at(7) == 0.01);
-  train["schedule"] = "exponential";
-  REQUIRE_THROWS_WITH(LrSchedule::from_config(train), Catch::Contains("train.schedule"));
-  train["schedule"] = "step";
-  train["step_size"] = 0;
-  REQUIRE_THROWS_WITH(LrSchedule::from_config(train), Catch::Contains("train.step_size"));
-  train["step_size"] = 2.5;
-  REQUIRE_THROWS_WITH(LrSchedule::from_config(train), Catch::Contains("expected an integer"));
+  train.kind = "step";
+  REQUIRE(LrSchedule::from_options(train, 0.01, 20).lr_at(5) == Approx(0.001).epsilon(1e-12));
+  train.kind = "poly";
+  REQUIRE(LrSchedule::from_options(train, 0.01, 20).lr_at(20) == 0.0);
+  train.kind = "constant";
+  REQUIRE(LrSchedule::from_options(train, 0.01, 20).lr_at(7) == 0.01);
+  train.kind = "exponential";
+  REQUIRE_THROWS_WITH(LrSchedule::from_options(train, 0.01, 20), Catch::Contains("exponential"));
+  train.kind = "step";
+  train.step_size = 0;
+  REQUIRE_THROWS(LrSchedule::from_options(train, 0.01, 20));
 }

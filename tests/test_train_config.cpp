@@ -7,12 +7,15 @@
 
 #include <nlohmann/json.hpp>
 
-#include "fusion/config.h"
+#include "data/cache.h"
 #include "fusion/model.h"
 #include "fusion/summary.h"
 #include "nn/atomic_file.h"
+#include "train/config.h"
 
-using namespace roadfuse::fusion;
+using namespace roadfuse::train;
+using roadfuse::fusion::FusionModel;
+using roadfuse::fusion::summarize;
 using nlohmann::json;
 namespace fs = std::filesystem;
 
@@ -24,7 +27,7 @@ struct TempDir {
   TempDir() {
     static int counter = 0;
     path = fs::temp_directory_path() /
-           ("roadfuse_fusion_config_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
+           ("roadfuse_train_config_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
     fs::remove_all(path);
     fs::create_directories(path);
   }
@@ -58,7 +61,7 @@ std::vector<std::string> config_files(const std::string& folder) {
 
 }  // namespace
 
-TEST_CASE("fusion: config inheritance deep-merges and fills every default", "[fusion][config]") {
+TEST_CASE("config: config inheritance deep-merges and fills every default", "[train][config]") {
   TempDir dir;
   dir.write("base.json", R"({"data": {"inputs": ["rgb", "adi"], "augment": {"copies": 4}},
                             "model": {"topology": "late", "base": 32}})");
@@ -83,14 +86,14 @@ TEST_CASE("fusion: config inheritance deep-merges and fills every default", "[fu
   CHECK(c.size() == defaults.size());
 }
 
-TEST_CASE("fusion: arrays are replaced, not merged, by inheritance", "[fusion][config]") {
+TEST_CASE("config: arrays are replaced, not merged, by inheritance", "[train][config]") {
   TempDir dir;
   dir.write("base.json", R"({"data": {"inputs": ["rgb", "adi", "alt"]}, "model": {"topology": "early"}})");
   std::string child = dir.write("child.json", R"({"base": "base.json", "data": {"inputs": ["alt"]}})");
   CHECK(load_config(child)["data"]["inputs"] == json::array({"alt"}));
 }
 
-TEST_CASE("fusion: --set overrides parse JSON and fall back to strings", "[fusion][config]") {
+TEST_CASE("config: --set overrides parse JSON and fall back to strings", "[train][config]") {
   TempDir dir;
   std::string path = dir.write("c.json", R"({"model": {"topology": "single"}})");
   json c = load_config(path, {"model.base=32", "data.root=/data/kitti", "train.lr=1e-3",
@@ -107,8 +110,8 @@ TEST_CASE("fusion: --set overrides parse JSON and fall back to strings", "[fusio
   CHECK(load_config(path, {"model.base=32", "model.base=4"})["model"]["base"] == 4);
 }
 
-TEST_CASE("fusion: unknown keys are rejected naming the file, the path and a suggestion",
-          "[fusion][config]") {
+TEST_CASE("config: unknown keys are rejected naming the file, the path and a suggestion",
+          "[train][config]") {
   TempDir dir;
   std::string path = dir.write("typo.json", R"({"model": {"topologyy": "early"}})");
   CHECK(error_of([&] { load_config(path); }) ==
@@ -124,8 +127,8 @@ TEST_CASE("fusion: unknown keys are rejected naming the file, the path and a sug
   CHECK(error_of([&] { load_config(far); }) == far + ": train.zzzzzz: unknown key");
 }
 
-TEST_CASE("fusion: wrong types are rejected with the expected and the actual type",
-          "[fusion][config]") {
+TEST_CASE("config: wrong types are rejected with the expected and the actual type",
+          "[train][config]") {
   TempDir dir;
   std::string lr = dir.write("lr.json", R"({"train": {"lr": "fast"}})");
   CHECK(error_of([&] { load_config(lr); }) ==
@@ -152,7 +155,7 @@ TEST_CASE("fusion: wrong types are rejected with the expected and the actual typ
         "--set train.lr=fast: train.lr: expected a number, got string \"fast\"");
 }
 
-TEST_CASE("fusion: impossible combinations are rejected", "[fusion][config]") {
+TEST_CASE("config: impossible combinations are rejected", "[train][config]") {
   TempDir dir;
   auto err = [&](const std::string& text) {
     std::string path = dir.write("c.json", text);
@@ -195,7 +198,7 @@ TEST_CASE("fusion: impossible combinations are rejected", "[fusion][config]") {
         "model.skip_routing[0]: expected an integer, got string \"a\"");
 }
 
-TEST_CASE("fusion: inheritance problems name the files", "[fusion][config]") {
+TEST_CASE("config: inheritance problems name the files", "[train][config]") {
   TempDir dir;
   std::string a = dir.write("a.json", R"({"base": "b.json"})");
   std::string b = dir.write("b.json", R"({"base": "a.json"})");
@@ -222,7 +225,7 @@ TEST_CASE("fusion: inheritance problems name the files", "[fusion][config]") {
         (dir.path / "absent.json").string() + ": no such config file");
 }
 
-TEST_CASE("fusion: --set on an unknown path is rejected with a suggestion", "[fusion][config]") {
+TEST_CASE("config: --set on an unknown path is rejected with a suggestion", "[train][config]") {
   TempDir dir;
   std::string path = dir.write("c.json", "{}");
   CHECK(error_of([&] { load_config(path, {"model.bsae=32"}); }) ==
@@ -235,8 +238,8 @@ TEST_CASE("fusion: --set on an unknown path is rejected with a suggestion", "[fu
         "--set model.base: expected KEY=VALUE, e.g. --set model.base=32");
 }
 
-TEST_CASE("fusion: resolved configs round-trip through a file and validate_config",
-          "[fusion][config]") {
+TEST_CASE("config: resolved configs round-trip through a file and validate_config",
+          "[train][config]") {
   TempDir dir;
   std::string path = dir.write("c.json", R"({"data": {"inputs": ["rgb", "alt"]},
                                              "model": {"topology": "cross_add", "base": 4}})");
@@ -258,7 +261,7 @@ TEST_CASE("fusion: resolved configs round-trip through a file and validate_confi
         "ckpt.safetensors metadata: model.topologyy: unknown key (did you mean model.topology?)");
 }
 
-TEST_CASE("fusion: edit distance", "[fusion][config]") {
+TEST_CASE("config: edit distance", "[train][config]") {
   CHECK(edit_distance("", "") == 0);
   CHECK(edit_distance("topology", "topologyy") == 1);
   CHECK(edit_distance("kitten", "sitting") == 3);
@@ -266,7 +269,7 @@ TEST_CASE("fusion: edit distance", "[fusion][config]") {
   CHECK(edit_distance("aid", "adi") == 1);  // a transposition
 }
 
-TEST_CASE("fusion: the thesis grid expands to exactly the thesis configs", "[fusion][config]") {
+TEST_CASE("config: the thesis grid expands to exactly the thesis configs", "[train][config]") {
   const std::string root = ROADFUSE_SOURCE_DIR "/configs/";
   for (const std::string folder : {"thesis", "demo"}) {
     std::vector<GridRun> runs = load_grid(root + folder + "/grid.json");
@@ -288,15 +291,17 @@ TEST_CASE("fusion: the thesis grid expands to exactly the thesis configs", "[fus
       std::string file = root + folder + "/" + r.name + ".json";
       if (!fs::exists(file)) continue;  // the demo's extra cross_add run
       INFO(file);
-      CHECK(r.config == load_config(file));
+      CHECK(r.config.json == load_config(file));
     }
   }
   // Overrides reach every run.
-  for (const auto& r : load_grid(root + "thesis/grid.json", {"train.epochs=2"}))
-    CHECK(r.config["train"]["epochs"] == 2);
+  for (const auto& r : load_grid(root + "thesis/grid.json", {"train.epochs=2"})) {
+    CHECK(r.config.json["train"]["epochs"] == 2);
+    CHECK(r.config.train.epochs == 2);
+  }
 }
 
-TEST_CASE("fusion: grid files are validated", "[fusion][config]") {
+TEST_CASE("config: grid files are validated", "[train][config]") {
   TempDir dir;
   dir.write("base.json", R"({"model": {"base": 4}})");
   std::string typo = dir.write("g1.json", R"({"base": "base.json", "topologies": ["late"],
@@ -314,15 +319,16 @@ TEST_CASE("fusion: grid files are validated", "[fusion][config]") {
   auto expanded = load_grid(runs);
   REQUIRE(expanded.size() == 2);
   CHECK(expanded[0].name == "a");
-  CHECK(expanded[0].config["model"]["base"] == 4);
-  CHECK(expanded[1].config["train"]["epochs"] == 3);
-  CHECK(expanded[1].config["model"]["skip_routing"] == json::array({0, 0}));
+  CHECK(expanded[0].config.json["model"]["base"] == 4);
+  CHECK(expanded[1].config.json["train"]["epochs"] == 3);
+  CHECK(expanded[1].config.json["model"]["skip_routing"] == json::array({0, 0}));
+  CHECK(expanded[1].config.model.skip_routing == std::vector<int>{0, 0});
   std::string dup = dir.write("g4.json", R"({"base": "base.json",
       "runs": [{"name": "a"}, {"name": "a"}]})");
   CHECK(error_of([&] { load_grid(dup); }) == dup + ": two runs are named \"a\"");
 }
 
-TEST_CASE("fusion: every config in configs/ loads and builds", "[fusion][config]") {
+TEST_CASE("config: every config in configs/ loads and builds", "[train][config]") {
   int configs = 0, grids = 0;
   for (const auto& file : config_files(ROADFUSE_SOURCE_DIR "/configs")) {
     INFO(file);
@@ -332,20 +338,19 @@ TEST_CASE("fusion: every config in configs/ loads and builds", "[fusion][config]
       ++grids;
       continue;
     }
-    json c;
-    REQUIRE_NOTHROW(c = load_config(file));
+    RunConfig c;
+    REQUIRE_NOTHROW(c = load_run_config(file));
     // Building allocates every weight: build the configured model only at small widths, and
     // at base 64 check the architecture through the analytic summary of a base-4 twin.
-    const int base = c["model"]["base"];
-    json small = c;
-    small["model"]["base"] = std::min(base, 4);
+    const int base = c.model.base;
+    roadfuse::fusion::ModelOptions small = c.model;
+    small.base = std::min(base, 4);
     FusionModel model(small);
     CHECK(model.input_channels() > 0);
-    CHECK(model.modalities() == c["data"]["inputs"].get<std::vector<std::string>>());
-    CHECK(summarize(model, c["data"]["height"], c["data"]["width"]).total_params ==
-          model.parameter_count());
+    CHECK(model.modalities() == c.json["data"]["inputs"].get<std::vector<std::string>>());
+    CHECK(summarize(model, c.data.height, c.data.width).total_params == model.parameter_count());
     if (base <= 16) {
-      FusionModel full(c);
+      FusionModel full(c.model);
       CHECK(full.parameter_count() > 0);
     }
     ++configs;
@@ -354,7 +359,7 @@ TEST_CASE("fusion: every config in configs/ loads and builds", "[fusion][config]
   CHECK(grids == 2);
 }
 
-TEST_CASE("fusion: thesis configs carry the thesis hyper-parameters", "[fusion][config]") {
+TEST_CASE("config: thesis configs carry the thesis hyper-parameters", "[train][config]") {
   json c = load_config(ROADFUSE_SOURCE_DIR "/configs/thesis/early_rgb_adi.json");
   CHECK(c["train"]["optimizer"] == "adam");
   CHECK(c["train"]["lr"].get<double>() == Approx(1e-4));
@@ -370,4 +375,136 @@ TEST_CASE("fusion: thesis configs carry the thesis hyper-parameters", "[fusion][
   CHECK(d["data"]["folds"] == 5);
   CHECK(d["data"]["root"] == "datasets/synth");
   CHECK(d["model"]["base"].get<int>() <= 16);
+}
+
+TEST_CASE("config: every key reaches its typed option", "[train][config]") {
+  TempDir dir;
+  const std::string path = dir.write("all.json", R"({
+    "data": {"root": "somewhere", "inputs": ["adi", "rgb"], "height": 64, "width": 200,
+             "cache_dir": "c2", "seed": 7, "test_frames": 11, "folds": 3, "val_fraction": 0.25,
+             "max_frames": 40,
+             "augment": {"mode": "online", "copies": 3, "mirror": false, "elastic_alpha": 5,
+                         "elastic_sigma": 1.5, "brightness": 0.1, "contrast": 0.3},
+             "lidar": {"adi_radius": 2, "alt_clip_percentile": 1.5}},
+    "model": {"topology": "cross", "depth": 3, "base": 8, "batch_norm": true, "dropout": 0.25,
+              "padding": "reflect", "skip_routing": [1, 0]},
+    "train": {"epochs": 9, "batch": 2, "optimizer": "sgd", "lr": 0.02, "weight_decay": 0.001,
+              "momentum": 0.8, "nesterov": true, "betas": [0.7, 0.95], "eps": 1e-6,
+              "schedule": "poly", "step_size": 4, "gamma": 0.5, "power": 2.0, "loss": "bce_dice",
+              "pos_weight": 1.5, "early_stopping": 5, "threads": 3, "seed": 11, "log_every": 2},
+    "eval": {"bev": false, "pictures": 2}})");
+  const RunConfig c = load_run_config(path);
+  CHECK(c.data.root == "somewhere");
+  CHECK(c.data.inputs == std::vector<std::string>{"adi", "rgb"});
+  CHECK(c.data.height == 64);
+  CHECK(c.data.width == 200);
+  CHECK(c.data.cache_dir == "c2");
+  CHECK(c.data.split.seed == 7);
+  CHECK(c.data.split.test_frames == 11);
+  CHECK(c.data.split.folds == 3);
+  CHECK(c.data.split.val_fraction == 0.25);
+  CHECK(c.data.split.max_frames == 40);
+  CHECK(c.data.augment.mode == "online");
+  CHECK(c.data.augment.copies == 3);
+  CHECK_FALSE(c.data.augment.mirror);
+  CHECK(c.data.augment.elastic_alpha == 5.0);
+  CHECK(c.data.augment.elastic_sigma == 1.5);
+  CHECK(c.data.augment.brightness == 0.1);
+  CHECK(c.data.augment.contrast == 0.3);
+  CHECK(c.data.lidar.adi_radius == 2);
+  CHECK(c.data.lidar.alt_clip_percentile == 1.5);
+  CHECK(c.model.topology == "cross");
+  CHECK(c.model.inputs == c.data.inputs);
+  CHECK(c.model.depth == 3);
+  CHECK(c.model.base == 8);
+  CHECK(c.model.batch_norm);
+  CHECK(c.model.dropout == 0.25);
+  CHECK(c.model.padding == roadfuse::nn::PadMode::Reflect);
+  CHECK(c.model.skip_routing == std::vector<int>{1, 0});
+  CHECK(c.model.seed == 11);
+  CHECK(c.train.epochs == 9);
+  CHECK(c.train.batch == 2);
+  CHECK(c.train.optimizer.kind == "sgd");
+  CHECK(c.train.optimizer.lr == 0.02);
+  CHECK(c.train.optimizer.weight_decay == 0.001);
+  CHECK(c.train.optimizer.momentum == 0.8);
+  CHECK(c.train.optimizer.nesterov);
+  CHECK(c.train.optimizer.beta1 == 0.7);
+  CHECK(c.train.optimizer.beta2 == 0.95);
+  CHECK(c.train.optimizer.eps == 1e-6);
+  CHECK(c.train.schedule.kind == "poly");
+  CHECK(c.train.schedule.step_size == 4);
+  CHECK(c.train.schedule.gamma == 0.5);
+  CHECK(c.train.schedule.power == 2.0);
+  CHECK(c.train.loss.kind == "bce_dice");
+  CHECK(c.train.loss.pos_weight == 1.5);
+  CHECK(c.train.early_stopping == 5);
+  CHECK(c.train.threads == 3);
+  CHECK(c.train.seed == 11);
+  CHECK(c.train.log_every == 2);
+  CHECK_FALSE(c.eval.bev);
+  CHECK(c.eval.pictures == 2);
+  CHECK(c.json == load_config(path));
+  CHECK(run_name(c) == "cross_adi_rgb");
+  // The defaults of the schema are the option structs' defaults.
+  const RunConfig d = run_config(json::object(), "empty");
+  const RunConfig plain;
+  CHECK(d.data.height == plain.data.height);
+  CHECK(d.data.augment.copies == plain.data.augment.copies);
+  CHECK(d.model.base == plain.model.base);
+  CHECK(d.train.optimizer.lr == plain.train.optimizer.lr);
+  CHECK(d.train.schedule.step_size == plain.train.schedule.step_size);
+  CHECK(d.eval.pictures == plain.eval.pictures);
+  CHECK(d.json == default_config());
+}
+
+TEST_CASE("config: the layers' options are checked where the JSON is read", "[train][config]") {
+  TempDir dir;
+  auto err = [&](const std::string& text) {
+    std::string path = dir.write("c.json", text);
+    std::string e = error_of([&] { load_run_config(path); });
+    REQUIRE(e.rfind(path + ": ", 0) == 0);
+    return e.substr(path.size() + 2);
+  };
+  CHECK(err(R"({"train": {"optimizer": "adagrad"}})").rfind("train.optimizer: unknown value \"adagrad\"", 0) == 0);
+  CHECK(err(R"({"train": {"betas": [0.9]}})").rfind("train.betas: expected an array of 2 numbers", 0) == 0);
+  CHECK(err(R"({"train": {"schedule": "exponential"}})").rfind("train.schedule: unknown value", 0) == 0);
+  CHECK(err(R"({"train": {"step_size": 0}})").rfind("train.step_size: must be >= 1", 0) == 0);
+  CHECK(err(R"({"train": {"step_size": 2.5}})") == "train.step_size: expected an integer, got number 2.5");
+  CHECK(err(R"({"data": {"augment": {"mode": "sometimes"}}})").rfind("data.augment.mode: unknown value", 0) == 0);
+  CHECK(err(R"({"data": {"augment": {"copies": "ten"}}})").rfind("data.augment.copies: expected an integer", 0) == 0);
+  CHECK(err(R"({"data": {"augment": {"elastic_sigma": 0}}})").rfind("data.augment.elastic_sigma: must be > 0", 0) == 0);
+  CHECK(err(R"({"data": {"inputs": ["rgb", "rgb"]}})").rfind("data.inputs[1]: \"rgb\" is listed twice", 0) == 0);
+  CHECK(err(R"({"model": {"topology": "early"}, "data": {"inputs": ["adi"], "test_frames": 4, "max_frames": 8}})")
+            .rfind("data.test_frames: 4 test frames and 5 folds do not fit in data.max_frames = 8", 0) == 0);
+}
+
+TEST_CASE("config: a number written 6 or 6.0 gives the same cache", "[train][config]") {
+  TempDir dir;
+  const RunConfig a = load_run_config(dir.write("a.json", R"({"data": {"augment": {"elastic_alpha": 6}}})"));
+  const RunConfig b = load_run_config(dir.write("b.json", R"({"data": {"augment": {"elastic_alpha": 6.0}}})"));
+  const RunConfig c = load_run_config(dir.write("c.json", R"({"data": {"augment": {"elastic_alpha": 6.5}}})"));
+  CHECK(roadfuse::data::cache_hash(a.data) == roadfuse::data::cache_hash(b.data));
+  CHECK(roadfuse::data::cache_hash(a.data) != roadfuse::data::cache_hash(c.data));
+}
+
+TEST_CASE("config: integers that would wrap and non-finite numbers are refused", "[train][config]") {
+  TempDir dir;
+  auto err = [&](const std::string& text) {
+    std::string path = dir.write("c.json", text);
+    return error_of([&] { load_run_config(path); });
+  };
+  // 4294967298 would narrow to 2 epochs, 3e9 to a negative one.
+  CHECK(err(R"({"train": {"epochs": 4294967298}})").find("train.epochs: must be <= 2147483647") !=
+        std::string::npos);
+  CHECK(err(R"({"train": {"epochs": 3000000000}})").find("train.epochs: must be <= 2147483647") !=
+        std::string::npos);
+  CHECK(err(R"({"data": {"seed": 9223372036854775807}})").find("data.seed: must be <=") != std::string::npos);
+  CHECK(err(R"({"model": {"topology": "cross", "skip_routing": [4294967296, 0]},
+                "data": {"inputs": ["rgb", "adi"]}})")
+            .find("model.skip_routing[0]: out of range") != std::string::npos);
+  CHECK(err(R"({"train": {"epochs": 2147483647}})").empty());
+  json c = default_config();
+  // (JSON cannot spell inf; an overflowing literal is refused one way or another.)
+  CHECK(error_of([&] { apply_override(c, "train.lr=1e999"); }).find("train.lr: ") != std::string::npos);
 }

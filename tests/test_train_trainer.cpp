@@ -6,7 +6,7 @@
 #include <filesystem>
 #include <numeric>
 
-#include "fusion/config.h"
+#include "train/config.h"
 #include "nn/atomic_file.h"
 #include "nn/rng.h"
 #include "nn/threads.h"
@@ -63,8 +63,8 @@ class ToySamples : public train::SampleSet {
   std::vector<std::vector<float>> inputs_, roads_, valids_;
 };
 
-nlohmann::json toy_config(int epochs) {
-  nlohmann::json c = fusion::default_config();
+nlohmann::json toy_json(int epochs) {
+  nlohmann::json c = train::default_config();
   c["data"]["inputs"] = {"alt"};
   c["data"]["height"] = 24;
   c["data"]["width"] = 20;
@@ -75,8 +75,11 @@ nlohmann::json toy_config(int epochs) {
   c["train"]["batch"] = 4;
   c["train"]["lr"] = 3e-3;
   c["train"]["log_every"] = 1;
-  return fusion::validate_config(c, "toy config");
+  return c;
 }
+
+train::RunConfig toy_config(const nlohmann::json& c) { return train::run_config(c, "toy config"); }
+train::RunConfig toy_config(int epochs) { return toy_config(toy_json(epochs)); }
 
 train::Subset all_of(const train::SampleSet& set, int64_t begin, int64_t end) {
   train::Subset s{&set, {}};
@@ -135,8 +138,9 @@ TEST_CASE("train: an interrupted run resumes to the same numbers as an uninterru
   INFO("dropout " << dropout);
 
   train::TrainOptions straight;
-  straight.config = toy_config(3);
-  straight.config["model"]["dropout"] = dropout;
+  nlohmann::json with_dropout = toy_json(3);
+  with_dropout["model"]["dropout"] = dropout;
+  straight.config = toy_config(with_dropout);
   straight.out_dir = temp_dir("straight");
   const train::TrainResult a = train_model(straight, train, val);
   REQUIRE(a.finished);
@@ -177,8 +181,9 @@ TEST_CASE("train: resume without a checkpoint and a NaN loss are clear errors", 
   REQUIRE_THROWS_WITH(train_model(o, all_of(samples, 0, 8), all_of(samples, 0, 0)),
                       Catch::Contains("no checkpoint to resume from"));
   o.resume = false;
-  o.config["train"]["lr"] = 1e30;  // diverges at once
-  o.config["train"]["epochs"] = 3;
+  nlohmann::json diverging = toy_json(3);
+  diverging["train"]["lr"] = 1e30;  // diverges at once
+  o.config = toy_config(diverging);
   REQUIRE_THROWS_WITH(train_model(o, all_of(samples, 0, 8), all_of(samples, 0, 0)),
                       Catch::Contains("loss became") && Catch::Contains("train.lr"));
   fs::remove_all(o.out_dir);

@@ -3,7 +3,7 @@
 #include <filesystem>
 #include <memory>
 
-#include "fusion/config.h"
+#include "train/config.h"
 #include "nn/atomic_file.h"
 #include "train/checkpoint_io.h"
 #include "train/cli.h"
@@ -48,31 +48,31 @@ const roadfuse::cli::Registrar reg{"eval", 50, [](CLI::App& app) {
   cmd->callback([a] {
     using namespace roadfuse;
     nlohmann::json config = train::checkpoint_config(a->checkpoint);
-    for (const auto& o : a->overrides) fusion::apply_override(config, o);
-    config = fusion::validate_config(config, a->checkpoint + " (stored config)");
-    fusion::FusionModel model(config);
-    const train::RunState state = train::load_run_checkpoint(a->checkpoint, model, nullptr, config);
+    for (const auto& o : a->overrides) train::apply_override(config, o);
+    const train::RunConfig run = train::run_config(config, a->checkpoint + " (stored config)");
+    fusion::FusionModel model(run.model);
+    const train::RunState state = train::load_run_checkpoint(a->checkpoint, model, nullptr, run.json);
     const std::string out =
         a->out.empty()
             ? (std::filesystem::path(a->checkpoint).parent_path() / ("eval_" + a->split)).string()
             : a->out;
     std::filesystem::create_directories(out);
-    const train::Dataset dataset = train::open_dataset(config);
+    const train::Dataset dataset = train::open_dataset(run.data);
     nlohmann::json result;
     if (a->split == "test") {
       train::FrameScoring scoring;
       scoring.dataset_root = dataset.root;
       scoring.bev = a->bev;
-      scoring.pictures = config.at("eval").at("pictures").get<int>();
+      scoring.pictures = run.eval.pictures;
       scoring.pictures_dir = out + "/pictures";
-      scoring.batch = config.at("train").at("batch").get<int>();
+      scoring.batch = run.train.batch;
       result = train::scores_to_json(train::score_frames(model, dataset.subset(dataset.test), scoring));
     } else {
       const std::vector<int64_t>& val =
           state.fold >= 0 ? dataset.fold_val.at(static_cast<std::size_t>(state.fold)) : dataset.val;
       train::FrameScores scores;
-      train::evaluate_subset(model, dataset.subset(val), config.at("train").at("batch").get<int>(),
-                             config.at("train"), scores.perspective);
+      train::evaluate_subset(model, dataset.subset(val), run.train.batch, run.train.loss,
+                             scores.perspective);
       result = train::scores_to_json(scores);
       if (a->bev) std::fprintf(stderr, "eval: --bev applies to --split test only (validation samples are augmented)\n");
     }

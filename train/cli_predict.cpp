@@ -10,7 +10,7 @@
 #include "data/kitti.h"
 #include "eval/metrics.h"
 #include "eval/pictures.h"
-#include "fusion/config.h"
+#include "train/config.h"
 #include "nn/autograd.h"
 #include "train/checkpoint_io.h"
 #include "train/cli.h"
@@ -44,17 +44,17 @@ const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
   cmd->add_option("--out", a->out, "Output folder")->required();
   cmd->callback([a] {
     using namespace roadfuse;
-    const nlohmann::json config = fusion::validate_config(train::checkpoint_config(a->checkpoint),
-                                                          a->checkpoint + " (stored config)");
-    fusion::FusionModel model(config);
-    train::load_run_checkpoint(a->checkpoint, model, nullptr, config);
+    const train::RunConfig config = train::run_config(train::checkpoint_config(a->checkpoint),
+                                                      a->checkpoint + " (stored config)");
+    fusion::FusionModel model(config.model);
+    train::load_run_checkpoint(a->checkpoint, model, nullptr, config.json);
     model.eval();
-    const nlohmann::json& dc = config.at("data");
+    const data::DataOptions& dc = config.data;
     const data::FrameSource source = data::kitti_frame_source(dc, a->kitti, a->split);
     const std::vector<std::string> ids = source.list_ids();
     if (ids.empty()) throw std::runtime_error(a->kitti + "/" + a->split + "/image_2: no frames");
     std::filesystem::create_directories(a->out + "/overlay");
-    const int64_t h = dc.at("height").get<int64_t>(), w = dc.at("width").get<int64_t>();
+    const int64_t h = dc.height, w = dc.width;
     for (std::size_t i = 0; i < ids.size(); ++i) {
       const data::Frame frame = source.load(ids[i]);
       const std::vector<float> planes = data::network_input(frame, dc, source);

@@ -6,7 +6,7 @@
 #include <vector>
 
 #include "data/cache.h"
-#include "fusion/config.h"
+#include "train/config.h"
 #include "nn/threads.h"
 #include "train/cli.h"
 
@@ -25,10 +25,10 @@ const roadfuse::cli::Registrar reg{"prepare", 20, [](CLI::App& app) {
   cmd->add_option("--set", *overrides, "Override a config key, e.g. --set data.inputs=[\"rgb\",\"adi\"]");
   cmd->callback([config, overrides] {
     namespace data = roadfuse::data;
-    const nlohmann::json resolved = roadfuse::fusion::load_config(*config, *overrides);
+    const roadfuse::train::RunConfig resolved = roadfuse::train::load_run_config(*config, *overrides);
     const auto start = std::chrono::steady_clock::now();
     bool built = false;
-    const data::CacheView cache = data::prepare(resolved.at("data"), &built);
+    const data::CacheView cache = data::prepare(resolved.data, &built);
     const double seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     std::size_t originals = 0;

@@ -2,7 +2,7 @@
 #include <cstdio>
 #include <memory>
 
-#include "fusion/config.h"
+#include "train/config.h"
 #include "fusion/model.h"
 #include "fusion/summary.h"
 #include "train/cli.h"
@@ -32,17 +32,17 @@ const roadfuse::cli::Registrar reg{"summary", 30, [](CLI::App& app) {
       ->check(CLI::PositiveNumber);
   cmd->callback([a] {
     using namespace roadfuse;
-    const nlohmann::json config = fusion::load_config(a->config, a->overrides);
-    fusion::FusionModel model(config);
-    const int64_t height = a->height > 0 ? a->height : config["data"]["height"].get<int64_t>();
-    const int64_t width = a->width > 0 ? a->width : config["data"]["width"].get<int64_t>();
+    const train::RunConfig config = train::load_run_config(a->config, a->overrides);
+    fusion::FusionModel model(config.model);
+    const int64_t height = a->height > 0 ? a->height : config.data.height;
+    const int64_t width = a->width > 0 ? a->width : config.data.width;
     const fusion::Summary summary = fusion::summarize(model, height, width);
     std::string inputs;
     for (const auto& m : model.modalities()) inputs += (inputs.empty() ? "" : "+") + m;
     std::printf("%s: %s fusion of %s (%d input channels), depth %d, base %d%s\n\n",
                 a->config.c_str(), model.plan().topology.c_str(), inputs.c_str(),
-                model.input_channels(), model.depth(), config["model"]["base"].get<int>(),
-                config["model"]["batch_norm"].get<bool>() ? ", batch norm" : "");
+                model.input_channels(), model.depth(), config.model.base,
+                config.model.batch_norm ? ", batch norm" : "");
     std::fputs(fusion::format_summary(summary).c_str(), stdout);
   });
 }};

@@ -1,4 +1,4 @@
-#include "fusion/config.h"
+#include "train/config.h"
 
 #include <algorithm>
 #include <cmath>
@@ -9,9 +9,10 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "data/modality.h"
 #include "nn/atomic_file.h"
 
-namespace roadfuse::fusion {
+namespace roadfuse::train {
 
 using nlohmann::json;
 namespace fs = std::filesystem;
@@ -38,9 +39,6 @@ struct Field {
   }
 };
 
-const std::vector<std::string> kModalities = {"rgb", "alt", "adi", "depth", "intensity"};
-const std::vector<std::string> kTopologies = {"single", "early", "late", "cross", "cross_add"};
-
 Field object(std::vector<std::pair<std::string, Field>> children) {
   Field f;
   f.kind = Kind::Object;
@@ -54,6 +52,10 @@ Field string_field(std::string def, std::vector<std::string> choices = {}) {
   f.choices = std::move(choices);
   return f;
 }
+// Every integer is read into a 32-bit int (or a seed), so one without a smaller bound is bounded
+// by INT32_MAX: a value that would wrap when narrowed is an error, not a different number.
+constexpr double kIntMax = std::numeric_limits<int32_t>::max();
+
 Field int_field(int64_t def, std::optional<double> min = {}, std::optional<double> max = {}) {
   Field f;
   f.kind = Kind::Int;
@@ -80,82 +82,95 @@ Field bool_field(bool def) {
   return f;
 }
 
+// The defaults are those of the option structs (a default-constructed RunConfig), so each lives
+// in one place.
 const Field& schema() {
   static const Field root = [] {
-    Field string_array;
-    string_array.kind = Kind::StringArray;
-    string_array.default_value = json::array({"rgb"});
-    string_array.choices = kModalities;
+    const RunConfig d;
+    const data::DataOptions& dd = d.data;
+    const fusion::ModelOptions& dm = d.model;
+    const TrainSettings& dt = d.train;
+    const nn::OptimizerOptions& opt = dt.optimizer;
+
+    Field inputs;
+    inputs.kind = Kind::StringArray;
+    inputs.default_value = dd.inputs;
+    inputs.choices = data::modality_names();
 
     Field routing;
     routing.kind = Kind::IntArray;
-    routing.default_value = json::array();
+    routing.default_value = dm.skip_routing;
 
     Field betas;
     betas.kind = Kind::NumberPair;
-    betas.default_value = json::array({0.9, 0.999});
+    betas.default_value = json::array({opt.beta1, opt.beta2});
     betas.min = 0.0;
     betas.max = 1.0;
     betas.max_exclusive = true;
 
+    std::string padding;
+    for (const auto& name : fusion::padding_names())
+      if (fusion::padding_mode(name) == dm.padding) padding = name;
+
     Field data = object({
-        {"root", string_field("datasets/synth")},
-        {"inputs", string_array},
-        {"height", int_field(125, 1, 8192)},
-        {"width", int_field(414, 1, 8192)},
-        {"cache_dir", string_field("cache")},
-        {"seed", int_field(0, 0)},
-        {"test_frames", int_field(89, 0)},
-        {"folds", int_field(5, 2, 100)},
-        {"val_fraction", number_field(0.3, 0.0, 1.0, true, true)},
-        {"max_frames", int_field(0, 0)},
+        {"root", string_field(dd.root)},
+        {"inputs", inputs},
+        {"height", int_field(dd.height, 1, 8192)},
+        {"width", int_field(dd.width, 1, 8192)},
+        {"cache_dir", string_field(dd.cache_dir)},
+        {"seed", int_field(dd.split.seed, 0)},
+        {"test_frames", int_field(dd.split.test_frames, 0)},
+        {"folds", int_field(dd.split.folds, 2, 100)},
+        {"val_fraction", number_field(dd.split.val_fraction, 0.0, 1.0, true, true)},
+        {"max_frames", int_field(dd.split.max_frames, 0)},
         {"augment", object({
-                        {"mode", string_field("offline", {"offline", "online", "none"})},
-                        {"copies", int_field(10, 1, 1000)},
-                        {"mirror", bool_field(true)},
-                        {"elastic_alpha", number_field(34.0, 0.0)},
-                        {"elastic_sigma", number_field(4.0, 0.0, {}, true)},
-                        {"brightness", number_field(0.2, 0.0, 1.0)},
-                        {"contrast", number_field(0.2, 0.0, 1.0, false, true)},
+                        {"mode", string_field(dd.augment.mode, {"offline", "online", "none"})},
+                        {"copies", int_field(dd.augment.copies, 1, 1000)},
+                        {"mirror", bool_field(dd.augment.mirror)},
+                        {"elastic_alpha", number_field(dd.augment.elastic_alpha, 0.0)},
+                        {"elastic_sigma", number_field(dd.augment.elastic_sigma, 0.0, {}, true)},
+                        {"brightness", number_field(dd.augment.brightness, 0.0, 1.0)},
+                        {"contrast", number_field(dd.augment.contrast, 0.0, 1.0, false, true)},
                     })},
         {"lidar", object({
-                      {"adi_radius", int_field(3, 1, 64)},
-                      {"alt_clip_percentile", number_field(0.0, 0.0, 100.0, false, true)},
+                      {"adi_radius", int_field(dd.lidar.adi_radius, 1, 64)},
+                      {"alt_clip_percentile",
+                       number_field(dd.lidar.alt_clip_percentile, 0.0, 100.0, false, true)},
                   })},
     });
     Field model = object({
-        {"topology", string_field("early", kTopologies)},
-        {"depth", int_field(4, 1, 6)},
-        {"base", int_field(16, 1, 512)},
-        {"batch_norm", bool_field(false)},
-        {"dropout", number_field(0.0, 0.0, 1.0, false, true)},
-        {"padding", string_field("replicate", {"zeros", "replicate", "reflect"})},
+        {"topology", string_field(dm.topology, fusion::topology_names())},
+        {"depth", int_field(dm.depth, 1, 6)},
+        {"base", int_field(dm.base, 1, 512)},
+        {"batch_norm", bool_field(dm.batch_norm)},
+        {"dropout", number_field(dm.dropout, 0.0, 1.0, false, true)},
+        {"padding", string_field(padding, fusion::padding_names())},
         {"skip_routing", routing},
     });
     Field train = object({
-        {"epochs", int_field(60, 1)},
-        {"batch", int_field(4, 1, 4096)},
-        {"optimizer", string_field("adam", {"adam", "adamw", "sgd"})},
-        {"lr", number_field(1e-4, 0.0, {}, true)},
-        {"weight_decay", number_field(0.0, 0.0)},
-        {"momentum", number_field(0.9, 0.0, 1.0, false, true)},
-        {"nesterov", bool_field(false)},
+        {"epochs", int_field(dt.epochs, 1)},
+        {"batch", int_field(dt.batch, 1, 4096)},
+        {"optimizer", string_field(opt.kind, {"adam", "adamw", "sgd"})},
+        {"lr", number_field(opt.lr, 0.0, {}, true)},
+        {"weight_decay", number_field(opt.weight_decay, 0.0)},
+        {"momentum", number_field(opt.momentum, 0.0, 1.0, false, true)},
+        {"nesterov", bool_field(opt.nesterov)},
         {"betas", betas},
-        {"eps", number_field(1e-8, 0.0, {}, true)},
-        {"schedule", string_field("constant", {"constant", "step", "cosine", "poly"})},
-        {"step_size", int_field(20, 1)},
-        {"gamma", number_field(0.1, 0.0, {}, true)},
-        {"power", number_field(0.9, 0.0)},
-        {"loss", string_field("bce", {"bce", "dice", "bce_dice"})},
-        {"pos_weight", number_field(1.0, 0.0, {}, true)},
-        {"early_stopping", int_field(0, 0)},
-        {"threads", int_field(0, 0, 1024)},
-        {"seed", int_field(0, 0)},
-        {"log_every", int_field(10, 1)},
+        {"eps", number_field(opt.eps, 0.0, {}, true)},
+        {"schedule", string_field(dt.schedule.kind, {"constant", "step", "cosine", "poly"})},
+        {"step_size", int_field(dt.schedule.step_size, 1)},
+        {"gamma", number_field(dt.schedule.gamma, 0.0, {}, true)},
+        {"power", number_field(dt.schedule.power, 0.0)},
+        {"loss", string_field(dt.loss.kind, {"bce", "dice", "bce_dice"})},
+        {"pos_weight", number_field(dt.loss.pos_weight, 0.0, {}, true)},
+        {"early_stopping", int_field(dt.early_stopping, 0)},
+        {"threads", int_field(dt.threads, 0, 1024)},
+        {"seed", int_field(static_cast<int64_t>(dt.seed), 0)},
+        {"log_every", int_field(dt.log_every, 1)},
     });
     Field eval = object({
-        {"bev", bool_field(true)},
-        {"pictures", int_field(8, 0)},
+        {"bev", bool_field(d.eval.bev)},
+        {"pictures", int_field(d.eval.pictures, 0)},
     });
     return object({{"data", data}, {"model", model}, {"train", train}, {"eval", eval}});
   }();
@@ -314,9 +329,13 @@ void check_value(const Field& field, const json& value, const std::string& path)
     case Kind::Int:
       if (!value.is_number_integer()) type_error();
       check_range(field, value.get<double>(), path, value);
+      if (value.get<double>() > kIntMax || value.get<double>() < -kIntMax)
+        throw std::runtime_error(path + ": must be <= 2147483647, got " + value.dump());
       return;
     case Kind::Number:
       if (!value.is_number()) type_error();
+      if (!std::isfinite(value.get<double>()))
+        throw std::runtime_error(path + ": must be a finite number, got " + value.dump());
       check_range(field, value.get<double>(), path, value);
       return;
     case Kind::Bool:
@@ -339,10 +358,15 @@ void check_value(const Field& field, const json& value, const std::string& path)
     }
     case Kind::IntArray:
       if (!value.is_array()) type_error();
-      for (std::size_t i = 0; i < value.size(); ++i)
+      for (std::size_t i = 0; i < value.size(); ++i) {
         if (!value[i].is_number_integer())
           throw std::runtime_error(path + "[" + std::to_string(i) + "]: expected an integer, got " +
                                    describe_value(value[i]));
+        const double v = value[i].get<double>();
+        if (v < -kIntMax || v > kIntMax)
+          throw std::runtime_error(path + "[" + std::to_string(i) + "]: out of range, got " +
+                                   value[i].dump());
+      }
       return;
     case Kind::NumberPair:
       if (!value.is_array() || value.size() != 2) type_error();
@@ -369,58 +393,85 @@ void check_source(const json& config, const std::string& source) {
   }
 }
 
-// Rules that span keys, checked on the merged config with defaults filled in.
-void check_combinations(const json& c, const std::string& source) {
-  auto fail = [&](const std::string& msg) { throw std::runtime_error(source + ": " + msg); };
-  const json& inputs = c["data"]["inputs"];
-  const std::string topology = c["model"]["topology"];
-  const int n = static_cast<int>(inputs.size());
-  std::vector<std::string> names;
-  for (const auto& i : inputs) names.push_back(i.get<std::string>());
-  if (n == 0) fail("data.inputs: needs at least one modality (one of " + quoted_list(kModalities) + ")");
-  if (topology == "single" && n != 1)
-    fail("model.topology: \"single\" takes exactly one input, data.inputs has " +
-         std::to_string(n) + " (" + quoted_list(names) +
-         "); use \"early\" to stack several modalities into one stream");
-  bool multi_stream = topology == "late" || topology == "cross" || topology == "cross_add";
-  if (multi_stream && n < 2)
-    fail("model.topology: \"" + topology + "\" fuses one stream per input and needs at least two, "
-         "data.inputs has " + std::to_string(n) + " (" + quoted_list(names) + ")");
-  const json& routing = c["model"]["skip_routing"];
-  bool routed = topology == "cross" || topology == "cross_add";
-  if (!routing.empty()) {
-    if (!routed)
-      fail("model.skip_routing: only used by the \"cross\" and \"cross_add\" topologies, not \"" +
-           topology + "\" (leave it [])");
-    if (static_cast<int>(routing.size()) != n)
-      fail("model.skip_routing: expected " + std::to_string(n) + " entries (one per input), got " +
-           std::to_string(routing.size()));
-    for (std::size_t i = 0; i < routing.size(); ++i) {
-      int64_t v = routing[i].get<int64_t>();
-      if (v < 0 || v >= n)
-        fail("model.skip_routing[" + std::to_string(i) + "]: stream index must be in [0, " +
-             std::to_string(n - 1) + "], got " + std::to_string(v));
-    }
-  }
-  int64_t depth = c["model"]["depth"];
-  int64_t base = c["model"]["base"];
-  if (base << depth > 8192)
-    fail("model.base: " + std::to_string(base) + " x 2^" + std::to_string(depth) +
-         " channels at the bottleneck is too wide (at most 8192)");
-  if (c["data"]["test_frames"].get<int64_t>() > 0 && c["data"]["max_frames"].get<int64_t>() > 0 &&
-      c["data"]["test_frames"].get<int64_t>() + c["data"]["folds"].get<int64_t>() >
-          c["data"]["max_frames"].get<int64_t>())
-    fail("data.test_frames: " + c["data"]["test_frames"].dump() + " test frames and " +
-         c["data"]["folds"].dump() + " folds do not fit in data.max_frames = " +
-         c["data"]["max_frames"].dump());
+// The typed values of a resolved config (every key present and checked by the schema).
+RunConfig to_run_config(const json& c) {
+  RunConfig r;
+  const json& d = c.at("data");
+  r.data.root = d.at("root").get<std::string>();
+  r.data.inputs = d.at("inputs").get<std::vector<std::string>>();
+  r.data.height = d.at("height").get<int>();
+  r.data.width = d.at("width").get<int>();
+  r.data.cache_dir = d.at("cache_dir").get<std::string>();
+  r.data.split.seed = d.at("seed").get<int64_t>();
+  r.data.split.test_frames = d.at("test_frames").get<int>();
+  r.data.split.folds = d.at("folds").get<int>();
+  r.data.split.val_fraction = d.at("val_fraction").get<double>();
+  r.data.split.max_frames = d.at("max_frames").get<int>();
+  const json& a = d.at("augment");
+  r.data.augment.mode = a.at("mode").get<std::string>();
+  r.data.augment.copies = a.at("copies").get<int>();
+  r.data.augment.mirror = a.at("mirror").get<bool>();
+  r.data.augment.elastic_alpha = a.at("elastic_alpha").get<double>();
+  r.data.augment.elastic_sigma = a.at("elastic_sigma").get<double>();
+  r.data.augment.brightness = a.at("brightness").get<double>();
+  r.data.augment.contrast = a.at("contrast").get<double>();
+  const json& l = d.at("lidar");
+  r.data.lidar.adi_radius = l.at("adi_radius").get<int>();
+  r.data.lidar.alt_clip_percentile = l.at("alt_clip_percentile").get<double>();
+
+  const json& m = c.at("model");
+  const json& t = c.at("train");
+  r.model.topology = m.at("topology").get<std::string>();
+  r.model.inputs = r.data.inputs;
+  r.model.depth = m.at("depth").get<int>();
+  r.model.base = m.at("base").get<int>();
+  r.model.batch_norm = m.at("batch_norm").get<bool>();
+  r.model.dropout = m.at("dropout").get<double>();
+  r.model.padding = fusion::padding_mode(m.at("padding").get<std::string>());
+  r.model.skip_routing = m.at("skip_routing").get<std::vector<int>>();
+  r.model.seed = t.at("seed").get<uint64_t>();
+
+  r.train.epochs = t.at("epochs").get<int>();
+  r.train.batch = t.at("batch").get<int>();
+  nn::OptimizerOptions& o = r.train.optimizer;
+  o.kind = t.at("optimizer").get<std::string>();
+  o.lr = t.at("lr").get<double>();
+  o.weight_decay = t.at("weight_decay").get<double>();
+  o.momentum = t.at("momentum").get<double>();
+  o.nesterov = t.at("nesterov").get<bool>();
+  o.beta1 = t.at("betas").at(0).get<double>();
+  o.beta2 = t.at("betas").at(1).get<double>();
+  o.eps = t.at("eps").get<double>();
+  r.train.schedule.kind = t.at("schedule").get<std::string>();
+  r.train.schedule.step_size = t.at("step_size").get<int>();
+  r.train.schedule.gamma = t.at("gamma").get<double>();
+  r.train.schedule.power = t.at("power").get<double>();
+  r.train.loss.kind = t.at("loss").get<std::string>();
+  r.train.loss.pos_weight = t.at("pos_weight").get<double>();
+  r.train.early_stopping = t.at("early_stopping").get<int>();
+  r.train.threads = t.at("threads").get<int>();
+  r.train.seed = r.model.seed;
+  r.train.log_every = t.at("log_every").get<int>();
+
+  r.eval.bev = c.at("eval").at("bev").get<bool>();
+  r.eval.pictures = c.at("eval").at("pictures").get<int>();
+  r.json = c;
+  return r;
 }
 
-json finish(const json& merged, const std::string& source) {
+// Defaults filled in, typed, and the rules that span keys checked (by the layers that own them).
+RunConfig finish(const json& merged, const std::string& source) {
   json out = default_config();
   deep_merge(out, merged);
   out.erase("base");
-  check_combinations(out, source);
-  return out;
+  RunConfig config = to_run_config(out);
+  try {
+    data::check_data_options(config.data);
+    fusion::check_model_options(config.model);
+  } catch (const std::runtime_error& e) {
+    throw std::runtime_error(source + ": " + e.what());
+  }
+  return config;
 }
 
 json parse_file(const std::string& path) {
@@ -567,29 +618,34 @@ void apply_override(json& config, const std::string& assignment) {
     (*node)[parts.back()] = value;
 }
 
-json load_config(const std::string& path, const std::vector<std::string>& overrides) {
+RunConfig load_run_config(const std::string& path, const std::vector<std::string>& overrides) {
   json merged = load_merged(path);
   for (const auto& o : overrides) apply_override(merged, o);
   return finish(merged, path);
 }
 
-json validate_config(const json& config, const std::string& source_name) {
+RunConfig run_config(const json& config, const std::string& source_name) {
   json copy = config;
   if (copy.is_object()) copy.erase("base");
   check_source(copy, source_name);
   return finish(copy, source_name);
 }
 
+json load_config(const std::string& path, const std::vector<std::string>& overrides) {
+  return load_run_config(path, overrides).json;
+}
+
+json validate_config(const json& config, const std::string& source_name) {
+  return run_config(config, source_name).json;
+}
+
 void write_resolved_config(const std::string& path, const json& config) {
   nn::write_file_atomic(path, config.dump(2) + "\n");
 }
 
-std::string run_name(const json& c) {
-  std::string name = c.at("model").at("topology").get<std::string>();
-  for (const auto& i : c.at("data").at("inputs")) {
-    name += '_';
-    name += i.get<std::string>();
-  }
+std::string run_name(const RunConfig& c) {
+  std::string name = c.model.topology;
+  for (const auto& input : c.data.inputs) name += "_" + input;
   return name;
 }
 
@@ -700,8 +756,8 @@ std::vector<GridRun> load_grid(const std::string& path, const std::vector<std::s
   std::set<std::string> names;
   for (auto& [name, merged] : candidates) {
     for (const auto& o : overrides) apply_override(merged, o);
-    json resolved = finish(merged, path);
-    GridRun run{name.empty() ? run_name(resolved) : name, resolved};
+    RunConfig resolved = finish(merged, path);
+    GridRun run{name.empty() ? run_name(resolved) : name, std::move(resolved)};
     require(names.insert(run.name).second, "two runs are named \"" + run.name + "\"");
     out.push_back(std::move(run));
   }
@@ -709,4 +765,4 @@ std::vector<GridRun> load_grid(const std::string& path, const std::vector<std::s
   return out;
 }
 
-}  // namespace roadfuse::fusion
+}  // namespace roadfuse::train

@@ -1,24 +1,73 @@
 #pragma once
 // Run configs: JSON files with sections data, model, train, eval (schema: docs/CONFIG.md).
 //
-// load_config resolves a file: "base" inheritance (paths relative to the file, deep merge,
-// cycles rejected), then `--set a.b=v` overrides, then validation against the schema, then
-// every default filled in. Every consumer reads the resolved JSON, so defaults live only in
-// config.cpp. Errors are std::runtime_error naming the file and the JSON path, e.g.
+// The one place that reads config JSON. load_run_config resolves a file: "base" inheritance
+// (paths relative to the file, deep merge, cycles rejected), then `--set a.b=v` overrides, then
+// validation against the schema, then every default filled in, then the rules between keys; the
+// result is a RunConfig of plain option structs, one per layer (data::DataOptions,
+// fusion::ModelOptions, TrainSettings, eval::EvalOptions), which is all the layers below see.
+// The schema's defaults are those structs' defaults. Errors are std::runtime_error naming the
+// file and the JSON path, e.g.
 //   configs/x.json: model.topologyy: unknown key (did you mean model.topology?)
+//
+// A new option: one schema entry in config.cpp (type, range) + one struct field (its default),
+// read in config.cpp's to_run_config(); docs/DEVELOPING.md has the recipe.
 #include <nlohmann/json.hpp>
 
+#include <cstdint>
 #include <string>
 #include <vector>
 
-namespace roadfuse::fusion {
+#include "data/options.h"
+#include "eval/options.h"
+#include "fusion/model.h"
+#include "nn/lr_schedule.h"
+#include "nn/optim.h"
 
-// The resolved config of `path` with `overrides` ("model.base=32") applied.
+namespace roadfuse::train {
+
+// train.loss and train.pos_weight.
+struct LossOptions {
+  std::string kind = "bce";  // "bce", "dice" or "bce_dice"
+  double pos_weight = 1.0;   // BCE weight of road pixels
+};
+
+// The train section (train.*).
+struct TrainSettings {
+  int epochs = 60;
+  int batch = 4;
+  nn::OptimizerOptions optimizer;  // optimizer, lr, weight_decay, momentum, nesterov, betas, eps
+  nn::ScheduleOptions schedule;    // schedule, step_size, gamma, power
+  LossOptions loss;                // loss, pos_weight
+  int early_stopping = 0;          // epochs without a better val MaxF before stopping; 0 = off
+  int threads = 0;                 // 0 = --threads / $ROADFUSE_THREADS / all cores
+  uint64_t seed = 0;               // initialisation, batch order, dropout
+  int log_every = 10;              // steps between progress lines
+};
+
+// A resolved, validated run config.
+struct RunConfig {
+  data::DataOptions data;
+  fusion::ModelOptions model;  // model.* with data.inputs and train.seed
+  TrainSettings train;
+  eval::EvalOptions eval;
+  // The resolved JSON the values above were read from: what config.resolved.json, checkpoints
+  // and metrics.json record. To change a config, change this JSON and call run_config() again.
+  nlohmann::json json;
+};
+
+// The resolved and typed config of `path` with `overrides` ("model.base=32") applied.
+RunConfig load_run_config(const std::string& path, const std::vector<std::string>& overrides = {});
+
+// Validates a resolved (or partial) config, e.g. one read from checkpoint metadata, fills in
+// every default and types it. `source_name` names it in error messages.
+RunConfig run_config(const nlohmann::json& config, const std::string& source_name);
+
+// The same as JSON (what load_run_config(...).json holds).
 nlohmann::json load_config(const std::string& path,
                            const std::vector<std::string>& overrides = {});
 
-// Validates an already resolved (or partial) config, e.g. one read from checkpoint metadata,
-// and returns it with every default filled in. `source_name` names it in error messages.
+// The same as JSON (what run_config(...).json holds).
 nlohmann::json validate_config(const nlohmann::json& config, const std::string& source_name);
 
 // Writes `config` pretty-printed (2-space indent, trailing newline) with nn::write_file_atomic.
@@ -40,8 +89,8 @@ int edit_distance(const std::string& a, const std::string& b);
 // --- ablation grids (format in docs/CONFIG.md, "Grid files") ---
 
 struct GridRun {
-  std::string name;        // e.g. "cross_rgb_adi"
-  nlohmann::json config;   // resolved
+  std::string name;  // e.g. "cross_rgb_adi"
+  RunConfig config;
 };
 
 // True when the JSON object is a grid file rather than a run config.
@@ -52,6 +101,6 @@ std::vector<GridRun> load_grid(const std::string& path,
                                const std::vector<std::string>& overrides = {});
 
 // The conventional run name: "<topology>_<input>_<input>..." ("early_rgb_adi").
-std::string run_name(const nlohmann::json& resolved_config);
+std::string run_name(const RunConfig& config);
 
-}  // namespace roadfuse::fusion
+}  // namespace roadfuse::train

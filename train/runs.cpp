@@ -6,7 +6,7 @@
 #include "data/cache.h"
 #include "data/hash.h"
 #include "eval/report.h"
-#include "fusion/config.h"
+#include "train/config.h"
 #include "nn/atomic_file.h"
 #include "train/checkpoint_io.h"
 #include "train/evaluate.h"
@@ -72,11 +72,10 @@ std::vector<int64_t> widen(const std::vector<int>& v) { return {v.begin(), v.end
 
 }  // namespace
 
-Dataset open_dataset(const nlohmann::json& config) {
-  const nlohmann::json& dc = config.at("data");
-  data::CacheView cache = data::prepare(dc);
+Dataset open_dataset(const data::DataOptions& options) {
+  data::CacheView cache = data::prepare(options);
   Dataset d;
-  d.root = dc.at("root").get<std::string>();
+  d.root = options.root;
   d.test = widen(cache.test());
   d.train = widen(cache.train());
   d.val = widen(cache.val());
@@ -84,18 +83,17 @@ Dataset open_dataset(const nlohmann::json& config) {
     d.fold_train.push_back(widen(cache.fold_train(k)));
     d.fold_val.push_back(widen(cache.fold_val(k)));
   }
-  d.samples = std::make_unique<CacheSamples>(std::move(cache),
-                                             dc.at("augment").at("mode").get<std::string>() == "online");
+  d.samples = std::make_unique<CacheSamples>(std::move(cache), options.augment.mode == "online");
   return d;
 }
 
-RunOutcome run_training(const nlohmann::json& config, const Dataset& dataset, int fold,
+RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fold,
                         const std::string& out_dir, bool resume, const std::string& label) {
   const std::string metrics_path = out_dir + "/metrics.json";
   RunOutcome outcome;
   if (fs::exists(metrics_path)) {
     const nlohmann::json done = read_json(metrics_path);
-    if (done.value("config", nlohmann::json()) == config) {
+    if (done.value("config", nlohmann::json()) == config.json) {
       std::cerr << label << ": already finished (" << metrics_path << "), skipped\n";
       outcome.test_scores = done.at("test");
       outcome.training.finished = true;
@@ -127,17 +125,17 @@ RunOutcome run_training(const nlohmann::json& config, const Dataset& dataset, in
   if (!outcome.training.finished) return outcome;
 
   // Score the best checkpoint on the held-out test frames at full resolution.
-  fusion::FusionModel model(config);
-  load_run_checkpoint(outcome.training.best_checkpoint, model, nullptr, config);
+  fusion::FusionModel model(config.model);
+  load_run_checkpoint(outcome.training.best_checkpoint, model, nullptr, config.json);
   FrameScoring scoring;
   scoring.dataset_root = dataset.root;
-  scoring.bev = config.at("eval").at("bev").get<bool>();
-  scoring.pictures = config.at("eval").at("pictures").get<int>();
+  scoring.bev = config.eval.bev;
+  scoring.pictures = config.eval.pictures;
   scoring.pictures_dir = out_dir + "/pictures";
-  scoring.batch = config.at("train").at("batch").get<int>();
+  scoring.batch = config.train.batch;
   const FrameScores scores = score_frames(model, dataset.subset(dataset.test), scoring);
   outcome.test_scores = scores_to_json(scores);
-  write_json(metrics_path, {{"config", config},
+  write_json(metrics_path, {{"config", config.json},
                             {"fold", fold},
                             {"best_epoch", outcome.training.best_epoch},
                             {"best_val_maxf", outcome.training.best_val_maxf},
@@ -159,16 +157,16 @@ eval::FoldResult fold_result(int fold, const nlohmann::json& test_scores, const 
   return r;
 }
 
-std::string inputs_label(const nlohmann::json& config) {
+std::string inputs_label(const RunConfig& config) {
   std::string s;
-  for (const auto& m : config.at("data").at("inputs")) s += (s.empty() ? "" : "+") + m.get<std::string>();
+  for (const auto& m : config.data.inputs) s += (s.empty() ? "" : "+") + m;
   return s;
 }
 
 // Cross-validates into out_dir; the folds done so far, in `model`. False when interrupted.
-bool cross_validate(const nlohmann::json& config, const std::string& out_dir,
+bool cross_validate(const RunConfig& config, const std::string& out_dir,
                     eval::ModelResult& model) {
-  const int folds = config.at("data").at("folds").get<int>();
+  const int folds = config.data.split.folds;
   if (folds < 2)
     throw std::runtime_error("data.folds: cross-validation needs at least 2 folds, got " +
                              std::to_string(folds));
@@ -176,8 +174,8 @@ bool cross_validate(const nlohmann::json& config, const std::string& out_dir,
   fs::create_directories(out_dir, ec);
   if (ec || !fs::is_directory(out_dir))
     throw std::runtime_error(out_dir + ": cannot create the output folder: " + ec.message());
-  fusion::write_resolved_config(out_dir + "/config.resolved.json", config);
-  const Dataset dataset = open_dataset(config);
+  write_resolved_config(out_dir + "/config.resolved.json", config.json);
+  const Dataset dataset = open_dataset(config.data);
   for (int k = 0; k < folds; ++k) {
     const std::string label =
         model.name + " fold " + std::to_string(k + 1) + "/" + std::to_string(folds);
@@ -189,17 +187,17 @@ bool cross_validate(const nlohmann::json& config, const std::string& out_dir,
   return true;
 }
 
-eval::ModelResult model_row(const nlohmann::json& config, const std::string& name) {
+eval::ModelResult model_row(const RunConfig& config, const std::string& name) {
   eval::ModelResult m;
   m.name = name;
-  m.topology = config.at("model").at("topology").get<std::string>();
+  m.topology = config.model.topology;
   m.inputs = inputs_label(config);
   return m;
 }
 
 }  // namespace
 
-nlohmann::json run_cross_validation(const nlohmann::json& config, const std::string& out_dir,
+nlohmann::json run_cross_validation(const RunConfig& config, const std::string& out_dir,
                                     const std::string& model_name) {
   eval::ModelResult model = model_row(config, model_name);
   const bool complete = cross_validate(config, out_dir, model);
@@ -214,7 +212,7 @@ int run_ablation(const std::string& grid_path, const std::vector<std::string>& o
                  const std::string& out_dir) {
   // Loading the grid validates every run first: an impossible combination fails here, before
   // any training starts.
-  const std::vector<fusion::GridRun> runs = fusion::load_grid(grid_path, overrides);
+  const std::vector<GridRun> runs = load_grid(grid_path, overrides);
   std::error_code ec;
   fs::create_directories(out_dir, ec);
   if (ec || !fs::is_directory(out_dir))
@@ -222,7 +220,7 @@ int run_ablation(const std::string& grid_path, const std::vector<std::string>& o
   std::vector<eval::ModelResult> rows;
   int failed = 0;
   for (std::size_t i = 0; i < runs.size(); ++i) {
-    const fusion::GridRun& run = runs[i];
+    const GridRun& run = runs[i];
     std::cerr << "ablate: run " << i + 1 << "/" << runs.size() << ": " << run.name << "\n";
     eval::ModelResult model = model_row(run.config, run.name);
     bool complete = true;

@@ -21,7 +21,7 @@ struct Dataset {
   std::vector<std::vector<int64_t>> fold_train, fold_val;
   Subset subset(const std::vector<int64_t>& indices) const { return {samples.get(), indices}; }
 };
-Dataset open_dataset(const nlohmann::json& config);
+Dataset open_dataset(const data::DataOptions& options);
 
 struct RunOutcome {
   TrainResult training;
@@ -31,11 +31,11 @@ struct RunOutcome {
 // Trains fold `fold` (or the plain train/val split when fold < 0) into out_dir, then scores the
 // best checkpoint on the test frames into out_dir/metrics.json. A finished run folder is not
 // trained again; an interrupted one continues when `resume` is set.
-RunOutcome run_training(const nlohmann::json& config, const Dataset& dataset, int fold,
+RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fold,
                         const std::string& out_dir, bool resume, const std::string& label);
 
 // Every fold into out_dir/fold_<k>, then out_dir/report.{md,csv,json}. Finished folds are skipped.
-nlohmann::json run_cross_validation(const nlohmann::json& config, const std::string& out_dir,
+nlohmann::json run_cross_validation(const RunConfig& config, const std::string& out_dir,
                                     const std::string& model_name);
 
 // Every run of a grid file as a cross-validation into out_dir/<run name>/, then the ablation

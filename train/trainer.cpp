@@ -7,7 +7,6 @@
 #include <stdexcept>
 
 #include "data/hash.h"
-#include "fusion/config.h"
 #include "nn/autograd.h"
 #include "nn/lr_schedule.h"
 #include "nn/optim.h"
@@ -72,9 +71,9 @@ void check_compatible(const Subset& subset, const fusion::FusionModel& model, co
 }  // namespace
 
 nn::Tensor training_loss(const nn::Tensor& logits, const nn::Tensor& road, const nn::Tensor& valid,
-                         const nlohmann::json& train_config) {
-  const std::string kind = train_config.at("loss").get<std::string>();
-  const float pos_weight = train_config.at("pos_weight").get<float>();
+                         const LossOptions& loss) {
+  const std::string& kind = loss.kind;
+  const float pos_weight = static_cast<float>(loss.pos_weight);
   if (kind == "bce") return nn::binary_cross_entropy_with_logits(logits, road, valid, pos_weight);
   if (kind == "dice") return nn::soft_dice_loss(logits, road, valid);
   if (kind == "bce_dice")
@@ -99,7 +98,7 @@ std::vector<cv::Mat> predict_subset(fusion::FusionModel& model, const Subset& su
 }
 
 double evaluate_subset(fusion::FusionModel& model, const Subset& subset, int batch,
-                       const nlohmann::json& train_config, eval::RoadEvaluator& evaluator) {
+                       const LossOptions& loss, eval::RoadEvaluator& evaluator) {
   check_compatible(subset, model, "evaluate");
   nn::NoGradGuard no_grad;
   model.eval();
@@ -111,7 +110,7 @@ double evaluate_subset(fusion::FusionModel& model, const Subset& subset, int bat
     Batch b = make_batch(subset, order, begin, end);
     nn::Tensor logits = model.forward(b.input);
     const double valid_pixels = b.valid.vec().sum();
-    loss_sum += training_loss(logits, b.road, b.valid, train_config).item() * valid_pixels;
+    loss_sum += training_loss(logits, b.road, b.valid, loss).item() * valid_pixels;
     weight_sum += valid_pixels;
     nn::Tensor prob = nn::sigmoid(logits);
     for (int64_t i = 0; i < end - begin; ++i) {
@@ -127,13 +126,13 @@ double evaluate_subset(fusion::FusionModel& model, const Subset& subset, int bat
 }
 
 TrainResult train_model(const TrainOptions& options, const Subset& train, const Subset& val) {
-  const nlohmann::json& config = options.config;
-  const nlohmann::json& tc = config.at("train");
-  const int epochs = tc.at("epochs").get<int>();
-  const int batch = tc.at("batch").get<int>();
-  const int64_t seed = tc.at("seed").get<int64_t>();
-  const int log_every = std::max(1, tc.at("log_every").get<int>());
-  const int patience = tc.at("early_stopping").get<int>();
+  const RunConfig& config = options.config;
+  const TrainSettings& tc = config.train;
+  const int epochs = tc.epochs;
+  const int batch = tc.batch;
+  const int64_t seed = static_cast<int64_t>(tc.seed);
+  const int log_every = std::max(1, tc.log_every);
+  const int patience = tc.early_stopping;
   if (train.size() == 0) throw std::runtime_error("train: the training split has no samples");
 
   std::error_code ec;
@@ -141,10 +140,10 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
   if (ec || !fs::is_directory(options.out_dir))
     throw std::runtime_error(options.out_dir + ": cannot create the run folder: " + ec.message());
 
-  fusion::FusionModel model(config);
+  fusion::FusionModel model(config.model);
   check_compatible(train, model, "train");
-  auto optimizer = nn::make_optimizer(tc, model.named_parameters());
-  const nn::LrSchedule schedule = nn::LrSchedule::from_config(tc);
+  auto optimizer = nn::make_optimizer(tc.optimizer, model.named_parameters());
+  const nn::LrSchedule schedule = nn::LrSchedule::from_options(tc.schedule, tc.optimizer.lr, epochs);
   MetricsLog log(options.out_dir);
 
   TrainResult result;
@@ -156,13 +155,13 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
     if (!fs::exists(result.last_checkpoint))
       throw std::runtime_error(result.last_checkpoint +
                                ": no checkpoint to resume from (run without --resume to start)");
-    state = load_run_checkpoint(result.last_checkpoint, model, optimizer.get(), config);
+    state = load_run_checkpoint(result.last_checkpoint, model, optimizer.get(), config.json);
     log.truncate_after(state.step);
   } else {
     log.truncate_after(-1);  // a fresh run starts a fresh log
   }
   // Written only now: a refused resume (another architecture) must not overwrite the run's config.
-  fusion::write_resolved_config(options.out_dir + "/config.resolved.json", config);
+  write_resolved_config(options.out_dir + "/config.resolved.json", config.json);
   result.best_epoch = state.best_epoch;
   result.best_val_maxf = state.best_val_maxf;
   result.steps = state.step;
@@ -186,7 +185,7 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
       if (interrupt_requested()) {
         state.epoch = epoch;
         state.step_in_epoch = s;
-        save_run_checkpoint(result.last_checkpoint, model, optimizer.get(), config, state);
+        save_run_checkpoint(result.last_checkpoint, model, optimizer.get(), config.json, state);
         progress.message("interrupted by signal " + std::to_string(interrupt_signal()) +
                          ": checkpoint written to " + result.last_checkpoint +
                          " (continue with --resume)");
@@ -197,7 +196,7 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
       const int64_t begin = s * batch, end = std::min<int64_t>(begin + batch, train.size());
       Batch b = make_batch(train, order, begin, end, epoch);
       nn::Tensor logits = model.forward(b.input);
-      nn::Tensor loss = training_loss(logits, b.road, b.valid, tc);
+      nn::Tensor loss = training_loss(logits, b.road, b.valid, tc.loss);
       const float value = loss.item();
       if (!std::isfinite(value)) {
         nn::autograd::clear_tape();
@@ -229,7 +228,7 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
     bool improved = false;
     if (val.size() > 0) {
       eval::RoadEvaluator evaluator;
-      const double val_loss = evaluate_subset(model, val, batch, tc, evaluator);
+      const double val_loss = evaluate_subset(model, val, batch, tc.loss, evaluator);
       const eval::RoadMetrics m = evaluator.metrics(eval::RoadEvaluator::kAll);
       record["val_loss"] = val_loss;
       record["val_maxf"] = m.maxf;
@@ -249,8 +248,8 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
     state.epoch = epoch + 1;
     const bool stop_early = patience > 0 && state.stale_epochs >= patience;
     state.finished = state.epoch >= epochs || stop_early;
-    if (improved) save_run_checkpoint(result.best_checkpoint, model, nullptr, config, state);
-    save_run_checkpoint(result.last_checkpoint, model, optimizer.get(), config, state);
+    if (improved) save_run_checkpoint(result.best_checkpoint, model, nullptr, config.json, state);
+    save_run_checkpoint(result.last_checkpoint, model, optimizer.get(), config.json, state);
     log.append(record);
     char line[160];
     std::snprintf(line, sizeof line, "epoch %d/%d done: val MaxF %.4f (best %.4f at epoch %d)",

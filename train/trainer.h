@@ -6,19 +6,18 @@
 // best.safetensors, metrics.jsonl / metrics.csv and, once evaluated, metrics.json.
 // Determinism: the batch order of epoch e is a shuffle seeded by (train.seed, e), so a resumed
 // run replays exactly the batches an uninterrupted run would have seen.
-#include <nlohmann/json.hpp>
-
 #include <functional>
 #include <string>
 
 #include "eval/metrics.h"
 #include "fusion/model.h"
+#include "train/config.h"
 #include "train/samples.h"
 
 namespace roadfuse::train {
 
 struct TrainOptions {
-  nlohmann::json config;     // resolved (fusion::load_config)
+  RunConfig config;          // resolved (train/config.h)
   std::string out_dir;       // the run folder; created if missing
   bool resume = false;       // continue from out_dir/last.safetensors
   std::string label = "train";  // prefixes progress lines ("fold 2")
@@ -42,7 +41,7 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
 // Forward passes over a subset without recording: fills `evaluator` with the probabilities at
 // training resolution and returns the mean loss per valid pixel (as the training loss).
 double evaluate_subset(fusion::FusionModel& model, const Subset& subset, int batch,
-                       const nlohmann::json& train_config, eval::RoadEvaluator& evaluator);
+                       const LossOptions& loss, eval::RoadEvaluator& evaluator);
 
 // The model's road probability (sigmoid of the logits) for samples [begin, end) of a subset,
 // one CV_32F height x width map each.
@@ -51,6 +50,6 @@ std::vector<cv::Mat> predict_subset(fusion::FusionModel& model, const Subset& su
 
 // The loss named by train.loss ("bce", "dice", "bce_dice") on logits [N,1,H,W].
 nn::Tensor training_loss(const nn::Tensor& logits, const nn::Tensor& road, const nn::Tensor& valid,
-                         const nlohmann::json& train_config);
+                         const LossOptions& loss);
 
 }  // namespace roadfuse::train

@@ -1,0 +1,28 @@
+#pragma once
+// The data section of a run config (data.*) as plain values. train/config.h parses and validates
+// the JSON once and fills this; the defaults here are the schema's defaults (docs/CONFIG.md).
+#include <string>
+#include <vector>
+
+#include "data/augment.h"
+#include "data/lidar_images.h"
+#include "data/splits.h"
+
+namespace roadfuse::data {
+
+struct DataOptions {
+  std::string root = "datasets/synth";      // KITTI road layout folder holding training/
+  std::vector<std::string> inputs = {"rgb"};  // rows of data/modality.h, in channel order
+  int height = 125, width = 414;            // training resolution
+  std::string cache_dir = "cache";
+  SplitOptions split;                       // data.seed, test_frames, folds, val_fraction, max_frames
+  AugmentOptions augment;                   // data.augment.*
+  LidarImageOptions lidar;                  // data.lidar.*
+};
+
+// The rules of the data section that span keys or need the modality table: inputs (check_inputs),
+// positive sizes, and test_frames + folds fitting in max_frames. Errors start with the key
+// ("data.inputs: ...").
+void check_data_options(const DataOptions& options);
+
+}  // namespace roadfuse::data
