@@ -10,6 +10,7 @@
 
 #include <functional>
 #include <string>
+#include <vector>
 
 namespace roadfuse::cli {
 
@@ -25,6 +26,21 @@ struct Registrar {
 struct ExitCode {
   int code;
 };
+
+// The arguments of a subcommand that runs a config or a grid: the file, --set, --out.
+struct RunArgs {
+  std::string input;                   // the config or grid file
+  std::vector<std::string> overrides;  // --set KEY=VALUE, in order
+  std::string out;                     // --out, "" for the subcommand's default
+  bool grid = false;                   // the positional is named "grid" rather than "config"
+  std::string input_name() const { return grid ? "grid" : "config"; }
+};
+void add_run_options(CLI::App* cmd, RunArgs& args, const std::string& input_help,
+                     const std::string& set_example, const std::string& out_help);
+
+// After a run: ends the program with 128 + signal when it was interrupted (the run has saved
+// what it had; re-running continues it).
+void exit_if_interrupted();
 
 // Thread count from --threads (0 = from ROADFUSE_THREADS or all cores); applied before callbacks.
 int& threads_option();

@@ -3,19 +3,13 @@
 #include <memory>
 
 #include "train/cli.h"
-#include "train/interrupt.h"
 #include "train/runs.h"
 
 namespace {
 
-struct AblateArgs {
-  std::string grid;
-  std::vector<std::string> overrides;
-  std::string out;
-};
-
 const roadfuse::cli::Registrar reg{"ablate", 42, [](CLI::App& app) {
-  auto a = std::make_shared<AblateArgs>();
+  auto a = std::make_shared<roadfuse::cli::RunArgs>();
+  a->grid = true;
   auto* cmd = app.add_subcommand(
       "ablate",
       "Cross-validate every model of a grid file (topologies x input combinations, see\n"
@@ -23,14 +17,13 @@ const roadfuse::cli::Registrar reg{"ablate", 42, [](CLI::App& app) {
       "Table 4.1. Finished runs are skipped, so an interrupted ablation continues where it\n"
       "stopped; a failed run is reported and the others go on.\n"
       "Example: roadfuse ablate configs/demo/grid.json --out runs/demo_grid");
-  cmd->add_option("grid", a->grid, "Grid file (JSON)")->required();
-  cmd->add_option("--set", a->overrides, "Override a key in every run: --set train.epochs=2");
-  cmd->add_option("--out", a->out, "Output folder (default runs/ablation)");
+  roadfuse::cli::add_run_options(cmd, *a, "Grid file (JSON)", "train.epochs=2 (every run)",
+                                 "Output folder (default runs/ablation)");
   cmd->callback([a] {
     using namespace roadfuse;
     const std::string out = a->out.empty() ? "runs/ablation" : a->out;
-    const int failed = train::run_ablation(a->grid, a->overrides, out);
-    if (train::interrupt_requested()) throw cli::ExitCode{128 + train::interrupt_signal()};
+    const int failed = train::run_ablation(a->input, a->overrides, out);
+    cli::exit_if_interrupted();
     std::printf("ablate: table written to %s/ablation.md (%d failed run%s)\n", out.c_str(), failed,
                 failed == 1 ? "" : "s");
     if (failed > 0) throw cli::ExitCode{1};

@@ -2,21 +2,14 @@
 #include <cstdio>
 #include <memory>
 
-#include "fusion/config.h"
+#include "train/config.h"
 #include "train/cli.h"
-#include "train/interrupt.h"
 #include "train/runs.h"
 
 namespace {
 
-struct CvArgs {
-  std::string config;
-  std::vector<std::string> overrides;
-  std::string out;
-};
-
 const roadfuse::cli::Registrar reg{"cv", 41, [](CLI::App& app) {
-  auto a = std::make_shared<CvArgs>();
+  auto a = std::make_shared<roadfuse::cli::RunArgs>();
   auto* cmd = app.add_subcommand(
       "cv",
       "Cross-validate one config: fold K trains on the other folds' frames, selects its best\n"
@@ -24,16 +17,15 @@ const roadfuse::cli::Registrar reg{"cv", 41, [](CLI::App& app) {
       "<out>/report.{md,csv,json} (per fold, then mean, std and CV = std/mean x 100).\n"
       "Re-running skips finished folds and resumes an interrupted one.\n"
       "Example: roadfuse cv configs/demo/early_rgb_adi.json --out runs/demo_cv");
-  cmd->add_option("config", a->config, "Config file (JSON, see docs/CONFIG.md)")->required();
-  cmd->add_option("--set", a->overrides, "Override a config key: --set data.folds=3 (repeatable)");
-  cmd->add_option("--out", a->out, "Output folder (default runs/<topology>_<inputs>_cv)");
+  roadfuse::cli::add_run_options(cmd, *a, "Config file (JSON, see docs/CONFIG.md)", "data.folds=3",
+                                 "Output folder (default runs/<topology>_<inputs>_cv)");
   cmd->callback([a] {
     using namespace roadfuse;
-    const nlohmann::json config = fusion::load_config(a->config, a->overrides);
-    const std::string name = fusion::run_name(config);
+    const train::RunConfig config = train::load_run_config(a->input, a->overrides);
+    const std::string name = train::run_name(config);
     const std::string out = a->out.empty() ? "runs/" + name + "_cv" : a->out;
     train::run_cross_validation(config, out, name);
-    if (train::interrupt_requested()) throw cli::ExitCode{128 + train::interrupt_signal()};
+    cli::exit_if_interrupted();
     std::printf("cv: report written to %s/report.md\n", out.c_str());
   });
 }};

@@ -2,18 +2,15 @@
 #include <cstdio>
 #include <memory>
 
-#include "fusion/config.h"
+#include "train/config.h"
 #include "train/cli.h"
 #include "train/interrupt.h"
 #include "train/runs.h"
 
 namespace {
 
-struct TrainArgs {
-  std::string config;
-  std::vector<std::string> overrides;
+struct TrainArgs : roadfuse::cli::RunArgs {
   int fold = -1;
-  std::string out;
   bool resume = false;
 };
 
@@ -25,21 +22,20 @@ const roadfuse::cli::Registrar reg{"train", 40, [](CLI::App& app) {
       "logs, then the best checkpoint scored on the held-out test frames (metrics.json).\n"
       "Ctrl-C writes a checkpoint and exits; --resume continues with the same numbers.\n"
       "Example: roadfuse train configs/demo/early_rgb_adi.json --set train.epochs=4 --out runs/try");
-  cmd->add_option("config", a->config, "Config file (JSON, see docs/CONFIG.md)")->required();
-  cmd->add_option("--set", a->overrides, "Override a config key: --set model.base=32 (repeatable)");
+  roadfuse::cli::add_run_options(cmd, *a, "Config file (JSON, see docs/CONFIG.md)", "model.base=32",
+                                 "Run folder (default runs/<topology>_<inputs>[_fold<K>])");
   cmd->add_option("--fold", a->fold,
                   "Cross-validation fold K to train (0-based); default: the plain train/val split")
       ->check(CLI::NonNegativeNumber);
-  cmd->add_option("--out", a->out, "Run folder (default runs/<topology>_<inputs>[_fold<K>])");
   cmd->add_flag("--resume", a->resume, "Continue the interrupted run in --out");
   cmd->callback([a] {
     using namespace roadfuse;
-    const nlohmann::json config = fusion::load_config(a->config, a->overrides);
-    const std::string name = fusion::run_name(config);
+    const train::RunConfig config = train::load_run_config(a->input, a->overrides);
+    const std::string name = train::run_name(config);
     const std::string out =
         a->out.empty() ? "runs/" + name + (a->fold >= 0 ? "_fold" + std::to_string(a->fold) : "")
                        : a->out;
-    const train::Dataset dataset = train::open_dataset(config);
+    const train::Dataset dataset = train::open_dataset(config.data);
     const train::RunOutcome r = train::run_training(
         config, dataset, a->fold, out, a->resume,
         a->fold >= 0 ? "fold " + std::to_string(a->fold) : std::string("train"));

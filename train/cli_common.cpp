@@ -1,0 +1,18 @@
+// Option boilerplate shared by the subcommands that run configs (declared in train/cli.h).
+#include "train/cli.h"
+#include "train/interrupt.h"
+
+namespace roadfuse::cli {
+
+void add_run_options(CLI::App* cmd, RunArgs& args, const std::string& input_help,
+                     const std::string& set_example, const std::string& out_help) {
+  cmd->add_option(args.input_name(), args.input, input_help)->required();
+  cmd->add_option("--set", args.overrides, "Override a config key: --set " + set_example + " (repeatable)");
+  cmd->add_option("--out", args.out, out_help);
+}
+
+void exit_if_interrupted() {
+  if (train::interrupt_requested()) throw ExitCode{128 + train::interrupt_signal()};
+}
+
+}  // namespace roadfuse::cli
