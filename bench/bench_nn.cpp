@@ -11,7 +11,7 @@
 //
 // Per layer (--layers): every 3x3 conv shape of the U-Net at batch 4, 128x416, for each base,
 // forward and backward (dx + dw + db), through the dispatchers (with --kernels also each
-// kernel alone: reference, tiled, Winograd; dx and dw separately); the 2x2 stride-2 transposed convs; the max-pools.
+// kernel alone: reference, tiled, direct; dx and dw separately); the 2x2 stride-2 transposed convs; the max-pools.
 // Whole models (--models): a training step (forward, BCE with logits, backward, nn::Adam) and
 // an inference forward pass. The model is fusion::FusionModel built from a resolved config
 // (--builder fusion, the default: what `roadfuse train` runs), or the same network built here
@@ -39,7 +39,6 @@
 #include "nn/conv_direct.h"
 #include "nn/conv_fast.h"
 #include "nn/conv_kernels.h"
-#include "nn/conv_winograd.h"
 #include "nn/layers.h"
 #include "nn/ops.h"
 #include "nn/optim.h"
@@ -188,24 +187,12 @@ void bench_conv3x3(int C, int O, int level, int reps, nn::Rng& rng) {
          nn::conv2d_backward_direct(x.data(), w.data(), dy.data(), nullptr, dw.data(), nullptr, g);
        }),
        gflop);
-  emit("layer", name, "forward:winograd", time_median(reps, [&] {
-         nn::conv2d_forward_winograd(x.data(), w.data(), b.data(), y.data(), g);
-       }),
-       gflop);
   emit("layer", name, "dx:tiled", time_median(reps, [&] {
          nn::conv2d_backward_tiled(x.data(), w.data(), dy.data(), dx.data(), nullptr, nullptr, g);
        }),
        gflop);
-  emit("layer", name, "dx:winograd", time_median(reps, [&] {
-         nn::conv2d_input_grad_winograd(w.data(), dy.data(), dx.data(), g);
-       }),
-       gflop);
   emit("layer", name, "dw:tiled", time_median(reps, [&] {
          nn::conv2d_backward_tiled(x.data(), w.data(), dy.data(), nullptr, dw.data(), nullptr, g);
-       }),
-       gflop);
-  emit("layer", name, "dw:winograd", time_median(reps, [&] {
-         nn::conv2d_weight_grad_winograd(x.data(), dy.data(), dw.data(), g);
        }),
        gflop);
 }

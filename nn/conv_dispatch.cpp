@@ -2,9 +2,7 @@
 // Stride-1 conv2d runs on the direct AVX-512 kernels (nn/conv_direct.h) when the build has
 // AVX-512; every other conv2d geometry on the row-tiled implicit GEMM (nn/conv_fast.cpp).
 // Transposed convs other than the non-overlapping stride == K case fall back to the reference
-// kernels. Winograd F(2x2,3x3) (nn/conv_winograd.h) is tested but not dispatched: with its
-// scalar transforms it measured no faster than the tiled GEMM on the U-Net's shapes (2-core
-// Zen 5), and the direct kernel is 1.2-2x faster than that.
+// kernels.
 #include <Eigen/Core>
 #include <algorithm>
 

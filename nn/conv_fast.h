@@ -32,8 +32,8 @@ void conv2d_backward_tiled(const float* x, const float* w, const float* dy, floa
 
 // The stride-1 input gradient of conv2d as a forward conv: dx = conv(dy, w flipped and with
 // in/out swapped, padding dilation*(K-1) - padding). Fills `flipped` ([C, O, K, K]) and returns
-// that conv's geometry. Used by the tiled and the Winograd kernels (the direct kernel reads w
-// flipped in place and needs only the geometry).
+// that conv's geometry. Used by the tiled kernels (the direct kernel reads w flipped in place
+// and needs only the geometry).
 ConvGeometry input_grad_as_conv(const float* w, Buffer& flipped, const ConvGeometry& g);
 // The geometry of that conv alone (stride 1, padding dilation*(K-1) - padding).
 ConvGeometry input_grad_geometry(const ConvGeometry& g);

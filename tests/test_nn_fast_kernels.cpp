@@ -18,7 +18,6 @@
 #include "nn/conv_fast.h"
 #include "nn/conv_kernels.h"
 #include "nn/conv_direct.h"
-#include "nn/conv_winograd.h"
 #include "nn/ops.h"
 #include "nn/rng.h"
 #include "nn/threads.h"
@@ -145,51 +144,7 @@ void check_transpose(const ConvGeometry& g, uint64_t seed) {
                           conv_transpose2d_backward_reference, seed);
 }
 
-// Winograd has no backward of its own signature: assemble one from its two gradient kernels.
-void winograd_backward(const float* x, const float* w, const float* dy, float* dx, float* dw,
-                       float* db, const ConvGeometry& g) {
-  if (dx) conv2d_input_grad_winograd(w, dy, dx, g);
-  if (dw) conv2d_weight_grad_winograd(x, dy, dw, g);
-  if (db) conv2d_backward_reference(x, w, dy, nullptr, nullptr, db, g);
-}
-
-void check_winograd(const ConvGeometry& g, uint64_t seed) {
-  const auto x_size = static_cast<std::size_t>(g.N) * g.C * g.H * g.W;
-  const auto w_size = static_cast<std::size_t>(g.O) * g.C * 9;
-  const auto y_size = static_cast<std::size_t>(g.N) * g.O * g.OH * g.OW;
-  check_against_reference(g, x_size, w_size, y_size, conv2d_forward_winograd,
-                          conv2d_forward_reference, winograd_backward, conv2d_backward_reference,
-                          seed);
-}
-
 }  // namespace
-
-TEST_CASE("nn: Winograd F(2x2,3x3) conv2d matches the reference kernel", "[nn][conv][fast]") {
-  const std::vector<ConvGeometry> cases = {
-      //            N  C   H    W   O  K  s  p  d
-      conv_geometry(1, 3, 7, 9, 5, 3, 1, 1, 1),       // odd sizes: partial edge tiles
-      conv_geometry(2, 4, 8, 10, 6, 3, 1, 1, 1),      // even sizes, batch 2
-      conv_geometry(1, 5, 9, 6, 4, 3, 1, 0, 1),       // no padding
-      conv_geometry(2, 3, 5, 7, 3, 3, 1, 2, 1),       // padding 2
-      conv_geometry(1, 2, 3, 3, 2, 3, 1, 0, 1),       // a single output pixel
-      conv_geometry(1, 32, 80, 100, 8, 3, 1, 1, 1),   // many tile blocks per image
-      conv_geometry(4, 64, 8, 26, 64, 3, 1, 1, 1),    // U-Net bottleneck-like, batch 4
-      conv_geometry(3, 16, 3, 200, 5, 3, 1, 1, 1),    // fewer tile rows than threads
-  };
-  uint64_t seed = 500;
-  for (const int threads : {1, 2})
-    for (const ConvGeometry& g : cases) {
-      set_num_threads(threads);
-      INFO("threads " << threads);
-      REQUIRE(conv2d_winograd_supported(g));
-      check_winograd(g, seed++);
-    }
-  set_num_threads(0);
-  CHECK_FALSE(conv2d_winograd_supported(conv_geometry(1, 3, 9, 9, 4, 3, 2, 1, 1)));
-  CHECK_FALSE(conv2d_winograd_supported(conv_geometry(1, 3, 9, 9, 4, 3, 1, 2, 2)));
-  CHECK_FALSE(conv2d_winograd_supported(conv_geometry(1, 3, 9, 9, 4, 1, 1, 0, 1)));
-  CHECK_FALSE(conv2d_winograd_supported(conv_geometry(1, 3, 9, 9, 4, 3, 1, 3, 1)));
-}
 
 TEST_CASE("nn: tiled conv2d matches the reference kernel on many shapes", "[nn][conv][fast]") {
   const std::vector<ConvGeometry> cases = {
