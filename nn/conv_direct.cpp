@@ -208,7 +208,7 @@ void conv2d_direct(const float* x, const float* w, const float* b, float* y, con
   const int KK = g.K * g.K;
   const int64_t col_rows = int64_t{g.C} * KK;
   const int64_t work = int64_t{g.N} * g.O * col_rows * g.OH * g.OW;
-  const int max_threads = threads_for(work);
+  const int max_threads = threads_for(work, kParallelConvWork);
   const Plan plan = make_plan(g, max_threads, int64_t{g.O} * g.OW);
   const int tasks = g.N * plan.tiles;
   const int threads = std::max(1, std::min(max_threads, tasks));
@@ -405,7 +405,7 @@ void weight_grad_direct(const float* x, const float* dy, float* dw, const ConvGe
   const int panels = static_cast<int>(ld / kPanel);
   const int blocks16 = static_cast<int>(ld / 16);
   const int64_t work = int64_t{g.N} * g.O * col_rows * g.OH * g.OW;
-  const int threads = threads_for(work);
+  const int threads = threads_for(work, kParallelConvWork);
   // Threads share each task, so the plan needs no task count per thread.
   const Plan plan = make_plan(g, 1, int64_t{ld} * (g.W + 2 * g.padding));
   const int tasks = g.N * plan.tiles;

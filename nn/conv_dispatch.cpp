@@ -31,8 +31,8 @@ void conv2d_relu_forward(const float* x, const float* w, const float* b, float* 
 
 void mask_by_positive(float* grad, const float* y, float* db, int N, int channels,
                       int64_t pixels) {
-  const int threads =
-      int64_t{N} * channels * pixels > (int64_t{1} << 18) ? std::min(num_threads(), channels) : 1;
+  const int64_t work = int64_t{N} * channels * pixels;
+  const int threads = std::max(1, std::min(threads_for(work, kParallelCopy), channels));
   // By channel, so each bias entry is summed by one thread in a fixed order.
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (int c = 0; c < channels; ++c) {

@@ -19,14 +19,9 @@
 
 namespace roadfuse::nn {
 
-// Below this many multiply-adds a parallel region costs more than it saves (on a busy machine
-// far more: a gradcheck-sized conv took seconds on 2 threads), so such convs run on one thread.
-constexpr int64_t kParallelWork = int64_t{1} << 20;
-
-int threads_for(int64_t work) { return work < kParallelWork ? 1 : num_threads(); }
-
 void add_bias_grad(const float* dy, float* db, int N, int channels, int64_t pixels) {
-  const int threads = std::max(1, std::min(threads_for(int64_t{N} * channels * pixels), channels));
+  const int64_t work = int64_t{N} * channels * pixels;  // floats
+  const int threads = std::max(1, std::min(threads_for(work, kParallelConvWork), channels));
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (int o = 0; o < channels; ++o) {
     double total = 0.0;
@@ -51,12 +46,12 @@ constexpr int64_t kTileFloats = int64_t{1} << 18;
 constexpr int64_t kMinTileCols = 512;
 
 int conv_threads(const ConvGeometry& g) {
-  return threads_for(int64_t{g.N} * g.O * g.C * g.K * g.K * g.OH * g.OW);
+  return threads_for(int64_t{g.N} * g.O * g.C * g.K * g.K * g.OH * g.OW, kParallelConvWork);
 }
 
 // A transposed conv's multiply-adds scale with its input pixels.
 int conv_transpose_threads(const ConvGeometry& g) {
-  return threads_for(int64_t{g.N} * g.O * g.C * g.K * g.K * g.H * g.W);
+  return threads_for(int64_t{g.N} * g.O * g.C * g.K * g.K * g.H * g.W, kParallelConvWork);
 }
 
 struct Tiling {
@@ -143,7 +138,7 @@ bool is_pointwise(const ConvGeometry& g) { return g.K == 1 && g.stride == 1 && g
 
 // out += partials[0] + partials[1] + ... (in thread order), parallel over elements.
 void sum_partials_into(const float* partials, int count, int64_t size, float* out) {
-  const int threads = threads_for(size * count);
+  const int threads = threads_for(size * count, kParallelConvWork);
   const int64_t chunk = 4096;
   const int64_t chunks = (size + chunk - 1) / chunk;
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1 && chunks > 1)

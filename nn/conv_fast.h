@@ -15,10 +15,6 @@
 
 namespace roadfuse::nn {
 
-// The thread count for `work` multiply-adds (or elements): 1 below about a million (a parallel
-// region would cost more than it saves), else num_threads(). Shared by the tiled and the
-// direct kernels.
-int threads_for(int64_t work);
 // db[o] += sum over batch and pixels of dy[n][o][:], each channel summed by one thread.
 void add_bias_grad(const float* dy, float* db, int N, int channels, int64_t pixels);
 

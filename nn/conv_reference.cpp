@@ -95,15 +95,10 @@ void add_bias_grad(const float* dy, float* db, int N, int channels, int64_t pixe
   }
 }
 
-// Below this many multiply-adds a parallel region costs more than it saves (and on a busy
-// machine far more), so small convolutions run on one thread.
-constexpr int64_t kParallelWork = int64_t{1} << 18;
-
 // The number of threads for_each_image will use: never more than images.
 int image_threads(const ConvGeometry& g) {
   const int64_t work = int64_t{g.N} * g.O * g.C * g.K * g.K * std::max(g.H * g.W, g.OH * g.OW);
-  if (work < kParallelWork) return 1;
-  return std::max(1, std::min(num_threads(), g.N));
+  return std::max(1, std::min(threads_for(work, kParallelReferenceConvWork), g.N));
 }
 
 // Runs body(n, thread) for every image with `threads` threads (thread < threads); per-thread

@@ -4,6 +4,7 @@
 
 #include "nn/autograd.h"
 #include "nn/ops.h"
+#include "nn/threads.h"
 
 namespace roadfuse::nn {
 
@@ -25,7 +26,8 @@ Tensor unary(const Tensor& x, F f, D derivative) {
   const float* xp = x.data();
   float* yp = y.data();
   const int64_t n = x.numel();
-#pragma omp parallel for schedule(static) if (n > 65536)
+  const int threads = threads_for(n, kParallelElements);
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (int64_t i = 0; i < n; ++i) yp[i] = f(xp[i]);
   if (autograd::should_record({&x})) {
     autograd::record(y, [x = x, y, derivative]() mutable {
@@ -34,7 +36,8 @@ Tensor unary(const Tensor& x, F f, D derivative) {
       const float* gy = y.grad();
       float* gx = x.grad();
       const int64_t m = x.numel();
-#pragma omp parallel for schedule(static) if (m > 65536)
+      const int grad_threads = threads_for(m, kParallelElements);
+#pragma omp parallel for schedule(static) num_threads(grad_threads) if (grad_threads > 1)
       for (int64_t i = 0; i < m; ++i) gx[i] += gy[i] * derivative(xv[i], yv[i]);
     });
   }

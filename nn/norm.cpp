@@ -8,6 +8,7 @@
 #include "nn/autograd.h"
 #include "nn/ops.h"
 #include "nn/rng.h"
+#include "nn/threads.h"
 
 namespace roadfuse::nn {
 
@@ -59,8 +60,8 @@ Tensor batch_norm2d(const Tensor& x, const Tensor& weight, const Tensor& bias, T
   const float* b_data = bias.defined() ? bias.data() : nullptr;
   float* rm_data = running_mean.data();
   float* rv_data = running_var.data();
-  const bool parallel = N * C * plane > 65536;
-#pragma omp parallel for schedule(static) if (parallel)
+  const int threads = threads_for(N * C * plane, kParallelElements);
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (int64_t c = 0; c < C; ++c) {
     const std::size_t ci = static_cast<std::size_t>(c);
     auto plane_of = [&](int64_t n) { return PlaneMap(in + (n * C + c) * plane, plane); };
@@ -91,14 +92,15 @@ Tensor batch_norm2d(const Tensor& x, const Tensor& weight, const Tensor& bias, T
 
   if (autograd::should_record({&x, &weight, &bias})) {
     autograd::record(output, [x = x, weight = weight, bias = bias, output, mean, invstd, training,
-                              N, C, plane, count, parallel]() mutable {
+                              N, C, plane, count]() mutable {
       const float* dy = output.grad();
       const float* xv = x.data();
       float* dx = x.requires_grad() ? x.grad() : nullptr;
       float* dw = (weight.defined() && weight.requires_grad()) ? weight.grad() : nullptr;
       float* db = (bias.defined() && bias.requires_grad()) ? bias.grad() : nullptr;
       const float* w_values = weight.defined() ? weight.data() : nullptr;
-#pragma omp parallel for schedule(static) if (parallel)
+      const int grad_threads = threads_for(N * C * plane, kParallelElements);
+#pragma omp parallel for schedule(static) num_threads(grad_threads) if (grad_threads > 1)
       for (int64_t c = 0; c < C; ++c) {
         const std::size_t ci = static_cast<std::size_t>(c);
         const double mu = (*mean)[ci], is = (*invstd)[ci];

@@ -246,7 +246,7 @@ void Adam::update(std::size_t index, std::map<std::string, Tensor>& fields) {
   const bool decoupled = decoupled_;
   // Each element's arithmetic is independent of the others, so splitting the loop over threads
   // changes no bit.
-#pragma omp parallel for schedule(static) if (n > (int64_t{1} << 16))
+#pragma omp parallel for schedule(static) if (threads_for(n, kParallelElements) > 1)
   for (int64_t i = 0; i < n; ++i) {
     if (decoupled) p[i] = p[i] * decay_factor;             // param.mul_(1 - lr * wd)
     const float gi = l2 ? add_scaled(g[i], wd, p[i]) : g[i];  // grad.add(param, alpha=wd)

@@ -9,6 +9,7 @@
 
 #include "nn/autograd.h"
 #include "nn/ops.h"
+#include "nn/threads.h"
 
 namespace roadfuse::nn {
 
@@ -35,7 +36,8 @@ Tensor max_pool2d(const Tensor& input, int kernel, int stride) {
   const float* x = input.data();
   float* y = output.data();
   const int64_t planes = N * C;
-#pragma omp parallel for schedule(static) if (planes * OH * OW > 65536)
+  const int threads = threads_for(planes * OH * OW, kParallelElements);
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (int64_t plane = 0; plane < planes; ++plane) {
     const float* in = x + plane * H * W;
     float* out = y + plane * OH * OW;
@@ -58,7 +60,8 @@ Tensor max_pool2d(const Tensor& input, int kernel, int stride) {
     autograd::record(output, [input = input, output, argmax, planes, H, W, OH, OW]() mutable {
       const float* dy = output.grad();
       float* dx = input.grad();
-#pragma omp parallel for schedule(static) if (planes * OH * OW > 65536)
+      const int grad_threads = threads_for(planes * OH * OW, kParallelElements);
+#pragma omp parallel for schedule(static) num_threads(grad_threads) if (grad_threads > 1)
       for (int64_t plane = 0; plane < planes; ++plane)
         for (int64_t q = 0; q < OH * OW; ++q)
           dx[plane * H * W + (*argmax)[static_cast<std::size_t>(plane * OH * OW + q)]] +=

@@ -7,13 +7,11 @@
 
 #include "nn/autograd.h"
 #include "nn/ops.h"
+#include "nn/threads.h"
 
 namespace roadfuse::nn {
 
 namespace {
-
-// Copies of more floats than this are split over the threads (by batch image or row).
-constexpr int64_t kParallelCopy = int64_t{1} << 18;
 
 void require_nchw(const char* op, const Tensor& x) {
   if (!x.defined() || x.rank() != 4)
@@ -91,7 +89,8 @@ Tensor concat(const std::vector<Tensor>& inputs, int dim) {
     const int64_t row = t.size(d) * inner;
     const float* src = t.data();
     float* dst = output.data() + offset;
-#pragma omp parallel for schedule(static) if (outer * row > kParallelCopy)
+    const int threads = threads_for(outer * row, kParallelCopy);
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
     for (int64_t o = 0; o < outer; ++o) std::copy_n(src + o * row, row, dst + o * out_row);
     offsets.push_back(offset);
     offset += row;
@@ -106,7 +105,8 @@ Tensor concat(const std::vector<Tensor>& inputs, int dim) {
                          const int64_t row = t.size(d) * inner;
                          float* dx = t.grad();
                          const float* src = dy + offsets[i];
-#pragma omp parallel for schedule(static) if (outer * row > kParallelCopy)
+                         const int grad_threads = threads_for(outer * row, kParallelCopy);
+#pragma omp parallel for schedule(static) num_threads(grad_threads) if (grad_threads > 1)
                          for (int64_t o = 0; o < outer; ++o)
                            for (int64_t j = 0; j < row; ++j)
                              dx[o * row + j] += src[o * out_row + j];
@@ -127,14 +127,16 @@ Tensor slice_channels(const Tensor& x, int64_t begin, int64_t end) {
   Tensor output = Tensor::empty({N, end - begin, x.size(2), x.size(3)});
   const float* src = x.data();
   float* dst = output.data();
-#pragma omp parallel for schedule(static) if (N * width > kParallelCopy)
+  const int threads = threads_for(N * width, kParallelCopy);
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (int64_t n = 0; n < N; ++n)
     std::copy_n(src + (n * C + begin) * plane, width, dst + n * width);
   if (autograd::should_record({&x})) {
     autograd::record(output, [x = x, output, N, C, begin, plane, width]() mutable {
       const float* dy = output.grad();
       float* dx = x.grad();
-#pragma omp parallel for schedule(static) if (N * width > kParallelCopy)
+      const int grad_threads = threads_for(N * width, kParallelCopy);
+#pragma omp parallel for schedule(static) num_threads(grad_threads) if (grad_threads > 1)
       for (int64_t n = 0; n < N; ++n)
         for (int64_t j = 0; j < width; ++j) dx[(n * C + begin) * plane + j] += dy[n * width + j];
     });

@@ -7,6 +7,7 @@
 
 #include "nn/allocator.h"
 #include "nn/autograd.h"
+#include "nn/threads.h"
 
 namespace roadfuse::nn {
 
@@ -133,7 +134,8 @@ float* Tensor::grad() {
     const auto n = static_cast<int64_t>(impl_->grad.size());
     // Zero-filling a map-sized gradient is memory-bound: both threads' bandwidth helps.
     const int64_t chunk = int64_t{1} << 16;
-#pragma omp parallel for schedule(static) if (n > 4 * chunk)
+    const int threads = threads_for(n, kParallelCopy);
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
     for (int64_t begin = 0; begin < n; begin += chunk)
       std::fill_n(g + begin, std::min(chunk, n - begin), 0.0f);
   }

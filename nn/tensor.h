@@ -11,6 +11,8 @@
 #include <string>
 #include <vector>
 
+#include "nn/threads.h"  // threads_for(), which every op's parallel loop sizes its team with
+
 namespace roadfuse::nn {
 
 using Shape = std::vector<int64_t>;

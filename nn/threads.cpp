@@ -39,4 +39,6 @@ int num_threads() {
   return g_threads;
 }
 
+int threads_for(int64_t work, int64_t min_work) { return work < min_work ? 1 : num_threads(); }
+
 }  // namespace roadfuse::nn
