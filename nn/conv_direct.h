@@ -14,7 +14,8 @@
 
 namespace roadfuse::nn {
 
-// True when this build has the direct kernel (AVX-512) and g is a stride-1 conv2d.
+// True when this build has the direct kernel (AVX-512) and g is a stride-1 conv2d. Without
+// AVX-512 the functions below run the tiled kernels.
 bool conv2d_direct_supported(const ConvGeometry& g);
 
 void conv2d_forward_direct(const float* x, const float* w, const float* b, float* y,
@@ -22,8 +23,12 @@ void conv2d_forward_direct(const float* x, const float* w, const float* b, float
 // y = max(0, conv2d(x, w) + b).
 void conv2d_relu_forward_direct(const float* x, const float* w, const float* b, float* y,
                                 const ConvGeometry& g);
-// The input gradient through the direct kernel (a stride-1 conv of dy with the flipped
-// weight); the weight and bias gradients through the tiled kernels (nn/conv_fast.h).
+// db through add_bias_grad (nn/conv_fast.h). dw through the direct weight-gradient kernel of
+// nn/conv_direct.cpp (lanes over output channels; threads split each task's reduction rows, so
+// it does not depend on the thread count either), except below 64 reduction rows (C*K*K < 64: a
+// first conv's 1-4 input channels), where the tiled GEMM (conv2d_backward_tiled) measured faster.
+// dx through the direct kernel as a stride-1 conv of dy with the flipped weight, read in place,
+// except when padding > dilation*(K-1) (then dx is no such conv): conv2d_backward_tiled.
 void conv2d_backward_direct(const float* x, const float* w, const float* dy, float* dx, float* dw,
                             float* db, const ConvGeometry& g);
 

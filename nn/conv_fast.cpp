@@ -3,8 +3,9 @@
 // nn/conv_reference.cpp are the oracle they are tested against (tests/test_nn_fast_kernels.cpp).
 //
 // Parallelism: OpenMP over tasks (image x tile) with a static schedule, single-threaded GEMMs
-// inside (Eigen runs sequentially inside an OpenMP region). Weight-gradient partials are per
-// thread and summed in thread order, so results depend only on the thread count.
+// inside (Eigen runs sequentially inside an OpenMP region). A weight gradient either splits
+// dw's rows over the threads or sums per-thread partials in thread order (conv2d_weight_grad),
+// so results depend only on the thread count.
 #include <omp.h>
 
 #include <Eigen/Core>

@@ -5,7 +5,10 @@
 // conv2d_*_tiled: implicit GEMM over tiles of output rows. Each task unfolds only a tile
 // (about a megabyte) of the im2col matrix into a reused per-thread buffer and runs one
 // single-threaded GEMM on it, so no image-sized column matrix is ever materialised and the
-// tasks (batch x row tiles) keep both cores busy. Supports every geometry.
+// tasks (batch x row tiles) keep both cores busy. Supports every geometry: the dispatcher runs
+// it for every conv2d the direct kernels (nn/conv_direct.h) do not take, and the direct
+// backward hands it the weight gradient of layers with < 64 reduction rows (C*K*K) and the
+// input gradient when padding > dilation*(K-1).
 //
 // conv_transpose2d_*_gemm: the non-overlapping transposed conv (stride == K, no padding,
 // dilation 1, no output padding; the U-Net's 2x2 stride-2 up-convolution) is exactly a GEMM,

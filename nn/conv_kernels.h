@@ -2,8 +2,10 @@
 // Raw-buffer kernels behind conv2d and conv_transpose2d (nn/ops.h).
 //
 // The *_reference kernels (nn/conv_reference.cpp: im2col + Eigen GEMM) are the simple, obviously
-// right versions and stay as the test oracle. Fast kernels have the same signatures; the
-// dispatchers conv2d_forward / conv2d_backward / ... pick one for a geometry.
+// right versions: the test oracle, and what the dispatchers run for the transposed convs that
+// are no plain GEMM (stride != K, padding, ...). Fast kernels have the same signatures; the
+// dispatchers conv2d_forward / conv2d_backward / ... (nn/conv_dispatch.cpp) pick one for a
+// geometry.
 // Forward assigns `y`. Backward *adds* into dx, dw, db; any of them may be nullptr (not needed).
 #include <cstdint>
 
