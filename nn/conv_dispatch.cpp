@@ -2,9 +2,7 @@
 // Stride-1 conv2d runs on the direct AVX-512 kernels (nn/conv_direct.h) when the build has
 // AVX-512; every other conv2d geometry on the row-tiled implicit GEMM (nn/conv_fast.cpp).
 // Transposed convs other than the non-overlapping stride == K case fall back to the reference
-// kernels. Winograd F(2x2,3x3) (nn/conv_winograd.h) is tested but not dispatched: with its
-// scalar transforms it measured no faster than the tiled GEMM on the U-Net's shapes (2-core
-// Zen 5), and the direct kernel is 1.2-2x faster than that.
+// kernels.
 #include <Eigen/Core>
 #include <algorithm>
 
@@ -33,8 +31,8 @@ void conv2d_relu_forward(const float* x, const float* w, const float* b, float* 
 
 void mask_by_positive(float* grad, const float* y, float* db, int N, int channels,
                       int64_t pixels) {
-  const int threads =
-      int64_t{N} * channels * pixels > (int64_t{1} << 18) ? std::min(num_threads(), channels) : 1;
+  const int64_t work = int64_t{N} * channels * pixels;
+  const int threads = std::max(1, std::min(threads_for(work, kParallelCopy), channels));
   // By channel, so each bias entry is summed by one thread in a fixed order.
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (int c = 0; c < channels; ++c) {

@@ -5,7 +5,10 @@
 // conv2d_*_tiled: implicit GEMM over tiles of output rows. Each task unfolds only a tile
 // (about a megabyte) of the im2col matrix into a reused per-thread buffer and runs one
 // single-threaded GEMM on it, so no image-sized column matrix is ever materialised and the
-// tasks (batch x row tiles) keep both cores busy. Supports every geometry.
+// tasks (batch x row tiles) keep both cores busy. Supports every geometry: the dispatcher runs
+// it for every conv2d the direct kernels (nn/conv_direct.h) do not take, and the direct
+// backward hands it the weight gradient of layers with < 64 reduction rows (C*K*K) and the
+// input gradient when padding > dilation*(K-1).
 //
 // conv_transpose2d_*_gemm: the non-overlapping transposed conv (stride == K, no padding,
 // dilation 1, no output padding; the U-Net's 2x2 stride-2 up-convolution) is exactly a GEMM,
@@ -15,10 +18,6 @@
 
 namespace roadfuse::nn {
 
-// The thread count for `work` multiply-adds (or elements): 1 below about a million (a parallel
-// region would cost more than it saves), else num_threads(). Shared by the tiled and the
-// direct kernels.
-int threads_for(int64_t work);
 // db[o] += sum over batch and pixels of dy[n][o][:], each channel summed by one thread.
 void add_bias_grad(const float* dy, float* db, int N, int channels, int64_t pixels);
 
@@ -32,8 +31,8 @@ void conv2d_backward_tiled(const float* x, const float* w, const float* dy, floa
 
 // The stride-1 input gradient of conv2d as a forward conv: dx = conv(dy, w flipped and with
 // in/out swapped, padding dilation*(K-1) - padding). Fills `flipped` ([C, O, K, K]) and returns
-// that conv's geometry. Used by the tiled and the Winograd kernels (the direct kernel reads w
-// flipped in place and needs only the geometry).
+// that conv's geometry. Used by the tiled kernels (the direct kernel reads w flipped in place
+// and needs only the geometry).
 ConvGeometry input_grad_as_conv(const float* w, Buffer& flipped, const ConvGeometry& g);
 // The geometry of that conv alone (stride 1, padding dilation*(K-1) - padding).
 ConvGeometry input_grad_geometry(const ConvGeometry& g);
