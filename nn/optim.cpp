@@ -1,4 +1,5 @@
 #include "nn/optim.h"
+#include "nn/threads.h"
 
 #include <cmath>
 #include <set>

@@ -11,7 +11,6 @@
 #include <string>
 #include <vector>
 
-#include "nn/threads.h"  // threads_for(), which every op's parallel loop sizes its team with
 
 namespace roadfuse::nn {
 
