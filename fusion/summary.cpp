@@ -18,21 +18,15 @@ struct Builder {
   }
   // A 3x3 / 1x1 "same" conv; returns its output shape.
   nn::Shape conv(const std::string& name, const nn::Conv2d& c, const nn::Shape& in) {
-    const auto& o = c.options;
-    auto out_size = [&](int64_t v) {
-      return (v + 2 * o.padding - o.dilation * (c.kernel - 1) - 1) / o.stride + 1;
-    };
-    nn::Shape out = {1, c.out_channels, out_size(in[2]), out_size(in[3])};
+    nn::Shape out = {1, c.out_channels, nn::conv_output_size(in[2], c.kernel, c.options),
+                     nn::conv_output_size(in[3], c.kernel, c.options)};
     add(name, "Conv2d", out, c.parameter_count(),
         nn::numel_of(out) * c.in_channels * c.kernel * c.kernel);
     return out;
   }
   nn::Shape up(const std::string& name, const nn::ConvTranspose2d& c, const nn::Shape& in) {
-    const auto& o = c.options;
-    auto out_size = [&](int64_t v) {
-      return (v - 1) * o.stride - 2 * o.padding + o.dilation * (c.kernel - 1) + o.output_padding + 1;
-    };
-    nn::Shape out = {1, c.out_channels, out_size(in[2]), out_size(in[3])};
+    nn::Shape out = {1, c.out_channels, nn::conv_transpose_output_size(in[2], c.kernel, c.options),
+                     nn::conv_transpose_output_size(in[3], c.kernel, c.options)};
     add(name, "ConvTranspose2d", out, c.parameter_count(),
         nn::numel_of(in) * c.out_channels * c.kernel * c.kernel);
     return out;

@@ -59,9 +59,9 @@ ConvGeometry conv2d_geometry(const char* op, const Tensor& input, const Tensor& 
   g.stride = options.stride;
   g.padding = options.padding;
   g.dilation = options.dilation;
+  g.OH = static_cast<int>(conv_output_size(g.H, g.K, options));
+  g.OW = static_cast<int>(conv_output_size(g.W, g.K, options));
   const int span = g.dilation * (g.K - 1) + 1;
-  g.OH = (g.H + 2 * g.padding - span) / g.stride + 1;
-  g.OW = (g.W + 2 * g.padding - span) / g.stride + 1;
   if (g.H + 2 * g.padding < span || g.W + 2 * g.padding < span)
     fail(op, "input " + shape_str(input.shape()) + " with padding " + std::to_string(g.padding) +
                  " is smaller than the dilated kernel (" + std::to_string(span) + ")");
@@ -128,9 +128,8 @@ Tensor conv_transpose2d(const Tensor& input, const Tensor& weight, const Tensor&
   g.padding = options.padding;
   g.dilation = options.dilation;
   g.output_padding = options.output_padding;
-  const int span = g.dilation * (g.K - 1) + 1;
-  g.OH = (g.H - 1) * g.stride - 2 * g.padding + span + g.output_padding;
-  g.OW = (g.W - 1) * g.stride - 2 * g.padding + span + g.output_padding;
+  g.OH = static_cast<int>(conv_transpose_output_size(g.H, g.K, options));
+  g.OW = static_cast<int>(conv_transpose_output_size(g.W, g.K, options));
   if (g.OH <= 0 || g.OW <= 0)
     fail(op, "input " + shape_str(input.shape()) + " with padding " + std::to_string(g.padding) +
                  " gives an empty output (" + std::to_string(g.OH) + "x" + std::to_string(g.OW) +

@@ -27,7 +27,7 @@ void conv2d_backward_reference(const float* x, const float* w, const float* dy, 
                                float* dw, float* db, const ConvGeometry& g);
 
 // conv_transpose2d: x [N,C,H,W], w [C,O,K,K] (IOHW), b [O] or nullptr, y [N,O,OH,OW],
-// OH = (H-1)*stride - 2*padding + dilation*(K-1) + output_padding + 1.
+// OH = conv_transpose_output_size(H, K, options) (nn/ops.h).
 void conv_transpose2d_forward_reference(const float* x, const float* w, const float* b, float* y,
                                         const ConvGeometry& g);
 void conv_transpose2d_backward_reference(const float* x, const float* w, const float* dy,

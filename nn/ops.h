@@ -4,6 +4,7 @@
 //
 // Every op: forward assigns its output; when recording (autograd.h) its backward *adds* into
 // the gradients of the inputs that require grad. An undefined `bias` means no bias.
+#include <cstdint>
 #include <vector>
 
 #include "nn/tensor.h"
@@ -24,6 +25,18 @@ struct ConvTranspose2dOptions {
   int output_padding = 0;
   int dilation = 1;
 };
+
+// The output size along one spatial axis, PyTorch's formulas (the one place they are written):
+//   conv2d:           (size + 2*padding - dilation*(kernel-1) - 1) / stride + 1
+//   conv_transpose2d: (size - 1)*stride - 2*padding + dilation*(kernel-1) + output_padding + 1
+// They do not check that the input is large enough for the kernel (conv2d does).
+constexpr int64_t conv_output_size(int64_t size, int64_t kernel, const Conv2dOptions& o = {}) {
+  return (size + 2 * o.padding - o.dilation * (kernel - 1) - 1) / o.stride + 1;
+}
+constexpr int64_t conv_transpose_output_size(int64_t size, int64_t kernel,
+                                             const ConvTranspose2dOptions& o = {}) {
+  return (size - 1) * o.stride - 2 * o.padding + o.dilation * (kernel - 1) + o.output_padding + 1;
+}
 
 // --- convolution and pooling (nn/conv.cpp, nn/pool.cpp) ---
 Tensor conv2d(const Tensor& input, const Tensor& weight, const Tensor& bias,

@@ -58,17 +58,18 @@ std::string describe(const ConvGeometry& g) {
 
 ConvGeometry conv_geometry(int N, int C, int H, int W, int O, int K, int s, int p, int d) {
   ConvGeometry g{N, C, H, W, O, K, s, p, d, 0, 0, 0};
-  const int span = d * (K - 1) + 1;
-  g.OH = (H + 2 * p - span) / s + 1;
-  g.OW = (W + 2 * p - span) / s + 1;
+  const Conv2dOptions o{.stride = s, .padding = p, .dilation = d};
+  g.OH = static_cast<int>(conv_output_size(H, K, o));
+  g.OW = static_cast<int>(conv_output_size(W, K, o));
   return g;
 }
 
 ConvGeometry transpose_geometry(int N, int C, int H, int W, int O, int K, int s, int p, int d,
                                 int op) {
   ConvGeometry g{N, C, H, W, O, K, s, p, d, op, 0, 0};
-  g.OH = (H - 1) * s - 2 * p + d * (K - 1) + op + 1;
-  g.OW = (W - 1) * s - 2 * p + d * (K - 1) + op + 1;
+  const ConvTranspose2dOptions o{.stride = s, .padding = p, .output_padding = op, .dilation = d};
+  g.OH = static_cast<int>(conv_transpose_output_size(H, K, o));
+  g.OW = static_cast<int>(conv_transpose_output_size(W, K, o));
   return g;
 }
 

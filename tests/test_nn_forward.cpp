@@ -70,6 +70,18 @@ TEST_CASE("nn: conv2d of a tiny input by hand", "[nn][conv]") {
   CHECK(strided.to_vector() == std::vector<float>{12, 16, 24, 28});
 }
 
+TEST_CASE("nn: conv output sizes (PyTorch's values)", "[nn][conv]") {
+  CHECK(conv_output_size(7, 3, {.stride = 2, .padding = 1}) == 4);
+  CHECK(conv_output_size(10, 3, {.padding = 2, .dilation = 2}) == 10);
+  CHECK(conv_output_size(13, 5, {.stride = 2, .padding = 2}) == 7);
+  CHECK(conv_output_size(128, 1) == 128);
+  CHECK(conv_output_size(2, 3) == 0);  // too small: the caller checks
+  CHECK(conv_transpose_output_size(8, 2, {.stride = 2}) == 16);
+  CHECK(conv_transpose_output_size(4, 3, {.stride = 2, .padding = 1, .output_padding = 1}) == 8);
+  CHECK(conv_transpose_output_size(5, 4, {.stride = 2, .padding = 1}) == 10);
+  CHECK(conv_transpose_output_size(5, 3, {.dilation = 2}) == 9);
+}
+
 TEST_CASE("nn: conv2d and the reference kernel match a naive loop", "[nn][conv]") {
   struct Geometry {
     int N, C, H, W, O, K, stride, padding, dilation;
@@ -87,8 +99,9 @@ TEST_CASE("nn: conv2d and the reference kernel match a naive loop", "[nn][conv]"
     const Tensor w = random_tensor({t.O, t.C, t.K, t.K}, rng);
     const Tensor b = t.bias ? random_tensor({t.O}, rng) : Tensor();
     const Tensor y = conv2d(x, w, b, {t.stride, t.padding, t.dilation});
-    const int64_t OH = (t.H + 2 * t.padding - t.dilation * (t.K - 1) - 1) / t.stride + 1;
-    const int64_t OW = (t.W + 2 * t.padding - t.dilation * (t.K - 1) - 1) / t.stride + 1;
+    const Conv2dOptions o{t.stride, t.padding, t.dilation};
+    const int64_t OH = conv_output_size(t.H, t.K, o);
+    const int64_t OW = conv_output_size(t.W, t.K, o);
     REQUIRE(y.shape() == Shape{t.N, t.O, OH, OW});
     const auto expected = naive_conv2d(x, w, b, t.stride, t.padding, t.dilation, OH, OW);
 

@@ -52,8 +52,8 @@ Tensor conv2d_via_reference(const Tensor& x, const Tensor& w, const Tensor& b,
   g.stride = o.stride;
   g.padding = o.padding;
   g.dilation = o.dilation;
-  g.OH = (g.H + 2 * g.padding - g.dilation * (g.K - 1) - 1) / g.stride + 1;
-  g.OW = (g.W + 2 * g.padding - g.dilation * (g.K - 1) - 1) / g.stride + 1;
+  g.OH = static_cast<int>(conv_output_size(g.H, g.K, o));
+  g.OW = static_cast<int>(conv_output_size(g.W, g.K, o));
   Tensor y = Tensor::empty({g.N, g.O, g.OH, g.OW});
   conv2d_forward_reference(x.data(), w.data(), b.defined() ? b.data() : nullptr, y.data(), g);
   if (autograd::should_record({&x, &w, &b})) {
@@ -78,8 +78,8 @@ Tensor conv_transpose2d_via_reference(const Tensor& x, const Tensor& w, const Te
   g.padding = o.padding;
   g.dilation = o.dilation;
   g.output_padding = o.output_padding;
-  g.OH = (g.H - 1) * g.stride - 2 * g.padding + g.dilation * (g.K - 1) + g.output_padding + 1;
-  g.OW = (g.W - 1) * g.stride - 2 * g.padding + g.dilation * (g.K - 1) + g.output_padding + 1;
+  g.OH = static_cast<int>(conv_transpose_output_size(g.H, g.K, o));
+  g.OW = static_cast<int>(conv_transpose_output_size(g.W, g.K, o));
   Tensor y = Tensor::empty({g.N, g.O, g.OH, g.OW});
   conv_transpose2d_forward_reference(x.data(), w.data(), b.defined() ? b.data() : nullptr, y.data(),
                                      g);
