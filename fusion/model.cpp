@@ -114,16 +114,36 @@ std::pair<int64_t, int64_t> FusionModel::padded_size(int64_t height, int64_t wid
   return {up(height), up(width)};
 }
 
-nn::Tensor FusionModel::forward(const nn::Tensor& input) { return run(input, nullptr); }
+nn::Tensor FusionModel::forward(const nn::Tensor& input) { return run(input, {}); }
+
+nn::Tensor FusionModel::forward(const nn::Tensor& input, nn::ForwardObserver& observer) {
+  return run(input, nn::ForwardScope(observer));
+}
+
+namespace {
+// forward_trace's observer: keeps the output of every block under its path.
+class ActivationRecorder final : public nn::ForwardObserver {
+ public:
+  explicit ActivationRecorder(std::map<std::string, nn::Tensor>& activations)
+      : activations_(activations) {}
+  void module_output(const std::string& path, const nn::Tensor& output) override {
+    activations_[path] = output;
+  }
+
+ private:
+  std::map<std::string, nn::Tensor>& activations_;
+};
+}  // namespace
 
 FusionModel::Trace FusionModel::forward_trace(const nn::Tensor& input) {
   Trace trace;
-  trace.logits = run(input, &trace.activations);
+  ActivationRecorder recorder(trace.activations);
+  trace.logits = forward(input, recorder);
   trace.activations["logits"] = trace.logits;
   return trace;
 }
 
-nn::Tensor FusionModel::run(const nn::Tensor& input, std::map<std::string, nn::Tensor>* acts) {
+nn::Tensor FusionModel::run(const nn::Tensor& input, const nn::ForwardScope& scope) {
   if (!input.defined() || input.rank() != 4 || input.size(1) != input_channels_) {
     std::string names;
     for (std::size_t i = 0; i < modalities_.size(); ++i) names += (i ? "+" : "") + modalities_[i];
@@ -131,48 +151,68 @@ nn::Tensor FusionModel::run(const nn::Tensor& input, std::map<std::string, nn::T
                              ", H, W] (" + names + "), got " +
                              (input.defined() ? nn::shape_str(input.shape()) : "no tensor"));
   }
+  scope.op("input", "Input", input);
   const int64_t height = input.size(2), width = input.size(3);
   auto [padded_h, padded_w] = padded_size(height, width);
+  const bool padded = padded_h != height || padded_w != width;
   nn::Tensor x = input;
-  if (padded_h != height || padded_w != width)
+  if (padded) {
     x = nn::pad2d(input, 0, static_cast<int>(padded_h - height), 0,
                   static_cast<int>(padded_w - width), padding_);
+    scope.op("pad", "Pad2d", x, "bottom/right");
+  }
 
+  // The observer's paths follow the module tree: "streams.<name>" is stream_dict_'s child.
+  const nn::ForwardScope streams = scope.child("streams");
   const std::size_t n = streams_.size();
   std::vector<UNetStream::Encoded> encoded(n);
   for (std::size_t s = 0; s < n; ++s) {
     const StreamPlan& sp = plan_.streams[s];
-    nn::Tensor stream_input = (sp.channel_begin == 0 && sp.channel_end == input_channels_)
-                                  ? x
-                                  : nn::slice_channels(x, sp.channel_begin, sp.channel_end);
-    encoded[s] = streams_[s]->encode(stream_input, dropout_rng_);
-    if (acts) {
-      const std::string prefix = "streams." + sp.name + ".";
-      for (std::size_t l = 0; l < encoded[s].skips.size(); ++l)
-        (*acts)[prefix + "enc." + std::to_string(l)] = encoded[s].skips[l];
-      (*acts)[prefix + "bottleneck"] = encoded[s].bottleneck;
-    }
+    const nn::ForwardScope at = streams.child(sp.name);
+    const bool all_channels = sp.channel_begin == 0 && sp.channel_end == input_channels_;
+    nn::Tensor stream_input =
+        all_channels ? x : nn::slice_channels(x, sp.channel_begin, sp.channel_end);
+    if (at && !all_channels)
+      at.op("input", "Slice", stream_input,
+            "channels " + std::to_string(sp.channel_begin) + ".." + std::to_string(sp.channel_end));
+    encoded[s] = streams_[s]->encode(stream_input, dropout_rng_, at);
   }
 
   std::vector<nn::Tensor> last_maps;
   for (std::size_t s = 0; s < n; ++s) {
     const StreamPlan& sp = plan_.streams[s];
+    const nn::ForwardScope at = streams.child(sp.name);
     const auto& own = encoded[s].skips;
     const auto& routed = encoded[sp.skip_source].skips;
     nn::Tensor h = encoded[s].bottleneck;
     for (int block = 0; block < depth_; ++block) {
       const int level = depth_ - 1 - block;
-      nn::Tensor skip = plan_.skip_merge == SkipMerge::Add ? nn::add(own[level], routed[level])
-                                                          : routed[level];
-      h = streams_[s]->decode(block, h, skip);
-      if (acts) (*acts)["streams." + sp.name + ".dec." + std::to_string(block)] = h;
+      // The skip is merged between the upsampling and the concat (the order a summary lists).
+      nn::Tensor upsampled = streams_[s]->upsample(block, h, at);
+      std::string from;  // the skip's origin, for the observer only
+      if (at)
+        from = "streams." + plan_.streams[sp.skip_source].name + ".enc." + std::to_string(level);
+      nn::Tensor skip = routed[level];
+      if (plan_.skip_merge == SkipMerge::Add) {
+        skip = nn::add(own[level], routed[level]);
+        if (at) {
+          const std::string own_name = at.path() + ".enc." + std::to_string(level);
+          at.child("dec").child(block).op("skip_add", "Add", skip, own_name + " + " + from);
+          from = "the sum";
+        }
+      }
+      h = streams_[s]->decode(block, upsampled, skip, at, from);
     }
     last_maps.push_back(h);
   }
   nn::Tensor fused = n == 1 ? last_maps.front() : nn::concat(last_maps, 1);
+  if (n > 1) scope.op("fuse", "Concat", fused, "last decoder maps");
   nn::Tensor logits = head_->forward(fused);
-  if (padded_h != height || padded_w != width)
+  scope.conv("head", *head_, logits);
+  if (padded) {
     logits = nn::crop2d(logits, 0, 0, static_cast<int>(height), static_cast<int>(width));
+    scope.op("crop", "Crop2d", logits);
+  }
   return logits;
 }
 

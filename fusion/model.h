@@ -22,6 +22,7 @@
 
 #include "fusion/unet.h"
 #include "nn/module.h"
+#include "nn/observer.h"
 #include "nn/ops.h"
 #include "nn/rng.h"
 
@@ -59,6 +60,12 @@ class FusionModel : public nn::Module {
 
   // input [N, input_channels(), H, W], channels = data.inputs in order; returns logits [N,1,H,W].
   nn::Tensor forward(const nn::Tensor& input);
+  // The same forward (same values), reporting every layer it runs, in order, to `observer`
+  // (nn/observer.h; fusion/summary.h builds the model summary from it): "input", "pad",
+  // "streams.<name>.input" (the channel slice), the layers of each stream (fusion/unet.h) with
+  // "streams.<name>.dec.<i>.skip_add" for cross_add, "fuse", "head" and "crop"; and the outputs
+  // of the blocks, the maps forward_trace keeps.
+  nn::Tensor forward(const nn::Tensor& input, nn::ForwardObserver& observer);
 
   // The forward pass keeping the intermediate maps, keyed "streams.<name>.enc.<i>",
   // "streams.<name>.bottleneck", "streams.<name>.dec.<i>" (at the padded size) and "logits".
@@ -84,7 +91,7 @@ class FusionModel : public nn::Module {
   const nn::Rng& dropout_rng() const { return dropout_rng_; }
 
  private:
-  nn::Tensor run(const nn::Tensor& input, std::map<std::string, nn::Tensor>* activations);
+  nn::Tensor run(const nn::Tensor& input, const nn::ForwardScope& scope);
 
   nlohmann::json config_;
   FusionPlan plan_;

@@ -24,15 +24,37 @@ ConvBlock::ConvBlock(int in, int out, bool batch_norm, nn::Rng& rng, int upsampl
   if (batch_norm) bn2 = register_module("bn2", std::make_shared<nn::BatchNorm2d>(out));
 }
 
-nn::Tensor ConvBlock::forward(const nn::Tensor& x) {
-  // Without batch norm each conv + ReLU is one fused op, which keeps no pre-activation map.
-  nn::Tensor h = bn1 ? nn::relu(bn1->forward(conv1->forward(x))) : conv1->forward_relu(x);
-  return bn2 ? nn::relu(bn2->forward(conv2->forward(h))) : conv2->forward_relu(h);
+namespace {
+
+// conv -> [bn] -> relu. Without batch norm the conv + ReLU is one fused op, which keeps no
+// pre-activation map.
+nn::Tensor conv_bn_relu(const nn::Conv2d& conv, nn::BatchNorm2d* bn, const nn::Tensor& x,
+                        const nn::ForwardScope& scope, std::string_view conv_name,
+                        std::string_view bn_name) {
+  if (!bn) {
+    nn::Tensor y = conv.forward_relu(x);
+    scope.conv(conv_name, conv, y);
+    return y;
+  }
+  nn::Tensor c = conv.forward(x);
+  scope.conv(conv_name, conv, c);
+  nn::Tensor normalized = bn->forward(c);
+  scope.batch_norm(bn_name, *bn, normalized);
+  return nn::relu(normalized);
 }
 
-nn::Tensor ConvBlock::upsample(const nn::Tensor& x) const {
+}  // namespace
+
+nn::Tensor ConvBlock::forward(const nn::Tensor& x, const nn::ForwardScope& scope) {
+  nn::Tensor h = conv_bn_relu(*conv1, bn1.get(), x, scope, "conv1", "bn1");
+  return conv_bn_relu(*conv2, bn2.get(), h, scope, "conv2", "bn2");
+}
+
+nn::Tensor ConvBlock::upsample(const nn::Tensor& x, const nn::ForwardScope& scope) const {
   if (!up) throw std::logic_error("ConvBlock::upsample on a block without an up layer");
-  return up->forward(x);
+  nn::Tensor y = up->forward(x);
+  scope.conv_transpose("up", *up, x, y);
+  return y;
 }
 
 UNetStream::UNetStream(const StreamOptions& options, nn::Rng& rng) : options_(options) {
@@ -62,24 +84,43 @@ UNetStream::UNetStream(const StreamOptions& options, nn::Rng& rng) : options_(op
   }
 }
 
-UNetStream::Encoded UNetStream::encode(const nn::Tensor& x, nn::Rng& dropout_rng) {
+UNetStream::Encoded UNetStream::encode(const nn::Tensor& x, nn::Rng& dropout_rng,
+                                       const nn::ForwardScope& scope) {
   Encoded out;
   nn::Tensor h = x;
+  const nn::ForwardScope enc = scope.child("enc");
   for (std::size_t level = 0; level < enc_->size(); ++level) {
-    h = (*enc_)[level].forward(h);
+    const nn::ForwardScope block = enc.child(static_cast<int64_t>(level));
+    h = (*enc_)[level].forward(h, block);
+    block.output(h);
     out.skips.push_back(h);
     h = nn::max_pool2d(h, 2);
+    block.op("pool", "MaxPool2d", h);
   }
-  h = bottleneck_->forward(h);
-  if (options_.dropout > 0.0f) h = nn::dropout(h, options_.dropout, is_training(), dropout_rng);
+  const nn::ForwardScope bottleneck = scope.child("bottleneck");
+  h = bottleneck_->forward(h, bottleneck);
+  if (options_.dropout > 0.0f) {
+    h = nn::dropout(h, options_.dropout, is_training(), dropout_rng);
+    bottleneck.op("dropout", "Dropout", h);
+  }
+  bottleneck.output(h);
   out.bottleneck = h;
   return out;
 }
 
-nn::Tensor UNetStream::decode(int block, const nn::Tensor& below, const nn::Tensor& skip) {
-  ConvBlock& b = (*dec_)[block];
-  nn::Tensor upsampled = b.upsample(below);
-  return b.forward(nn::concat({upsampled, skip}, 1));
+nn::Tensor UNetStream::upsample(int block, const nn::Tensor& below,
+                                const nn::ForwardScope& scope) {
+  return (*dec_)[block].upsample(below, scope.child("dec").child(block));
+}
+
+nn::Tensor UNetStream::decode(int block, const nn::Tensor& upsampled, const nn::Tensor& skip,
+                              const nn::ForwardScope& scope, std::string_view skip_from) {
+  const nn::ForwardScope at = scope.child("dec").child(block);
+  nn::Tensor merged = nn::concat({upsampled, skip}, 1);
+  if (at) at.op("concat", "Concat", merged, "skip: " + std::string(skip_from));
+  nn::Tensor h = (*dec_)[block].forward(merged, at);
+  at.output(h);
+  return h;
 }
 
 }  // namespace roadfuse::fusion

@@ -12,13 +12,19 @@
 // The stream does not pad: its input H and W must be divisible by 2^depth (FusionModel pads).
 // How a decoder's skip is chosen and merged is the model's business (fusion/model.h): the stream
 // only encodes and decodes one block at a time.
+//
+// Given an observed ForwardScope (nn/observer.h) at the stream's path, the forward reports every
+// layer it runs under the names above (plus enc.<i>.pool, bottleneck.dropout, dec.<i>.concat)
+// and the output of every block (enc.<i> before its pool, bottleneck after its dropout, dec.<i>).
 #include <memory>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
 #include "nn/layers.h"
 #include "nn/module.h"
+#include "nn/observer.h"
 
 namespace roadfuse::fusion {
 
@@ -52,9 +58,10 @@ class ConvBlock : public nn::Module {
  public:
   ConvBlock(int in_channels, int out_channels, bool batch_norm, nn::Rng& rng,
             int upsample_from = 0);
-  // x -> conv1 -> [bn1] -> relu -> conv2 -> [bn2] -> relu
-  nn::Tensor forward(const nn::Tensor& x);
-  nn::Tensor upsample(const nn::Tensor& x) const;  // the "up" layer (decoder blocks only)
+  // x -> conv1 -> [bn1] -> relu -> conv2 -> [bn2] -> relu; `scope` is the block's.
+  nn::Tensor forward(const nn::Tensor& x, const nn::ForwardScope& scope = {});
+  // The "up" layer (decoder blocks only).
+  nn::Tensor upsample(const nn::Tensor& x, const nn::ForwardScope& scope = {}) const;
 
   std::shared_ptr<nn::ConvTranspose2d> up;  // null in encoder blocks and the bottleneck
   std::shared_ptr<nn::Conv2d> conv1, conv2;
@@ -82,13 +89,19 @@ class UNetStream : public nn::Module {
 
   // Runs the encoder blocks (their outputs before pooling are the skips, shallowest first)
   // and the bottleneck. `dropout_rng` is used only when training with dropout > 0.
+  // `scope` (here and below) is the stream's ("streams.rgb").
   struct Encoded {
     std::vector<nn::Tensor> skips;  // skips[level], level 0 = full resolution
     nn::Tensor bottleneck;
   };
-  Encoded encode(const nn::Tensor& x, nn::Rng& dropout_rng);
-  // Decoder block i: up(below), concat [up, skip] along channels, two convs.
-  nn::Tensor decode(int block, const nn::Tensor& below, const nn::Tensor& skip);
+  Encoded encode(const nn::Tensor& x, nn::Rng& dropout_rng, const nn::ForwardScope& scope = {});
+  // Decoder block i in two steps, so that the model can merge the skip in between:
+  // upsample() runs the block's "up" layer on `below` (the bottleneck or the block before);
+  // decode() concatenates [upsampled, skip] along channels and runs the two convs.
+  // `skip_from` is the observer's note on the skip ("streams.adi.enc.3").
+  nn::Tensor upsample(int block, const nn::Tensor& below, const nn::ForwardScope& scope = {});
+  nn::Tensor decode(int block, const nn::Tensor& upsampled, const nn::Tensor& skip,
+                    const nn::ForwardScope& scope = {}, std::string_view skip_from = {});
 
   ModuleList<ConvBlock>& encoder() { return *enc_; }
   ConvBlock& bottleneck() { return *bottleneck_; }

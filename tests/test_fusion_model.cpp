@@ -3,6 +3,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -11,6 +12,7 @@
 #include "fusion/model.h"
 #include "fusion/summary.h"
 #include "nn/autograd.h"
+#include "nn/observer.h"
 #include "nn/ops.h"
 #include "nn/rng.h"
 #include "nn/threads.h"
@@ -291,6 +293,39 @@ TEST_CASE("fusion: the same seed builds the same weights", "[fusion][model]") {
   with_dropout["model"]["dropout"] = 0.5;
   FusionModel d(with_dropout);
   for (auto& [name, t] : d.state_dict()) CHECK(max_abs_diff(t, sa.at(name)) == 0.0);
+}
+
+TEST_CASE("fusion: an observed forward reports its layers and computes the same logits",
+          "[fusion][model]") {
+  struct Recorder : nn::ForwardObserver {
+    std::vector<std::string> layers, modules;
+    void layer(const std::string& path, std::string_view type, const nn::Tensor& output,
+               int64_t params, int64_t macs, std::string_view note) override {
+      layers.push_back(path + " " + std::string(type) + " " + nn::shape_str(output.shape()));
+    }
+    void module_output(const std::string& path, const nn::Tensor& output) override {
+      modules.push_back(path);
+    }
+  };
+  nn::NoGradGuard no_grad;
+  FusionModel model(make_config("cross_add", {"rgb", "adi"}, 4, 2, true));
+  model.eval();
+  nn::Tensor x = random_input(2, 4, 13, 17, 8);
+  Recorder recorder;
+  nn::Tensor observed = model.forward(x, recorder);
+  CHECK(max_abs_diff(observed, model.forward(x)) == 0.0);
+  REQUIRE(recorder.layers.size() > 4);
+  CHECK(recorder.layers[0] == "input Input [2, 4, 13, 17]");
+  CHECK(recorder.layers[1] == "pad Pad2d [2, 4, 16, 20]");
+  CHECK(recorder.layers[2] == "streams.rgb.input Slice [2, 3, 16, 20]");
+  CHECK(recorder.layers[3] == "streams.rgb.enc.0.conv1 Conv2d [2, 4, 16, 20]");
+  CHECK(recorder.layers.back() == "crop Crop2d [2, 1, 13, 17]");
+  // The blocks' outputs, which forward_trace keeps.
+  const std::vector<std::string> rgb_modules(recorder.modules.begin(),
+                                             recorder.modules.begin() + 3);
+  CHECK(rgb_modules ==
+        std::vector<std::string>{"streams.rgb.enc.0", "streams.rgb.enc.1", "streams.rgb.bottleneck"});
+  CHECK(recorder.modules.size() == 2 * (2 + 1 + 2));
 }
 
 TEST_CASE("fusion: the summary lists every layer and sums to the model", "[fusion][summary]") {
