@@ -1,11 +1,13 @@
 #pragma once
-// A model summary computed analytically from shapes (the model is never run): every layer's
-// output shape, parameter count and multiply-accumulates for one image.
+// A model summary: every layer's output shape, parameter count and multiply-accumulates for one
+// image, as the model's own forward reports them (FusionModel::forward with an observer), so a
+// topology is described once, by its forward.
 //
 // MACs count the multiply-accumulates of the convolutions only, as ptflops/thop do for them:
 //   conv2d:           out_elems * C_in * k * k
 //   conv_transpose2d: in_elems * C_out * k * k
-// Bias adds, batch norm, ReLU, pooling, concat and pad/crop are listed with 0 MACs.
+// Bias adds, batch norm, pooling, concat and pad/crop are listed with 0 MACs; ReLUs are not
+// listed.
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -32,8 +34,10 @@ struct Summary {
   int64_t total_macs = 0;
 };
 
-// The layers of `model` for one [1, C, height, width] input.
-Summary summarize(const FusionModel& model, int64_t height, int64_t width);
+// The layers of `model` for one [1, C, height, width] input: runs one forward of zeros, in eval
+// mode and without gradients (no weight, statistic or random state changes), and leaves the
+// model in the training mode it was in.
+Summary summarize(FusionModel& model, int64_t height, int64_t width);
 
 // A fixed-width table with totals ("31,032,321 parameters, 39.17 GMAC per 128x416 image").
 std::string format_summary(const Summary& summary);

@@ -21,8 +21,8 @@ const roadfuse::cli::Registrar reg{"summary", 30, [](CLI::App& app) {
   auto* cmd = app.add_subcommand(
       "summary",
       "Print the model a config builds: every layer with its output shape, parameter count and\n"
-      "multiply-accumulates for one image (computed from the shapes; the model is not run), and\n"
-      "the totals. The input size defaults to data.height x data.width.\n"
+      "multiply-accumulates for one image (from one forward of a zero image), and the totals.\n"
+      "The input size defaults to data.height x data.width.\n"
       "Example: roadfuse summary configs/thesis/early_rgb_adi.json --height 128 --width 416");
   cmd->add_option("config", a->config, "Config file (JSON, see docs/CONFIG.md)")->required();
   cmd->add_option("--set", a->overrides, "Override a config key: --set model.base=32 (repeatable)");
