@@ -341,7 +341,7 @@ TEST_CASE("config: every config in configs/ loads and builds", "[train][config]"
     RunConfig c;
     REQUIRE_NOTHROW(c = load_run_config(file));
     // Building allocates every weight: build the configured model only at small widths, and
-    // at base 64 check the architecture through the analytic summary of a base-4 twin.
+    // at base 64 check the architecture through the summary of a base-4 twin.
     const int base = c.model.base;
     roadfuse::fusion::ModelOptions small = c.model;
     small.base = std::min(base, 4);
