@@ -3,11 +3,13 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <functional>
 #include <limits>
 #include <optional>
 #include <set>
 #include <sstream>
 #include <stdexcept>
+#include <type_traits>
 
 #include "data/modality.h"
 #include "nn/atomic_file.h"
@@ -19,7 +21,11 @@ namespace fs = std::filesystem;
 
 namespace {
 
-// --- the schema: one tree, holding types, defaults and allowed values ---
+// --- the schema: one tree, holding types, allowed values and where each value goes ---
+//
+// Each leaf is bound to the field of RunConfig it fills: its default is that field's value in a
+// default-constructed RunConfig, and to_run_config() stores the checked JSON value there. So an
+// option is one struct field (with its default) plus one entry here.
 
 enum class Kind { Object, String, Int, Number, Bool, StringArray, IntArray, NumberPair };
 
@@ -31,6 +37,7 @@ struct Field {
   bool min_exclusive = false;
   bool max_exclusive = false;
   std::vector<std::pair<std::string, Field>> children;  // Object only, in documented order
+  std::function<void(RunConfig&, const json&)> assign;  // leaves: stores a checked value
 
   const Field* child(const std::string& name) const {
     for (const auto& [key, field] : children)
@@ -39,143 +46,157 @@ struct Field {
   }
 };
 
+// Every integer is read into a 32-bit int (or a seed), so one without a smaller bound is bounded
+// by INT32_MAX: a value that would wrap when narrowed is an error, not a different number.
+constexpr double kIntMax = std::numeric_limits<int32_t>::max();
+
+const RunConfig& defaults() {
+  static const RunConfig d;
+  return d;
+}
+
+// A leaf bound to the field `at` returns (`at` is a captureless lambda RunConfig& -> T&).
+template <class Access>
+Field bound(Kind kind, Access at) {
+  using T = std::remove_reference_t<decltype(at(std::declval<RunConfig&>()))>;
+  Field f;
+  f.kind = kind;
+  RunConfig d = defaults();
+  f.default_value = at(d);
+  f.assign = [at](RunConfig& r, const json& v) { at(r) = v.get<T>(); };
+  return f;
+}
+
+// The field a leaf fills, e.g. AT(data.height).
+#define AT(member) [](RunConfig& r) -> auto& { return r.member; }
+
 Field object(std::vector<std::pair<std::string, Field>> children) {
   Field f;
   f.kind = Kind::Object;
   f.children = std::move(children);
   return f;
 }
-Field string_field(std::string def, std::vector<std::string> choices = {}) {
-  Field f;
-  f.kind = Kind::String;
-  f.default_value = std::move(def);
+template <class Access>
+Field string_field(Access at, std::vector<std::string> choices = {}) {
+  Field f = bound(Kind::String, at);
   f.choices = std::move(choices);
   return f;
 }
-// Every integer is read into a 32-bit int (or a seed), so one without a smaller bound is bounded
-// by INT32_MAX: a value that would wrap when narrowed is an error, not a different number.
-constexpr double kIntMax = std::numeric_limits<int32_t>::max();
-
-Field int_field(int64_t def, std::optional<double> min = {}, std::optional<double> max = {}) {
-  Field f;
-  f.kind = Kind::Int;
-  f.default_value = def;
+template <class Access>
+Field int_field(Access at, std::optional<double> min = {}, std::optional<double> max = {}) {
+  Field f = bound(Kind::Int, at);
   f.min = min;
   f.max = max;
   return f;
 }
-Field number_field(double def, std::optional<double> min = {}, std::optional<double> max = {},
+template <class Access>
+Field number_field(Access at, std::optional<double> min = {}, std::optional<double> max = {},
                    bool min_exclusive = false, bool max_exclusive = false) {
-  Field f;
-  f.kind = Kind::Number;
-  f.default_value = def;
+  Field f = bound(Kind::Number, at);
   f.min = min;
   f.max = max;
   f.min_exclusive = min_exclusive;
   f.max_exclusive = max_exclusive;
   return f;
 }
-Field bool_field(bool def) {
-  Field f;
-  f.kind = Kind::Bool;
-  f.default_value = def;
-  return f;
+template <class Access>
+Field bool_field(Access at) {
+  return bound(Kind::Bool, at);
 }
 
-// The defaults are those of the option structs (a default-constructed RunConfig), so each lives
-// in one place.
 const Field& schema() {
   static const Field root = [] {
-    const RunConfig d;
-    const data::DataOptions& dd = d.data;
-    const fusion::ModelOptions& dm = d.model;
-    const TrainSettings& dt = d.train;
-    const nn::OptimizerOptions& opt = dt.optimizer;
-
-    Field inputs;
-    inputs.kind = Kind::StringArray;
-    inputs.default_value = dd.inputs;
+    Field inputs = bound(Kind::StringArray, AT(data.inputs));
     inputs.choices = data::modality_names();
 
-    Field routing;
-    routing.kind = Kind::IntArray;
-    routing.default_value = dm.skip_routing;
+    Field routing = bound(Kind::IntArray, AT(model.skip_routing));
 
     Field betas;
     betas.kind = Kind::NumberPair;
-    betas.default_value = json::array({opt.beta1, opt.beta2});
+    betas.default_value = json::array({defaults().train.optimizer.beta1, defaults().train.optimizer.beta2});
     betas.min = 0.0;
     betas.max = 1.0;
     betas.max_exclusive = true;
+    betas.assign = [](RunConfig& r, const json& v) {
+      r.train.optimizer.beta1 = v.at(0).get<double>();
+      r.train.optimizer.beta2 = v.at(1).get<double>();
+    };
 
-    std::string padding;
-    for (const auto& name : fusion::padding_names())
-      if (fusion::padding_mode(name) == dm.padding) padding = name;
+    Field padding;
+    padding.kind = Kind::String;
+    padding.choices = fusion::padding_names();
+    for (const auto& name : padding.choices)
+      if (fusion::padding_mode(name) == defaults().model.padding) padding.default_value = name;
+    padding.assign = [](RunConfig& r, const json& v) {
+      r.model.padding = fusion::padding_mode(v.get<std::string>());
+    };
 
     Field data = object({
-        {"root", string_field(dd.root)},
+        {"root", string_field(AT(data.root))},
         {"inputs", inputs},
-        {"height", int_field(dd.height, 1, 8192)},
-        {"width", int_field(dd.width, 1, 8192)},
-        {"cache_dir", string_field(dd.cache_dir)},
-        {"seed", int_field(dd.split.seed, 0)},
-        {"test_frames", int_field(dd.split.test_frames, 0)},
-        {"folds", int_field(dd.split.folds, 2, 100)},
-        {"val_fraction", number_field(dd.split.val_fraction, 0.0, 1.0, true, true)},
-        {"max_frames", int_field(dd.split.max_frames, 0)},
+        {"height", int_field(AT(data.height), 1, 8192)},
+        {"width", int_field(AT(data.width), 1, 8192)},
+        {"cache_dir", string_field(AT(data.cache_dir))},
+        {"seed", int_field(AT(data.split.seed), 0)},
+        {"test_frames", int_field(AT(data.split.test_frames), 0)},
+        {"folds", int_field(AT(data.split.folds), 2, 100)},
+        {"val_fraction", number_field(AT(data.split.val_fraction), 0.0, 1.0, true, true)},
+        {"max_frames", int_field(AT(data.split.max_frames), 0)},
         {"augment", object({
-                        {"mode", string_field(dd.augment.mode, {"offline", "online", "none"})},
-                        {"copies", int_field(dd.augment.copies, 1, 1000)},
-                        {"mirror", bool_field(dd.augment.mirror)},
-                        {"elastic_alpha", number_field(dd.augment.elastic_alpha, 0.0)},
-                        {"elastic_sigma", number_field(dd.augment.elastic_sigma, 0.0, {}, true)},
-                        {"brightness", number_field(dd.augment.brightness, 0.0, 1.0)},
-                        {"contrast", number_field(dd.augment.contrast, 0.0, 1.0, false, true)},
+                        {"mode", string_field(AT(data.augment.mode), {"offline", "online", "none"})},
+                        {"copies", int_field(AT(data.augment.copies), 1, 1000)},
+                        {"mirror", bool_field(AT(data.augment.mirror))},
+                        {"elastic_alpha", number_field(AT(data.augment.elastic_alpha), 0.0)},
+                        {"elastic_sigma", number_field(AT(data.augment.elastic_sigma), 0.0, {}, true)},
+                        {"brightness", number_field(AT(data.augment.brightness), 0.0, 1.0)},
+                        {"contrast", number_field(AT(data.augment.contrast), 0.0, 1.0, false, true)},
                     })},
         {"lidar", object({
-                      {"adi_radius", int_field(dd.lidar.adi_radius, 1, 64)},
+                      {"adi_radius", int_field(AT(data.lidar.adi_radius), 1, 64)},
                       {"alt_clip_percentile",
-                       number_field(dd.lidar.alt_clip_percentile, 0.0, 100.0, false, true)},
+                       number_field(AT(data.lidar.alt_clip_percentile), 0.0, 100.0, false, true)},
                   })},
     });
     Field model = object({
-        {"topology", string_field(dm.topology, fusion::topology_names())},
-        {"depth", int_field(dm.depth, 1, 6)},
-        {"base", int_field(dm.base, 1, 512)},
-        {"batch_norm", bool_field(dm.batch_norm)},
-        {"dropout", number_field(dm.dropout, 0.0, 1.0, false, true)},
-        {"padding", string_field(padding, fusion::padding_names())},
+        {"topology", string_field(AT(model.topology), fusion::topology_names())},
+        {"depth", int_field(AT(model.depth), 1, 6)},
+        {"base", int_field(AT(model.base), 1, 512)},
+        {"batch_norm", bool_field(AT(model.batch_norm))},
+        {"dropout", number_field(AT(model.dropout), 0.0, 1.0, false, true)},
+        {"padding", padding},
         {"skip_routing", routing},
     });
     Field train = object({
-        {"epochs", int_field(dt.epochs, 1)},
-        {"batch", int_field(dt.batch, 1, 4096)},
-        {"optimizer", string_field(opt.kind, {"adam", "adamw", "sgd"})},
-        {"lr", number_field(opt.lr, 0.0, {}, true)},
-        {"weight_decay", number_field(opt.weight_decay, 0.0)},
-        {"momentum", number_field(opt.momentum, 0.0, 1.0, false, true)},
-        {"nesterov", bool_field(opt.nesterov)},
+        {"epochs", int_field(AT(train.epochs), 1)},
+        {"batch", int_field(AT(train.batch), 1, 4096)},
+        {"optimizer", string_field(AT(train.optimizer.kind), {"adam", "adamw", "sgd"})},
+        {"lr", number_field(AT(train.optimizer.lr), 0.0, {}, true)},
+        {"weight_decay", number_field(AT(train.optimizer.weight_decay), 0.0)},
+        {"momentum", number_field(AT(train.optimizer.momentum), 0.0, 1.0, false, true)},
+        {"nesterov", bool_field(AT(train.optimizer.nesterov))},
         {"betas", betas},
-        {"eps", number_field(opt.eps, 0.0, {}, true)},
-        {"schedule", string_field(dt.schedule.kind, {"constant", "step", "cosine", "poly"})},
-        {"step_size", int_field(dt.schedule.step_size, 1)},
-        {"gamma", number_field(dt.schedule.gamma, 0.0, {}, true)},
-        {"power", number_field(dt.schedule.power, 0.0)},
-        {"loss", string_field(dt.loss.kind, {"bce", "dice", "bce_dice"})},
-        {"pos_weight", number_field(dt.loss.pos_weight, 0.0, {}, true)},
-        {"early_stopping", int_field(dt.early_stopping, 0)},
-        {"threads", int_field(dt.threads, 0, 1024)},
-        {"seed", int_field(static_cast<int64_t>(dt.seed), 0)},
-        {"log_every", int_field(dt.log_every, 1)},
+        {"eps", number_field(AT(train.optimizer.eps), 0.0, {}, true)},
+        {"schedule", string_field(AT(train.schedule.kind), {"constant", "step", "cosine", "poly"})},
+        {"step_size", int_field(AT(train.schedule.step_size), 1)},
+        {"gamma", number_field(AT(train.schedule.gamma), 0.0, {}, true)},
+        {"power", number_field(AT(train.schedule.power), 0.0)},
+        {"loss", string_field(AT(train.loss.kind), {"bce", "dice", "bce_dice"})},
+        {"pos_weight", number_field(AT(train.loss.pos_weight), 0.0, {}, true)},
+        {"early_stopping", int_field(AT(train.early_stopping), 0)},
+        {"threads", int_field(AT(train.threads), 0, 1024)},
+        {"seed", int_field(AT(train.seed), 0)},
+        {"log_every", int_field(AT(train.log_every), 1)},
     });
     Field eval = object({
-        {"bev", bool_field(d.eval.bev)},
-        {"pictures", int_field(d.eval.pictures, 0)},
+        {"bev", bool_field(AT(eval.bev))},
+        {"pictures", int_field(AT(eval.pictures), 0)},
     });
     return object({{"data", data}, {"model", model}, {"train", train}, {"eval", eval}});
   }();
   return root;
 }
+
+#undef AT
 
 json defaults_of(const Field& field) {
   if (field.kind != Kind::Object) return field.default_value;
@@ -393,68 +414,22 @@ void check_source(const json& config, const std::string& source) {
   }
 }
 
-// The typed values of a resolved config (every key present and checked by the schema).
+// Stores every leaf of a resolved config (every key present and checked by the schema) in
+// the field it is bound to.
+void assign_fields(const Field& field, const json& value, RunConfig& out) {
+  if (field.kind != Kind::Object) {
+    field.assign(out, value);
+    return;
+  }
+  for (const auto& [key, child] : field.children) assign_fields(child, value.at(key), out);
+}
+
 RunConfig to_run_config(const json& c) {
   RunConfig r;
-  const json& d = c.at("data");
-  r.data.root = d.at("root").get<std::string>();
-  r.data.inputs = d.at("inputs").get<std::vector<std::string>>();
-  r.data.height = d.at("height").get<int>();
-  r.data.width = d.at("width").get<int>();
-  r.data.cache_dir = d.at("cache_dir").get<std::string>();
-  r.data.split.seed = d.at("seed").get<int64_t>();
-  r.data.split.test_frames = d.at("test_frames").get<int>();
-  r.data.split.folds = d.at("folds").get<int>();
-  r.data.split.val_fraction = d.at("val_fraction").get<double>();
-  r.data.split.max_frames = d.at("max_frames").get<int>();
-  const json& a = d.at("augment");
-  r.data.augment.mode = a.at("mode").get<std::string>();
-  r.data.augment.copies = a.at("copies").get<int>();
-  r.data.augment.mirror = a.at("mirror").get<bool>();
-  r.data.augment.elastic_alpha = a.at("elastic_alpha").get<double>();
-  r.data.augment.elastic_sigma = a.at("elastic_sigma").get<double>();
-  r.data.augment.brightness = a.at("brightness").get<double>();
-  r.data.augment.contrast = a.at("contrast").get<double>();
-  const json& l = d.at("lidar");
-  r.data.lidar.adi_radius = l.at("adi_radius").get<int>();
-  r.data.lidar.alt_clip_percentile = l.at("alt_clip_percentile").get<double>();
-
-  const json& m = c.at("model");
-  const json& t = c.at("train");
-  r.model.topology = m.at("topology").get<std::string>();
+  assign_fields(schema(), c, r);
+  // The model is built from two keys of other sections.
   r.model.inputs = r.data.inputs;
-  r.model.depth = m.at("depth").get<int>();
-  r.model.base = m.at("base").get<int>();
-  r.model.batch_norm = m.at("batch_norm").get<bool>();
-  r.model.dropout = m.at("dropout").get<double>();
-  r.model.padding = fusion::padding_mode(m.at("padding").get<std::string>());
-  r.model.skip_routing = m.at("skip_routing").get<std::vector<int>>();
-  r.model.seed = t.at("seed").get<uint64_t>();
-
-  r.train.epochs = t.at("epochs").get<int>();
-  r.train.batch = t.at("batch").get<int>();
-  nn::OptimizerOptions& o = r.train.optimizer;
-  o.kind = t.at("optimizer").get<std::string>();
-  o.lr = t.at("lr").get<double>();
-  o.weight_decay = t.at("weight_decay").get<double>();
-  o.momentum = t.at("momentum").get<double>();
-  o.nesterov = t.at("nesterov").get<bool>();
-  o.beta1 = t.at("betas").at(0).get<double>();
-  o.beta2 = t.at("betas").at(1).get<double>();
-  o.eps = t.at("eps").get<double>();
-  r.train.schedule.kind = t.at("schedule").get<std::string>();
-  r.train.schedule.step_size = t.at("step_size").get<int>();
-  r.train.schedule.gamma = t.at("gamma").get<double>();
-  r.train.schedule.power = t.at("power").get<double>();
-  r.train.loss.kind = t.at("loss").get<std::string>();
-  r.train.loss.pos_weight = t.at("pos_weight").get<double>();
-  r.train.early_stopping = t.at("early_stopping").get<int>();
-  r.train.threads = t.at("threads").get<int>();
-  r.train.seed = r.model.seed;
-  r.train.log_every = t.at("log_every").get<int>();
-
-  r.eval.bev = c.at("eval").at("bev").get<bool>();
-  r.eval.pictures = c.at("eval").at("pictures").get<int>();
+  r.model.seed = r.train.seed;
   r.json = c;
   return r;
 }

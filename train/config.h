@@ -10,8 +10,8 @@
 // file and the JSON path, e.g.
 //   configs/x.json: model.topologyy: unknown key (did you mean model.topology?)
 //
-// A new option: one schema entry in config.cpp (type, range) + one struct field (its default),
-// read in config.cpp's to_run_config(); docs/DEVELOPING.md has the recipe.
+// A new option: one struct field (its default) + one schema entry in config.cpp bound to it
+// (type, range); docs/DEVELOPING.md has the recipe.
 #include <nlohmann/json.hpp>
 
 #include <cstdint>
