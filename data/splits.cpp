@@ -121,6 +121,16 @@ Splits make_splits(const std::vector<std::string>& frame_ids, const SplitOptions
   const std::vector<std::string> ids = select_frames(frame_ids, options.max_frames);
   const int n = static_cast<int>(ids.size());
   const int n_test = scaled_test_frames(options.test_frames, n);
+  if (n_test == 0)
+    throw std::runtime_error(
+        "data.test_frames: " + std::to_string(options.test_frames) + " test frames" +
+        (n < kReferenceFrames ? " scaled to this dataset's " + std::to_string(n) + " frames (" +
+                                    std::to_string(options.test_frames) + " x " + std::to_string(n) +
+                                    " / " + std::to_string(kReferenceFrames) + ", rounded)"
+                              : std::string()) +
+        " leave no test frames; every run is scored on its test frames, so raise data.test_frames"
+        " (it counts frames of KITTI's " + std::to_string(kReferenceFrames) +
+        "; a smaller dataset keeps that ratio) or use more frames");
   const int min_trainval = std::max(options.folds, 2);
   if (n - n_test < min_trainval)
     throw std::runtime_error("data.test_frames: " + std::to_string(n_test) + " test frames of " +

@@ -7,8 +7,8 @@
 // - data.max_frames > 0 keeps the first max_frames ids in sorted order.
 // - The test set has data.test_frames frames when the dataset has at least 289 frames (KITTI
 //   road's training set, for which 89 is the thesis' choice). A smaller dataset keeps the same
-//   ratio: round(test_frames * N / 289) frames (e.g. 31 of 100). Errors when that leaves fewer
-//   than max(folds, 2) frames for training.
+//   ratio: round(test_frames * N / 289) frames (e.g. 31 of 100). Errors when that gives no test
+//   frame (3 of 12 frames rounds to 0) or leaves fewer than max(folds, 2) frames for training.
 // - Test frames, folds and the validation set are stratified by category ("um", "umm", "uu",
 //   the part of the id before the first '_'): each category gets its proportional share, the
 //   remainders going to the categories with the largest fractional shares (then in name order).

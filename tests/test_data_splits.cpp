@@ -177,6 +177,18 @@ TEST_CASE("data: bad split inputs are errors naming the key", "[data][splits]") 
   o = SplitOptions{};
   o.val_fraction = 1.0;
   REQUIRE_THROWS_WITH(make_splits(kitti_like_ids(), o), Catch::Contains("data.val_fraction"));
+  // 3 test frames of KITTI's 289 scale to 0 of 12: refused up front, saying how it scales.
+  SplitOptions few;
+  few.test_frames = 3;
+  REQUIRE_THROWS_WITH(make_splits(kitti_like_ids(4, 4, 4), few),
+                      Catch::Contains("data.test_frames: 3 test frames scaled to this dataset's 12 frames") &&
+                          Catch::Contains("leave no test frames"));
+  few.test_frames = 0;
+  REQUIRE_THROWS_WITH(make_splits(kitti_like_ids(), few), Catch::Contains("leave no test frames"));
+  few.test_frames = 9;  // 9 x 12 / 289 rounds to 0 too; 13 gives 1
+  REQUIRE_THROWS(make_splits(kitti_like_ids(4, 4, 4), few));
+  few.test_frames = 13;
+  REQUIRE(make_splits(kitti_like_ids(4, 4, 4), few).test.size() == 1);
   REQUIRE_THROWS_WITH(make_splits({"um_000001", "um_000001", "um_000002"}, SplitOptions{}),
                       Catch::Contains("um_000001"));
   REQUIRE_THROWS_WITH(category_of("000123"), Catch::Contains("000123"));
