@@ -5,7 +5,11 @@
 
 namespace roadfuse::nn {
 
-// n > 0 sets the count; n == 0 takes $ROADFUSE_THREADS, else the number of cores.
+// The most threads we run (more would be a typo: this is a CPU trainer).
+inline constexpr int kMaxThreads = 1024;
+
+// n in 1..kMaxThreads sets the count; n == 0 takes $ROADFUSE_THREADS, else the number of cores.
+// Anything else, here or in $ROADFUSE_THREADS, throws std::invalid_argument saying the range.
 void set_num_threads(int n);
 int num_threads();
 

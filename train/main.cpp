@@ -42,8 +42,8 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   app.set_version_flag("--version", std::string("roadfuse 0.1.0"));
   app.add_option("--threads", cli::threads_option(),
-                 "Worker threads (default: $ROADFUSE_THREADS, else all cores)")
-      ->check(CLI::NonNegativeNumber);
+                 "Worker threads, 1..1024 (default: $ROADFUSE_THREADS, else all cores)")
+      ->check(CLI::Range(0, nn::kMaxThreads));
   auto& entries = cli::registry();
   std::stable_sort(entries.begin(), entries.end(),
                    [](const auto& a, const auto& b) { return a.order < b.order; });
@@ -52,6 +52,22 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
+    // No subcommand recognised (none given, or a misspelt one): say which ones there are.
+    if (e.get_exit_code() != 0 && app.get_subcommands().empty()) {
+      std::string names;
+      for (const CLI::App* sub : app.get_subcommands({})) names += (names.empty() ? "" : ", ") + sub->get_name();
+      // The first word that is neither an option nor --threads' value is the misspelt subcommand.
+      std::string word;
+      for (int i = 1; i < argc && word.empty(); ++i) {
+        const std::string arg = argv[i];
+        if (arg == "--threads") ++i;
+        else if (!arg.empty() && arg[0] != '-') word = arg;
+      }
+      std::cerr << "roadfuse: error: "
+                << (word.empty() ? std::string(e.what()) : "unknown subcommand '" + word + "'") << "\n"
+                << "roadfuse: the subcommands are " << names << " (roadfuse SUBCOMMAND --help)\n";
+      return e.get_exit_code();
+    }
     return app.exit(e);
   } catch (const cli::ExitCode& e) {
     return e.code;

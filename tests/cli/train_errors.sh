@@ -47,5 +47,21 @@ expect_failure "unwritable output folder" "blocked" \
   "$bin" train "$config" --set data.root="$work/ds" --set data.cache_dir="$work/cache" \
   --set data.test_frames=30 --set train.epochs=1 --out "$work/blocked/run"
 
+# A split with no test frames is refused before any training, saying how test_frames scales.
+expect_failure "no test frames" "leave no test frames" \
+  "$bin" train "$config" --set data.root="$work/ds" --set data.cache_dir="$work/cache" \
+  --set data.test_frames=3 --set train.epochs=1 --out "$work/notest"
+[ -e "$work/notest/last.safetensors" ] && { echo "FAIL: no test frames: trained anyway"; failures=$((failures + 1)); }
+
+# The command line itself.
+expect_failure "unknown subcommand is named" "unknown subcommand 'trian'" "$bin" --threads 1 trian "$config"
+expect_failure "unknown subcommand lists the subcommands" "the subcommands are synth" "$bin" trian "$config"
+expect_failure "no subcommand lists the subcommands" "the subcommands are synth" "$bin"
+expect_failure "negative --threads" "not in range" "$bin" --threads -1 summary "$config"
+out="$("$bin" --threads -1 summary "$config" 2>&1)"
+if [ "${#out}" -gt 300 ]; then echo "FAIL: --threads -1 message is ${#out} characters"; failures=$((failures + 1)); fi
+expect_failure "too many --threads" "not in range" "$bin" --threads 5000 summary "$config"
+expect_failure "ROADFUSE_THREADS out of range" "1..1024" env ROADFUSE_THREADS=1000000 "$bin" summary "$config"
+
 if [ "$failures" -ne 0 ]; then echo "$failures check(s) failed"; exit 1; fi
 echo "all checks passed"
