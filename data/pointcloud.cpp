@@ -1,7 +1,11 @@
 #include "data/pointcloud.h"
 
+#include <algorithm>
 #include <cctype>
 #include <cerrno>
+#include <cmath>
+#include <limits>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <sstream>
@@ -38,6 +42,9 @@ struct PcdHeader {
   size_t record_bytes = 0;
   size_t record_tokens = 0;
 };
+
+// COUNT beyond this is no point cloud field (keeps record sizes far from overflow).
+constexpr size_t kMaxPcdFieldCount = 1 << 20;
 
 [[noreturn]] void pcd_error(const std::string& path, const std::string& what) {
   throw std::runtime_error(path + ": PCD " + what);
@@ -109,12 +116,20 @@ PcdHeader parse_pcd_header(const std::string& path, const std::string& bytes, si
   size_t offset = 0, column = 0;
   for (size_t i = 0; i < n; ++i) {
     PcdField& f = header.fields[i];
-    f.size = static_cast<int>(parse_count(path, "SIZE", sizes[i]));
+    const size_t size = parse_count(path, "SIZE", sizes[i]);
+    if (size != 1 && size != 2 && size != 4 && size != 8)
+      pcd_error(path, "header field 'SIZE': expected 1, 2, 4 or 8 bytes for '" + f.name + "', got '" +
+                          sizes[i] + "'");
+    f.size = static_cast<int>(size);
     if (types[i].size() != 1 || std::string("FIU").find(types[i][0]) == std::string::npos)
       pcd_error(path, "header field 'TYPE': expected F, I or U for '" + f.name + "', got '" +
                           types[i] + "'");
     f.type = types[i][0];
-    f.count = counts.empty() ? 1 : static_cast<int>(parse_count(path, "COUNT", counts[i]));
+    const size_t count = counts.empty() ? 1 : parse_count(path, "COUNT", counts[i]);
+    if (count < 1 || count > kMaxPcdFieldCount)
+      pcd_error(path, "header field 'COUNT': expected 1.." + std::to_string(kMaxPcdFieldCount) +
+                          " for '" + f.name + "', got '" + counts[i] + "'");
+    f.count = static_cast<int>(count);
     f.offset = offset;
     f.column = column;
     offset += static_cast<size_t>(f.size) * f.count;
@@ -122,11 +137,51 @@ PcdHeader parse_pcd_header(const std::string& path, const std::string& bytes, si
   }
   header.record_bytes = offset;
   header.record_tokens = column;
+  // WIDTH * HEIGHT, overflow-safe; POINTS must agree with it when both are given (PCD v0.7).
+  bool have_area = false;
+  size_t area = 0;
+  if (have_width) {
+    if (height != 0 && width > std::numeric_limits<size_t>::max() / height)
+      pcd_error(path, "header fields 'WIDTH' x 'HEIGHT': " + std::to_string(width) + " x " +
+                          std::to_string(height) + " overflows");
+    area = width * height;
+    have_area = true;
+  }
   if (!have_points) {
-    if (!have_width) pcd_error(path, "header: missing POINTS (and WIDTH)");
-    header.points = width * height;
+    if (!have_area) pcd_error(path, "header: missing POINTS (and WIDTH)");
+    header.points = area;
+  } else if (have_area && area != header.points) {
+    pcd_error(path, "header field 'POINTS': " + std::to_string(header.points) +
+                        " but WIDTH x HEIGHT = " + std::to_string(width) + " x " +
+                        std::to_string(height) + " = " + std::to_string(area));
   }
   return header;
+}
+
+std::string describe(float value) {
+  if (std::isnan(value)) return "nan";
+  if (std::isinf(value)) return value > 0 ? "inf" : "-inf";
+  char buffer[32];
+  std::snprintf(buffer, sizeof buffer, "%g", double(value));
+  return buffer;
+}
+
+// Every point must be finite and plausible for a vehicle LiDAR (bounds in pointcloud.h).
+void check_points(const std::string& path, const PointCloud& cloud) {
+  static const char* names[4] = {"x", "y", "z", "intensity"};
+  for (size_t p = 0; p < cloud.size(); ++p)
+    for (int s = 0; s < 4; ++s) {
+      const float value = cloud.xyzi[4 * p + s];
+      const float bound = s < 3 ? kMaxPointCoordinate : kMaxPointIntensity;
+      if (!std::isfinite(value))
+        throw std::runtime_error(path + ": point " + std::to_string(p) + ": " + names[s] + " is " +
+                                 describe(value));
+      if (std::abs(value) > bound)
+        throw std::runtime_error(path + ": point " + std::to_string(p) + ": " + names[s] + " is " +
+                                 describe(value) + ", not a plausible LiDAR point (expected |" +
+                                 names[s] + "| <= " + describe(bound) +
+                                 (s < 3 ? " m" : "") + ")");
+    }
 }
 
 }  // namespace
@@ -139,6 +194,7 @@ PointCloud read_velodyne_bin(const std::string& path) {
   PointCloud cloud;
   cloud.xyzi.resize(bytes.size() / 4);
   if (!bytes.empty()) std::memcpy(cloud.xyzi.data(), bytes.data(), bytes.size());
+  check_points(path, cloud);
   return cloud;
 }
 
@@ -176,14 +232,24 @@ PointCloud read_pcd(const std::string& path) {
   for (int s = 0; s < 3; ++s)
     if (slot_field[s] < 0) pcd_error(path, std::string("header: missing field '") + slot_names[s] + "'");
 
-  PointCloud cloud;
-  cloud.xyzi.assign(header.points * 4, 0.0f);
+  // The declared count must fit the bytes behind the header before anything is allocated.
+  const size_t available = bytes.size() - std::min(body, bytes.size());
   if (header.data == "binary") {
-    const size_t need = header.points * header.record_bytes;
-    if (bytes.size() - body < need)
-      pcd_error(path, "binary data: expected " + std::to_string(need) + " bytes for " +
-                          std::to_string(header.points) + " points, got " +
-                          std::to_string(bytes.size() - body));
+    if (header.points > available / header.record_bytes)
+      pcd_error(path, "header field 'POINTS': " + std::to_string(header.points) + " points of " +
+                          std::to_string(header.record_bytes) + " bytes do not fit the " +
+                          std::to_string(available) + " bytes of binary data after the header");
+  } else if (header.data == "ascii") {
+    // A point is record_tokens numbers, each at least one character and a separator.
+    if (header.points > (available + 1) / 2 / header.record_tokens)
+      pcd_error(path, "header field 'POINTS': " + std::to_string(header.points) + " points of " +
+                          std::to_string(header.record_tokens) + " numbers cannot fit the " +
+                          std::to_string(available) + " bytes of ascii data after the header");
+  }
+
+  PointCloud cloud;
+  if (header.data == "binary" || header.data == "ascii") cloud.xyzi.assign(header.points * 4, 0.0f);
+  if (header.data == "binary") {
     const char* data = bytes.data() + body;
     for (int s = 0; s < 4; ++s) {
       if (slot_field[s] < 0) continue;
@@ -232,6 +298,7 @@ PointCloud read_pcd(const std::string& path) {
   } else {
     pcd_error(path, "header field 'DATA': expected ascii or binary, got '" + header.data + "'");
   }
+  check_points(path, cloud);
   return cloud;
 }
 

@@ -15,6 +15,15 @@ struct PointCloud {
   float intensity(size_t i) const { return xyzi[4 * i + 3]; }
 };
 
+// What a point read from a file may hold; anything else is an error naming the file, the point
+// index and the field ("velodyne/um_000000.bin: point 17: intensity is nan"), where it is read.
+// Coordinates: finite and |x|, |y|, |z| <= 1000 m (the HDL-64E of KITTI ranges to ~120 m; a
+// kilometre leaves room for any vehicle LiDAR and still rejects garbage such as floats scaled
+// by 1e36). Intensity: finite and |i| <= 65535 (KITTI's is in [0, 1]; other sensors report
+// up to 8 or 16 bits).
+inline constexpr float kMaxPointCoordinate = 1000.0f;
+inline constexpr float kMaxPointIntensity = 65535.0f;
+
 // A size that is not a multiple of 16 bytes is an error naming the file.
 PointCloud read_velodyne_bin(const std::string& path);
 void write_velodyne_bin(const std::string& path, const PointCloud& cloud);  // atomic
@@ -22,7 +31,8 @@ void write_velodyne_bin(const std::string& path, const PointCloud& cloud);  // a
 // PCD v0.7 (and older headers without VERSION): DATA ascii or binary, fields x y z and an
 // optional intensity (any order, other fields skipped), TYPE F with SIZE 4 or 8, COUNT 1 for
 // x/y/z/intensity. Without an intensity field the intensity is 0. binary_compressed and
-// malformed headers are errors naming the file and the field.
+// malformed headers are errors naming the file and the field. POINTS must equal WIDTH x HEIGHT
+// when both are given and must fit the bytes after the header (checked before allocating).
 PointCloud read_pcd(const std::string& path);
 
 // By extension: ".bin" -> read_velodyne_bin, ".pcd" -> read_pcd, anything else is an error.

@@ -1,0 +1,134 @@
+// Readers on bad input: each case is an error naming the file and the field (or a warning on
+// stderr), never a crash or a silently wrong number. Inputs are written to a scratch folder.
+#include <catch2/catch.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <limits>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "data/calib.h"
+#include "data/kitti.h"
+#include "data/lidar_images.h"
+#include "data/pointcloud.h"
+#include "nn/atomic_file.h"
+
+using namespace roadfuse::data;
+namespace fs = std::filesystem;
+
+namespace {
+
+const std::string kKitti = std::string(ROADFUSE_TEST_DATA) + "/kitti";
+const std::string kRoadCalib = kKitti + "/training/calib/um_000000.txt";
+const std::string kRoadBin = kKitti + "/training/velodyne/um_000000.bin";
+const std::string kRoadImage = kKitti + "/training/image_2/um_000000.png";
+const std::string kRoadGt = kKitti + "/training/gt_image_2/um_road_000000.png";
+
+std::string scratch_dir(const std::string& name) {
+  const fs::path dir = fs::temp_directory_path() / ("roadfuse_test_data_bad_input_" + name);
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir.string();
+}
+
+void write_text(const std::string& path, const std::string& text) {
+  std::ofstream(path, std::ios::binary) << text;
+}
+
+std::string floats_bytes(const std::vector<float>& values) {
+  return std::string(reinterpret_cast<const char*>(values.data()), values.size() * sizeof(float));
+}
+
+// Three plausible points, then `bad` as field `slot` of point 1.
+std::vector<float> cloud_with(int slot, float bad) {
+  std::vector<float> xyzi = {10, 1, -1.5f, 0.5f, 12, -2, -1.6f, 0.25f, 20, 3, -1.7f, 0.0f};
+  xyzi[4 + slot] = bad;
+  return xyzi;
+}
+
+// Captures std::cerr while alive.
+struct CerrCapture {
+  std::ostringstream text;
+  std::streambuf* old;
+  CerrCapture() : old(std::cerr.rdbuf(text.rdbuf())) {}
+  ~CerrCapture() { std::cerr.rdbuf(old); }
+};
+
+}  // namespace
+
+TEST_CASE("data: a PCD whose POINTS do not fit the file is an error naming POINTS", "[data][pointcloud][pcd][errors]") {
+  const std::string dir = scratch_dir("pcd_points");
+  const std::string header = "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n";
+  // Huge counts used to overflow the allocation (segfault) or end in a bare std::bad_alloc.
+  for (const char* points : {"4611686018427387904", "1000000000000", "2"}) {
+    for (const char* data : {"binary", "ascii"}) {
+      const std::string path = dir + "/points_" + points + "_" + data + ".pcd";
+      write_text(path, header + "POINTS " + points + "\nDATA " + data + "\n" +
+                           (std::string(data) == "ascii" ? "1 2 3\n" : floats_bytes({1, 2, 3})));
+      REQUIRE_THROWS_WITH(read_pcd(path), Catch::Contains(path) && Catch::Contains("POINTS") &&
+                                              Catch::Contains(points));
+    }
+  }
+  // WIDTH x HEIGHT alone: overflow-safe, and checked against the data the same way.
+  const std::string overflow = dir + "/overflow.pcd";
+  write_text(overflow, header + "WIDTH 4294967296\nHEIGHT 4294967297\nDATA binary\n");
+  REQUIRE_THROWS_WITH(read_pcd(overflow), Catch::Contains(overflow) && Catch::Contains("overflows"));
+  const std::string wide = dir + "/wide.pcd";
+  write_text(wide, header + "WIDTH 1000000000\nHEIGHT 1000\nDATA binary\n" + floats_bytes({1, 2, 3}));
+  REQUIRE_THROWS_WITH(read_pcd(wide), Catch::Contains(wide) && Catch::Contains("POINTS"));
+  // POINTS disagreeing with WIDTH x HEIGHT.
+  const std::string disagree = dir + "/disagree.pcd";
+  write_text(disagree, header + "WIDTH 2\nHEIGHT 1\nPOINTS 1\nDATA ascii\n1 2 3\n");
+  REQUIRE_THROWS_WITH(read_pcd(disagree), Catch::Contains(disagree) && Catch::Contains("POINTS") &&
+                                              Catch::Contains("WIDTH"));
+  // An absurd field SIZE is a header error, not an overflowing record size.
+  const std::string big_size = dir + "/big_size.pcd";
+  write_text(big_size, "FIELDS x y z\nSIZE 4 4 4611686018427387904\nTYPE F F F\nPOINTS 1\nDATA binary\n");
+  REQUIRE_THROWS_WITH(read_pcd(big_size), Catch::Contains(big_size) && Catch::Contains("SIZE"));
+  // The same header with a count that fits still reads.
+  const std::string good = dir + "/good.pcd";
+  write_text(good, header + "WIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA binary\n" + floats_bytes({1, 2, 3}));
+  CHECK(read_pcd(good).xyzi == std::vector<float>{1, 2, 3, 0});
+}
+
+TEST_CASE("data: non-finite and absurd points are errors naming the file and the point", "[data][pointcloud][errors]") {
+  const std::string dir = scratch_dir("nonfinite");
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const float inf = std::numeric_limits<float>::infinity();
+  struct Case {
+    int slot;
+    float value;
+    const char* says;
+  };
+  const Case cases[] = {{0, nan, "point 1: x is nan"},      {1, inf, "point 1: y is inf"},
+                        {2, -inf, "point 1: z is -inf"},    {3, nan, "point 1: intensity is nan"},
+                        {0, 1.5e37f, "point 1: x is 1.5e+37"}, {2, -2000.0f, "point 1: z is -2000"},
+                        {3, 1e9f, "point 1: intensity is 1e+09"}};
+  for (const Case& c : cases) {
+    const std::vector<float> xyzi = cloud_with(c.slot, c.value);
+    const std::string bin = dir + "/um_000000.bin";
+    write_text(bin, floats_bytes(xyzi));
+    REQUIRE_THROWS_WITH(read_velodyne_bin(bin), Catch::Contains(bin) && Catch::Contains(c.says));
+    REQUIRE_THROWS_WITH(read_point_cloud(bin), Catch::Contains(bin) && Catch::Contains(c.says));
+
+    const std::string pcd = dir + "/um_000000.pcd";
+    write_text(pcd, "FIELDS x y z intensity\nSIZE 4 4 4 4\nTYPE F F F F\nCOUNT 1 1 1 1\nPOINTS 3\n"
+                    "DATA binary\n" + floats_bytes(xyzi));
+    REQUIRE_THROWS_WITH(read_pcd(pcd), Catch::Contains(pcd) && Catch::Contains(c.says));
+  }
+  // ASCII PCD: strtod reads "nan" and "inf"; a float64 too large for float32 becomes inf.
+  const std::string ascii = dir + "/ascii.pcd";
+  write_text(ascii, "FIELDS x y z\nSIZE 4 4 8\nTYPE F F F\nPOINTS 2\nDATA ascii\n1 2 3\n4 nan 6\n");
+  REQUIRE_THROWS_WITH(read_pcd(ascii), Catch::Contains(ascii) && Catch::Contains("point 1: y is nan"));
+  write_text(ascii, "FIELDS x y z\nSIZE 4 4 8\nTYPE F F F\nPOINTS 2\nDATA ascii\n1 2 1e300\n4 5 6\n");
+  REQUIRE_THROWS_WITH(read_pcd(ascii), Catch::Contains(ascii) && Catch::Contains("point 0: z is inf"));
+  // The bound is documented and the real scan is well inside it.
+  CHECK(kMaxPointCoordinate == 1000.0f);
+  CHECK(read_velodyne_bin(kRoadBin).size() == 121238);
+}
