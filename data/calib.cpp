@@ -1,6 +1,7 @@
 #include "data/calib.h"
 
 #include <cerrno>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <map>
@@ -55,9 +56,15 @@ KeyValues parse_key_values(const std::string& path) {
         throw std::runtime_error(path + ": key '" + key + "': value " +
                                  std::to_string(numbers.size() + 1) + " '" + token +
                                  "' is not a number");
+      if (!std::isfinite(value))
+        throw std::runtime_error(path + ": key '" + key + "': value " +
+                                 std::to_string(numbers.size() + 1) + " '" + token +
+                                 "' is not finite (expected a finite number)");
       numbers.push_back(value);
     }
-    result[key] = std::move(numbers);
+    if (!result.emplace(key, std::move(numbers)).second)
+      throw std::runtime_error(path + ": line " + std::to_string(line_number) + ": key '" + key +
+                               "' appears twice (expected each key once)");
   }
   return result;
 }

@@ -24,7 +24,8 @@ struct Calib {
 };
 
 // Throws std::runtime_error naming the file and key on a missing key, a short/long value list
-// ("calib/um_000000.txt: key 'P2': expected 12 values, got 11") or a non-numeric value.
+// ("calib/um_000000.txt: key 'P2': expected 12 values, got 11"), a non-numeric or non-finite
+// value (nan, inf) or a key that appears twice (of any key, known or not).
 // Unknown keys are ignored (KITTI files vary); Tr_cam_to_road is optional.
 Calib read_calib(const std::string& path);
 

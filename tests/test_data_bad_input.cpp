@@ -132,3 +132,31 @@ TEST_CASE("data: non-finite and absurd points are errors naming the file and the
   CHECK(kMaxPointCoordinate == 1000.0f);
   CHECK(read_velodyne_bin(kRoadBin).size() == 121238);
 }
+
+TEST_CASE("data: calib with nan/inf values or a duplicated key is an error naming the key", "[data][calib][errors]") {
+  const std::string dir = scratch_dir("calib");
+  const std::string text = roadfuse::nn::read_file(kRoadCalib);
+  // The road calib with its P2 line replaced.
+  auto with_p2 = [&](const std::string& p2) {
+    std::istringstream in(text);
+    std::string out, line;
+    while (std::getline(in, line)) out += (line.rfind("P2:", 0) == 0 ? p2 : line) + "\n";
+    return out;
+  };
+  const std::string p2 = "7.215377e+02 0 6.095593e+02 4.485728e+01 0 7.215377e+02 1.728540e+02 "
+                         "2.163791e-01 0 0 1 2.745884e-03";
+  for (const char* bad : {"nan", "inf", "-inf", "NaN", "1e999"}) {
+    const std::string path = dir + "/bad.txt";
+    write_text(path, with_p2("P2: " + std::string(bad) + p2.substr(p2.find(' '))));
+    REQUIRE_THROWS_WITH(read_calib(path), Catch::Contains(path) && Catch::Contains("'P2'") &&
+                                              Catch::Contains(bad));
+  }
+  const std::string twice = dir + "/twice.txt";
+  write_text(twice, text + "P2: " + p2 + "\n");
+  REQUIRE_THROWS_WITH(read_calib(twice), Catch::Contains(twice) && Catch::Contains("'P2'") &&
+                                             Catch::Contains("twice"));
+  // The original still reads.
+  const std::string same = dir + "/same.txt";
+  write_text(same, with_p2("P2: " + p2));
+  CHECK(read_calib(same).P2(0, 0) == Approx(721.5377));
+}
