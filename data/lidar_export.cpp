@@ -41,8 +41,10 @@ LidarExportResult export_lidar_images(const std::string& kitti_root, const std::
   const KittiLayout layout(kitti_root, split);
   const cv::Mat image = read_image(layout.image_path(id));
   const Calib calib = read_calib(layout.calib_path(id));
-  const PointCloud cloud = read_point_cloud(layout.velodyne_path(id));
+  const std::string cloud_path = layout.velodyne_path(id);
+  const PointCloud cloud = read_point_cloud(cloud_path);
   const LidarImages images = make_lidar_images(cloud, calib, image.cols, image.rows, options);
+  warn_if_no_lidar_coverage(id, cloud_path, cloud, images);
 
   std::error_code error;
   std::filesystem::create_directories(out_dir, error);

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iostream>
 #include <limits>
 #include <stdexcept>
 
@@ -294,6 +295,25 @@ LidarImages make_lidar_images(const PointCloud& cloud, const Calib& calib, int w
   images.intensity = maps[2];
   images.adi = altitude_difference_image(images.alt, images.valid, options.adi_radius);
   return images;
+}
+
+}  // namespace roadfuse::data
+
+namespace roadfuse::data {
+
+bool warn_if_no_lidar_coverage(const std::string& frame, const std::string& cloud_path,
+                               const PointCloud& cloud, const LidarImages& images) {
+  if (!images.valid.empty() && cv::countNonZero(images.valid) > 0) return false;
+  std::string why;
+  if (cloud.size() == 0)
+    why = cloud_path + " has 0 points";
+  else
+    why = std::to_string(images.points.in_image_count) + " of the " +
+          std::to_string(cloud.size()) + " points of " + cloud_path + " project into the image (" +
+          std::to_string(images.points.size()) + " kept, 3 non-collinear needed)";
+  std::cerr << ("roadfuse: warning: frame " + frame + ": " + why +
+                "; its LiDAR maps (alt, adi, depth, intensity) are all zero\n");
+  return true;
 }
 
 }  // namespace roadfuse::data

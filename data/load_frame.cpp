@@ -34,8 +34,10 @@ Frame load_frame(const std::string& root, const std::string& split, const std::s
                                std::to_string(frame.rgb.rows));
   }
   const Calib calib = read_calib(layout.calib_path(id));
-  const PointCloud cloud = read_point_cloud(layout.velodyne_path(id));
+  const std::string cloud_path = layout.velodyne_path(id);
+  const PointCloud cloud = read_point_cloud(cloud_path);
   LidarImages images = make_lidar_images(cloud, calib, frame.rgb.cols, frame.rgb.rows, options);
+  warn_if_no_lidar_coverage(id, cloud_path, cloud, images);
   for (const Modality& m : modalities())
     if (m.lidar_map) frame.lidar[std::string(m.name)] = images.*m.lidar_map;
   frame.lidar_valid = images.valid;

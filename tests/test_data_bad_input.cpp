@@ -60,6 +60,18 @@ struct CerrCapture {
   ~CerrCapture() { std::cerr.rdbuf(old); }
 };
 
+// A copy of the real um_000000 frame under ROOT/training.
+std::string copy_real_frame(const std::string& name) {
+  const std::string root = scratch_dir(name);
+  for (const char* sub : {"image_2", "gt_image_2", "calib", "velodyne"})
+    fs::create_directories(root + "/training/" + sub);
+  fs::copy_file(kRoadImage, root + "/training/image_2/um_000000.png");
+  fs::copy_file(kRoadGt, root + "/training/gt_image_2/um_road_000000.png");
+  fs::copy_file(kRoadCalib, root + "/training/calib/um_000000.txt");
+  fs::copy_file(kRoadBin, root + "/training/velodyne/um_000000.bin");
+  return root;
+}
+
 }  // namespace
 
 TEST_CASE("data: a PCD whose POINTS do not fit the file is an error naming POINTS", "[data][pointcloud][pcd][errors]") {
@@ -159,4 +171,31 @@ TEST_CASE("data: calib with nan/inf values or a duplicated key is an error namin
   const std::string same = dir + "/same.txt";
   write_text(same, with_p2("P2: " + p2));
   CHECK(read_calib(same).P2(0, 0) == Approx(721.5377));
+}
+
+TEST_CASE("data: a frame without LiDAR coverage loads with a warning naming the frame", "[data][frame][lidar_images]") {
+  const std::string root = copy_real_frame("no_lidar");
+  const std::string bin = root + "/training/velodyne/um_000000.bin";
+  {
+    CerrCapture cerr;
+    load_frame(root, "training", "um_000000");
+    CHECK(cerr.text.str().empty());  // the real scan: no warning
+  }
+  write_text(bin, "");  // an empty scan
+  {
+    CerrCapture cerr;
+    const Frame frame = load_frame(root, "training", "um_000000");
+    CHECK(cv::countNonZero(frame.lidar_valid) == 0);
+    const std::string said = cerr.text.str();
+    CHECK_THAT(said, Catch::Contains("warning") && Catch::Contains("um_000000") &&
+                         Catch::Contains(bin) && Catch::Contains("0 points"));
+  }
+  // Points, but all behind the camera (negative velodyne x).
+  write_text(bin, floats_bytes({-10, 0, -1, 0, -12, 1, -1, 0, -15, -1, -1, 0}));
+  {
+    CerrCapture cerr;
+    load_frame(root, "training", "um_000000");
+    CHECK_THAT(cerr.text.str(), Catch::Contains("um_000000") &&
+                                    Catch::Contains("0 of the 3 points") && Catch::Contains("all zero"));
+  }
 }
