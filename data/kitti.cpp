@@ -107,7 +107,23 @@ std::vector<std::string> list_frames(const std::string& root, const std::string&
 }
 
 void read_road_gt(const std::string& path, cv::Mat& road, cv::Mat& valid) {
-  const cv::Mat bgr = read_color_or_throw(path, "road ground truth");
+  const char* what = "road ground truth";
+  if (!fs::exists(path)) throw std::runtime_error(path + ": " + what + " not found");
+  // Unchanged, not IMREAD_COLOR: a grey GT would otherwise become white, i.e. all road.
+  cv::Mat bgr;
+  try {
+    bgr = cv::imread(path, cv::IMREAD_UNCHANGED);
+  } catch (const cv::Exception& e) {
+    throw std::runtime_error(path + ": cannot decode " + what + ": " + e.what());
+  }
+  if (bgr.empty())
+    throw std::runtime_error(path + ": cannot decode " + what + " (unreadable or corrupt image)");
+  if (bgr.type() != CV_8UC3)
+    throw std::runtime_error(path + ": " + what + ": expected an 8-bit 3-channel colour PNG "
+                             "(KITTI road magenta, not-road red, don't-care black), got " +
+                             std::to_string(bgr.channels()) + " channel(s) of " +
+                             (bgr.depth() == CV_8U ? "8" : bgr.depth() == CV_16U ? "16" : "?") +
+                             "-bit");
   road.create(bgr.size(), CV_8U);
   valid.create(bgr.size(), CV_8U);
   for (int y = 0; y < bgr.rows; ++y) {
@@ -115,8 +131,17 @@ void read_road_gt(const std::string& path, cv::Mat& road, cv::Mat& valid) {
     uint8_t* r = road.ptr<uint8_t>(y);
     uint8_t* v = valid.ptr<uint8_t>(y);
     for (int x = 0; x < bgr.cols; ++x) {
-      r[x] = src[x][0] > 0 ? 1 : 0;  // blue: road (magenta 255,0,255)
-      v[x] = src[x][2] > 0 ? 1 : 0;  // red: valid (black is "don't care")
+      const cv::Vec3b c = src[x];
+      const bool known = c[1] == 0 && (c[0] == 0 || c[0] == 255) && (c[2] == 0 || c[2] == 255) &&
+                         !(c[0] == 255 && c[2] == 0);
+      if (!known)
+        throw std::runtime_error(
+            path + ": " + what + ": pixel (x " + std::to_string(x) + ", y " + std::to_string(y) +
+            ") has colour RGB (" + std::to_string(c[2]) + ", " + std::to_string(c[1]) + ", " +
+            std::to_string(c[0]) + "), expected road (255, 0, 255), not road (255, 0, 0) or "
+            "don't care (0, 0, 0)");
+      r[x] = c[0] > 0 ? 1 : 0;  // blue: road (magenta 255,0,255)
+      v[x] = c[2] > 0 ? 1 : 0;  // red: valid (black is "don't care")
     }
   }
 }

@@ -36,10 +36,13 @@ struct KittiLayout {
 // Same as KittiLayout(root, split).frame_ids().
 std::vector<std::string> list_frames(const std::string& root, const std::string& split);
 
-// KITTI road GT PNG (read as BGR): road = blue > 0, valid = red > 0; both CV_8U with 0/1.
-// Unreadable or corrupt files are errors naming the file.
+// KITTI road GT PNG: road = blue > 0, valid = red > 0; both CV_8U with 0/1. The file must be
+// an 8-bit 3-channel colour PNG whose every pixel is exactly one of the devkit's classes
+// (RGB): road (255, 0, 255), not road (255, 0, 0), don't care (0, 0, 0). Anything else is an
+// error naming the file: unreadable or corrupt files, grey/RGBA/16-bit files (a grey GT would
+// read as all road), and a pixel of another colour, named by (x, y) and its colour (a road
+// painted green would otherwise silently become don't care).
 void read_road_gt(const std::string& path, cv::Mat& road, cv::Mat& valid);
-
 // A colour image as CV_8UC3 BGR; unreadable or corrupt files are errors naming the file.
 cv::Mat read_image(const std::string& path);
 

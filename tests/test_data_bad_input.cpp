@@ -199,3 +199,46 @@ TEST_CASE("data: a frame without LiDAR coverage loads with a warning naming the 
                                     Catch::Contains("0 of the 3 points") && Catch::Contains("all zero"));
   }
 }
+
+TEST_CASE("data: ground truth must be 3-channel with KITTI's class colours only", "[data][gt][errors]") {
+  const std::string dir = scratch_dir("gt");
+  cv::Mat road, valid;
+  // A grey GT used to read as white: the whole frame road.
+  const std::string grey = dir + "/um_road_000000.png";
+  REQUIRE(cv::imwrite(grey, cv::Mat(20, 30, CV_8U, cv::Scalar(255))));
+  REQUIRE_THROWS_WITH(read_road_gt(grey, road, valid),
+                      Catch::Contains(grey) && Catch::Contains("3-channel") && Catch::Contains("1 channel"));
+  const std::string rgba = dir + "/rgba.png";
+  REQUIRE(cv::imwrite(rgba, cv::Mat(20, 30, CV_8UC4, cv::Scalar(255, 0, 255, 255))));
+  REQUIRE_THROWS_WITH(read_road_gt(rgba, road, valid), Catch::Contains(rgba) && Catch::Contains("4 channel"));
+  const std::string deep = dir + "/deep.png";
+  REQUIRE(cv::imwrite(deep, cv::Mat(20, 30, CV_16UC3, cv::Scalar(65535, 0, 65535))));
+  REQUIRE_THROWS_WITH(read_road_gt(deep, road, valid), Catch::Contains(deep) && Catch::Contains("16-bit"));
+
+  // Road painted green (BGR 0,255,0) used to become don't care.
+  cv::Mat gt(20, 30, CV_8UC3, cv::Scalar(0, 0, 255));
+  gt(cv::Rect(0, 10, 30, 10)).setTo(cv::Scalar(255, 0, 255));
+  const std::string good = dir + "/good.png";
+  REQUIRE(cv::imwrite(good, gt));
+  read_road_gt(good, road, valid);
+  CHECK(cv::countNonZero(road) == 300);
+  CHECK(cv::countNonZero(valid) == 600);
+  gt.at<cv::Vec3b>(12, 7) = cv::Vec3b(0, 255, 0);
+  const std::string green = dir + "/green.png";
+  REQUIRE(cv::imwrite(green, gt));
+  REQUIRE_THROWS_WITH(read_road_gt(green, road, valid),
+                      Catch::Contains(green) && Catch::Contains("(x 7, y 12)") &&
+                          Catch::Contains("RGB (0, 255, 0)"));
+  // Near-magenta (anti-aliased) and pure blue are not classes either.
+  gt.at<cv::Vec3b>(12, 7) = cv::Vec3b(250, 0, 255);
+  REQUIRE(cv::imwrite(green, gt));
+  REQUIRE_THROWS_WITH(read_road_gt(green, road, valid), Catch::Contains("RGB (255, 0, 250)"));
+  gt.at<cv::Vec3b>(12, 7) = cv::Vec3b(255, 0, 0);
+  REQUIRE(cv::imwrite(green, gt));
+  REQUIRE_THROWS_WITH(read_road_gt(green, road, valid), Catch::Contains("RGB (0, 0, 255)"));
+
+  // The real KITTI GT still decodes exactly as before (counts of test_data_kitti.cpp).
+  read_road_gt(kRoadGt, road, valid);
+  CHECK(cv::countNonZero(road) == 61316);
+  CHECK(cv::countNonZero(valid) == 61316 + 398964);
+}
