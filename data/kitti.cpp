@@ -99,6 +99,37 @@ std::vector<std::string> KittiLayout::frame_ids() const {
     if (!frame_category(id).empty()) ids.push_back(id);
   }
   std::sort(ids.begin(), ids.end());
+
+  // A frame whose gt, calib or velodyne file exists but whose image does not is incomplete:
+  // an error naming the missing image (and the file that lists it), not a dropped frame.
+  static const std::regex gt_name("^(um|umm|uu)_road_([0-9]{6})\\.png$");
+  std::vector<std::pair<std::string, std::string>> others;  // (id, file)
+  auto scan = [&](const char* sub, const char* extension) {
+    const fs::path folder = fs::path(split_dir()) / sub;
+    if (!fs::is_directory(folder)) return;
+    for (const auto& entry : fs::directory_iterator(folder)) {
+      if (!entry.is_regular_file() || entry.path().extension() != extension) continue;
+      const std::string id = entry.path().stem().string();
+      if (!frame_category(id).empty()) others.emplace_back(id, entry.path().string());
+    }
+  };
+  scan("calib", ".txt");
+  scan("velodyne", ".bin");
+  scan("velodyne", ".pcd");
+  const fs::path gt_dir = fs::path(split_dir()) / "gt_image_2";
+  if (fs::is_directory(gt_dir))
+    for (const auto& entry : fs::directory_iterator(gt_dir)) {
+      std::smatch match;
+      const std::string name = entry.path().filename().string();
+      if (entry.is_regular_file() && std::regex_match(name, match, gt_name))
+        others.emplace_back(match[1].str() + "_" + match[2].str(), entry.path().string());
+    }
+  std::sort(others.begin(), others.end());
+  for (const auto& [id, file] : others)
+    if (!std::binary_search(ids.begin(), ids.end(), id))
+      throw std::runtime_error(image_path(id) + ": image of frame " + id +
+                               " not found (incomplete frame: " + file +
+                               " exists; expected image_2/" + id + ".png beside it)");
   return ids;
 }
 

@@ -29,7 +29,9 @@ struct KittiLayout {
   std::string velodyne_path(const std::string& id) const;
   bool has_gt(const std::string& id) const;
 
-  // Ids of image_2/*.png that are road ids, sorted by name. Throws if image_2/ is missing.
+  // Ids of image_2/*.png that are road ids, sorted by name. Throws if image_2/ is missing, and
+  // for an incomplete frame: a road id with a gt_image_2, calib or velodyne file but no
+  // image_2/<id>.png (the error names the missing image and the file that exists).
   std::vector<std::string> frame_ids() const;
 };
 

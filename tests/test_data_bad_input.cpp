@@ -242,3 +242,21 @@ TEST_CASE("data: ground truth must be 3-channel with KITTI's class colours only"
   CHECK(cv::countNonZero(road) == 61316);
   CHECK(cv::countNonZero(valid) == 61316 + 398964);
 }
+
+TEST_CASE("data: a frame with gt, calib or velodyne but no image is an error naming the image", "[data][layout][errors]") {
+  const std::string root = copy_real_frame("incomplete");
+  CHECK(list_frames(root, "training") == std::vector<std::string>{"um_000000"});
+  const std::string image = root + "/training/image_2/um_000001.png";
+  for (const char* file : {"gt_image_2/um_road_000001.png", "calib/um_000001.txt",
+                           "velodyne/um_000001.bin", "velodyne/um_000001.pcd"}) {
+    const std::string path = root + "/training/" + file;
+    write_text(path, "x");
+    REQUIRE_THROWS_WITH(list_frames(root, "training"),
+                        Catch::Contains(image) && Catch::Contains("not found") && Catch::Contains(path));
+    fs::remove(path);
+  }
+  // Lane GT and names that are no road ids do not make frames.
+  write_text(root + "/training/gt_image_2/um_lane_000001.png", "x");
+  write_text(root + "/training/calib/notes.txt", "x");
+  CHECK(list_frames(root, "training") == std::vector<std::string>{"um_000000"});
+}
