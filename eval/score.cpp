@@ -43,7 +43,51 @@ std::vector<GtFile> list_ground_truth(const std::string& gt_dir) {
   return files;
 }
 
+std::string describe_type(const cv::Mat& image) {
+  const int depth = image.depth();
+  const std::string bits = depth == CV_8U    ? "8-bit"
+                           : depth == CV_8S  ? "8-bit signed"
+                           : depth == CV_16U ? "16-bit"
+                           : depth == CV_16S ? "16-bit signed"
+                           : depth == CV_32S ? "32-bit integer"
+                           : depth == CV_32F ? "32-bit float"
+                           : depth == CV_64F ? "64-bit float"
+                                             : "OpenCV depth " + std::to_string(depth);
+  return bits + " with " + std::to_string(image.channels()) + " channel(s)";
+}
+
 }  // namespace
+
+cv::Mat read_prediction(const std::string& path) {
+  cv::Mat image;
+  try {
+    image = cv::imread(path, cv::IMREAD_UNCHANGED);
+  } catch (const cv::Exception& e) {
+    throw std::runtime_error(path + ": cannot read the prediction as a PNG image: " + e.what());
+  }
+  if (image.empty()) throw std::runtime_error(path + ": cannot read the prediction as a PNG image");
+  if (image.type() == CV_8UC1) return image;
+  if (image.type() == CV_16UC1) {
+    double max_value = 0;
+    cv::minMaxLoc(image, nullptr, &max_value);
+    if (max_value >= 1 && max_value <= 255)
+      throw std::runtime_error(
+          path + ": 16-bit prediction whose largest value is " + std::to_string(int(max_value)) +
+          ": that looks like 0-255 probabilities in a 16-bit PNG, which would score as almost "
+          "0; expected 16-bit probabilities scaled by 65535 (or an 8-bit PNG scaled by 255)");
+    // p = v/65535 >= k/255 exactly when v >= 257k (65535 = 255 * 257): the byte is v / 257.
+    cv::Mat bytes(image.size(), CV_8U);
+    for (int y = 0; y < image.rows; ++y) {
+      const uint16_t* in = image.ptr<uint16_t>(y);
+      uint8_t* out = bytes.ptr<uint8_t>(y);
+      for (int x = 0; x < image.cols; ++x) out[x] = static_cast<uint8_t>(in[x] / 257);
+    }
+    return bytes;
+  }
+  throw std::runtime_error(path + ": prediction is " + describe_type(image) +
+                           "; expected one grey channel: 8-bit (probability = value/255, as the "
+                           "devkit) or 16-bit (probability = value/65535)");
+}
 
 ScoreResult score_directory(const ScoreOptions& options) {
   const data::KittiLayout layout(options.kitti_dir, "training");
@@ -59,7 +103,7 @@ ScoreResult score_directory(const ScoreOptions& options) {
     const std::string pred = options.pred_dir + "/" + f.name;
     if (!fs::is_regular_file(pred))
       throw std::runtime_error(pred + ": missing prediction for ground truth " + gt_dir + "/" +
-                               f.name + " (expected an 8-bit probability PNG of the same name)");
+                               f.name + " (expected an 8- or 16-bit grey probability PNG of the same name)");
   }
 
   const int n = static_cast<int>(files.size());
@@ -74,9 +118,7 @@ ScoreResult score_directory(const ScoreOptions& options) {
       cv::Mat road, valid;
       data::read_road_gt(gt_dir + "/" + f.name, road, valid);
       const std::string pred_path = options.pred_dir + "/" + f.name;
-      cv::Mat prob = cv::imread(pred_path, cv::IMREAD_GRAYSCALE);
-      if (prob.empty())
-        throw std::runtime_error(pred_path + ": cannot read the prediction as a PNG image");
+      const cv::Mat prob = read_prediction(pred_path);
       if (prob.size() != road.size())
         throw std::runtime_error(pred_path + ": prediction is " + std::to_string(prob.cols) + "x" +
                                  std::to_string(prob.rows) + " but the ground truth is " +

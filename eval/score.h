@@ -3,8 +3,8 @@
 // truth, like the devkit's evaluateRoad.py.
 //
 // For every GT file KITTI/training/gt_image_2/<cat>_road_<NNNNNN>.png the prediction
-// PRED/<cat>_road_<NNNNNN>.png must exist (8-bit; colour PNGs are read as grey, as the
-// devkit's cv2.imread(path, 0)) and have the GT's size. Lane GT (<cat>_lane_*) is ignored.
+// PRED/<cat>_road_<NNNNNN>.png must exist, be one grey channel (read_prediction) and have the
+// GT's size. Lane GT (<cat>_lane_*) is ignored.
 // In BEV mode each frame's calib KITTI/training/calib/<cat>_<NNNNNN>.txt must have
 // Tr_cam_to_road; prediction and GT go through the devkit's BEV transform.
 #include <nlohmann/json.hpp>
@@ -28,6 +28,15 @@ struct ScoreResult {
   RoadEvaluator perspective;
   RoadEvaluator bev;  // empty unless options.bev
 };
+
+// A prediction PNG as CV_8U probability bytes (threshold k/255 <=> byte >= k):
+// - 8-bit grey: as is (probability = value/255, as the devkit).
+// - 16-bit grey: probability = value/65535, so the byte is value / 257 (exact, 65535 = 255*257).
+//   A 16-bit file whose largest value is 1..255 is an error: those are 0-255 probabilities
+//   written to a 16-bit PNG and would score as (almost) 0.
+// Anything else (colour, grey+alpha, float, signed) is an error naming the file and its type;
+// colour is not converted to grey (the devkit's cv2.imread(path, 0) would do so silently).
+cv::Mat read_prediction(const std::string& path);
 
 // Throws std::runtime_error naming the file for a missing/unreadable prediction, a size
 // mismatch, a missing GT folder or a calib without Tr_cam_to_road.

@@ -168,3 +168,54 @@ TEST_CASE("eval: roadfuse score on the command line", "[eval][score][cli]") {
   CHECK(error.find("um_road_000000.png") != std::string::npos);
   remove_tiny(t);
 }
+
+TEST_CASE("eval: score accepts 8- and 16-bit grey predictions only", "[eval][score][errors]") {
+  const TinyKitti t = make_tiny_kitti("score_types");
+  const std::string uu = t.pred + "/uu_road_000003.png";
+  const RoadHistogram reference = score_directory({t.pred, t.root, false}).perspective.histogram("uu");
+
+  // A ramp of bytes, and the same probabilities as 16-bit (value * 257): identical histograms.
+  cv::Mat ramp(kHeight, kWidth, CV_8U);
+  for (int y = 0; y < kHeight; ++y)
+    for (int x = 0; x < kWidth; ++x) ramp.at<uint8_t>(y, x) = static_cast<uint8_t>((x + y) % 256);
+  REQUIRE(cv::imwrite(uu, ramp));
+  const RoadHistogram bytes = score_directory({t.pred, t.root, false}).perspective.histogram("uu");
+  cv::Mat wide;
+  ramp.convertTo(wide, CV_16U, 257.0);
+  wide.at<uint16_t>(0, 1) += 256;  // 257 + 256 = 513 < 2 * 257: still byte 1
+  REQUIRE(cv::imwrite(uu, wide));
+  const RoadHistogram words = score_directory({t.pred, t.root, false}).perspective.histogram("uu");
+  CHECK(words.road == bytes.road);
+  CHECK(words.non_road == bytes.non_road);
+  CHECK(bytes.road != reference.road);
+
+  // 0..255 written as 16-bit used to read as all zero.
+  cv::Mat small;
+  ramp.convertTo(small, CV_16U);
+  REQUIRE(cv::imwrite(uu, small));
+  CHECK_THROWS_WITH(score_directory({t.pred, t.root, false}),
+                    Catch::Contains(uu) && Catch::Contains("16-bit") && Catch::Contains("65535"));
+  // An all-zero 16-bit prediction is a valid "no road anywhere".
+  REQUIRE(cv::imwrite(uu, cv::Mat::zeros(kHeight, kWidth, CV_16U)));
+  CHECK(score_directory({t.pred, t.root, false}).perspective.histogram("uu").road[0] ==
+        400 * 175);
+
+  // Colour used to be converted to grey silently; grey+alpha and float are not probabilities either.
+  REQUIRE(cv::imwrite(uu, cv::Mat(kHeight, kWidth, CV_8UC3, cv::Scalar(128, 128, 128))));
+  CHECK_THROWS_WITH(score_directory({t.pred, t.root, false}),
+                    Catch::Contains(uu) && Catch::Contains("8-bit with 3 channel(s)"));
+  REQUIRE(cv::imwrite(uu, cv::Mat(kHeight, kWidth, CV_8UC4, cv::Scalar(128, 128, 128, 255))));
+  CHECK_THROWS_WITH(score_directory({t.pred, t.root, false}),
+                    Catch::Contains(uu) && Catch::Contains("4 channel(s)"));
+  REQUIRE(cv::imwrite(uu, cv::Mat(kHeight, kWidth, CV_16UC3, cv::Scalar(1000, 1000, 1000))));
+  CHECK_THROWS_WITH(score_directory({t.pred, t.root, false}),
+                    Catch::Contains(uu) && Catch::Contains("16-bit with 3 channel(s)"));
+
+  // `roadfuse score --help` says what it accepts.
+  const std::string help = t.pred + "/../help.txt";
+  REQUIRE(std::system((std::string(ROADFUSE_BINARY) + " score --help > " + help + " 2>&1").c_str()) == 0);
+  const std::string text = nn::read_file(help);
+  CHECK(text.find("16-bit (probability = value/65535") != std::string::npos);
+  CHECK(text.find("8-bit (probability = value/255") != std::string::npos);
+  remove_tiny(t);
+}

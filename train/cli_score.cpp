@@ -19,10 +19,13 @@ const roadfuse::cli::Registrar reg{"score", 80, [](CLI::App& app) {
   auto* cmd = app.add_subcommand(
       "score",
       "Score a folder of probability PNGs from any method against KITTI road ground truth,\n"
-      "exactly as the devkit's evaluateRoad.py: 8-bit PNGs named <cat>_road_<NNNNNN>.png, one per\n"
-      "file in KITTI/training/gt_image_2, pooled per category (um, umm, uu) and overall; MaxF, AP,\n"
+      "exactly as the devkit's evaluateRoad.py: PNGs named <cat>_road_<NNNNNN>.png, one per file\n"
+      "in KITTI/training/gt_image_2, pooled per category (um, umm, uu) and overall; MaxF, AP,\n"
       "PRE, REC, FPR, FNR and IoU at the MaxF threshold. --bev scores in the bird's-eye view the\n"
       "KITTI server uses (needs Tr_cam_to_road in training/calib).\n"
+      "Accepted predictions: one grey channel, 8-bit (probability = value/255, as the devkit) or\n"
+      "16-bit (probability = value/65535; a 16-bit file holding only 0..255 is an error). Colour,\n"
+      "grey+alpha and float images are errors naming the file and its type.\n"
       "Example: roadfuse score --pred runs/early_rgb_adi/kitti --kitti /data/kitti_road --bev "
       "--out scores.json");
   cmd->add_option("--pred", args->options.pred_dir, "Folder of <cat>_road_<NNNNNN>.png probability maps")
