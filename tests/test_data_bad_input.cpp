@@ -1,0 +1,262 @@
+// Readers on bad input: each case is an error naming the file and the field (or a warning on
+// stderr), never a crash or a silently wrong number. Inputs are written to a scratch folder.
+#include <catch2/catch.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <limits>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "data/calib.h"
+#include "data/kitti.h"
+#include "data/lidar_images.h"
+#include "data/pointcloud.h"
+#include "nn/atomic_file.h"
+
+using namespace roadfuse::data;
+namespace fs = std::filesystem;
+
+namespace {
+
+const std::string kKitti = std::string(ROADFUSE_TEST_DATA) + "/kitti";
+const std::string kRoadCalib = kKitti + "/training/calib/um_000000.txt";
+const std::string kRoadBin = kKitti + "/training/velodyne/um_000000.bin";
+const std::string kRoadImage = kKitti + "/training/image_2/um_000000.png";
+const std::string kRoadGt = kKitti + "/training/gt_image_2/um_road_000000.png";
+
+std::string scratch_dir(const std::string& name) {
+  const fs::path dir = fs::temp_directory_path() / ("roadfuse_test_data_bad_input_" + name);
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir.string();
+}
+
+void write_text(const std::string& path, const std::string& text) {
+  std::ofstream(path, std::ios::binary) << text;
+}
+
+std::string floats_bytes(const std::vector<float>& values) {
+  return std::string(reinterpret_cast<const char*>(values.data()), values.size() * sizeof(float));
+}
+
+// Three plausible points, then `bad` as field `slot` of point 1.
+std::vector<float> cloud_with(int slot, float bad) {
+  std::vector<float> xyzi = {10, 1, -1.5f, 0.5f, 12, -2, -1.6f, 0.25f, 20, 3, -1.7f, 0.0f};
+  xyzi[4 + slot] = bad;
+  return xyzi;
+}
+
+// Captures std::cerr while alive.
+struct CerrCapture {
+  std::ostringstream text;
+  std::streambuf* old;
+  CerrCapture() : old(std::cerr.rdbuf(text.rdbuf())) {}
+  ~CerrCapture() { std::cerr.rdbuf(old); }
+};
+
+// A copy of the real um_000000 frame under ROOT/training.
+std::string copy_real_frame(const std::string& name) {
+  const std::string root = scratch_dir(name);
+  for (const char* sub : {"image_2", "gt_image_2", "calib", "velodyne"})
+    fs::create_directories(root + "/training/" + sub);
+  fs::copy_file(kRoadImage, root + "/training/image_2/um_000000.png");
+  fs::copy_file(kRoadGt, root + "/training/gt_image_2/um_road_000000.png");
+  fs::copy_file(kRoadCalib, root + "/training/calib/um_000000.txt");
+  fs::copy_file(kRoadBin, root + "/training/velodyne/um_000000.bin");
+  return root;
+}
+
+}  // namespace
+
+TEST_CASE("data: a PCD whose POINTS do not fit the file is an error naming POINTS", "[data][pointcloud][pcd][errors]") {
+  const std::string dir = scratch_dir("pcd_points");
+  const std::string header = "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n";
+  // Huge counts used to overflow the allocation (segfault) or end in a bare std::bad_alloc.
+  for (const char* points : {"4611686018427387904", "1000000000000", "2"}) {
+    for (const char* data : {"binary", "ascii"}) {
+      const std::string path = dir + "/points_" + points + "_" + data + ".pcd";
+      write_text(path, header + "POINTS " + points + "\nDATA " + data + "\n" +
+                           (std::string(data) == "ascii" ? "1 2 3\n" : floats_bytes({1, 2, 3})));
+      REQUIRE_THROWS_WITH(read_pcd(path), Catch::Contains(path) && Catch::Contains("POINTS") &&
+                                              Catch::Contains(points));
+    }
+  }
+  // WIDTH x HEIGHT alone: overflow-safe, and checked against the data the same way.
+  const std::string overflow = dir + "/overflow.pcd";
+  write_text(overflow, header + "WIDTH 4294967296\nHEIGHT 4294967297\nDATA binary\n");
+  REQUIRE_THROWS_WITH(read_pcd(overflow), Catch::Contains(overflow) && Catch::Contains("overflows"));
+  const std::string wide = dir + "/wide.pcd";
+  write_text(wide, header + "WIDTH 1000000000\nHEIGHT 1000\nDATA binary\n" + floats_bytes({1, 2, 3}));
+  REQUIRE_THROWS_WITH(read_pcd(wide), Catch::Contains(wide) && Catch::Contains("POINTS"));
+  // POINTS disagreeing with WIDTH x HEIGHT.
+  const std::string disagree = dir + "/disagree.pcd";
+  write_text(disagree, header + "WIDTH 2\nHEIGHT 1\nPOINTS 1\nDATA ascii\n1 2 3\n");
+  REQUIRE_THROWS_WITH(read_pcd(disagree), Catch::Contains(disagree) && Catch::Contains("POINTS") &&
+                                              Catch::Contains("WIDTH"));
+  // An absurd field SIZE is a header error, not an overflowing record size.
+  const std::string big_size = dir + "/big_size.pcd";
+  write_text(big_size, "FIELDS x y z\nSIZE 4 4 4611686018427387904\nTYPE F F F\nPOINTS 1\nDATA binary\n");
+  REQUIRE_THROWS_WITH(read_pcd(big_size), Catch::Contains(big_size) && Catch::Contains("SIZE"));
+  // The same header with a count that fits still reads.
+  const std::string good = dir + "/good.pcd";
+  write_text(good, header + "WIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA binary\n" + floats_bytes({1, 2, 3}));
+  CHECK(read_pcd(good).xyzi == std::vector<float>{1, 2, 3, 0});
+}
+
+TEST_CASE("data: non-finite and absurd points are errors naming the file and the point", "[data][pointcloud][errors]") {
+  const std::string dir = scratch_dir("nonfinite");
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const float inf = std::numeric_limits<float>::infinity();
+  struct Case {
+    int slot;
+    float value;
+    const char* says;
+  };
+  const Case cases[] = {{0, nan, "point 1: x is nan"},      {1, inf, "point 1: y is inf"},
+                        {2, -inf, "point 1: z is -inf"},    {3, nan, "point 1: intensity is nan"},
+                        {0, 1.5e37f, "point 1: x is 1.5e+37"}, {2, -2000.0f, "point 1: z is -2000"},
+                        {3, 1e9f, "point 1: intensity is 1e+09"}};
+  for (const Case& c : cases) {
+    const std::vector<float> xyzi = cloud_with(c.slot, c.value);
+    const std::string bin = dir + "/um_000000.bin";
+    write_text(bin, floats_bytes(xyzi));
+    REQUIRE_THROWS_WITH(read_velodyne_bin(bin), Catch::Contains(bin) && Catch::Contains(c.says));
+    REQUIRE_THROWS_WITH(read_point_cloud(bin), Catch::Contains(bin) && Catch::Contains(c.says));
+
+    const std::string pcd = dir + "/um_000000.pcd";
+    write_text(pcd, "FIELDS x y z intensity\nSIZE 4 4 4 4\nTYPE F F F F\nCOUNT 1 1 1 1\nPOINTS 3\n"
+                    "DATA binary\n" + floats_bytes(xyzi));
+    REQUIRE_THROWS_WITH(read_pcd(pcd), Catch::Contains(pcd) && Catch::Contains(c.says));
+  }
+  // ASCII PCD: strtod reads "nan" and "inf"; a float64 too large for float32 becomes inf.
+  const std::string ascii = dir + "/ascii.pcd";
+  write_text(ascii, "FIELDS x y z\nSIZE 4 4 8\nTYPE F F F\nPOINTS 2\nDATA ascii\n1 2 3\n4 nan 6\n");
+  REQUIRE_THROWS_WITH(read_pcd(ascii), Catch::Contains(ascii) && Catch::Contains("point 1: y is nan"));
+  write_text(ascii, "FIELDS x y z\nSIZE 4 4 8\nTYPE F F F\nPOINTS 2\nDATA ascii\n1 2 1e300\n4 5 6\n");
+  REQUIRE_THROWS_WITH(read_pcd(ascii), Catch::Contains(ascii) && Catch::Contains("point 0: z is inf"));
+  // The bound is documented and the real scan is well inside it.
+  CHECK(kMaxPointCoordinate == 1000.0f);
+  CHECK(read_velodyne_bin(kRoadBin).size() == 121238);
+}
+
+TEST_CASE("data: calib with nan/inf values or a duplicated key is an error naming the key", "[data][calib][errors]") {
+  const std::string dir = scratch_dir("calib");
+  const std::string text = roadfuse::nn::read_file(kRoadCalib);
+  // The road calib with its P2 line replaced.
+  auto with_p2 = [&](const std::string& p2) {
+    std::istringstream in(text);
+    std::string out, line;
+    while (std::getline(in, line)) out += (line.rfind("P2:", 0) == 0 ? p2 : line) + "\n";
+    return out;
+  };
+  const std::string p2 = "7.215377e+02 0 6.095593e+02 4.485728e+01 0 7.215377e+02 1.728540e+02 "
+                         "2.163791e-01 0 0 1 2.745884e-03";
+  for (const char* bad : {"nan", "inf", "-inf", "NaN", "1e999"}) {
+    const std::string path = dir + "/bad.txt";
+    write_text(path, with_p2("P2: " + std::string(bad) + p2.substr(p2.find(' '))));
+    REQUIRE_THROWS_WITH(read_calib(path), Catch::Contains(path) && Catch::Contains("'P2'") &&
+                                              Catch::Contains(bad));
+  }
+  const std::string twice = dir + "/twice.txt";
+  write_text(twice, text + "P2: " + p2 + "\n");
+  REQUIRE_THROWS_WITH(read_calib(twice), Catch::Contains(twice) && Catch::Contains("'P2'") &&
+                                             Catch::Contains("twice"));
+  // The original still reads.
+  const std::string same = dir + "/same.txt";
+  write_text(same, with_p2("P2: " + p2));
+  CHECK(read_calib(same).P2(0, 0) == Approx(721.5377));
+}
+
+TEST_CASE("data: a frame without LiDAR coverage loads with a warning naming the frame", "[data][frame][lidar_images]") {
+  const std::string root = copy_real_frame("no_lidar");
+  const std::string bin = root + "/training/velodyne/um_000000.bin";
+  {
+    CerrCapture cerr;
+    load_frame(root, "training", "um_000000");
+    CHECK(cerr.text.str().empty());  // the real scan: no warning
+  }
+  write_text(bin, "");  // an empty scan
+  {
+    CerrCapture cerr;
+    const Frame frame = load_frame(root, "training", "um_000000");
+    CHECK(cv::countNonZero(frame.lidar_valid) == 0);
+    const std::string said = cerr.text.str();
+    CHECK_THAT(said, Catch::Contains("warning") && Catch::Contains("um_000000") &&
+                         Catch::Contains(bin) && Catch::Contains("0 points"));
+  }
+  // Points, but all behind the camera (negative velodyne x).
+  write_text(bin, floats_bytes({-10, 0, -1, 0, -12, 1, -1, 0, -15, -1, -1, 0}));
+  {
+    CerrCapture cerr;
+    load_frame(root, "training", "um_000000");
+    CHECK_THAT(cerr.text.str(), Catch::Contains("um_000000") &&
+                                    Catch::Contains("0 of the 3 points") && Catch::Contains("all zero"));
+  }
+}
+
+TEST_CASE("data: ground truth must be 3-channel with KITTI's class colours only", "[data][gt][errors]") {
+  const std::string dir = scratch_dir("gt");
+  cv::Mat road, valid;
+  // A grey GT used to read as white: the whole frame road.
+  const std::string grey = dir + "/um_road_000000.png";
+  REQUIRE(cv::imwrite(grey, cv::Mat(20, 30, CV_8U, cv::Scalar(255))));
+  REQUIRE_THROWS_WITH(read_road_gt(grey, road, valid),
+                      Catch::Contains(grey) && Catch::Contains("3-channel") && Catch::Contains("1 channel"));
+  const std::string rgba = dir + "/rgba.png";
+  REQUIRE(cv::imwrite(rgba, cv::Mat(20, 30, CV_8UC4, cv::Scalar(255, 0, 255, 255))));
+  REQUIRE_THROWS_WITH(read_road_gt(rgba, road, valid), Catch::Contains(rgba) && Catch::Contains("4 channel"));
+  const std::string deep = dir + "/deep.png";
+  REQUIRE(cv::imwrite(deep, cv::Mat(20, 30, CV_16UC3, cv::Scalar(65535, 0, 65535))));
+  REQUIRE_THROWS_WITH(read_road_gt(deep, road, valid), Catch::Contains(deep) && Catch::Contains("16-bit"));
+
+  // Road painted green (BGR 0,255,0) used to become don't care.
+  cv::Mat gt(20, 30, CV_8UC3, cv::Scalar(0, 0, 255));
+  gt(cv::Rect(0, 10, 30, 10)).setTo(cv::Scalar(255, 0, 255));
+  const std::string good = dir + "/good.png";
+  REQUIRE(cv::imwrite(good, gt));
+  read_road_gt(good, road, valid);
+  CHECK(cv::countNonZero(road) == 300);
+  CHECK(cv::countNonZero(valid) == 600);
+  gt.at<cv::Vec3b>(12, 7) = cv::Vec3b(0, 255, 0);
+  const std::string green = dir + "/green.png";
+  REQUIRE(cv::imwrite(green, gt));
+  REQUIRE_THROWS_WITH(read_road_gt(green, road, valid),
+                      Catch::Contains(green) && Catch::Contains("(x 7, y 12)") &&
+                          Catch::Contains("RGB (0, 255, 0)"));
+  // Near-magenta (anti-aliased) and pure blue are not classes either.
+  gt.at<cv::Vec3b>(12, 7) = cv::Vec3b(250, 0, 255);
+  REQUIRE(cv::imwrite(green, gt));
+  REQUIRE_THROWS_WITH(read_road_gt(green, road, valid), Catch::Contains("RGB (255, 0, 250)"));
+  gt.at<cv::Vec3b>(12, 7) = cv::Vec3b(255, 0, 0);
+  REQUIRE(cv::imwrite(green, gt));
+  REQUIRE_THROWS_WITH(read_road_gt(green, road, valid), Catch::Contains("RGB (0, 0, 255)"));
+
+  // The real KITTI GT still decodes exactly as before (counts of test_data_kitti.cpp).
+  read_road_gt(kRoadGt, road, valid);
+  CHECK(cv::countNonZero(road) == 61316);
+  CHECK(cv::countNonZero(valid) == 61316 + 398964);
+}
+
+TEST_CASE("data: a frame with gt, calib or velodyne but no image is an error naming the image", "[data][layout][errors]") {
+  const std::string root = copy_real_frame("incomplete");
+  CHECK(list_frames(root, "training") == std::vector<std::string>{"um_000000"});
+  const std::string image = root + "/training/image_2/um_000001.png";
+  for (const char* file : {"gt_image_2/um_road_000001.png", "calib/um_000001.txt",
+                           "velodyne/um_000001.bin", "velodyne/um_000001.pcd"}) {
+    const std::string path = root + "/training/" + file;
+    write_text(path, "x");
+    REQUIRE_THROWS_WITH(list_frames(root, "training"),
+                        Catch::Contains(image) && Catch::Contains("not found") && Catch::Contains(path));
+    fs::remove(path);
+  }
+  // Lane GT and names that are no road ids do not make frames.
+  write_text(root + "/training/gt_image_2/um_lane_000001.png", "x");
+  write_text(root + "/training/calib/notes.txt", "x");
+  CHECK(list_frames(root, "training") == std::vector<std::string>{"um_000000"});
+}
