@@ -2,12 +2,15 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <limits>
 #include <map>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -402,4 +405,22 @@ TEST_CASE("nn: checkpoint loading rejects mismatches and changes nothing", "[nn]
                       Catch::Contains("missing key 'format'"));
   REQUIRE_THROWS_WITH(save_checkpoint(paths, net, &sgd, {}, 1, 1, {{"epoch", "x"}}),
                       Catch::Contains("reserved"));
+}
+
+TEST_CASE("nn: the temp files of killed writes are removed: dead pids and our names only",
+          "[nn][atomic]") {
+  ScratchDir dir("stale_tmp");
+  // A pid that is not running: above the kernel's pid_max (at most 2^22).
+  const std::string dead = std::to_string((1 << 22) + 7), alive = std::to_string(::getpid());
+  for (const std::string& name : std::vector<std::string>{"last.safetensors.tmp." + dead, "metrics.csv.tmp." + dead, "notes.txt.tmp." + dead,
+        "last.safetensors.tmp." + alive, "last.safetensors.tmp.x1", "last.safetensors"})
+    std::ofstream(dir / name) << "x";
+  const auto ours = [](const std::string& name) { return name != "notes.txt"; };
+  REQUIRE(remove_stale_temp_files(dir.path.string(), ours) == 2);
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(dir.path)) names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end());
+  REQUIRE(names == std::vector<std::string>{"last.safetensors", "last.safetensors.tmp." + alive,
+                                            "last.safetensors.tmp.x1", "notes.txt.tmp." + dead});
+  REQUIRE(remove_stale_temp_files(dir / "missing", ours) == 0);
 }

@@ -174,6 +174,11 @@ bool cross_validate(const RunConfig& config, const std::string& out_dir,
   fs::create_directories(out_dir, ec);
   if (ec || !fs::is_directory(out_dir))
     throw std::runtime_error(out_dir + ": cannot create the output folder: " + ec.message());
+  // The temp files of writes killed here before (each fold's folder cleans its own).
+  nn::remove_stale_temp_files(out_dir, [](const std::string& name) {
+    return name == "config.resolved.json" || name == "report.md" || name == "report.csv" ||
+           name == "report.json";
+  });
   write_resolved_config(out_dir + "/config.resolved.json", config.json);
   const Dataset dataset = open_dataset(config.data);
   for (int k = 0; k < folds; ++k) {
@@ -217,6 +222,9 @@ int run_ablation(const std::string& grid_path, const std::vector<std::string>& o
   fs::create_directories(out_dir, ec);
   if (ec || !fs::is_directory(out_dir))
     throw std::runtime_error(out_dir + ": cannot create the output folder: " + ec.message());
+  nn::remove_stale_temp_files(out_dir, [](const std::string& name) {
+    return name == "ablation.md" || name == "ablation.csv" || name == "ablation.json";
+  });
   std::vector<eval::ModelResult> rows;
   int failed = 0;
   for (std::size_t i = 0; i < runs.size(); ++i) {
