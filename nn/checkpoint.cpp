@@ -1,20 +1,44 @@
 #include "nn/checkpoint.h"
 
 #include <charconv>
+#include <filesystem>
 #include <stdexcept>
+#include <vector>
 
+#include "nn/atomic_file.h"
+#include "nn/finite.h"
 #include "nn/safetensors.h"
 
 namespace roadfuse::nn {
 
 namespace {
 
+namespace fs = std::filesystem;
+
 constexpr char kExtension[] = ".safetensors";
-const char* const kReservedKeys[] = {"format",          "config", "epoch", "step", "optimizer",
-                                     "hyperparameters", "lr",     "optimizer_steps"};
+constexpr char kOptimizerFileKey[] = "optimizer_file";
+const char* const kReservedKeys[] = {"format", "config",          "epoch",          "step",
+                                     "optimizer", "hyperparameters", "lr", "optimizer_steps",
+                                     kOptimizerFileKey};
+
+// Refuses NaN and infinite values, naming the file and the tensor.
+void check_finite(const std::map<std::string, Tensor>& tensors, const std::string& path,
+                  const char* when) {
+  const std::string bad = first_non_finite(tensors);
+  if (!bad.empty())
+    throw std::runtime_error(path + ": " + when + ": tensor " + bad +
+                             " (non-finite values: a diverged training run?)");
+}
 
 bool ends_with(const std::string& s, const std::string& suffix) {
   return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
+}
+
+// "runs/a/last.safetensors" and "runs/a/last" -> "runs/a/last".
+std::string stem_of(const std::string& model_path) {
+  std::string stem = model_path;
+  if (ends_with(stem, kExtension)) stem.resize(stem.size() - std::string(kExtension).size());
+  return stem;
 }
 
 const std::string& meta(const SafetensorsFile& file, const std::string& path, const std::string& key) {
@@ -83,45 +107,107 @@ CheckpointPaths checkpoint_paths(const std::string& dir, const std::string& name
 }
 
 CheckpointPaths checkpoint_paths_for(const std::string& model_path) {
-  std::string stem = model_path;
-  if (ends_with(stem, kExtension)) stem.resize(stem.size() - std::string(kExtension).size());
+  const std::string stem = stem_of(model_path);
   return {stem + kExtension, stem + ".optim" + kExtension};
+}
+
+CheckpointPaths checkpoint_paths_at_step(const std::string& model_path, int64_t step) {
+  const std::string stem = stem_of(model_path);
+  return {stem + kExtension, stem + ".optim.step" + std::to_string(step) + kExtension};
+}
+
+namespace {
+
+// The optimizer file a loaded model file names (relative to its folder), or the legacy companion.
+std::string committed_optimizer_path(const SafetensorsFile& model_file, const std::string& model_path) {
+  const auto it = model_file.metadata.find(kOptimizerFileKey);
+  if (it == model_file.metadata.end()) return checkpoint_paths_for(model_path).optimizer;
+  const std::string& name = it->second;
+  if (name.empty() || fs::path(name).filename().string() != name)
+    throw std::runtime_error(model_path + ": __metadata__ '" + kOptimizerFileKey +
+                             "': expected a file name, got '" + name + "'");
+  return (fs::path(model_path).parent_path() / name).string();
+}
+
+}  // namespace
+
+CheckpointPaths committed_checkpoint_paths(const std::string& model_path) {
+  const std::string model = stem_of(model_path) + kExtension;
+  return {model, committed_optimizer_path(load_safetensors(model), model)};
+}
+
+void remove_uncommitted_optimizer_files(const CheckpointPaths& committed) {
+  const fs::path model(committed.model);
+  const fs::path dir = model.has_parent_path() ? model.parent_path() : fs::path(".");
+  const std::string name = stem_of(model.filename().string());
+  const std::string legacy = name + ".optim" + kExtension, tagged = name + ".optim.step";
+  const std::size_t ext = std::string(kExtension).size();
+  const std::string keep = fs::path(committed.optimizer).filename().string();
+  std::error_code ec;
+  std::vector<std::string> obsolete;
+  for (const fs::directory_entry& e : fs::directory_iterator(dir, ec)) {
+    const std::string file = e.path().filename().string();
+    if (file == keep) continue;
+    bool ours = file == legacy;
+    if (!ours && file.size() > tagged.size() + ext && file.compare(0, tagged.size(), tagged) == 0 &&
+        ends_with(file, kExtension)) {
+      const std::string digits = file.substr(tagged.size(), file.size() - tagged.size() - ext);
+      ours = digits.find_first_not_of("0123456789") == std::string::npos;
+    }
+    if (ours) obsolete.push_back(e.path().string());
+  }
+  for (const std::string& path : obsolete) remove_file(path);
 }
 
 void save_checkpoint(const CheckpointPaths& paths, const Module& model, const Optimizer* optimizer,
                      const nlohmann::json& resolved_config, int epoch, int64_t step,
                      const std::map<std::string, std::string>& extra) {
   const auto common = base_metadata(epoch, step, extra);
+  const std::map<std::string, Tensor> weights = model.state_dict();
+  check_finite(weights, paths.model, "refusing to write the checkpoint");
+  std::map<std::string, Tensor> state;
   if (optimizer) {
-    auto metadata = common;
-    metadata["optimizer"] = optimizer->kind();
-    metadata["hyperparameters"] = optimizer->hyperparameters().dump();
-    metadata["lr"] = nlohmann::json(optimizer->lr()).dump();  // round-trips the double exactly
-    metadata["optimizer_steps"] = std::to_string(optimizer->steps());
-    std::map<std::string, Tensor> state;
     for (auto& [name, t] : optimizer->state()) state.emplace(name, t);
-    save_safetensors(paths.optimizer, state, metadata);
+    check_finite(state, paths.optimizer, "refusing to write the checkpoint");
   }
   auto metadata = common;
+  if (optimizer) {
+    auto optim_metadata = common;
+    optim_metadata["optimizer"] = optimizer->kind();
+    optim_metadata["hyperparameters"] = optimizer->hyperparameters().dump();
+    optim_metadata["lr"] = nlohmann::json(optimizer->lr()).dump();  // round-trips the double exactly
+    optim_metadata["optimizer_steps"] = std::to_string(optimizer->steps());
+    save_safetensors(paths.optimizer, state, optim_metadata);
+    metadata[kOptimizerFileKey] = fs::path(paths.optimizer).filename().string();
+  }
   metadata["config"] = resolved_config.dump();
-  save_safetensors(paths.model, model.state_dict(), metadata);
+  save_safetensors(paths.model, weights, metadata);  // the commit: it names its optimizer file
 }
 
 CheckpointInfo read_checkpoint_info(const std::string& model_path) {
   return info_of(load_safetensors(model_path), model_path);
 }
 
-CheckpointInfo load_checkpoint(const CheckpointPaths& paths, Module& model, Optimizer* optimizer) {
-  const SafetensorsFile model_file = load_safetensors(paths.model);
+namespace {
+
+CheckpointInfo load_pair(const SafetensorsFile& model_file, const CheckpointPaths& paths,
+                         Module& model, Optimizer* optimizer) {
   CheckpointInfo info = info_of(model_file, paths.model);
+  check_finite(model_file.tensors, paths.model, "refusing to load the checkpoint");
 
   SafetensorsFile optim_file;
   double lr = 0.0;
   int64_t optimizer_steps = 0;
   if (optimizer) {
+    const auto named = model_file.metadata.find(kOptimizerFileKey);
+    if (named != model_file.metadata.end() &&
+        named->second != fs::path(paths.optimizer).filename().string())
+      throw std::runtime_error(paths.model + ": its optimizer state is in " + named->second +
+                               ", not " + paths.optimizer);
     optim_file = load_safetensors(paths.optimizer);
     const std::string& path = paths.optimizer;
     check_format(optim_file, path);
+    check_finite(optim_file.tensors, path, "refusing to load the checkpoint");
     const int epoch = meta_integer<int>(optim_file, path, "epoch");
     const int64_t step = meta_integer<int64_t>(optim_file, path, "step");
     if (epoch != info.epoch || step != info.step)
@@ -158,6 +244,19 @@ CheckpointInfo load_checkpoint(const CheckpointPaths& paths, Module& model, Opti
     info.optimizer_metadata = optim_file.metadata;
   }
   return info;
+}
+
+}  // namespace
+
+CheckpointInfo load_checkpoint(const CheckpointPaths& paths, Module& model, Optimizer* optimizer) {
+  return load_pair(load_safetensors(paths.model), paths, model, optimizer);
+}
+
+CheckpointInfo load_committed_checkpoint(const std::string& model_path, Module& model,
+                                         Optimizer* optimizer) {
+  const std::string path = stem_of(model_path) + kExtension;
+  const SafetensorsFile model_file = load_safetensors(path);
+  return load_pair(model_file, {path, committed_optimizer_path(model_file, path)}, model, optimizer);
 }
 
 }  // namespace roadfuse::nn

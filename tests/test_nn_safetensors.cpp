@@ -407,6 +407,89 @@ TEST_CASE("nn: checkpoint loading rejects mismatches and changes nothing", "[nn]
                       Catch::Contains("reserved"));
 }
 
+TEST_CASE("nn: a step-tagged pair commits with its model file; a half-written pair never replaces it",
+          "[nn][safetensors][checkpoint]") {
+  ScratchDir dir("ckpt_pair");
+  ScratchDir elsewhere("ckpt_pair_other");
+  TinyNet net;
+  Adam opt(net.named_parameters(), {.lr = 0.01});
+  fake_step(net, opt, 0);
+  const std::string model = dir / "last.safetensors";
+  const CheckpointPaths at3 = checkpoint_paths_at_step(model, 3);
+  REQUIRE(at3.model == model);
+  REQUIRE(at3.optimizer == dir / "last.optim.step3.safetensors");
+  save_checkpoint(at3, net, &opt, nlohmann::json::object(), 1, 3);
+  REQUIRE(committed_checkpoint_paths(model).optimizer == at3.optimizer);
+  const auto committed_weight = net.weight.to_vector();
+
+  // The next save's optimizer file alone (a kill before the model file's rename): the model
+  // file still names the step-3 file, and loading follows it.
+  fake_step(net, opt, 1);
+  const CheckpointPaths at5 = checkpoint_paths_at_step(elsewhere / "last.safetensors", 5);
+  save_checkpoint(at5, net, &opt, nlohmann::json::object(), 2, 5);
+  fs::copy_file(at5.optimizer, dir / "last.optim.step5.safetensors");
+  TinyNet resumed;
+  Adam resumed_opt(resumed.named_parameters(), {.lr = 0.01});
+  const CheckpointInfo info = load_committed_checkpoint(model, resumed, &resumed_opt);
+  REQUIRE(info.step == 3);
+  REQUIRE(resumed_opt.steps() == 1);
+  REQUIRE(resumed.weight.to_vector() == committed_weight);
+  // The legacy companion name is not this model file's optimizer file.
+  REQUIRE_THROWS_WITH(load_checkpoint(checkpoint_paths_for(model), resumed, &resumed_opt),
+                      Catch::Contains("its optimizer state is in last.optim.step3.safetensors"));
+
+  // Committing step 5, then clearing the others (a legacy file too); unrelated files stay.
+  save_safetensors(dir / "last.optim.safetensors", {}, {});
+  save_safetensors(dir / "best.optim.step1.safetensors", {}, {});
+  save_safetensors(dir / "last.optim.stepx.safetensors", {}, {});
+  save_checkpoint(checkpoint_paths_at_step(model, 5), net, &opt, nlohmann::json::object(), 2, 5);
+  remove_uncommitted_optimizer_files(committed_checkpoint_paths(model));
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(dir.path)) names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end());
+  REQUIRE(names == std::vector<std::string>{"best.optim.step1.safetensors", "last.optim.step5.safetensors",
+                                            "last.optim.stepx.safetensors", "last.safetensors"});
+  REQUIRE(load_committed_checkpoint(model, resumed, &resumed_opt).step == 5);
+}
+
+TEST_CASE("nn: checkpoints with NaN or infinite values are neither written nor loaded",
+          "[nn][safetensors][checkpoint]") {
+  ScratchDir dir("ckpt_nonfinite");
+  TinyNet net;
+  SGD sgd(net.named_parameters(), {.lr = 0.1, .momentum = 0.9});
+  fake_step(net, sgd, 0);
+  const auto paths = checkpoint_paths(dir.path.string(), "last");
+  save_checkpoint(paths, net, &sgd, nlohmann::json::object(), 1, 1);
+  const std::string good_model = read_file(paths.model), good_optim = read_file(paths.optimizer);
+
+  // Written: refused before either file changes, naming the file and the tensor.
+  net.running_mean.data()[1] = std::numeric_limits<float>::quiet_NaN();
+  REQUIRE_THROWS_WITH(save_checkpoint(paths, net, &sgd, nlohmann::json::object(), 2, 2),
+                      Catch::Contains(paths.model) && Catch::Contains("refusing to write") &&
+                          Catch::Contains("'bn.running_mean' holds NaN at index 1"));
+  REQUIRE(read_file(paths.model) == good_model);
+  REQUIRE(read_file(paths.optimizer) == good_optim);
+  net.running_mean.data()[1] = 4.0f;
+  std::map<std::string, Tensor> state;
+  for (auto& [name, t] : sgd.state()) state.emplace(name, t);  // clones
+  state.begin()->second.data()[0] = -std::numeric_limits<float>::infinity();
+  sgd.load_state(state);
+  REQUIRE_THROWS_WITH(save_checkpoint(paths, net, &sgd, nlohmann::json::object(), 2, 2),
+                      Catch::Contains(paths.optimizer) && Catch::Contains("holds -inf at index 0"));
+  REQUIRE(read_file(paths.model) == good_model);
+
+  // Loaded: a NaN poked into a saved file is refused, naming the file and the tensor.
+  SafetensorsFile file = load_safetensors(paths.model);
+  file.tensors.at("conv.weight").data()[4] = std::numeric_limits<float>::quiet_NaN();
+  save_safetensors(paths.model, file.tensors, file.metadata);
+  TinyNet target;
+  const auto before = target.weight.to_vector();
+  REQUIRE_THROWS_WITH(load_checkpoint(paths, target),
+                      Catch::Contains(paths.model) && Catch::Contains("refusing to load") &&
+                          Catch::Contains("'conv.weight' holds NaN at index 4"));
+  REQUIRE(target.weight.to_vector() == before);
+}
+
 TEST_CASE("nn: the temp files of killed writes are removed: dead pids and our names only",
           "[nn][atomic]") {
   ScratchDir dir("stale_tmp");

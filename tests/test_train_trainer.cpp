@@ -8,6 +8,7 @@
 
 #include "train/config.h"
 #include "nn/atomic_file.h"
+#include "nn/checkpoint.h"
 #include "nn/rng.h"
 #include "nn/threads.h"
 #include "train/interrupt.h"
@@ -117,7 +118,14 @@ TEST_CASE("train: a small U-Net learns the toy road and keeps best and last chec
   CHECK(r.best_val_maxf > 0.9);
   CHECK(fs::exists(o.out_dir + "/best.safetensors"));
   CHECK(fs::exists(o.out_dir + "/last.safetensors"));
-  CHECK(fs::exists(o.out_dir + "/last.optim.safetensors"));
+  // The model file names its optimizer file, tagged with the step; no other one is left.
+  const nn::CheckpointPaths pair = nn::committed_checkpoint_paths(o.out_dir + "/last.safetensors");
+  CHECK(pair.optimizer == o.out_dir + "/last.optim.step24.safetensors");
+  CHECK(fs::exists(pair.optimizer));
+  int optimizer_files = 0;
+  for (const auto& e : fs::directory_iterator(o.out_dir))
+    optimizer_files += e.path().filename().string().rfind("last.optim", 0) == 0;
+  CHECK(optimizer_files == 1);
   CHECK(fs::exists(o.out_dir + "/config.resolved.json"));
   CHECK(fs::exists(o.out_dir + "/metrics.csv"));
   const std::vector<double> losses = step_losses(o.out_dir);

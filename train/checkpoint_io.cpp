@@ -1,5 +1,6 @@
 #include "train/checkpoint_io.h"
 
+#include <map>
 #include <stdexcept>
 
 #include "nn/checkpoint.h"
@@ -32,8 +33,18 @@ void save_run_checkpoint(const std::string& path, const fusion::FusionModel& mod
                             {"finished", state.finished},
                             {"fold", state.fold},
                             {"dropout_rng", model.dropout_rng().state()}};
-  nn::save_checkpoint(nn::checkpoint_paths_for(path), model, optimizer, config, state.epoch,
-                      state.step, {{kStateKey, s.dump()}});
+  const std::map<std::string, std::string> extra = {{kStateKey, s.dump()}};
+  if (!optimizer) {
+    nn::save_checkpoint(nn::checkpoint_paths_for(path), model, nullptr, config, state.epoch,
+                        state.step, extra);
+    return;
+  }
+  // The pair as one unit (nn/checkpoint.h): the optimizer file under a step-tagged name, then the
+  // model file naming it; until that rename the previous pair is whole. A kill at any point
+  // leaves `path` naming an optimizer file that exists, from the same save.
+  const nn::CheckpointPaths paths = nn::checkpoint_paths_at_step(path, state.step);
+  nn::save_checkpoint(paths, model, optimizer, config, state.epoch, state.step, extra);
+  nn::remove_uncommitted_optimizer_files(paths);
 }
 
 nlohmann::json checkpoint_config(const std::string& path) {
@@ -47,7 +58,7 @@ RunState load_run_checkpoint(const std::string& path, fusion::FusionModel& model
   if (!difference.empty())
     throw std::runtime_error(path + ": the checkpoint is of a different architecture than the config (" +
                              difference + ")");
-  const nn::CheckpointInfo info = nn::load_checkpoint(nn::checkpoint_paths_for(path), model, optimizer);
+  const nn::CheckpointInfo info = nn::load_committed_checkpoint(path, model, optimizer);
   RunState state;
   state.epoch = info.epoch;
   state.step = info.step;

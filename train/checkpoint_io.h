@@ -22,13 +22,17 @@ struct RunState {
   int fold = -1;              // the cross-validation fold trained, -1 for the plain split
 };
 
-// Writes `path` (and, with an optimizer, its .optim.safetensors companion) atomically.
+// Writes `path` (and, with an optimizer, its companion <name>.optim.step<N>.safetensors, N =
+// state.step) so that a kill at any moment leaves the previous or the new pair whole: the model
+// file, written last, names its optimizer file; older optimizer files are then removed.
+// NaN or infinite values are refused (nothing written, the error names the tensor).
 void save_run_checkpoint(const std::string& path, const fusion::FusionModel& model,
                          const nn::Optimizer* optimizer, const nlohmann::json& config,
                          const RunState& state);
 
-// Restores the model (and optimizer) from `path`. Throws, naming the file, when the
-// checkpoint's architecture differs from `config`'s model.
+// Restores the model (and the optimizer, from the file `path` names) from `path`. Throws,
+// naming the file, when the checkpoint's architecture differs from `config`'s model, or when
+// it holds a NaN or infinite value (naming the tensor too).
 RunState load_run_checkpoint(const std::string& path, fusion::FusionModel& model,
                              nn::Optimizer* optimizer, const nlohmann::json& config);
 

@@ -7,7 +7,9 @@
 #include <stdexcept>
 
 #include "data/hash.h"
+#include "nn/atomic_file.h"
 #include "nn/autograd.h"
+#include "nn/checkpoint.h"
 #include "nn/lr_schedule.h"
 #include "nn/optim.h"
 #include "nn/rng.h"
@@ -66,6 +68,21 @@ void check_compatible(const Subset& subset, const fusion::FusionModel& model, co
                              std::to_string(subset.set->channels()) +
                              " input channels, the model expects " +
                              std::to_string(model.input_channels()));
+}
+
+// The files a run folder holds, whose "<name>.tmp.<pid>" leftovers of a killed write are ours
+// to remove (pictures/ holds PNGs).
+bool run_folder_file(const std::string& name) {
+  static const char* const kFiles[] = {"metrics.jsonl", "metrics.csv", "metrics.json",
+                                       "config.resolved.json"};
+  for (const char* f : kFiles)
+    if (name == f) return true;
+  const std::string ext = ".safetensors";
+  return name.size() > ext.size() && name.compare(name.size() - ext.size(), ext.size(), ext) == 0;
+}
+
+bool picture_file(const std::string& name) {
+  return name.size() > 4 && name.compare(name.size() - 4, 4, ".png") == 0;
 }
 
 }  // namespace
@@ -139,6 +156,8 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
   fs::create_directories(options.out_dir, ec);
   if (ec || !fs::is_directory(options.out_dir))
     throw std::runtime_error(options.out_dir + ": cannot create the run folder: " + ec.message());
+  nn::remove_stale_temp_files(options.out_dir, run_folder_file);
+  nn::remove_stale_temp_files(options.out_dir + "/pictures", picture_file);
 
   fusion::FusionModel model(config.model);
   check_compatible(train, model, "train");
@@ -156,6 +175,8 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
       throw std::runtime_error(result.last_checkpoint +
                                ": no checkpoint to resume from (run without --resume to start)");
     state = load_run_checkpoint(result.last_checkpoint, model, optimizer.get(), config.json);
+    // A kill after the last save's commit may have left the previous optimizer file.
+    nn::remove_uncommitted_optimizer_files(nn::committed_checkpoint_paths(result.last_checkpoint));
     log.truncate_after(state.step);
   } else {
     log.truncate_after(-1);  // a fresh run starts a fresh log
@@ -248,9 +269,11 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
     state.epoch = epoch + 1;
     const bool stop_early = patience > 0 && state.stale_epochs >= patience;
     state.finished = state.epoch >= epochs || stop_early;
+    // The epoch's record first: a kill before the last checkpoint's commit resumes from the
+    // previous one, which drops the record (truncate_after) and writes it again.
+    log.append(record);
     if (improved) save_run_checkpoint(result.best_checkpoint, model, nullptr, config.json, state);
     save_run_checkpoint(result.last_checkpoint, model, optimizer.get(), config.json, state);
-    log.append(record);
     char line[160];
     std::snprintf(line, sizeof line, "epoch %d/%d done: val MaxF %.4f (best %.4f at epoch %d)",
                   epoch + 1, epochs, record.value("val_maxf", 0.0), state.best_val_maxf,

@@ -2,8 +2,10 @@
 // One training run: epochs of Adam (or the configured optimizer) over a training subset,
 // validation MaxF every epoch, "best" and "last" checkpoints, logs, resume and clean interrupts.
 //
-// The run folder holds config.resolved.json, last.safetensors (+ last.optim.safetensors),
-// best.safetensors, metrics.jsonl / metrics.csv and, once evaluated, metrics.json.
+// The run folder holds config.resolved.json, last.safetensors (+ the optimizer file it names,
+// last.optim.step<N>.safetensors), best.safetensors, metrics.jsonl / metrics.csv and, once
+// evaluated, metrics.json. A kill at any moment leaves a folder that --resume continues (see
+// train/checkpoint_io.h); the temp files of killed writes are removed when the next run starts.
 // Determinism: the batch order of epoch e is a shuffle seeded by (train.seed, e), so a resumed
 // run replays exactly the batches an uninterrupted run would have seen.
 #include <functional>

@@ -18,11 +18,14 @@ common=(--set data.root="$work/ds" --set data.cache_dir="$work/cache" --set data
   || { cat cv.log; fail "cv exited non-zero"; }
 
 for f in cv/report.md cv/report.csv cv/report.json cv/config.resolved.json \
-         cv/fold_0/best.safetensors cv/fold_0/last.safetensors cv/fold_0/last.optim.safetensors \
+         cv/fold_0/best.safetensors cv/fold_0/last.safetensors \
          cv/fold_0/metrics.json cv/fold_0/metrics.jsonl cv/fold_0/metrics.csv \
          cv/fold_1/metrics.json cv/fold_0/pictures/pr_curve.png; do
   [ -s "$f" ] || fail "missing $f"
 done
+# The last model's optimizer state: one file, tagged with the step it was saved at.
+n=$(ls cv/fold_0/last.optim.step*.safetensors | wc -l)
+[ "$n" -eq 1 ] || fail "expected one last.optim.step*.safetensors in cv/fold_0, found $n"
 grep -q "early_rgb_adi" cv/report.md || fail "report.md lacks the model row"
 grep -q "MaxF" cv/report.md || fail "report.md lacks MaxF"
 # The synthetic calib has Tr_cam_to_road and the demo scores in bird's-eye view too.

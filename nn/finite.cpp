@@ -1,0 +1,48 @@
+#include "nn/finite.h"
+
+#include <Eigen/Core>
+
+#include <algorithm>
+#include <cmath>
+
+namespace roadfuse::nn {
+
+namespace {
+
+std::string describe(const std::string& name, const Tensor& t) {
+  if (!t.defined()) return "";
+  const std::string bad = non_finite_value(t.data(), t.numel());
+  return bad.empty() ? "" : "'" + name + "' holds " + bad;
+}
+
+}  // namespace
+
+std::string non_finite_value(const float* data, int64_t n) {
+  // Eigen's vectorised allFinite over blocks; the scalar search only runs on a bad block.
+  constexpr int64_t kBlock = 1 << 14;
+  for (int64_t begin = 0; begin < n; begin += kBlock) {
+    const int64_t len = std::min(kBlock, n - begin);
+    if (Eigen::Map<const Eigen::ArrayXf>(data + begin, len).allFinite()) continue;
+    for (int64_t i = begin; i < begin + len; ++i) {
+      const float v = data[i];
+      if (std::isfinite(v)) continue;
+      return std::string(std::isnan(v) ? "NaN" : v > 0 ? "+inf" : "-inf") + " at index " +
+             std::to_string(i);
+    }
+  }
+  return "";
+}
+
+std::string first_non_finite(const NamedTensors& tensors) {
+  for (const auto& [name, t] : tensors)
+    if (std::string d = describe(name, t); !d.empty()) return d;
+  return "";
+}
+
+std::string first_non_finite(const std::map<std::string, Tensor>& tensors) {
+  for (const auto& [name, t] : tensors)
+    if (std::string d = describe(name, t); !d.empty()) return d;
+  return "";
+}
+
+}  // namespace roadfuse::nn
