@@ -1,7 +1,8 @@
 // The trainer on small in-memory samples: it learns, checkpoints, resumes bit-exactly after an
-// interrupt, and stops with a clear message on a NaN loss.
+// interrupt, and stops with a clear message on a NaN loss, gradient, weight or BN statistic.
 #include <catch2/catch.hpp>
 
+#include <cmath>
 #include <csignal>
 #include <filesystem>
 #include <numeric>
@@ -9,6 +10,7 @@
 #include "train/config.h"
 #include "nn/atomic_file.h"
 #include "nn/checkpoint.h"
+#include "nn/safetensors.h"
 #include "nn/rng.h"
 #include "nn/threads.h"
 #include "train/interrupt.h"
@@ -156,7 +158,7 @@ TEST_CASE("train: an interrupted run resumes to the same numbers as an uninterru
   train::TrainOptions broken = straight;
   broken.out_dir = temp_dir("broken");
   // A real SIGINT in the middle of epoch 2 (14 samples = 4 steps per epoch; step 6 is mid-epoch).
-  broken.after_step = [](int64_t step) {
+  broken.after_step = [](int64_t step, fusion::FusionModel&) {
     if (step == 6) std::raise(SIGINT);
   };
   const train::TrainResult b = train_model(broken, train, val);
@@ -194,5 +196,69 @@ TEST_CASE("train: resume without a checkpoint and a NaN loss are clear errors", 
   o.config = toy_config(diverging);
   REQUIRE_THROWS_WITH(train_model(o, all_of(samples, 0, 8), all_of(samples, 0, 0)),
                       Catch::Contains("loss became") && Catch::Contains("train.lr"));
+  fs::remove_all(o.out_dir);
+}
+
+namespace {
+
+// The first state_dict entry whose name contains `part`, e.g. a BatchNorm running_var.
+nn::Tensor tensor_named(const fusion::FusionModel& model, const std::string& part, std::string& name) {
+  for (const auto& [n, t] : model.state_dict())
+    if (n.find(part) != std::string::npos) {
+      name = n;
+      return t;
+    }
+  FAIL("no tensor named *" << part << "*");
+  return {};
+}
+
+}  // namespace
+
+TEST_CASE("train: a non-finite weight or BatchNorm statistic stops the run, naming it; no "
+          "checkpoint holds it", "[train][trainer]") {
+  nn::set_num_threads(2);
+  ToySamples samples(14, 24, 20, 4);  // 14 samples, batch 4: 4 steps per epoch
+  const train::Subset train = all_of(samples, 0, 14), val = all_of(samples, 0, 4);
+  train::TrainOptions o;
+  nlohmann::json with_bn = toy_json(3);
+  with_bn["model"]["batch_norm"] = true;
+  o.config = toy_config(with_bn);
+  o.out_dir = temp_dir("nonfinite");
+
+  // A NaN in a running variance in the middle of epoch 2 (the loss stays finite in train mode).
+  std::string poked;
+  o.after_step = [&poked](int64_t step, fusion::FusionModel& model) {
+    if (step == 6) tensor_named(model, "running_var", poked).data()[1] = std::nanf("");
+  };
+  REQUIRE_THROWS_WITH(train_model(o, train, val),
+                      Catch::Contains("BatchNorm statistic became non-finite") &&
+                          Catch::Contains("epoch 2, step 2 (global step 6)") &&
+                          Catch::Contains("holds NaN at index 1") && Catch::Contains("train.lr") &&
+                          Catch::Contains(o.out_dir + "/last.safetensors"));
+  REQUIRE(poked.find("running_var") != std::string::npos);
+  INFO(poked);
+  // The checkpoints are those of epoch 1, finite and loadable.
+  for (const char* file : {"/last.safetensors", "/best.safetensors"}) {
+    const nn::SafetensorsFile f = nn::load_safetensors(o.out_dir + file);
+    CHECK(f.metadata.at("step") == "4");
+    CHECK(std::isfinite(f.tensors.at(poked).data()[1]));
+  }
+
+  // +inf in a weight at the last step of epoch 1: stopped before the epoch's checkpoints.
+  fs::remove_all(o.out_dir);
+  o.after_step = [&poked](int64_t step, fusion::FusionModel& model) {
+    if (step == 4) tensor_named(model, "conv1.weight", poked).data()[0] = INFINITY;
+  };
+  try {
+    train_model(o, train, val);
+    FAIL("a non-finite weight did not stop training");
+  } catch (const std::runtime_error& e) {
+    const std::string message = e.what();
+    CHECK_THAT(message, Catch::Contains("a weight became non-finite at epoch 1, step 4 (global step 4)") &&
+                            Catch::Contains("'" + poked + "' holds +inf at index 0") &&
+                            Catch::Contains("(none yet)"));
+  }
+  CHECK_FALSE(fs::exists(o.out_dir + "/last.safetensors"));
+  CHECK_FALSE(fs::exists(o.out_dir + "/best.safetensors"));
   fs::remove_all(o.out_dir);
 }

@@ -10,6 +10,7 @@
 #include "nn/atomic_file.h"
 #include "nn/autograd.h"
 #include "nn/checkpoint.h"
+#include "nn/finite.h"
 #include "nn/lr_schedule.h"
 #include "nn/optim.h"
 #include "nn/rng.h"
@@ -83,6 +84,16 @@ bool run_folder_file(const std::string& name) {
 
 bool picture_file(const std::string& name) {
   return name.size() > 4 && name.compare(name.size() - 4, 4, ".png") == 0;
+}
+
+// The first gradient holding a NaN or infinite value ("'name' holds NaN at index 3"), or "".
+std::string non_finite_gradient(const nn::NamedTensors& params) {
+  for (const auto& [name, p] : params) {
+    if (!p.has_grad()) continue;
+    const std::string bad = nn::non_finite_value(p.grad(), p.numel());
+    if (!bad.empty()) return "'" + name + "' holds " + bad;
+  }
+  return "";
 }
 
 }  // namespace
@@ -195,6 +206,18 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
   install_interrupt_handlers();
   Progress progress(options.label);
   const int64_t steps_per_epoch = (train.size() + batch - 1) / batch;
+  // The same tensors throughout (loading a checkpoint copies values into them).
+  const nn::NamedTensors parameters = model.named_parameters();
+  const nn::NamedTensors buffers = model.named_buffers();
+  // `global_step` as in metrics.jsonl: the optimizer step that produced the value.
+  const auto non_finite = [&](const std::string& what, const std::string& bad, int epoch,
+                              int64_t s, int64_t global_step) {
+    return std::runtime_error(
+        "train: " + what + " became non-finite at epoch " + std::to_string(epoch + 1) +
+        ", step " + std::to_string(s + 1) + " (global step " + std::to_string(global_step) +
+        "): " + bad + " (try a lower train.lr); the last good checkpoint is kept at " +
+        (fs::exists(result.last_checkpoint) ? result.last_checkpoint : std::string("(none yet)")));
+  };
 
   for (int epoch = state.epoch; epoch < epochs; ++epoch) {
     optimizer->set_lr(schedule.lr_at(epoch));
@@ -228,6 +251,9 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
             (fs::exists(result.last_checkpoint) ? result.last_checkpoint : std::string("(none yet)")));
       }
       loss.backward();
+      // Checked before the step, so that a bad gradient never reaches the weights.
+      if (const std::string bad = non_finite_gradient(parameters); !bad.empty())
+        throw non_finite("a gradient", bad, epoch, s, state.step + 1);
       optimizer->step();
       optimizer->zero_grad();
       ++state.step;
@@ -240,7 +266,13 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
         window = 0;
       }
       progress.update(epoch, epochs, s + 1, steps_per_epoch, value, end);
-      if (options.after_step) options.after_step(state.step);
+      if (options.after_step) options.after_step(state.step, model);
+      // The weights after the step and the BatchNorm statistics of the forward pass (cheap next
+      // to the step itself); no checkpoint is written after a failure here.
+      if (const std::string bad = nn::first_non_finite(parameters); !bad.empty())
+        throw non_finite("a weight", bad, epoch, s, state.step);
+      if (const std::string bad = nn::first_non_finite(buffers); !bad.empty())
+        throw non_finite("a BatchNorm statistic", bad, epoch, s, state.step);
     }
     state.step_in_epoch = 0;
 

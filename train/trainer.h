@@ -6,6 +6,8 @@
 // last.optim.step<N>.safetensors), best.safetensors, metrics.jsonl / metrics.csv and, once
 // evaluated, metrics.json. A kill at any moment leaves a folder that --resume continues (see
 // train/checkpoint_io.h); the temp files of killed writes are removed when the next run starts.
+// A NaN or infinite loss, gradient, weight or BatchNorm statistic stops the run with an error
+// naming it; checkpoints never hold one.
 // Determinism: the batch order of epoch e is a shuffle seeded by (train.seed, e), so a resumed
 // run replays exactly the batches an uninterrupted run would have seen.
 #include <functional>
@@ -24,8 +26,9 @@ struct TrainOptions {
   bool resume = false;       // continue from out_dir/last.safetensors
   std::string label = "train";  // prefixes progress lines ("fold 2")
   int fold = -1;                // recorded in checkpoints: the CV fold, -1 for the plain split
-  // Called after every optimizer step with the global step count (tests use it to interrupt).
-  std::function<void(int64_t)> after_step;
+  // Called after every optimizer step with the global step count and the model (tests use it
+  // to interrupt, or to corrupt the weights); the non-finite check of the step runs after it.
+  std::function<void(int64_t step, fusion::FusionModel& model)> after_step;
 };
 
 struct TrainResult {
