@@ -214,7 +214,7 @@ nn::Tensor tensor_named(const fusion::FusionModel& model, const std::string& par
 
 }  // namespace
 
-TEST_CASE("train: a non-finite weight or BatchNorm statistic stops the run, naming it; no "
+TEST_CASE("train: a non-finite weight or BatchNorm statistic stops the run, naming it, and no "
           "checkpoint holds it", "[train][trainer]") {
   nn::set_num_threads(2);
   ToySamples samples(14, 24, 20, 4);  // 14 samples, batch 4: 4 steps per epoch
