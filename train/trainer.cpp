@@ -7,7 +7,10 @@
 #include <stdexcept>
 
 #include "data/hash.h"
+#include "nn/atomic_file.h"
 #include "nn/autograd.h"
+#include "nn/checkpoint.h"
+#include "nn/finite.h"
 #include "nn/lr_schedule.h"
 #include "nn/optim.h"
 #include "nn/rng.h"
@@ -66,6 +69,31 @@ void check_compatible(const Subset& subset, const fusion::FusionModel& model, co
                              std::to_string(subset.set->channels()) +
                              " input channels, the model expects " +
                              std::to_string(model.input_channels()));
+}
+
+// The files a run folder holds, whose "<name>.tmp.<pid>" leftovers of a killed write are ours
+// to remove (pictures/ holds PNGs).
+bool run_folder_file(const std::string& name) {
+  static const char* const kFiles[] = {"metrics.jsonl", "metrics.csv", "metrics.json",
+                                       "config.resolved.json"};
+  for (const char* f : kFiles)
+    if (name == f) return true;
+  const std::string ext = ".safetensors";
+  return name.size() > ext.size() && name.compare(name.size() - ext.size(), ext.size(), ext) == 0;
+}
+
+bool picture_file(const std::string& name) {
+  return name.size() > 4 && name.compare(name.size() - 4, 4, ".png") == 0;
+}
+
+// The first gradient holding a NaN or infinite value ("'name' holds NaN at index 3"), or "".
+std::string non_finite_gradient(const nn::NamedTensors& params) {
+  for (const auto& [name, p] : params) {
+    if (!p.has_grad()) continue;
+    const std::string bad = nn::non_finite_value(p.grad(), p.numel());
+    if (!bad.empty()) return "'" + name + "' holds " + bad;
+  }
+  return "";
 }
 
 }  // namespace
@@ -139,6 +167,8 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
   fs::create_directories(options.out_dir, ec);
   if (ec || !fs::is_directory(options.out_dir))
     throw std::runtime_error(options.out_dir + ": cannot create the run folder: " + ec.message());
+  nn::remove_stale_temp_files(options.out_dir, run_folder_file);
+  nn::remove_stale_temp_files(options.out_dir + "/pictures", picture_file);
 
   fusion::FusionModel model(config.model);
   check_compatible(train, model, "train");
@@ -156,6 +186,8 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
       throw std::runtime_error(result.last_checkpoint +
                                ": no checkpoint to resume from (run without --resume to start)");
     state = load_run_checkpoint(result.last_checkpoint, model, optimizer.get(), config.json);
+    // A kill after the last save's commit may have left the previous optimizer file.
+    nn::remove_uncommitted_optimizer_files(nn::committed_checkpoint_paths(result.last_checkpoint));
     log.truncate_after(state.step);
   } else {
     log.truncate_after(-1);  // a fresh run starts a fresh log
@@ -174,6 +206,18 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
   install_interrupt_handlers();
   Progress progress(options.label);
   const int64_t steps_per_epoch = (train.size() + batch - 1) / batch;
+  // The same tensors throughout (loading a checkpoint copies values into them).
+  const nn::NamedTensors parameters = model.named_parameters();
+  const nn::NamedTensors buffers = model.named_buffers();
+  // `global_step` as in metrics.jsonl: the optimizer step that produced the value.
+  const auto non_finite = [&](const std::string& what, const std::string& bad, int epoch,
+                              int64_t s, int64_t global_step) {
+    return std::runtime_error(
+        "train: " + what + " became non-finite at epoch " + std::to_string(epoch + 1) +
+        ", step " + std::to_string(s + 1) + " (global step " + std::to_string(global_step) +
+        "): " + bad + " (try a lower train.lr); the last good checkpoint is kept at " +
+        (fs::exists(result.last_checkpoint) ? result.last_checkpoint : std::string("(none yet)")));
+  };
 
   for (int epoch = state.epoch; epoch < epochs; ++epoch) {
     optimizer->set_lr(schedule.lr_at(epoch));
@@ -207,6 +251,9 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
             (fs::exists(result.last_checkpoint) ? result.last_checkpoint : std::string("(none yet)")));
       }
       loss.backward();
+      // Checked before the step, so that a bad gradient never reaches the weights.
+      if (const std::string bad = non_finite_gradient(parameters); !bad.empty())
+        throw non_finite("a gradient", bad, epoch, s, state.step + 1);
       optimizer->step();
       optimizer->zero_grad();
       ++state.step;
@@ -219,7 +266,13 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
         window = 0;
       }
       progress.update(epoch, epochs, s + 1, steps_per_epoch, value, end);
-      if (options.after_step) options.after_step(state.step);
+      if (options.after_step) options.after_step(state.step, model);
+      // The weights after the step and the BatchNorm statistics of the forward pass (cheap next
+      // to the step itself); no checkpoint is written after a failure here.
+      if (const std::string bad = nn::first_non_finite(parameters); !bad.empty())
+        throw non_finite("a weight", bad, epoch, s, state.step);
+      if (const std::string bad = nn::first_non_finite(buffers); !bad.empty())
+        throw non_finite("a BatchNorm statistic", bad, epoch, s, state.step);
     }
     state.step_in_epoch = 0;
 
@@ -248,9 +301,11 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
     state.epoch = epoch + 1;
     const bool stop_early = patience > 0 && state.stale_epochs >= patience;
     state.finished = state.epoch >= epochs || stop_early;
+    // The epoch's record first: a kill before the last checkpoint's commit resumes from the
+    // previous one, which drops the record (truncate_after) and writes it again.
+    log.append(record);
     if (improved) save_run_checkpoint(result.best_checkpoint, model, nullptr, config.json, state);
     save_run_checkpoint(result.last_checkpoint, model, optimizer.get(), config.json, state);
-    log.append(record);
     char line[160];
     std::snprintf(line, sizeof line, "epoch %d/%d done: val MaxF %.4f (best %.4f at epoch %d)",
                   epoch + 1, epochs, record.value("val_maxf", 0.0), state.best_val_maxf,
