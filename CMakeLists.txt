@@ -14,6 +14,8 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 option(ROADFUSE_NATIVE "Compile for this machine's CPU (-march=native)" ON)
 option(ROADFUSE_BUILD_TESTS "Build the Catch2 test suite" ON)
 option(ROADFUSE_BUILD_BENCH "Build the benchmarks in bench/" ON)
+option(ROADFUSE_SANITIZE "Build everything with AddressSanitizer + UndefinedBehaviorSanitizer (scripts/test.sh --sanitize)" OFF)
+option(ROADFUSE_FUZZ "Build the libFuzzer targets in tests/fuzz/ (clang only; scripts/fuzz.sh)" OFF)
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(OpenMP REQUIRED)
@@ -23,6 +25,26 @@ find_package(CLI11 REQUIRED)
 
 # GCC 12 reports false maybe-uninitialized positives inside Eigen's AVX-512 kernels.
 set(ROADFUSE_WARNINGS -Wall -Wextra -Wpedantic -Wshadow=local -Wno-unused-parameter -Wno-maybe-uninitialized)
+if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+  # Clang has neither -Wshadow=local nor -Wmaybe-uninitialized.
+  set(ROADFUSE_WARNINGS -Wall -Wextra -Wpedantic -Wno-unused-parameter)
+endif()
+
+# Sanitizers apply to every target (libraries, CLI, tests) so that a report points into our code.
+set(ROADFUSE_SANITIZER_FLAGS -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined -g)
+if(ROADFUSE_SANITIZE)
+  add_compile_options(${ROADFUSE_SANITIZER_FLAGS})
+  add_link_options(-fsanitize=address,undefined)
+endif()
+if(ROADFUSE_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "ROADFUSE_FUZZ needs clang (libFuzzer): configure with CXX=clang++-14")
+  endif()
+  # The libraries get coverage instrumentation (fuzzer-no-link); only the fuzz targets link libFuzzer.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
+                      -fno-sanitize-recover=undefined -g)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 set(ROADFUSE_ARCH_FLAGS "")
 if(ROADFUSE_NATIVE)
   set(ROADFUSE_ARCH_FLAGS -march=native)
@@ -95,5 +117,17 @@ if(ROADFUSE_BUILD_BENCH)
     add_executable(${stem} ${src})
     target_compile_options(${stem} PRIVATE ${ROADFUSE_WARNINGS})
     target_link_libraries(${stem} PRIVATE roadfuse_train)
+  endforeach()
+endif()
+
+if(ROADFUSE_FUZZ)
+  # One libFuzzer binary per tests/fuzz/fuzz_<name>.cpp (scripts/fuzz.sh builds and runs them all).
+  file(GLOB fuzz_sources CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tests/fuzz/fuzz_*.cpp)
+  foreach(src ${fuzz_sources})
+    get_filename_component(stem ${src} NAME_WE)
+    add_executable(${stem} ${src})
+    target_compile_options(${stem} PRIVATE ${ROADFUSE_WARNINGS})
+    target_link_libraries(${stem} PRIVATE roadfuse_train)
+    target_link_options(${stem} PRIVATE -fsanitize=fuzzer)
   endforeach()
 endif()
