@@ -68,6 +68,10 @@ put("pcd", "bad_compressed.pcd", pcd_header(xyzi, [4] * 4, ["F"] * 4, 3, "binary
 # Known: a huge POINTS with nothing behind it (the reader must not allocate before checking the size).
 put("pcd", "bad_points_2pow62.pcd", pcd_header(xyzi, [4] * 4, ["F"] * 4, 4611686018427387904, "binary"))
 put("pcd", "bad_points_1e12.pcd", pcd_header(xyzi, [4] * 4, ["F"] * 4, 1000000000000, "binary"))
+# Found here: "DATA binary" as the last line without its newline puts the body one past the end;
+# bytes.size() - body wraps and the size check passes (ASan heap-buffer-overflow, pointcloud.cpp).
+put("pcd", "bad_data_line_without_newline.pcd", b"FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nPOINTS 1\nDATA binary")
+put("pcd", "data_ascii_without_newline.pcd", b"FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nPOINTS 1\nDATA ascii")
 put("pcd", "bad_points_1e12_ascii.pcd", pcd_header(xyzi, [4] * 4, ["F"] * 4, 1000000000000, "ascii"))
 
 # --- safetensors -----------------------------------------------------------------------------
