@@ -29,6 +29,8 @@ namespace {
 
 enum class Kind { Object, String, Int, Number, Bool, StringArray, IntArray, NumberPair };
 
+struct NamedField;
+
 struct Field {
   Kind kind = Kind::Object;
   json default_value;
@@ -36,15 +38,24 @@ struct Field {
   std::optional<double> min, max;    // inclusive bounds
   bool min_exclusive = false;
   bool max_exclusive = false;
-  std::vector<std::pair<std::string, Field>> children;  // Object only, in documented order
+  // Not std::pair<std::string, Field>: clang 14 with libstdc++ rejects that recursive pair (its
+  // conditionally explicit default constructor asks about Field while Field is incomplete).
+  std::vector<NamedField> children;  // Object only, in documented order
   std::function<void(RunConfig&, const json&)> assign;  // leaves: stores a checked value
 
-  const Field* child(const std::string& name) const {
-    for (const auto& [key, field] : children)
-      if (key == name) return &field;
-    return nullptr;
-  }
+  const Field* child(const std::string& name) const;
 };
+
+struct NamedField {
+  std::string key;
+  Field field;
+};
+
+const Field* Field::child(const std::string& name) const {
+  for (const auto& [key, field] : children)
+    if (key == name) return &field;
+  return nullptr;
+}
 
 // Every integer is read into a 32-bit int (or a seed), so one without a smaller bound is bounded
 // by INT32_MAX: a value that would wrap when narrowed is an error, not a different number.
@@ -70,7 +81,7 @@ Field bound(Kind kind, Access at) {
 // The field a leaf fills, e.g. AT(data.height).
 #define AT(member) [](RunConfig& r) -> auto& { return r.member; }
 
-Field object(std::vector<std::pair<std::string, Field>> children) {
+Field object(std::vector<NamedField> children) {
   Field f;
   f.kind = Kind::Object;
   f.children = std::move(children);
