@@ -103,6 +103,11 @@ TEST_CASE("data: a PCD whose POINTS do not fit the file is an error naming POINT
   const std::string big_size = dir + "/big_size.pcd";
   write_text(big_size, "FIELDS x y z\nSIZE 4 4 4611686018427387904\nTYPE F F F\nPOINTS 1\nDATA binary\n");
   REQUIRE_THROWS_WITH(read_pcd(big_size), Catch::Contains(big_size) && Catch::Contains("SIZE"));
+  // "DATA binary" as the last line without its newline (found by the PCD fuzzer): the data
+  // would start past the end of the file; it holds no points, so POINTS 1 does not fit.
+  const std::string no_newline = dir + "/no_newline.pcd";
+  write_text(no_newline, "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nPOINTS 1\nDATA binary");
+  REQUIRE_THROWS_WITH(read_pcd(no_newline), Catch::Contains(no_newline) && Catch::Contains("POINTS"));
   // The same header with a count that fits still reads.
   const std::string good = dir + "/good.pcd";
   write_text(good, header + "WIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA binary\n" + floats_bytes({1, 2, 3}));

@@ -53,14 +53,12 @@ inline std::string write_input(const std::string& name, std::string_view bytes) 
   std::abort();
 }
 
-// Checks of contract rules a reader is known to break today (tests/fuzz/known_findings.txt; fixed on
-// another branch) would stop every fuzzing run at once, so they only abort when
-// ROADFUSE_FUZZ_STRICT=1 (scripts/fuzz.sh sets it when it replays the known seeds); otherwise they
-// are counted and fuzzing goes on. Once the fix is in, strict becomes the default.
+// The contract checks abort (a finding) unless ROADFUSE_FUZZ_STRICT=0, which only counts them:
+// for fuzzing on while a reported violation (tests/fuzz/known_findings.txt) is being fixed.
 inline bool strict() {
   static const bool on = [] {
     const char* v = std::getenv("ROADFUSE_FUZZ_STRICT");
-    return v != nullptr && std::string(v) == "1";
+    return v == nullptr || std::string(v) != "0";
   }();
   return on;
 }

@@ -8,9 +8,8 @@ import os
 import struct
 import zlib
 
-root = os.path.dirname(os.path.abspath(__file__))
-src = os.path.normpath(os.path.join(root, "..", ".."))
-corpus = os.path.join(root, "corpus")
+src = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+corpus = os.path.join(src, "tests", "fuzz", "corpus")
 
 
 def put(target, name, data):
