@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Installs the Debian 12 packages that building and testing roadfuse need. Does nothing when they are there.
+# Arguments name extra packages to install the same way (scripts/fuzz.sh: clang and its runtimes).
 set -euo pipefail
 
-packages=(g++ cmake make libeigen3-dev libopencv-dev nlohmann-json3-dev catch2 libcli11-dev)
+packages=(g++ cmake make libeigen3-dev libopencv-dev nlohmann-json3-dev catch2 libcli11-dev "$@")
 
 missing=()
 for p in "${packages[@]}"; do
