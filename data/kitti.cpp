@@ -26,17 +26,24 @@ std::string missing_dataset_message(const std::string& root, const std::string& 
          "Or run `roadfuse synth --out DIR` to write a synthetic dataset in the same layout.";
 }
 
-// Reads an 8-bit colour PNG; imread returns an empty Mat for missing and corrupt files alike.
-cv::Mat read_color_or_throw(const std::string& path, const char* what) {
+// Decodes an image with imread `flags`; imread returns an empty Mat for missing and corrupt
+// files alike, so both are told apart here and named.
+cv::Mat decode_or_throw(const std::string& path, const char* what, int flags) {
   if (!fs::exists(path)) throw std::runtime_error(path + ": " + what + " not found");
   cv::Mat image;
   try {
-    image = cv::imread(path, cv::IMREAD_COLOR);
+    image = cv::imread(path, flags);
   } catch (const cv::Exception& e) {
     throw std::runtime_error(path + ": cannot decode " + what + ": " + e.what());
   }
   if (image.empty())
     throw std::runtime_error(path + ": cannot decode " + what + " (unreadable or corrupt image)");
+  return image;
+}
+
+// Reads an 8-bit colour PNG.
+cv::Mat read_color_or_throw(const std::string& path, const char* what) {
+  const cv::Mat image = decode_or_throw(path, what, cv::IMREAD_COLOR);
   if (image.type() != CV_8UC3)
     throw std::runtime_error(path + ": " + what + ": expected 8-bit colour, got OpenCV type " +
                              std::to_string(image.type()));
@@ -139,16 +146,8 @@ std::vector<std::string> list_frames(const std::string& root, const std::string&
 
 void read_road_gt(const std::string& path, cv::Mat& road, cv::Mat& valid) {
   const char* what = "road ground truth";
-  if (!fs::exists(path)) throw std::runtime_error(path + ": " + what + " not found");
   // Unchanged, not IMREAD_COLOR: a grey GT would otherwise become white, i.e. all road.
-  cv::Mat bgr;
-  try {
-    bgr = cv::imread(path, cv::IMREAD_UNCHANGED);
-  } catch (const cv::Exception& e) {
-    throw std::runtime_error(path + ": cannot decode " + what + ": " + e.what());
-  }
-  if (bgr.empty())
-    throw std::runtime_error(path + ": cannot decode " + what + " (unreadable or corrupt image)");
+  const cv::Mat bgr = decode_or_throw(path, what, cv::IMREAD_UNCHANGED);
   if (bgr.type() != CV_8UC3)
     throw std::runtime_error(path + ": " + what + ": expected an 8-bit 3-channel colour PNG "
                              "(KITTI road magenta, not-road red, don't-care black), got " +
