@@ -9,10 +9,13 @@ namespace roadfuse::nn {
 
 namespace {
 
-std::string describe(const std::string& name, const Tensor& t) {
-  if (!t.defined()) return "";
-  const std::string bad = non_finite_value(t.data(), t.numel());
+std::string describe(const std::string& name, const float* data, int64_t n) {
+  const std::string bad = non_finite_value(data, n);
   return bad.empty() ? "" : "'" + name + "' holds " + bad;
+}
+
+std::string describe(const std::string& name, const Tensor& t) {
+  return t.defined() ? describe(name, t.data(), t.numel()) : "";
 }
 
 }  // namespace
@@ -36,6 +39,13 @@ std::string non_finite_value(const float* data, int64_t n) {
 std::string first_non_finite(const NamedTensors& tensors) {
   for (const auto& [name, t] : tensors)
     if (std::string d = describe(name, t); !d.empty()) return d;
+  return "";
+}
+
+std::string first_non_finite_gradient(const NamedTensors& params) {
+  for (const auto& [name, p] : params)
+    if (p.has_grad())
+      if (std::string d = describe(name, p.grad(), p.numel()); !d.empty()) return d;
   return "";
 }
 

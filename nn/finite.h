@@ -16,5 +16,7 @@ std::string non_finite_value(const float* data, int64_t n);
 // as "'name' holds NaN at index 12"; "" when every value is finite.
 std::string first_non_finite(const NamedTensors& tensors);
 std::string first_non_finite(const std::map<std::string, Tensor>& tensors);
+// The same for the gradients of `params` (parameters without a gradient skipped).
+std::string first_non_finite_gradient(const NamedTensors& params);
 
 }  // namespace roadfuse::nn

@@ -86,16 +86,6 @@ bool picture_file(const std::string& name) {
   return name.size() > 4 && name.compare(name.size() - 4, 4, ".png") == 0;
 }
 
-// The first gradient holding a NaN or infinite value ("'name' holds NaN at index 3"), or "".
-std::string non_finite_gradient(const nn::NamedTensors& params) {
-  for (const auto& [name, p] : params) {
-    if (!p.has_grad()) continue;
-    const std::string bad = nn::non_finite_value(p.grad(), p.numel());
-    if (!bad.empty()) return "'" + name + "' holds " + bad;
-  }
-  return "";
-}
-
 }  // namespace
 
 nn::Tensor training_loss(const nn::Tensor& logits, const nn::Tensor& road, const nn::Tensor& valid,
@@ -252,7 +242,7 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
       }
       loss.backward();
       // Checked before the step, so that a bad gradient never reaches the weights.
-      if (const std::string bad = non_finite_gradient(parameters); !bad.empty())
+      if (const std::string bad = nn::first_non_finite_gradient(parameters); !bad.empty())
         throw non_finite("a gradient", bad, epoch, s, state.step + 1);
       optimizer->step();
       optimizer->zero_grad();
