@@ -195,6 +195,7 @@ void build_cache(const DataOptions& options, const FrameSource& source, const st
   const int fd = ::open(tmp_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd < 0) sys_fail(tmp_path, "cannot create file");
   const std::size_t total_bytes = layout.record_bytes * samples.size();
+  std::vector<std::string> no_lidar(sources.size());  // Frame::lidar_warning of each source frame
   try {
     if (::ftruncate(fd, static_cast<off_t>(total_bytes)) != 0) sys_fail(tmp_path, "cannot size file");
     // Errors are kept per frame and the first by frame order is rethrown, so the message does not
@@ -205,6 +206,7 @@ void build_cache(const DataOptions& options, const FrameSource& source, const st
     for (int f = 0; f < n_frames; ++f) {
       try {
         const Frame full = source.load(sources[f]);
+        no_lidar[f] = full.lidar_warning;
         require_plane(full, full.rgb, CV_8UC3, "rgb");
         require_plane(full, full.road, CV_8U, "road ground truth");
         require_plane(full, full.valid, CV_8U, "valid mask");
@@ -255,6 +257,12 @@ void build_cache(const DataOptions& options, const FrameSource& source, const st
     list.push_back({{"id", s.id}, {"source", s.source}, {"category", s.category}, {"copy", s.copy},
                     {"test", s.test}});
   index["samples"] = list;
+  // Frames that loaded with all-zero LiDAR maps (and a warning), so that a later --strict run
+  // that reuses this cache refuses them as a fresh build would.
+  nlohmann::json uncovered = nlohmann::json::array();
+  for (std::size_t f = 0; f < sources.size(); ++f)
+    if (!no_lidar[f].empty()) uncovered.push_back({{"id", sources[f]}, {"why", no_lidar[f]}});
+  index["frames_without_lidar"] = uncovered;
   nn::write_file_atomic((fs::path(dir) / kIndexFile).string(), index.dump(1) + "\n");
 }
 
@@ -489,6 +497,14 @@ CacheView prepare(const DataOptions& options, const FrameSource& source, bool* b
   }
   if (!usable) build_cache(options, source, dir, stamp);
   if (built) *built = !usable;
+  if (usable && options.strict && uses_lidar(options.inputs)) {
+    const nlohmann::json index = read_index(dir);
+    const auto it = index.find("frames_without_lidar");
+    if (it != index.end() && it->is_array() && !it->empty())
+      throw std::runtime_error(dir + "/" + kIndexFile + ": " + it->front().value("why", std::string()) +
+                               " (an error with --strict; " + std::to_string(it->size()) +
+                               " frame(s) of this cache have no LiDAR coverage)");
+  }
   return CacheView::open(dir);
 }
 

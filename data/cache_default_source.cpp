@@ -1,11 +1,13 @@
 // The default FrameSource of the cache: KITTI road layout frames from data.root/training.
 #include <filesystem>
+#include <stdexcept>
 #include <system_error>
 
 #include "data/cache.h"
 #include "data/hash.h"
 #include "data/kitti.h"
 #include "data/lidar_images.h"
+#include "data/modality.h"
 
 namespace roadfuse::data {
 
@@ -16,10 +18,14 @@ FrameSource kitti_frame_source(const DataOptions& options) {
 FrameSource kitti_frame_source(const DataOptions& options, const std::string& root,
                                const std::string& split) {
   const LidarImageOptions lidar = options.lidar;
+  const bool strict = options.strict && uses_lidar(options.inputs);
   FrameSource source;
   source.list_ids = [root, split] { return list_frames(root, split); };
-  source.load = [root, split, lidar](const std::string& id) {
-    return load_frame(root, split, id, lidar);
+  source.load = [root, split, lidar, strict](const std::string& id) {
+    Frame frame = load_frame(root, split, id, lidar);
+    if (strict && !frame.lidar_warning.empty())
+      throw std::runtime_error(frame.lidar_warning + " (an error with --strict)");
+    return frame;
   };
   source.normalize = [](const std::string& modality, const cv::Mat& raw) {
     return normalize_modality(modality, raw);

@@ -19,6 +19,9 @@ struct Frame {
   // "depth" (m, camera z), "intensity" ([0, 1]).
   std::map<std::string, cv::Mat> lidar;
   cv::Mat lidar_valid;   // CV_8U: 1 inside the convex hull of the projected points
+  // Why the LiDAR maps are all zero (no point, or fewer than 3 projected into the image); empty
+  // when the frame has LiDAR coverage. Set by load_frame (data/lidar_images.h).
+  std::string lidar_warning;
 };
 
 }  // namespace roadfuse::data

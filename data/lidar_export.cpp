@@ -37,14 +37,16 @@ cv::Mat colour_preview(const std::string& modality, const cv::Mat& raw, const cv
 
 LidarExportResult export_lidar_images(const std::string& kitti_root, const std::string& split,
                                       const std::string& id, const std::string& out_dir,
-                                      const LidarImageOptions& options) {
+                                      const LidarImageOptions& options, bool strict) {
   const KittiLayout layout(kitti_root, split);
   const cv::Mat image = read_image(layout.image_path(id));
   const Calib calib = read_calib(layout.calib_path(id));
   const std::string cloud_path = layout.velodyne_path(id);
   const PointCloud cloud = read_point_cloud(cloud_path);
   const LidarImages images = make_lidar_images(cloud, calib, image.cols, image.rows, options);
-  warn_if_no_lidar_coverage(id, cloud_path, cloud, images);
+  const std::string no_coverage = warn_if_no_lidar_coverage(id, cloud_path, cloud, images);
+  if (strict && !no_coverage.empty())
+    throw std::runtime_error(no_coverage + " (an error with --strict)");
 
   std::error_code error;
   std::filesystem::create_directories(out_dir, error);

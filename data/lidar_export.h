@@ -22,8 +22,10 @@ struct LidarExportResult {
 //   <id>_valid.npy        uint8, 1 inside the convex hull of the projected points
 //   <id>_{alt,adi,depth,intensity}.png   colour previews of normalize_modality (black outside the hull)
 //   <id>_overlay.png      the kept points drawn on the image, coloured by depth (near = red)
+// A frame without LiDAR coverage is written with a warning, or refused (nothing written) when
+// `strict`.
 LidarExportResult export_lidar_images(const std::string& kitti_root, const std::string& split,
                                       const std::string& id, const std::string& out_dir,
-                                      const LidarImageOptions& options = {});
+                                      const LidarImageOptions& options = {}, bool strict = false);
 
 }  // namespace roadfuse::data

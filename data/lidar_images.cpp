@@ -301,9 +301,9 @@ LidarImages make_lidar_images(const PointCloud& cloud, const Calib& calib, int w
 
 namespace roadfuse::data {
 
-bool warn_if_no_lidar_coverage(const std::string& frame, const std::string& cloud_path,
-                               const PointCloud& cloud, const LidarImages& images) {
-  if (!images.valid.empty() && cv::countNonZero(images.valid) > 0) return false;
+std::string warn_if_no_lidar_coverage(const std::string& frame, const std::string& cloud_path,
+                                      const PointCloud& cloud, const LidarImages& images) {
+  if (!images.valid.empty() && cv::countNonZero(images.valid) > 0) return {};
   std::string why;
   if (cloud.size() == 0)
     why = cloud_path + " has 0 points";
@@ -311,9 +311,9 @@ bool warn_if_no_lidar_coverage(const std::string& frame, const std::string& clou
     why = std::to_string(images.points.in_image_count) + " of the " +
           std::to_string(cloud.size()) + " points of " + cloud_path + " project into the image (" +
           std::to_string(images.points.size()) + " kept, 3 non-collinear needed)";
-  std::cerr << ("roadfuse: warning: frame " + frame + ": " + why +
-                "; its LiDAR maps (alt, adi, depth, intensity) are all zero\n");
-  return true;
+  why = "frame " + frame + ": " + why + "; its LiDAR maps (alt, adi, depth, intensity) are all zero";
+  std::cerr << ("roadfuse: warning: " + why + "\n");
+  return why;
 }
 
 }  // namespace roadfuse::data

@@ -49,8 +49,9 @@ LidarImages make_lidar_images(const PointCloud& cloud, const Calib& calib, int w
 // When `images` has no LiDAR coverage at all (valid is 0 everywhere: an empty point cloud, or
 // fewer than 3 non-collinear points project into the image), every map is all zero. That is
 // not an error (a frame may lack a scan), but it is not silent either: this writes one warning
-// line to std::cerr naming the frame and the point cloud file, and returns true.
-bool warn_if_no_lidar_coverage(const std::string& frame, const std::string& cloud_path,
+// line to std::cerr naming the frame and the point cloud file, and returns that line's reason
+// (empty when the frame is covered). `--strict` makes it an error (DataOptions::strict).
+std::string warn_if_no_lidar_coverage(const std::string& frame, const std::string& cloud_path,
                                const PointCloud& cloud, const LidarImages& images);
 
 // Linear interpolation over the Delaunay triangulation of (u[i], v[i]), evaluated at pixel
@@ -84,7 +85,8 @@ cv::Mat normalize_modality(const std::string& modality, const cv::Mat& raw);
 // Reads ROOT/<split>/ frame `id`: rgb, road/valid when gt_image_2 has it (size must match the
 // image), calib, point cloud (.bin or .pcd) and the lidar maps "alt", "adi", "depth",
 // "intensity" with lidar_valid. Errors name the offending file; a frame without LiDAR coverage
-// loads with all-zero maps and a warning on stderr (warn_if_no_lidar_coverage).
+// loads with all-zero maps, a warning on stderr (warn_if_no_lidar_coverage) and the reason in
+// Frame::lidar_warning.
 Frame load_frame(const std::string& root, const std::string& split, const std::string& id,
                  const LidarImageOptions& options = {});
 

@@ -37,7 +37,7 @@ Frame load_frame(const std::string& root, const std::string& split, const std::s
   const std::string cloud_path = layout.velodyne_path(id);
   const PointCloud cloud = read_point_cloud(cloud_path);
   LidarImages images = make_lidar_images(cloud, calib, frame.rgb.cols, frame.rgb.rows, options);
-  warn_if_no_lidar_coverage(id, cloud_path, cloud, images);
+  frame.lidar_warning = warn_if_no_lidar_coverage(id, cloud_path, cloud, images);
   for (const Modality& m : modalities())
     if (m.lidar_map) frame.lidar[std::string(m.name)] = images.*m.lidar_map;
   frame.lidar_valid = images.valid;

@@ -96,6 +96,12 @@ int input_channels(const std::vector<std::string>& inputs) {
   return channels;
 }
 
+bool uses_lidar(const std::vector<std::string>& inputs) {
+  for (const auto& name : inputs)
+    if (modality(name).sensor == Sensor::Lidar) return true;
+  return false;
+}
+
 void check_inputs(const std::vector<std::string>& inputs) {
   if (inputs.empty())
     throw std::runtime_error("data.inputs: needs at least one modality (one of " + quoted_names() + ")");

@@ -38,6 +38,9 @@ const Modality& modality(std::string_view name);
 // Sum of the channels of `inputs` (throws on an unknown name).
 int input_channels(const std::vector<std::string>& inputs);
 
+// True when one of `inputs` is a LiDAR modality (throws on an unknown name).
+bool uses_lidar(const std::vector<std::string>& inputs);
+
 // Checks a data.inputs list: at least one entry, every one known, none twice. Errors start with
 // "data.inputs".
 void check_inputs(const std::vector<std::string>& inputs);

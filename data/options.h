@@ -18,6 +18,9 @@ struct DataOptions {
   SplitOptions split;                       // data.seed, test_frames, folds, val_fraction, max_frames
   AugmentOptions augment;                   // data.augment.*
   LidarImageOptions lidar;                  // data.lidar.*
+  // `--strict` on the command line (no config key, not part of the cache key): when the inputs
+  // use a LiDAR modality, a frame without LiDAR coverage is an error instead of a warning.
+  bool strict = false;
 };
 
 // The rules of the data section that span keys or need the modality table: inputs (check_inputs),

@@ -13,8 +13,10 @@
 #include <string>
 #include <vector>
 
+#include "data/cache.h"
 #include "data/calib.h"
 #include "data/kitti.h"
+#include "data/lidar_export.h"
 #include "data/lidar_images.h"
 #include "data/pointcloud.h"
 #include "nn/atomic_file.h"
@@ -194,6 +196,7 @@ TEST_CASE("data: a frame without LiDAR coverage loads with a warning naming the 
     const std::string said = cerr.text.str();
     CHECK_THAT(said, Catch::Contains("warning") && Catch::Contains("um_000000") &&
                          Catch::Contains(bin) && Catch::Contains("0 points"));
+    CHECK_THAT(frame.lidar_warning, Catch::Contains(bin) && Catch::Contains("0 points"));
   }
   // Points, but all behind the camera (negative velodyne x).
   write_text(bin, floats_bytes({-10, 0, -1, 0, -12, 1, -1, 0, -15, -1, -1, 0}));
@@ -203,6 +206,55 @@ TEST_CASE("data: a frame without LiDAR coverage loads with a warning naming the 
     CHECK_THAT(cerr.text.str(), Catch::Contains("um_000000") &&
                                     Catch::Contains("0 of the 3 points") && Catch::Contains("all zero"));
   }
+}
+
+TEST_CASE("data: --strict makes a frame without LiDAR coverage an error, built or cached", "[data][frame][cache][errors]") {
+  // Five copies of the real frame; umm_000001 has an empty scan.
+  const std::string root = copy_real_frame("strict");
+  const std::vector<std::string> ids = {"um_000001", "um_000002", "umm_000000", "umm_000001"};
+  for (const std::string& id : ids) {
+    const std::string cat = id.substr(0, id.find('_')), num = id.substr(id.find('_') + 1);
+    fs::copy_file(kRoadImage, root + "/training/image_2/" + id + ".png");
+    fs::copy_file(kRoadGt, root + "/training/gt_image_2/" + cat + "_road_" + num + ".png");
+    fs::copy_file(kRoadCalib, root + "/training/calib/" + id + ".txt");
+    fs::copy_file(kRoadBin, root + "/training/velodyne/" + id + ".bin");
+  }
+  const std::string bad_bin = root + "/training/velodyne/umm_000001.bin";
+  write_text(bad_bin, "");
+  DataOptions options;
+  options.root = root;
+  options.cache_dir = root + "/cache";
+  options.inputs = {"rgb", "adi"};
+  options.height = 12;
+  options.width = 40;
+  options.split.folds = 2;
+  options.augment.copies = 1;
+  options.augment.mirror = false;
+  const std::string dir = cache_dir_for(options);
+  CerrCapture cerr;  // the warnings of the non-strict loads
+
+  options.strict = true;  // a fresh build stops at the frame, naming it and its scan
+  CHECK_THROWS_WITH(prepare(options), Catch::Contains("umm_000001") && Catch::Contains(bad_bin) &&
+                                          Catch::Contains("0 points") && Catch::Contains("--strict"));
+  CHECK_FALSE(CacheView::is_complete(dir));
+
+  options.strict = false;  // without --strict: built, with the warning
+  CHECK(prepare(options).size() == 5);
+  CHECK_THAT(cerr.text.str(), Catch::Contains("warning: frame umm_000001"));
+
+  options.strict = true;  // the cache remembers the frame: reusing it with --strict is refused
+  CHECK_THROWS_WITH(prepare(options), Catch::Contains(dir + "/index.json") &&
+                                          Catch::Contains("umm_000001") && Catch::Contains("1 frame(s)"));
+
+  options.inputs = {"rgb"};  // a camera-only model does not need the scan: --strict lets it pass
+  CHECK(prepare(options).size() == 5);
+
+  // lidar-images --strict writes nothing for the frame.
+  const std::string out = root + "/lidar_images";
+  CHECK_THROWS_WITH(export_lidar_images(root, "training", "umm_000001", out, {}, /*strict=*/true),
+                    Catch::Contains("umm_000001") && Catch::Contains("--strict"));
+  CHECK_FALSE(fs::exists(out));
+  CHECK(export_lidar_images(root, "training", "umm_000001", out, {}, /*strict=*/false).files.size() > 0);
 }
 
 TEST_CASE("data: ground truth must be 3-channel with KITTI's class colours only", "[data][gt][errors]") {

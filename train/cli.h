@@ -33,10 +33,15 @@ struct RunArgs {
   std::vector<std::string> overrides;  // --set KEY=VALUE, in order
   std::string out;                     // --out, "" for the subcommand's default
   bool grid = false;                   // the positional is named "grid" rather than "config"
+  bool strict = false;                 // --strict: a frame without LiDAR coverage is an error
   std::string input_name() const { return grid ? "grid" : "config"; }
 };
 void add_run_options(CLI::App* cmd, RunArgs& args, const std::string& input_help,
                      const std::string& set_example, const std::string& out_help);
+
+// --strict, for the subcommands that read frames: a frame without LiDAR coverage (no point, or
+// fewer than 3 in the image) is an error when the inputs use LiDAR, instead of a warning.
+CLI::Option* add_strict_flag(CLI::App* cmd, bool& strict);
 
 // After a run: ends the program with 128 + signal when it was interrupted (the run has saved
 // what it had; re-running continues it).

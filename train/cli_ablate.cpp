@@ -22,7 +22,7 @@ const roadfuse::cli::Registrar reg{"ablate", 42, [](CLI::App& app) {
   cmd->callback([a] {
     using namespace roadfuse;
     const std::string out = a->out.empty() ? "runs/ablation" : a->out;
-    const int failed = train::run_ablation(a->input, a->overrides, out);
+    const int failed = train::run_ablation(a->input, a->overrides, out, a->strict);
     cli::exit_if_interrupted();
     std::printf("ablate: table written to %s/ablation.md (%d failed run%s)\n", out.c_str(), failed,
                 failed == 1 ? "" : "s");

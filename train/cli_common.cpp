@@ -9,6 +9,13 @@ void add_run_options(CLI::App* cmd, RunArgs& args, const std::string& input_help
   cmd->add_option(args.input_name(), args.input, input_help)->required();
   cmd->add_option("--set", args.overrides, "Override a config key: --set " + set_example + " (repeatable)");
   cmd->add_option("--out", args.out, out_help);
+  add_strict_flag(cmd, args.strict);
+}
+
+CLI::Option* add_strict_flag(CLI::App* cmd, bool& strict) {
+  return cmd->add_flag("--strict", strict,
+                       "Refuse a frame without LiDAR coverage (0 points, or fewer than 3 in the "
+                       "image) when the inputs use LiDAR; default: a warning naming the frame");
 }
 
 void exit_if_interrupted() {

@@ -21,7 +21,8 @@ const roadfuse::cli::Registrar reg{"cv", 41, [](CLI::App& app) {
                                  "Output folder (default runs/<topology>_<inputs>_cv)");
   cmd->callback([a] {
     using namespace roadfuse;
-    const train::RunConfig config = train::load_run_config(a->input, a->overrides);
+    train::RunConfig config = train::load_run_config(a->input, a->overrides);
+    config.data.strict = a->strict;
     const std::string name = train::run_name(config);
     const std::string out = a->out.empty() ? "runs/" + name + "_cv" : a->out;
     train::run_cross_validation(config, out, name);

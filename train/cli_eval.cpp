@@ -18,6 +18,7 @@ struct EvalArgs {
   bool bev = false;
   std::string out;
   std::vector<std::string> overrides;
+  bool strict = false;
 };
 
 void print_table(const char* view, const nlohmann::json& by_category) {
@@ -45,11 +46,13 @@ const roadfuse::cli::Registrar reg{"eval", 50, [](CLI::App& app) {
   cmd->add_flag("--bev", a->bev, "Also score in bird's-eye view (needs Tr_cam_to_road in calib)");
   cmd->add_option("--out", a->out, "Output folder (default <checkpoint folder>/eval_<split>)");
   cmd->add_option("--set", a->overrides, "Override a key of the stored config: --set data.root=DIR");
+  roadfuse::cli::add_strict_flag(cmd, a->strict);
   cmd->callback([a] {
     using namespace roadfuse;
     nlohmann::json config = train::checkpoint_config(a->checkpoint);
     for (const auto& o : a->overrides) train::apply_override(config, o);
-    const train::RunConfig run = train::run_config(config, a->checkpoint + " (stored config)");
+    train::RunConfig run = train::run_config(config, a->checkpoint + " (stored config)");
+    run.data.strict = a->strict;
     fusion::FusionModel model(run.model);
     const train::RunState state = train::load_run_checkpoint(a->checkpoint, model, nullptr, run.json);
     const std::string out =

@@ -10,6 +10,7 @@ namespace {
 struct LidarImagesArgs {
   std::string kitti, frame, out, split = "training";
   roadfuse::data::LidarImageOptions options;
+  bool strict = false;
 };
 
 const roadfuse::cli::Registrar reg{"lidar-images", 20, [](CLI::App& app) {
@@ -37,9 +38,12 @@ const roadfuse::cli::Registrar reg{"lidar-images", 20, [](CLI::App& app) {
                   "Raise ALT points below this percentile of their z (0 = off)")
       ->check(CLI::Range(0.0, 100.0))
       ->capture_default_str();
+  cmd->add_flag("--strict", args->strict,
+                "Refuse a frame without LiDAR coverage (0 points, or fewer than 3 in the image); "
+                "default: write all-zero maps with a warning");
   cmd->callback([args] {
     const auto result = roadfuse::data::export_lidar_images(args->kitti, args->split, args->frame,
-                                                            args->out, args->options);
+                                                            args->out, args->options, args->strict);
     std::printf("lidar-images: %s %dx%d: %zu points in the image, %zu after z-buffering\n",
                 args->frame.c_str(), result.width, result.height, result.in_image_points,
                 result.kept_points);

@@ -19,6 +19,7 @@ namespace {
 
 struct PredictArgs {
   std::string checkpoint, kitti, split = "testing", out;
+  bool strict = false;
 };
 
 // "um_000012" -> "um_road_000012", the devkit's name for a road result of that frame.
@@ -42,10 +43,12 @@ const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
   cmd->add_option("--split", a->split, "training or testing (default testing)")
       ->check(CLI::IsMember({"training", "testing"}));
   cmd->add_option("--out", a->out, "Output folder")->required();
+  roadfuse::cli::add_strict_flag(cmd, a->strict);
   cmd->callback([a] {
     using namespace roadfuse;
-    const train::RunConfig config = train::run_config(train::checkpoint_config(a->checkpoint),
-                                                      a->checkpoint + " (stored config)");
+    train::RunConfig config = train::run_config(train::checkpoint_config(a->checkpoint),
+                                                a->checkpoint + " (stored config)");
+    config.data.strict = a->strict;
     fusion::FusionModel model(config.model);
     train::load_run_checkpoint(a->checkpoint, model, nullptr, config.json);
     model.eval();

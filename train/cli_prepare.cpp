@@ -15,6 +15,7 @@ namespace {
 const roadfuse::cli::Registrar reg{"prepare", 20, [](CLI::App& app) {
   auto config = std::make_shared<std::string>();
   auto overrides = std::make_shared<std::vector<std::string>>();
+  auto strict = std::make_shared<bool>(false);
   auto* cmd = app.add_subcommand(
       "prepare",
       "Build the training cache of CONFIG's data section: every source frame and augmented copy\n"
@@ -23,9 +24,11 @@ const roadfuse::cli::Registrar reg{"prepare", 20, [](CLI::App& app) {
       "Example: roadfuse prepare configs/demo/early_rgb_adi.json --set data.max_frames=20");
   cmd->add_option("config", *config, "Run config (JSON, see docs/CONFIG.md)")->required();
   cmd->add_option("--set", *overrides, "Override a config key, e.g. --set data.inputs=[\"rgb\",\"adi\"]");
-  cmd->callback([config, overrides] {
+  roadfuse::cli::add_strict_flag(cmd, *strict);
+  cmd->callback([config, overrides, strict] {
     namespace data = roadfuse::data;
-    const roadfuse::train::RunConfig resolved = roadfuse::train::load_run_config(*config, *overrides);
+    roadfuse::train::RunConfig resolved = roadfuse::train::load_run_config(*config, *overrides);
+    resolved.data.strict = *strict;
     const auto start = std::chrono::steady_clock::now();
     bool built = false;
     const data::CacheView cache = data::prepare(resolved.data, &built);

@@ -30,7 +30,8 @@ const roadfuse::cli::Registrar reg{"train", 40, [](CLI::App& app) {
   cmd->add_flag("--resume", a->resume, "Continue the interrupted run in --out");
   cmd->callback([a] {
     using namespace roadfuse;
-    const train::RunConfig config = train::load_run_config(a->input, a->overrides);
+    train::RunConfig config = train::load_run_config(a->input, a->overrides);
+    config.data.strict = a->strict;
     const std::string name = train::run_name(config);
     const std::string out =
         a->out.empty() ? "runs/" + name + (a->fold >= 0 ? "_fold" + std::to_string(a->fold) : "")

@@ -214,10 +214,11 @@ nlohmann::json run_cross_validation(const RunConfig& config, const std::string& 
 }
 
 int run_ablation(const std::string& grid_path, const std::vector<std::string>& overrides,
-                 const std::string& out_dir) {
+                 const std::string& out_dir, bool strict) {
   // Loading the grid validates every run first: an impossible combination fails here, before
   // any training starts.
-  const std::vector<GridRun> runs = load_grid(grid_path, overrides);
+  std::vector<GridRun> runs = load_grid(grid_path, overrides);
+  for (GridRun& run : runs) run.config.data.strict = strict;
   std::error_code ec;
   fs::create_directories(out_dir, ec);
   if (ec || !fs::is_directory(out_dir))

@@ -41,7 +41,8 @@ nlohmann::json run_cross_validation(const RunConfig& config, const std::string& 
 // Every run of a grid file as a cross-validation into out_dir/<run name>/, then the ablation
 // table out_dir/ablation.{md,csv,json}. Finished runs are skipped; a failed run is reported
 // and the others go on. Returns the number of failed runs.
+// `strict` sets data.strict of every run (--strict).
 int run_ablation(const std::string& grid_path, const std::vector<std::string>& overrides,
-                 const std::string& out_dir);
+                 const std::string& out_dir, bool strict = false);
 
 }  // namespace roadfuse::train

@@ -30,4 +30,17 @@ if "$bin" lidar-images --kitti "$out/no_such_dataset" --frame um_000000 --out "$
 fi
 grep -q "data_road_velodyne.zip" "$tmp/err"
 grep -q "roadfuse synth" "$tmp/err"
+# A frame whose scan is empty: a warning by default, an error with --strict (nothing written).
+kitti="$tmp/kitti"
+mkdir -p "$kitti/training"
+cp -r "$src/tests/data/kitti/training/image_2" "$src/tests/data/kitti/training/calib" "$kitti/training/"
+mkdir -p "$kitti/training/velodyne"
+: > "$kitti/training/velodyne/um_000000.bin"
+"$bin" lidar-images --kitti "$kitti" --frame um_000000 --out "$tmp/empty" > /dev/null 2> "$tmp/err"
+grep -q "warning: frame um_000000: .*velodyne/um_000000.bin has 0 points" "$tmp/err"
+if "$bin" lidar-images --kitti "$kitti" --frame um_000000 --out "$tmp/strict" --strict 2> "$tmp/err"; then
+  echo "expected --strict to refuse a frame without LiDAR points"; exit 1
+fi
+grep -q "error: frame um_000000: .*0 points.*--strict" "$tmp/err"
+test ! -e "$tmp/strict"
 echo "cli lidar_images: ok"
