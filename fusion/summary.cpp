@@ -57,6 +57,7 @@ Summary summarize(FusionModel& model, int64_t height, int64_t width) {
   {
     EvalMode eval(model);
     nn::NoGradGuard no_grad;
+    nn::ShapesOnlyGuard shapes_only;  // the rows need shapes, not values
     SummaryRows rows(summary.rows);
     model.forward(nn::Tensor::zeros({1, model.input_channels(), height, width}), rows);
   }

@@ -68,11 +68,20 @@ ConvGeometry conv2d_geometry(const char* op, const Tensor& input, const Tensor& 
   return g;
 }
 
+thread_local bool g_shapes_only = false;
+
+// True when the convolution's arithmetic can be skipped (ShapesOnlyGuard, no gradients).
+bool shapes_only() { return g_shapes_only && !autograd::grad_enabled(); }
+
 }  // namespace
+
+ShapesOnlyGuard::ShapesOnlyGuard() : previous_(g_shapes_only) { g_shapes_only = true; }
+ShapesOnlyGuard::~ShapesOnlyGuard() { g_shapes_only = previous_; }
 
 Tensor conv2d(const Tensor& input, const Tensor& weight, const Tensor& bias,
               const Conv2dOptions& options) {
   const ConvGeometry g = conv2d_geometry("conv2d", input, weight, bias, options);
+  if (shapes_only()) return Tensor::zeros({g.N, g.O, g.OH, g.OW});
   Tensor output = Tensor::empty({g.N, g.O, g.OH, g.OW});
   conv2d_forward(input.data(), weight.data(), bias.defined() ? bias.data() : nullptr, output.data(),
                  g);
@@ -88,6 +97,7 @@ Tensor conv2d(const Tensor& input, const Tensor& weight, const Tensor& bias,
 Tensor conv2d_relu(const Tensor& input, const Tensor& weight, const Tensor& bias,
                    const Conv2dOptions& options) {
   const ConvGeometry g = conv2d_geometry("conv2d_relu", input, weight, bias, options);
+  if (shapes_only()) return Tensor::zeros({g.N, g.O, g.OH, g.OW});
   Tensor output = Tensor::empty({g.N, g.O, g.OH, g.OW});
   conv2d_relu_forward(input.data(), weight.data(), bias.defined() ? bias.data() : nullptr,
                       output.data(), g);
@@ -135,6 +145,7 @@ Tensor conv_transpose2d(const Tensor& input, const Tensor& weight, const Tensor&
                  " gives an empty output (" + std::to_string(g.OH) + "x" + std::to_string(g.OW) +
                  ")");
 
+  if (shapes_only()) return Tensor::zeros({g.N, g.O, g.OH, g.OW});
   Tensor output = Tensor::empty({g.N, g.O, g.OH, g.OW});
   conv_transpose2d_forward(input.data(), weight.data(), bias.defined() ? bias.data() : nullptr,
                            output.data(), g);

@@ -49,6 +49,20 @@ Tensor conv2d_relu(const Tensor& input, const Tensor& weight, const Tensor& bias
                    const Conv2dOptions& options = {});
 Tensor conv_transpose2d(const Tensor& input, const Tensor& weight, const Tensor& bias,
                         const ConvTranspose2dOptions& options = {});
+// For forward passes that need only shapes (fusion::summarize): while one is alive on this
+// thread and gradients are off, conv2d, conv2d_relu and conv_transpose2d check their arguments
+// as always but skip the arithmetic and return zeros of the output's shape. The convolutions are
+// nearly all of a U-Net's work, so a thesis-size summary costs milliseconds instead of a forward.
+class ShapesOnlyGuard {
+ public:
+  ShapesOnlyGuard();
+  ~ShapesOnlyGuard();
+  ShapesOnlyGuard(const ShapesOnlyGuard&) = delete;
+  ShapesOnlyGuard& operator=(const ShapesOnlyGuard&) = delete;
+
+ private:
+  bool previous_;
+};
 // stride 0 means stride = kernel. Floor mode, no padding. Remembers the argmax for backward.
 Tensor max_pool2d(const Tensor& input, int kernel, int stride = 0);
 

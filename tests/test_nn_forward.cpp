@@ -194,6 +194,43 @@ TEST_CASE("nn: conv shape errors name the shapes", "[nn][conv]") {
                     Catch::Contains("channels"));
 }
 
+TEST_CASE("nn: ShapesOnlyGuard skips the convolutions' arithmetic only with gradients off", "[nn][conv]") {
+  Rng rng(5);
+  const Tensor x = random_tensor({2, 3, 9, 11}, rng, 0.5f, 1.0f);
+  const Tensor w = random_tensor({4, 3, 3, 3}, rng, 0.5f, 1.0f);  // positive: outputs are > 0
+  const Tensor wt = random_tensor({3, 5, 2, 2}, rng, 0.5f, 1.0f);
+  const Tensor b = random_tensor({4}, rng);
+  const auto sum_abs = [](const Tensor& t) {
+    double s = 0;
+    for (int64_t i = 0; i < t.numel(); ++i) s += std::abs(t.data()[i]);
+    return s;
+  };
+  const Shape conv_shape{2, 4, 9, 11}, transpose_shape{2, 5, 18, 22};
+  {
+    NoGradGuard no_grad;
+    ShapesOnlyGuard shapes_only;
+    const Tensor y = conv2d(x, w, b, {1, 1});
+    const Tensor yr = conv2d_relu(x, w, b, {1, 1});
+    const Tensor yt = conv_transpose2d(x, wt, Tensor(), {2});
+    CHECK(y.shape() == conv_shape);
+    CHECK(yr.shape() == conv_shape);
+    CHECK(yt.shape() == transpose_shape);
+    CHECK(sum_abs(y) == 0.0);
+    CHECK(sum_abs(yr) == 0.0);
+    CHECK(sum_abs(yt) == 0.0);
+    // Arguments are still checked.
+    CHECK_THROWS_WITH(conv2d(x, Tensor::zeros({2, 4, 3, 3}), Tensor()), Catch::Contains("3 channels"));
+  }
+  {
+    ShapesOnlyGuard shapes_only;  // gradients on: computed as always, so training is unaffected
+    CHECK(sum_abs(conv2d(x, w, b, {1, 1})) > 0.0);
+    autograd::clear_tape();
+  }
+  NoGradGuard no_grad;  // the guard is gone: computed again
+  CHECK(sum_abs(conv2d(x, w, b, {1, 1})) > 0.0);
+  CHECK(sum_abs(conv_transpose2d(x, wt, Tensor(), {2})) > 0.0);
+}
+
 TEST_CASE("nn: max_pool2d values and argmax routing", "[nn][pool]") {
   // Two 2x2 windows side by side plus a dropped last column (floor mode).
   Tensor x = Tensor::from_vector({1, 1, 2, 5},
