@@ -31,7 +31,12 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
 endif()
 
 # Sanitizers apply to every target (libraries, CLI, tests) so that a report points into our code.
-set(ROADFUSE_SANITIZER_FLAGS -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined -g)
+# Instrumented builds use -O1 and line tables only (-g1): a third of the -O3 -g compile time
+# (nn/conv_fast.cpp: 19 s against 64 s), and the reports still name file and line.
+set(ROADFUSE_SANITIZER_FLAGS -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined -g1)
+if(ROADFUSE_SANITIZE OR ROADFUSE_FUZZ)
+  string(REPLACE "-O3" "-O1" CMAKE_CXX_FLAGS_RELEASE "${CMAKE_CXX_FLAGS_RELEASE}")
+endif()
 if(ROADFUSE_SANITIZE)
   add_compile_options(${ROADFUSE_SANITIZER_FLAGS})
   add_link_options(-fsanitize=address,undefined)
@@ -42,7 +47,7 @@ if(ROADFUSE_FUZZ)
   endif()
   # The libraries get coverage instrumentation (fuzzer-no-link); only the fuzz targets link libFuzzer.
   add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
-                      -fno-sanitize-recover=undefined -g)
+                      -fno-sanitize-recover=undefined -g1)
   add_link_options(-fsanitize=address,undefined)
 endif()
 set(ROADFUSE_ARCH_FLAGS "")
