@@ -1,6 +1,7 @@
 #include "data/cache.h"
 
 #include <fcntl.h>
+#include <sys/file.h>
 #include <sys/mman.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -475,20 +476,56 @@ Sample CacheView::augmented(int i, uint64_t epoch_seed) const {
   return s;
 }
 
+namespace {
+
+// An exclusive flock on <cache folder>.lock while a process checks and builds a cache, so that
+// processes sharing the cache folder (the ranks of an MPI job, two runs side by side) never
+// write one cache twice at once: the others wait (in the kernel, no CPU) and then find it built.
+// The lock file stays; flock ends with the process, so a killed builder leaves no stale lock.
+class BuildLock {
+ public:
+  explicit BuildLock(const std::string& path) {
+    fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+    if (fd_ < 0) sys_fail(path, "cannot create the cache's lock file");
+    if (::flock(fd_, LOCK_EX | LOCK_NB) == 0) return;
+    if (errno != EWOULDBLOCK) sys_fail(path, "cannot lock");
+    std::fprintf(stderr, "data: another process is building the cache %s; waiting for it\n",
+                 path.substr(0, path.size() - 5).c_str());
+    while (::flock(fd_, LOCK_EX) != 0)
+      if (errno != EINTR) sys_fail(path, "cannot lock");
+  }
+  ~BuildLock() { ::close(fd_); }
+  BuildLock(const BuildLock&) = delete;
+  BuildLock& operator=(const BuildLock&) = delete;
+
+ private:
+  int fd_ = -1;
+};
+
+}  // namespace
+
 CacheView prepare(const DataOptions& options, const FrameSource& source, bool* built) {
   const std::string dir = cache_dir_for(options);
   const std::string stamp = source.fingerprint ? source.fingerprint() : std::string();
-  bool usable = CacheView::is_complete(dir);
-  if (usable && source.fingerprint) {
+  const auto usable = [&](bool say) {
+    if (!CacheView::is_complete(dir)) return false;
+    if (!source.fingerprint) return true;
     const std::string stored = read_index(dir).value("dataset", std::string());
-    if (stored != stamp) {
+    if (stored == stamp) return true;
+    if (say)
       std::fprintf(stderr, "data: %s changed since the cache %s was built; rebuilding it\n",
                    options.root.c_str(), dir.c_str());
-      usable = false;
-    }
+    return false;
+  };
+  bool build = !usable(true);
+  if (build) {
+    std::error_code ec;
+    fs::create_directories(options.cache_dir, ec);
+    const BuildLock lock(dir + ".lock");
+    build = !usable(false);  // another process may have built it while we waited
+    if (build) build_cache(options, source, dir, stamp);
   }
-  if (!usable) build_cache(options, source, dir, stamp);
-  if (built) *built = !usable;
+  if (built) *built = build;
   return CacheView::open(dir);
 }
 
