@@ -34,6 +34,10 @@ struct ModelOptions {
   int depth = 4;                              // encoder blocks (2^depth divides the padded size)
   int base = 16;                              // channels of the first block; x2 per level
   bool batch_norm = false;
+  // Data-parallel training (mpirun -np N roadfuse train): batch norm normalises with the mean and
+  // variance of the whole global batch, summed over the ranks, instead of each rank's shard. The
+  // model itself is the same; the trainer installs the sum (nn/replica_sum.h). No effect alone.
+  bool sync_bn = false;
   double dropout = 0.0;                       // at the bottleneck
   nn::PadMode padding = nn::PadMode::Replicate;  // of the input up to a multiple of 2^depth
   std::vector<int> skip_routing;  // cross/cross_add: skip source of each stream; [] = s -> s+1 mod N

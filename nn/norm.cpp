@@ -7,6 +7,7 @@
 
 #include "nn/autograd.h"
 #include "nn/ops.h"
+#include "nn/replica_sum.h"
 #include "nn/rng.h"
 #include "nn/threads.h"
 
@@ -29,7 +30,21 @@ void require_channel_vector(const char* field, const Tensor& t, int64_t channels
 using PlaneMap = Eigen::Map<const Eigen::VectorXf>;
 using PlaneOut = Eigen::Map<Eigen::VectorXf>;
 
+const ReplicaSum* g_replica_sum = nullptr;
+
 }  // namespace
+
+ReplicaSumScope::ReplicaSumScope(ReplicaSum sum) {
+  if (g_replica_sum) throw std::logic_error("ReplicaSumScope: a replica sum is installed already");
+  g_replica_sum = new ReplicaSum(std::move(sum));
+}
+
+ReplicaSumScope::~ReplicaSumScope() {
+  delete g_replica_sum;
+  g_replica_sum = nullptr;
+}
+
+const ReplicaSum* replica_sum() { return g_replica_sum; }
 
 Tensor batch_norm2d(const Tensor& x, const Tensor& weight, const Tensor& bias, Tensor& running_mean,
                     Tensor& running_var, bool training, float momentum, float eps) {
@@ -61,11 +76,48 @@ Tensor batch_norm2d(const Tensor& x, const Tensor& weight, const Tensor& bias, T
   float* rm_data = running_mean.data();
   float* rv_data = running_var.data();
   const int threads = threads_for(N * C * plane, kParallelElements);
+  // Synchronised statistics (data parallelism with model.sync_bn): the same sums as below, each
+  // added over the replicas before it is used, so that the replicas normalise with the
+  // statistics of the whole global batch. `sync` is kept for backward, which sums likewise.
+  std::shared_ptr<ReplicaSum> sync;
+  double total_count = static_cast<double>(count);
+  if (training && replica_sum()) {
+    sync = std::make_shared<ReplicaSum>(*replica_sum());
+    std::vector<double> sums(static_cast<std::size_t>(C) + 1, 0.0);
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
+    for (int64_t c = 0; c < C; ++c)
+      for (int64_t n = 0; n < N; ++n)
+        sums[static_cast<std::size_t>(c)] += PlaneMap(in + (n * C + c) * plane, plane).sum();
+    sums[static_cast<std::size_t>(C)] = static_cast<double>(count);
+    (*sync)(sums.data(), C + 1);
+    total_count = sums[static_cast<std::size_t>(C)];
+    if (total_count < 2)
+      throw std::invalid_argument("batch_norm2d: training needs more than one value per channel over the replicas");
+    std::vector<double> squares(static_cast<std::size_t>(C), 0.0);
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
+    for (int64_t c = 0; c < C; ++c) {
+      const std::size_t ci = static_cast<std::size_t>(c);
+      (*mean)[ci] = static_cast<float>(sums[ci] / total_count);
+      for (int64_t n = 0; n < N; ++n)
+        squares[ci] += (PlaneMap(in + (n * C + c) * plane, plane).array() - (*mean)[ci]).square().sum();
+    }
+    sync->operator()(squares.data(), C);
+    for (int64_t c = 0; c < C; ++c) {
+      const std::size_t ci = static_cast<std::size_t>(c);
+      const double mu = sums[ci] / total_count;
+      (*invstd)[ci] = static_cast<float>(1.0 / std::sqrt(squares[ci] / total_count + eps));
+      rm_data[c] = static_cast<float>((1.0 - momentum) * rm_data[c] + momentum * mu);
+      rv_data[c] = static_cast<float>((1.0 - momentum) * rv_data[c] +
+                                      momentum * squares[ci] / (total_count - 1.0));
+    }
+  }
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (int64_t c = 0; c < C; ++c) {
     const std::size_t ci = static_cast<std::size_t>(c);
     auto plane_of = [&](int64_t n) { return PlaneMap(in + (n * C + c) * plane, plane); };
-    if (training) {
+    if (sync) {
+      // mean and invstd are set above
+    } else if (training) {
       double total = 0.0;
       for (int64_t n = 0; n < N; ++n) total += plane_of(n).sum();
       const double mu = total / static_cast<double>(count);
@@ -92,7 +144,7 @@ Tensor batch_norm2d(const Tensor& x, const Tensor& weight, const Tensor& bias, T
 
   if (autograd::should_record({&x, &weight, &bias})) {
     autograd::record(output, [x = x, weight = weight, bias = bias, output, mean, invstd, training,
-                              N, C, plane, count]() mutable {
+                              N, C, plane, count, sync, total_count]() mutable {
       const float* dy = output.grad();
       const float* xv = x.data();
       float* dx = x.requires_grad() ? x.grad() : nullptr;
@@ -100,27 +152,58 @@ Tensor batch_norm2d(const Tensor& x, const Tensor& weight, const Tensor& bias, T
       float* db = (bias.defined() && bias.requires_grad()) ? bias.grad() : nullptr;
       const float* w_values = weight.defined() ? weight.data() : nullptr;
       const int grad_threads = threads_for(N * C * plane, kParallelElements);
+      // Synchronised: this replica's sums go into its weight and bias gradients (summed over
+      // the replicas with every other gradient), their sum over the replicas into dx.
+      std::vector<double> replica_sums;
+      if (sync) {
+        replica_sums.assign(2 * static_cast<std::size_t>(C), 0.0);
+#pragma omp parallel for schedule(static) num_threads(grad_threads) if (grad_threads > 1)
+        for (int64_t c = 0; c < C; ++c) {
+          const std::size_t ci = static_cast<std::size_t>(c);
+          double sum_dy = 0.0, sum_dy_x = 0.0;
+          for (int64_t n = 0; n < N; ++n) {
+            const int64_t o = (n * C + c) * plane;
+            const PlaneMap g(dy + o, plane);
+            sum_dy += g.sum();
+            sum_dy_x += g.dot(PlaneMap(xv + o, plane));
+          }
+          replica_sums[2 * ci] = sum_dy;
+          replica_sums[2 * ci + 1] = sum_dy_x;
+          const double mu = (*mean)[ci], is = (*invstd)[ci];
+          if (db) db[c] += static_cast<float>(sum_dy);
+          if (dw) dw[c] += static_cast<float>(is * (sum_dy_x - mu * sum_dy));
+        }
+        (*sync)(replica_sums.data(), 2 * C);
+      }
 #pragma omp parallel for schedule(static) num_threads(grad_threads) if (grad_threads > 1)
       for (int64_t c = 0; c < C; ++c) {
         const std::size_t ci = static_cast<std::size_t>(c);
         const double mu = (*mean)[ci], is = (*invstd)[ci];
         // sum(dy * xhat) = is * (sum(dy * x) - mu * sum(dy))
         double sum_dy = 0.0, sum_dy_x = 0.0;
-        for (int64_t n = 0; n < N; ++n) {
-          const int64_t o = (n * C + c) * plane;
-          const PlaneMap g(dy + o, plane);
-          sum_dy += g.sum();
-          sum_dy_x += g.dot(PlaneMap(xv + o, plane));
+        if (sync) {
+          sum_dy = replica_sums[2 * ci];
+          sum_dy_x = replica_sums[2 * ci + 1];
+        } else {
+          for (int64_t n = 0; n < N; ++n) {
+            const int64_t o = (n * C + c) * plane;
+            const PlaneMap g(dy + o, plane);
+            sum_dy += g.sum();
+            sum_dy_x += g.dot(PlaneMap(xv + o, plane));
+          }
         }
         const double sum_dy_xhat = is * (sum_dy_x - mu * sum_dy);
-        if (db) db[c] += static_cast<float>(sum_dy);
-        if (dw) dw[c] += static_cast<float>(sum_dy_xhat);
+        if (!sync) {
+          if (db) db[c] += static_cast<float>(sum_dy);
+          if (dw) dw[c] += static_cast<float>(sum_dy_xhat);
+        }
         if (!dx) continue;
         const double w = w_values ? w_values[c] : 1.0;
         // Training: the batch statistics depend on x too, which removes the mean of dy and its
         // component along xhat. Eval: the statistics are constants.
-        const double mean_dy = training ? sum_dy / static_cast<double>(count) : 0.0;
-        const double mean_dy_xhat = training ? sum_dy_xhat / static_cast<double>(count) : 0.0;
+        const double values = sync ? total_count : static_cast<double>(count);
+        const double mean_dy = training ? sum_dy / values : 0.0;
+        const double mean_dy_xhat = training ? sum_dy_xhat / values : 0.0;
         // dx += w * is * (dy - mean_dy - xhat * mean_dy_xhat) = k_dy * dy + k_x * x + k_0
         const float k_dy = static_cast<float>(w * is);
         const float k_x = static_cast<float>(-w * is * is * mean_dy_xhat);

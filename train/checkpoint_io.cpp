@@ -11,9 +11,16 @@ namespace {
 
 constexpr char kStateKey[] = "trainer_state";
 
+// The model section without the keys that change how a model trains, not what it is
+// (model.sync_bn; checkpoints from before it existed lack it).
+nlohmann::json architecture_keys(nlohmann::json model) {
+  model.erase("sync_bn");
+  return model;
+}
+
 // Two configs describe the same architecture when their model sections and inputs agree.
 std::string architecture_difference(const nlohmann::json& stored, const nlohmann::json& wanted) {
-  if (stored.at("model") != wanted.at("model"))
+  if (architecture_keys(stored.at("model")) != architecture_keys(wanted.at("model")))
     return "model section " + stored.at("model").dump() + " vs " + wanted.at("model").dump();
   if (stored.at("data").at("inputs") != wanted.at("data").at("inputs"))
     return "data.inputs " + stored.at("data").at("inputs").dump() + " vs " +

@@ -173,6 +173,7 @@ const Field& schema() {
         {"depth", int_field(AT(model.depth), 1, 6)},
         {"base", int_field(AT(model.base), 1, 512)},
         {"batch_norm", bool_field(AT(model.batch_norm))},
+        {"sync_bn", bool_field(AT(model.sync_bn))},
         {"dropout", number_field(AT(model.dropout), 0.0, 1.0, false, true)},
         {"padding", padding},
         {"skip_routing", routing},
