@@ -3,7 +3,8 @@
 # Arguments name extra packages to install the same way (scripts/fuzz.sh: clang and its runtimes).
 set -euo pipefail
 
-packages=(g++ cmake make libeigen3-dev libopencv-dev nlohmann-json3-dev catch2 libcli11-dev "$@")
+packages=(g++ cmake make libeigen3-dev libopencv-dev nlohmann-json3-dev catch2 libcli11-dev
+          libopenmpi-dev openmpi-bin "$@")
 
 missing=()
 for p in "${packages[@]}"; do

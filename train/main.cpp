@@ -2,12 +2,15 @@
 #include <CLI/CLI.hpp>
 
 #include <algorithm>
+#include <cstdlib>
 #include <exception>
+#include <thread>
 #include <iostream>
 #include <vector>
 
 #include "nn/threads.h"
 #include "train/cli.h"
+#include "train/distributed.h"
 
 namespace roadfuse::cli {
 
@@ -32,10 +35,39 @@ int& threads_option() {
   return threads;
 }
 
+namespace {
+
+// Under MPI, several ranks share a host: by default each takes its share of the cores, unless
+// --threads or $ROADFUSE_THREADS says otherwise. Without MPI: set_num_threads as always.
+void apply_threads() {
+  const int ranks = train::ranks_on_this_host();
+  const char* env = std::getenv("ROADFUSE_THREADS");
+  if (threads_option() == 0 && ranks > 1 && !(env && *env)) {
+    const unsigned cores = std::thread::hardware_concurrency();
+    nn::set_num_threads(std::max(1, static_cast<int>(cores) / ranks));
+    return;
+  }
+  nn::set_num_threads(threads_option());
+}
+
+// The subcommands that know about ranks; the others would have every rank write the same files.
+void check_runs_under_mpi(const CLI::App& app) {
+  if (train::world().size() <= 1) return;
+  for (const CLI::App* sub : app.get_subcommands()) {
+    const std::string name = sub->get_name();
+    if (name != "train" && name != "cv" && name != "ablate")
+      throw std::runtime_error("roadfuse " + name + " runs as one process: start it without mpirun (under MPI, train, cv and ablate spread over the ranks)");
+  }
+}
+
+}  // namespace
+
 }  // namespace roadfuse::cli
 
 int main(int argc, char** argv) {
   using namespace roadfuse;
+  // MPI starts only when a launcher started us (train/distributed.h); a plain run is unchanged.
+  train::MpiSession mpi(argc, argv);
   CLI::App app{
       "roadfuse: camera + LiDAR fusion U-Nets for KITTI road segmentation, trained on the CPU.\n"
       "Example: roadfuse synth --out datasets/synth && roadfuse cv configs/demo/early_rgb_adi.json"};
@@ -48,7 +80,10 @@ int main(int argc, char** argv) {
   std::stable_sort(entries.begin(), entries.end(),
                    [](const auto& a, const auto& b) { return a.order < b.order; });
   for (auto& e : entries) e.setup(app);
-  app.parse_complete_callback([] { nn::set_num_threads(cli::threads_option()); });
+  app.parse_complete_callback([&app] {
+    cli::apply_threads();
+    cli::check_runs_under_mpi(app);
+  });
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -72,7 +107,9 @@ int main(int argc, char** argv) {
   } catch (const cli::ExitCode& e) {
     return e.code;
   } catch (const std::exception& e) {
-    std::cerr << "roadfuse: error: " << e.what() << "\n";
+    std::cerr << "roadfuse: error: " << train::rank_prefix() << e.what() << "\n";
+    // Other ranks may be waiting for this one in a collective: end the whole job.
+    if (train::world().size() > 1) train::abort_job(1);
     return 1;
   }
   return 0;
