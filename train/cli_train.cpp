@@ -36,10 +36,12 @@ const roadfuse::cli::Registrar reg{"train", 40, [](CLI::App& app) {
         a->out.empty() ? "runs/" + name + (a->fold >= 0 ? "_fold" + std::to_string(a->fold) : "")
                        : a->out;
     const train::Dataset dataset = train::open_dataset(config.data);
+    // Under mpirun: data parallel over every rank (train/trainer.h).
     const train::RunOutcome r = train::run_training(
         config, dataset, a->fold, out, a->resume,
-        a->fold >= 0 ? "fold " + std::to_string(a->fold) : std::string("train"));
+        a->fold >= 0 ? "fold " + std::to_string(a->fold) : std::string("train"), train::world());
     if (r.training.interrupted) throw cli::ExitCode{128 + train::interrupt_signal()};
+    if (!train::world().is_root()) return;  // rank 0 scored the run
     const auto& all = r.test_scores.at("perspective").at("all");
     std::printf("%s: best val MaxF %.2f %% (epoch %d); test MaxF %.2f %%, PRE %.2f %%, REC %.2f %%\n",
                 out.c_str(), 100 * r.training.best_val_maxf, r.training.best_epoch + 1,

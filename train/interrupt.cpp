@@ -28,5 +28,6 @@ void install_interrupt_handlers() {
 bool interrupt_requested() { return g_signal != 0; }
 int interrupt_signal() { return g_signal; }
 void clear_interrupt() { g_signal = 0; }
+void note_interrupt(int signal) { g_signal = signal; }
 
 }  // namespace roadfuse::train

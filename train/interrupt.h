@@ -9,5 +9,8 @@ void install_interrupt_handlers();
 bool interrupt_requested();
 int interrupt_signal();  // the signal number received, 0 if none
 void clear_interrupt();  // for tests
+// Records `signal` as if it had arrived here: under MPI, rank 0 takes on the interrupt another
+// rank saw, so that it exits as interrupted too.
+void note_interrupt(int signal);
 
 }  // namespace roadfuse::train

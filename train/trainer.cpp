@@ -4,6 +4,7 @@
 #include <cmath>
 #include <filesystem>
 #include <numeric>
+#include <optional>
 #include <stdexcept>
 
 #include "data/hash.h"
@@ -13,9 +14,11 @@
 #include "nn/finite.h"
 #include "nn/lr_schedule.h"
 #include "nn/optim.h"
+#include "nn/replica_sum.h"
 #include "nn/rng.h"
 #include "nn/threads.h"
 #include "train/checkpoint_io.h"
+#include "train/data_parallel.h"
 #include "train/interrupt.h"
 #include "train/metrics_log.h"
 #include "train/progress.h"
@@ -143,6 +146,37 @@ double evaluate_subset(fusion::FusionModel& model, const Subset& subset, int bat
   return weight_sum > 0 ? loss_sum / weight_sum : 0.0;
 }
 
+namespace {
+
+// The loss a rank differentiates in data-parallel training: its share of the global batch's
+// loss, so that the gradients summed over the ranks are those of one process on the whole batch.
+// BCE is a mean over valid pixels: weighted by the rank's share of the batch's valid pixels.
+// Dice is not a sum over pixels: each rank's dice on its shard, averaged over the ranks (as
+// PyTorch DDP averages), which equals one process's dice only in expectation.
+nn::Tensor replica_loss(const nn::Tensor& logits, const nn::Tensor& road, const nn::Tensor& valid,
+                        const LossOptions& loss, double valid_share, int ranks) {
+  const float pos_weight = static_cast<float>(loss.pos_weight);
+  const float bce_weight = static_cast<float>(valid_share);
+  const float dice_weight = 1.0f / static_cast<float>(ranks);
+  if (loss.kind == "bce")
+    return nn::scale(nn::binary_cross_entropy_with_logits(logits, road, valid, pos_weight), bce_weight);
+  if (loss.kind == "dice") return nn::scale(nn::soft_dice_loss(logits, road, valid), dice_weight);
+  if (loss.kind == "bce_dice")
+    return nn::add(
+        nn::scale(nn::binary_cross_entropy_with_logits(logits, road, valid, pos_weight), bce_weight),
+        nn::scale(nn::soft_dice_loss(logits, road, valid), dice_weight));
+  throw std::runtime_error("train.loss: unknown loss '" + loss.kind + "' (expected bce, dice or bce_dice)");
+}
+
+double valid_pixels(const nn::Tensor& valid) {
+  const float* v = valid.data();
+  int64_t n = 0;
+  for (int64_t i = 0; i < valid.numel(); ++i) n += v[i] != 0.0f;
+  return static_cast<double>(n);
+}
+
+}  // namespace
+
 TrainResult train_model(const TrainOptions& options, const Subset& train, const Subset& val) {
   const RunConfig& config = options.config;
   const TrainSettings& tc = config.train;
@@ -152,19 +186,38 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
   const int log_every = std::max(1, tc.log_every);
   const int patience = tc.early_stopping;
   if (train.size() == 0) throw std::runtime_error("train: the training split has no samples");
+  // Data parallelism: every rank runs this function; rank 0 alone validates and writes.
+  const Communicator& group = options.group ? *options.group : self();
+  const bool parallel = group.size() > 1;
+  const bool writer = group.is_root();
+  const bool sync_bn = parallel && config.model.sync_bn && config.model.batch_norm;
+  const int64_t steps_per_epoch = (train.size() + batch - 1) / batch;
+  if (sync_bn) {
+    const int64_t last_batch = train.size() - (steps_per_epoch - 1) * batch;
+    if (std::min<int64_t>(batch, last_batch) < group.size())
+      throw std::runtime_error(
+          "model.sync_bn: every rank needs samples of every batch, but with train.batch " +
+          std::to_string(batch) + " and " + std::to_string(train.size()) +
+          " training samples a batch has " + std::to_string(std::min<int64_t>(batch, last_batch)) +
+          " samples for " + std::to_string(group.size()) +
+          " ranks; use fewer ranks or a train.batch such that every batch has at least one per rank");
+  }
 
   std::error_code ec;
   fs::create_directories(options.out_dir, ec);
   if (ec || !fs::is_directory(options.out_dir))
     throw std::runtime_error(options.out_dir + ": cannot create the run folder: " + ec.message());
-  nn::remove_stale_temp_files(options.out_dir, run_folder_file);
-  nn::remove_stale_temp_files(options.out_dir + "/pictures", picture_file);
+  if (writer) {
+    nn::remove_stale_temp_files(options.out_dir, run_folder_file);
+    nn::remove_stale_temp_files(options.out_dir + "/pictures", picture_file);
+  }
 
   fusion::FusionModel model(config.model);
   check_compatible(train, model, "train");
   auto optimizer = nn::make_optimizer(tc.optimizer, model.named_parameters());
   const nn::LrSchedule schedule = nn::LrSchedule::from_options(tc.schedule, tc.optimizer.lr, epochs);
-  MetricsLog log(options.out_dir);
+  std::optional<MetricsLog> log;
+  if (writer) log.emplace(options.out_dir);
 
   TrainResult result;
   result.last_checkpoint = options.out_dir + "/last.safetensors";
@@ -176,14 +229,18 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
       throw std::runtime_error(result.last_checkpoint +
                                ": no checkpoint to resume from (run without --resume to start)");
     state = load_run_checkpoint(result.last_checkpoint, model, optimizer.get(), config.json);
-    // A kill after the last save's commit may have left the previous optimizer file.
-    nn::remove_uncommitted_optimizer_files(nn::committed_checkpoint_paths(result.last_checkpoint));
-    log.truncate_after(state.step);
-  } else {
-    log.truncate_after(-1);  // a fresh run starts a fresh log
+    // Every rank has read the checkpoint before rank 0 tidies the folder.
+    group.barrier();
+    if (writer) {
+      // A kill after the last save's commit may have left the previous optimizer file.
+      nn::remove_uncommitted_optimizer_files(nn::committed_checkpoint_paths(result.last_checkpoint));
+      log->truncate_after(state.step);
+    }
+  } else if (writer) {
+    log->truncate_after(-1);  // a fresh run starts a fresh log
   }
   // Written only now: a refused resume (another architecture) must not overwrite the run's config.
-  write_resolved_config(options.out_dir + "/config.resolved.json", config.json);
+  if (writer) write_resolved_config(options.out_dir + "/config.resolved.json", config.json);
   result.best_epoch = state.best_epoch;
   result.best_val_maxf = state.best_val_maxf;
   result.steps = state.step;
@@ -194,11 +251,15 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
   }
 
   install_interrupt_handlers();
-  Progress progress(options.label);
-  const int64_t steps_per_epoch = (train.size() + batch - 1) / batch;
+  std::optional<Progress> progress;
+  if (writer) progress.emplace(options.label);
   // The same tensors throughout (loading a checkpoint copies values into them).
   const nn::NamedTensors parameters = model.named_parameters();
   const nn::NamedTensors buffers = model.named_buffers();
+  check_ranks_agree(group, parameters, "at the start (step " + std::to_string(state.step) + ")");
+  std::optional<nn::ReplicaSumScope> replica_statistics;
+  if (sync_bn)
+    replica_statistics.emplace([&group](double* values, int64_t n) { group.allreduce_sum(values, n); });
   // `global_step` as in metrics.jsonl: the optimizer step that produced the value.
   const auto non_finite = [&](const std::string& what, const std::string& bad, int epoch,
                               int64_t s, int64_t global_step) {
@@ -216,31 +277,68 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
     double loss_window = 0.0;
     int window = 0;
     for (int64_t s = state.step_in_epoch; s < steps_per_epoch; ++s) {
-      if (interrupt_requested()) {
+      // Data parallel: the ranks stop together, at the first step any of them saw the signal.
+      if (group.allreduce_max(interrupt_requested() ? 1 : 0) != 0) {
         state.epoch = epoch;
         state.step_in_epoch = s;
-        save_run_checkpoint(result.last_checkpoint, model, optimizer.get(), config.json, state);
-        progress.message("interrupted by signal " + std::to_string(interrupt_signal()) +
-                         ": checkpoint written to " + result.last_checkpoint +
-                         " (continue with --resume)");
+        if (writer) {
+          save_run_checkpoint(result.last_checkpoint, model, optimizer.get(), config.json, state);
+          progress->message("interrupted by signal " + std::to_string(interrupt_signal()) +
+                            ": checkpoint written to " + result.last_checkpoint +
+                            " (continue with --resume)");
+        }
+        group.barrier();  // the checkpoint is whole before any rank exits
         result.interrupted = true;
         result.epochs_done = epoch;
         return result;
       }
       const int64_t begin = s * batch, end = std::min<int64_t>(begin + batch, train.size());
-      Batch b = make_batch(train, order, begin, end, epoch);
-      nn::Tensor logits = model.forward(b.input);
-      nn::Tensor loss = training_loss(logits, b.road, b.valid, tc.loss);
-      const float value = loss.item();
+      float value = 0.0f;
+      if (!parallel) {
+        Batch b = make_batch(train, order, begin, end, epoch);
+        nn::Tensor logits = model.forward(b.input);
+        nn::Tensor loss = training_loss(logits, b.road, b.valid, tc.loss);
+        value = loss.item();
+        if (!std::isfinite(value)) nn::autograd::clear_tape();
+        else loss.backward();
+      } else {
+        const auto [shard_begin, shard_end] = batch_shard(begin, end, group.rank(), group.size());
+        // Dropout masks from a stream per (seed, step, rank): another rank's shard must not
+        // reuse this one's masks, and a resumed run draws the same ones without saved state.
+        if (config.model.dropout > 0)
+          model.dropout_rng().seed_with(data::seed_from_key(
+              "dropout/" + std::to_string(seed) + "/" + std::to_string(state.step) + "/" +
+              std::to_string(group.rank())));
+        if (shard_end > shard_begin) {
+          Batch b = make_batch(train, order, shard_begin, shard_end, epoch);
+          double counts[1] = {valid_pixels(b.valid)};
+          const double local_valid = counts[0];
+          group.allreduce_sum(counts, 1);
+          const double share = counts[0] > 0 ? local_valid / counts[0] : 0.0;
+          nn::Tensor logits = model.forward(b.input);
+          nn::Tensor loss = replica_loss(logits, b.road, b.valid, tc.loss, share, group.size());
+          double total[1] = {loss.item()};
+          group.allreduce_sum(total, 1);  // NaN anywhere is NaN everywhere: all ranks stop
+          value = static_cast<float>(total[0]);
+          if (!std::isfinite(value)) nn::autograd::clear_tape();
+          else loss.backward();
+        } else {
+          // No sample for this rank in a short last batch: no gradient, zeros in the sums.
+          double counts[1] = {0.0};
+          group.allreduce_sum(counts, 1);
+          double total[1] = {0.0};
+          group.allreduce_sum(total, 1);
+          value = static_cast<float>(total[0]);
+        }
+        if (std::isfinite(value)) sum_gradients(group, parameters);
+      }
       if (!std::isfinite(value)) {
-        nn::autograd::clear_tape();
         throw std::runtime_error(
             "train: the loss became " + std::string(std::isnan(value) ? "NaN" : "infinite") +
             " at epoch " + std::to_string(epoch + 1) + ", step " + std::to_string(s + 1) +
             " (try a lower train.lr); the last good checkpoint is kept at " +
             (fs::exists(result.last_checkpoint) ? result.last_checkpoint : std::string("(none yet)")));
       }
-      loss.backward();
       // Checked before the step, so that a bad gradient never reaches the weights.
       if (const std::string bad = nn::first_non_finite_gradient(parameters); !bad.empty())
         throw non_finite("a gradient", bad, epoch, s, state.step + 1);
@@ -250,12 +348,13 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
       loss_window += value;
       ++window;
       if (state.step % log_every == 0) {
-        log.append({{"kind", "step"}, {"epoch", epoch + 1}, {"step", state.step},
-                    {"loss", loss_window / window}, {"lr", optimizer->lr()}});
+        if (writer)
+          log->append({{"kind", "step"}, {"epoch", epoch + 1}, {"step", state.step},
+                       {"loss", loss_window / window}, {"lr", optimizer->lr()}});
         loss_window = 0.0;
         window = 0;
       }
-      progress.update(epoch, epochs, s + 1, steps_per_epoch, value, end);
+      if (writer) progress->update(epoch, epochs, s + 1, steps_per_epoch, value, end);
       if (options.after_step) options.after_step(state.step, model);
       // The weights after the step and the BatchNorm statistics of the forward pass (cheap next
       // to the step itself); no checkpoint is written after a failure here.
@@ -265,49 +364,70 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
         throw non_finite("a BatchNorm statistic", bad, epoch, s, state.step);
     }
     state.step_in_epoch = 0;
+    check_ranks_agree(group, parameters, "after epoch " + std::to_string(epoch + 1));
 
     nlohmann::json record = {{"kind", "epoch"}, {"epoch", epoch + 1}, {"step", state.step},
                              {"lr", optimizer->lr()}};
     bool improved = false;
-    if (val.size() > 0) {
-      eval::RoadEvaluator evaluator;
-      const double val_loss = evaluate_subset(model, val, batch, tc.loss, evaluator);
-      const eval::RoadMetrics m = evaluator.metrics(eval::RoadEvaluator::kAll);
-      record["val_loss"] = val_loss;
-      record["val_maxf"] = m.maxf;
-      record["val_ap"] = m.ap;
-      improved = m.maxf > state.best_val_maxf;
-      if (improved) {
-        state.best_val_maxf = m.maxf;
-        state.best_epoch = epoch;
-        state.stale_epochs = 0;
+    // Rank 0 validates (with its own BatchNorm statistics unless sync_bn) and tells the others
+    // what the epoch decided.
+    if (writer) {
+      if (val.size() > 0) {
+        eval::RoadEvaluator evaluator;
+        const double val_loss = evaluate_subset(model, val, batch, tc.loss, evaluator);
+        const eval::RoadMetrics m = evaluator.metrics(eval::RoadEvaluator::kAll);
+        record["val_loss"] = val_loss;
+        record["val_maxf"] = m.maxf;
+        record["val_ap"] = m.ap;
+        improved = m.maxf > state.best_val_maxf;
+        if (improved) {
+          state.best_val_maxf = m.maxf;
+          state.best_epoch = epoch;
+          state.stale_epochs = 0;
+        } else {
+          ++state.stale_epochs;
+        }
       } else {
-        ++state.stale_epochs;
+        improved = true;  // without validation, the latest model is the best we know
+        state.best_epoch = epoch;
       }
-    } else {
-      improved = true;  // without validation, the latest model is the best we know
-      state.best_epoch = epoch;
+    }
+    if (parallel) {
+      nlohmann::json decided = {{"record", record},
+                                {"improved", improved},
+                                {"best_val_maxf", state.best_val_maxf},
+                                {"best_epoch", state.best_epoch},
+                                {"stale_epochs", state.stale_epochs}};
+      group.broadcast(decided);
+      record = decided.at("record");
+      improved = decided.at("improved").get<bool>();
+      state.best_val_maxf = decided.at("best_val_maxf").get<double>();
+      state.best_epoch = decided.at("best_epoch").get<int>();
+      state.stale_epochs = decided.at("stale_epochs").get<int>();
     }
     state.epoch = epoch + 1;
     const bool stop_early = patience > 0 && state.stale_epochs >= patience;
     state.finished = state.epoch >= epochs || stop_early;
-    // The epoch's record first: a kill before the last checkpoint's commit resumes from the
-    // previous one, which drops the record (truncate_after) and writes it again.
-    log.append(record);
-    if (improved) save_run_checkpoint(result.best_checkpoint, model, nullptr, config.json, state);
-    save_run_checkpoint(result.last_checkpoint, model, optimizer.get(), config.json, state);
-    char line[160];
-    std::snprintf(line, sizeof line, "epoch %d/%d done: val MaxF %.4f (best %.4f at epoch %d)",
-                  epoch + 1, epochs, record.value("val_maxf", 0.0), state.best_val_maxf,
-                  state.best_epoch + 1);
-    progress.message(line);
-    if (stop_early) {
-      progress.message("early stopping: no better validation MaxF for " +
-                       std::to_string(patience) + " epochs");
-      break;
+    if (writer) {
+      // The epoch's record first: a kill before the last checkpoint's commit resumes from the
+      // previous one, which drops the record (truncate_after) and writes it again.
+      log->append(record);
+      if (improved) save_run_checkpoint(result.best_checkpoint, model, nullptr, config.json, state);
+      save_run_checkpoint(result.last_checkpoint, model, optimizer.get(), config.json, state);
+      char line[160];
+      std::snprintf(line, sizeof line, "epoch %d/%d done: val MaxF %.4f (best %.4f at epoch %d)",
+                    epoch + 1, epochs, record.value("val_maxf", 0.0), state.best_val_maxf,
+                    state.best_epoch + 1);
+      progress->message(line);
+      if (stop_early)
+        progress->message("early stopping: no better validation MaxF for " +
+                          std::to_string(patience) + " epochs");
     }
+    if (stop_early) break;
   }
-  progress.finish();
+  if (writer) progress->finish();
+  // The last checkpoint is whole before any rank goes on (to the test scoring, or to exit).
+  group.barrier();
   result.finished = true;
   result.epochs_done = state.epoch;
   result.best_epoch = state.best_epoch;

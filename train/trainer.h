@@ -9,13 +9,15 @@
 // A NaN or infinite loss, gradient, weight or BatchNorm statistic stops the run with an error
 // naming it; checkpoints never hold one.
 // Determinism: the batch order of epoch e is a shuffle seeded by (train.seed, e), so a resumed
-// run replays exactly the batches an uninterrupted run would have seen.
+// run replays exactly the batches an uninterrupted run would have seen. Data parallel over N
+// ranks (TrainOptions::group): the same config, seed, N and threads give the same bits.
 #include <functional>
 #include <string>
 
 #include "eval/metrics.h"
 #include "fusion/model.h"
 #include "train/config.h"
+#include "train/distributed.h"
 #include "train/samples.h"
 
 namespace roadfuse::train {
@@ -26,6 +28,10 @@ struct TrainOptions {
   bool resume = false;       // continue from out_dir/last.safetensors
   std::string label = "train";  // prefixes progress lines ("fold 2")
   int fold = -1;                // recorded in checkpoints: the CV fold, -1 for the plain split
+  // The ranks that train this run together (data parallelism): each computes its shard of every
+  // batch, the gradients are summed, every rank takes the same step; only rank 0 validates and
+  // writes the run folder. self() (the default): this process alone, as without MPI.
+  const Communicator* group = &self();
   // Called after every optimizer step with the global step count and the model (tests use it
   // to interrupt, or to corrupt the weights); the non-finite check of the step runs after it.
   std::function<void(int64_t step, fusion::FusionModel& model)> after_step;
