@@ -22,6 +22,13 @@ find_package(OpenMP REQUIRED)
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
+# MPI (Debian: libopenmpi-dev) spreads cv/ablate cells over ranks and runs data-parallel training
+# (docs/SCALING.md); on when found. Without it the same code runs as one process.
+find_package(MPI COMPONENTS CXX QUIET)
+option(ROADFUSE_MPI "Build with MPI (cv/ablate over ranks, data-parallel train)" ${MPI_CXX_FOUND})
+if(ROADFUSE_MPI AND NOT MPI_CXX_FOUND)
+  message(FATAL_ERROR "ROADFUSE_MPI is ON but no MPI was found: install libopenmpi-dev (scripts/setup.sh) or configure with -DROADFUSE_MPI=OFF")
+endif()
 
 # GCC 12 reports false maybe-uninitialized positives inside Eigen's AVX-512 kernels.
 set(ROADFUSE_WARNINGS -Wall -Wextra -Wpedantic -Wshadow=local -Wno-unused-parameter -Wno-maybe-uninitialized)
@@ -73,6 +80,11 @@ roadfuse_library(roadfuse_data data roadfuse_nn opencv_core opencv_imgproc openc
 roadfuse_library(roadfuse_fusion fusion roadfuse_data)
 roadfuse_library(roadfuse_eval eval roadfuse_data)
 roadfuse_library(roadfuse_train train roadfuse_fusion roadfuse_data roadfuse_eval)
+if(ROADFUSE_MPI)
+  # Only train/distributed.cpp includes <mpi.h>; everything else sees train/distributed.h.
+  target_link_libraries(roadfuse_train PUBLIC MPI::MPI_CXX)
+  target_compile_definitions(roadfuse_train PRIVATE ROADFUSE_WITH_MPI)
+endif()
 
 # The CLI: every train/cli_*.cpp registers one subcommand (see train/cli.h).
 file(GLOB cli_sources CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/train/cli_*.cpp)
@@ -108,6 +120,23 @@ if(ROADFUSE_BUILD_TESTS)
     add_test(NAME cli.${stem} COMMAND bash ${script} $<TARGET_FILE:roadfuse> ${CMAKE_SOURCE_DIR})
     set_tests_properties(cli.${stem} PROPERTIES TIMEOUT 600)
   endforeach()
+  if(ROADFUSE_MPI)
+    # Under `mpirun -np 2` (tests/mpi/): the communicator itself, then whole-CLI checks of
+    # distributed cv and data-parallel train. Root may run OpenMPI here; 2 ranks may share cores.
+    set(mpi_test_env OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
+                     OMPI_MCA_rmaps_base_oversubscribe=1 OMPI_MCA_hwloc_base_binding_policy=none)
+    add_executable(test_mpi tests/mpi/test_distributed.cpp)
+    target_compile_options(test_mpi PRIVATE ${ROADFUSE_WARNINGS})
+    target_link_libraries(test_mpi PRIVATE roadfuse_train Catch2::Catch2)
+    add_test(NAME mpi.communicator COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} 2 $<TARGET_FILE:test_mpi>)
+    set_tests_properties(mpi.communicator PROPERTIES TIMEOUT 120 ENVIRONMENT "${mpi_test_env}")
+    file(GLOB mpi_cli_tests CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tests/mpi/*.sh)
+    foreach(script ${mpi_cli_tests})
+      get_filename_component(stem ${script} NAME_WE)
+      add_test(NAME mpi.${stem} COMMAND bash ${script} $<TARGET_FILE:roadfuse> ${CMAKE_SOURCE_DIR} ${MPIEXEC_EXECUTABLE})
+      set_tests_properties(mpi.${stem} PROPERTIES TIMEOUT 600 ENVIRONMENT "${mpi_test_env}")
+    endforeach()
+  endif()
 endif()
 
 if(ROADFUSE_BUILD_BENCH)

@@ -24,6 +24,7 @@ const roadfuse::cli::Registrar reg{"ablate", 42, [](CLI::App& app) {
     const std::string out = a->out.empty() ? "runs/ablation" : a->out;
     const int failed = train::run_ablation(a->input, a->overrides, out);
     cli::exit_if_interrupted();
+    if (!train::world().is_root()) return;  // rank 0 wrote the table
     std::printf("ablate: table written to %s/ablation.md (%d failed run%s)\n", out.c_str(), failed,
                 failed == 1 ? "" : "s");
     if (failed > 0) throw cli::ExitCode{1};

@@ -26,6 +26,7 @@ const roadfuse::cli::Registrar reg{"cv", 41, [](CLI::App& app) {
     const std::string out = a->out.empty() ? "runs/" + name + "_cv" : a->out;
     train::run_cross_validation(config, out, name);
     cli::exit_if_interrupted();
+    if (!train::world().is_root()) return;  // rank 0 wrote the report
     std::printf("cv: report written to %s/report.md\n", out.c_str());
   });
 }};

@@ -1,13 +1,18 @@
 #include "train/runs.h"
 
+#include <algorithm>
+#include <csignal>
 #include <filesystem>
 #include <iostream>
+#include <map>
 
 #include "data/cache.h"
 #include "data/hash.h"
 #include "eval/report.h"
+#include "fusion/summary.h"
 #include "train/config.h"
 #include "nn/atomic_file.h"
+#include "train/cells.h"
 #include "train/checkpoint_io.h"
 #include "train/evaluate.h"
 #include "train/interrupt.h"
@@ -88,7 +93,8 @@ Dataset open_dataset(const data::DataOptions& options) {
 }
 
 RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fold,
-                        const std::string& out_dir, bool resume, const std::string& label) {
+                        const std::string& out_dir, bool resume, const std::string& label,
+                        const Communicator& group) {
   const std::string metrics_path = out_dir + "/metrics.json";
   RunOutcome outcome;
   if (fs::exists(metrics_path)) {
@@ -121,8 +127,9 @@ RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fol
   options.resume = resume && has_last;
   options.label = label;
   options.fold = fold;
+  options.group = &group;
   outcome.training = train_model(options, train, val);
-  if (!outcome.training.finished) return outcome;
+  if (!outcome.training.finished || !group.is_root()) return outcome;
 
   // Score the best checkpoint on the held-out test frames at full resolution.
   fusion::FusionModel model(config.model);
@@ -163,9 +170,8 @@ std::string inputs_label(const RunConfig& config) {
   return s;
 }
 
-// Cross-validates into out_dir; the folds done so far, in `model`. False when interrupted.
-bool cross_validate(const RunConfig& config, const std::string& out_dir,
-                    eval::ModelResult& model) {
+// The cross-validation folder before its folds: created, tidied, its resolved config written.
+void prepare_cv_folder(const RunConfig& config, const std::string& out_dir) {
   const int folds = config.data.split.folds;
   if (folds < 2)
     throw std::runtime_error("data.folds: cross-validation needs at least 2 folds, got " +
@@ -180,10 +186,20 @@ bool cross_validate(const RunConfig& config, const std::string& out_dir,
            name == "report.json";
   });
   write_resolved_config(out_dir + "/config.resolved.json", config.json);
+}
+
+std::string fold_label(const std::string& name, int fold, int folds) {
+  return name + " fold " + std::to_string(fold + 1) + "/" + std::to_string(folds);
+}
+
+// Cross-validates into out_dir; the folds done so far, in `model`. False when interrupted.
+bool cross_validate(const RunConfig& config, const std::string& out_dir,
+                    eval::ModelResult& model) {
+  const int folds = config.data.split.folds;
+  prepare_cv_folder(config, out_dir);
   const Dataset dataset = open_dataset(config.data);
   for (int k = 0; k < folds; ++k) {
-    const std::string label =
-        model.name + " fold " + std::to_string(k + 1) + "/" + std::to_string(folds);
+    const std::string label = fold_label(model.name, k, folds);
     const RunOutcome outcome = run_training(config, dataset, k, out_dir + "/fold_" + std::to_string(k),
                                             /*resume=*/true, label);
     if (outcome.training.interrupted) return false;
@@ -200,10 +216,157 @@ eval::ModelResult model_row(const RunConfig& config, const std::string& name) {
   return m;
 }
 
+// --- over the ranks of an MPI job (train/cells.h) ---
+
+// A rank's datasets, each opened (its cache built or waited for, data/cache.h) when the rank
+// gets its first cell of that data config.
+class DatasetShelf {
+ public:
+  const Dataset& get(const RunConfig& config) {
+    const std::string key = config.json.at("data").dump();
+    auto it = open_.find(key);
+    if (it == open_.end()) it = open_.emplace(key, open_dataset(config.data)).first;
+    return it->second;
+  }
+
+ private:
+  std::map<std::string, Dataset> open_;
+};
+
+// A cell's relative cost: multiply-accumulates of one training image x epochs. The MACs of a
+// conv are proportional to its output area, so a 2^depth square image gives the per-pixel
+// count cheaply and exactly; scaled to the padded training size.
+double cell_cost(const RunConfig& config) {
+  fusion::FusionModel model(config.model);
+  const int64_t tile = int64_t{1} << config.model.depth;
+  const fusion::Summary summary = fusion::summarize(model, tile, tile);
+  const auto [height, width] = model.padded_size(config.data.height, config.data.width);
+  return static_cast<double>(summary.total_macs) * static_cast<double>(height * width) /
+         static_cast<double>(tile * tile) * config.train.epochs;
+}
+
+CellOutcome train_cell(const RunConfig& config, const Dataset& dataset, int fold,
+                       const std::string& run_dir, const std::string& label) {
+  const std::string fold_dir = run_dir + "/fold_" + std::to_string(fold);
+  const RunOutcome r = run_training(config, dataset, fold, fold_dir, /*resume=*/true, label);
+  CellOutcome outcome;
+  outcome.status = r.training.interrupted ? CellOutcome::Status::Interrupted : CellOutcome::Status::Done;
+  outcome.test = r.test_scores;
+  return outcome;
+}
+
+std::size_t count_done(const std::vector<CellOutcome>& outcomes) {
+  return static_cast<std::size_t>(std::count_if(outcomes.begin(), outcomes.end(), [](const CellOutcome& o) {
+    return o.status == CellOutcome::Status::Done;
+  }));
+}
+
+bool any_interrupted(const std::vector<CellOutcome>& outcomes, const std::string& what) {
+  const bool interrupted = std::any_of(outcomes.begin(), outcomes.end(), [](const CellOutcome& o) {
+    return o.status == CellOutcome::Status::Interrupted;
+  });
+  if (!interrupted) return false;
+  std::cerr << what << ": interrupted with " << count_done(outcomes) << " of " << outcomes.size()
+            << " cells finished (the others saved their checkpoints); run the same command again "
+               "to continue, no report written yet\n";
+  if (!interrupt_requested()) note_interrupt(SIGINT);  // another rank saw the signal
+  return true;
+}
+
+nlohmann::json distributed_cross_validation(const RunConfig& config, const std::string& out_dir,
+                                            const std::string& model_name) {
+  const Communicator& group = world();
+  const int folds = config.data.split.folds;
+  if (group.is_root()) prepare_cv_folder(config, out_dir);
+  group.barrier();
+  std::vector<Cell> cells;
+  const double cost = group.is_root() ? cell_cost(config) : 0.0;
+  for (int k = 0; k < folds; ++k) cells.push_back({0, k, cost});
+  DatasetShelf shelf;
+  const std::vector<CellOutcome> outcomes = run_cells(group, cells, [&](const Cell& cell) {
+    return train_cell(config, shelf.get(config), cell.fold, out_dir,
+                      rank_prefix() + fold_label(model_name, cell.fold, folds));
+  });
+  if (!group.is_root()) return {};
+  if (any_interrupted(outcomes, "cv")) return {};
+  eval::ModelResult model = model_row(config, model_name);
+  for (int k = 0; k < folds; ++k) {
+    const CellOutcome& o = outcomes[static_cast<std::size_t>(k)];
+    // As one process: the first failed fold is the error (later folds were not handed out).
+    if (o.status == CellOutcome::Status::Failed) throw std::runtime_error(o.error);
+    model.folds.push_back(fold_result(k, o.test, out_dir + "/fold_" + std::to_string(k)));
+  }
+  eval::ReportOptions options;
+  options.title = "Cross-validation: " + model_name + " (" + std::to_string(model.folds.size()) + " folds)";
+  eval::write_report(out_dir, {model}, options);
+  return eval::report_json({model}, options);
+}
+
+int distributed_ablation(const std::vector<GridRun>& runs, const std::string& out_dir) {
+  const Communicator& group = world();
+  std::vector<bool> failed_before(runs.size(), false);
+  std::vector<std::string> errors(runs.size());
+  if (group.is_root()) {
+    std::error_code ec;
+    fs::create_directories(out_dir, ec);
+    if (ec || !fs::is_directory(out_dir))
+      throw std::runtime_error(out_dir + ": cannot create the output folder: " + ec.message());
+    nn::remove_stale_temp_files(out_dir, [](const std::string& name) {
+      return name == "ablation.md" || name == "ablation.csv" || name == "ablation.json";
+    });
+    for (std::size_t i = 0; i < runs.size(); ++i) {
+      try {
+        prepare_cv_folder(runs[i].config, out_dir + "/" + runs[i].name);
+      } catch (const std::exception& e) {
+        failed_before[i] = true;
+        errors[i] = e.what();
+      }
+    }
+  }
+  group.barrier();
+  std::vector<Cell> cells;
+  for (std::size_t i = 0; i < runs.size(); ++i) {
+    const double cost = group.is_root() && !failed_before[i] ? cell_cost(runs[i].config) : 0.0;
+    for (int k = 0; k < runs[i].config.data.split.folds; ++k)
+      cells.push_back({static_cast<int>(i), k, cost});
+  }
+  DatasetShelf shelf;
+  const std::vector<CellOutcome> outcomes = run_cells(group, cells, [&](const Cell& cell) {
+    const GridRun& run = runs[static_cast<std::size_t>(cell.run)];
+    return train_cell(run.config, shelf.get(run.config), cell.fold, out_dir + "/" + run.name,
+                      rank_prefix() + fold_label(run.name, cell.fold, run.config.data.split.folds));
+  }, failed_before);
+  if (!group.is_root()) return 0;
+  if (any_interrupted(outcomes, "ablate")) return 0;
+  std::vector<eval::ModelResult> rows;
+  int failed = 0;
+  for (std::size_t i = 0; i < runs.size(); ++i) {
+    eval::ModelResult model = model_row(runs[i].config, runs[i].name);
+    std::string error = errors[i];
+    for (std::size_t c = 0; c < cells.size() && error.empty(); ++c) {
+      if (cells[c].run != static_cast<int>(i)) continue;
+      const CellOutcome& o = outcomes[c];
+      if (o.status == CellOutcome::Status::Failed) error = o.error;
+      else model.folds.push_back(fold_result(cells[c].fold, o.test,
+                                             out_dir + "/" + runs[i].name + "/fold_" + std::to_string(cells[c].fold)));
+    }
+    if (!error.empty()) {
+      model.folds.clear();
+      model.error = error;
+      ++failed;
+      std::cerr << "ablate: run " << runs[i].name << " failed: " << error << "\n";
+    }
+    rows.push_back(model);
+  }
+  eval::write_ablation_report(out_dir, rows);
+  return failed;
+}
+
 }  // namespace
 
 nlohmann::json run_cross_validation(const RunConfig& config, const std::string& out_dir,
                                     const std::string& model_name) {
+  if (world().size() > 1) return distributed_cross_validation(config, out_dir, model_name);
   eval::ModelResult model = model_row(config, model_name);
   const bool complete = cross_validate(config, out_dir, model);
   eval::ReportOptions options;
@@ -218,6 +381,7 @@ int run_ablation(const std::string& grid_path, const std::vector<std::string>& o
   // Loading the grid validates every run first: an impossible combination fails here, before
   // any training starts.
   const std::vector<GridRun> runs = load_grid(grid_path, overrides);
+  if (world().size() > 1) return distributed_ablation(runs, out_dir);
   std::error_code ec;
   fs::create_directories(out_dir, ec);
   if (ec || !fs::is_directory(out_dir))

@@ -31,16 +31,22 @@ struct RunOutcome {
 // Trains fold `fold` (or the plain train/val split when fold < 0) into out_dir, then scores the
 // best checkpoint on the test frames into out_dir/metrics.json. A finished run folder is not
 // trained again; an interrupted one continues when `resume` is set.
+// Data parallel over `group` (train/trainer.h): every rank trains, rank 0 alone scores and
+// writes; test_scores is empty on the other ranks.
 RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fold,
-                        const std::string& out_dir, bool resume, const std::string& label);
+                        const std::string& out_dir, bool resume, const std::string& label,
+                        const Communicator& group = self());
 
 // Every fold into out_dir/fold_<k>, then out_dir/report.{md,csv,json}. Finished folds are skipped.
+// Under MPI with more than one rank (world()), the folds are cells spread over the ranks
+// (train/cells.h) and rank 0 writes the same report once all are done; the others return {}.
 nlohmann::json run_cross_validation(const RunConfig& config, const std::string& out_dir,
                                     const std::string& model_name);
 
 // Every run of a grid file as a cross-validation into out_dir/<run name>/, then the ablation
 // table out_dir/ablation.{md,csv,json}. Finished runs are skipped; a failed run is reported
-// and the others go on. Returns the number of failed runs.
+// and the others go on. Returns the number of failed runs. Under MPI: every (run, fold) is a
+// cell (train/cells.h); rank 0 writes the table once all are done (the others return 0).
 int run_ablation(const std::string& grid_path, const std::vector<std::string>& overrides,
                  const std::string& out_dir);
 
