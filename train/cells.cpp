@@ -9,6 +9,8 @@
 #include <optional>
 #include <thread>
 
+#include "train/interrupt.h"
+
 namespace roadfuse::train {
 
 namespace {
@@ -77,7 +79,15 @@ class CellQueue {
 // only thread of rank 0 that calls MPI meanwhile (MPI_THREAD_SERIALIZED).
 void serve(const Communicator& group, CellQueue& queue) {
   int active = group.size() - 1;
+  bool told = false;
   while (active > 0) {
+    // Said at once: when mpirun ends the job because a rank died, this may be the last word.
+    if (interrupt_requested() && !told) {
+      told = true;
+      std::cerr << "rank 0: stopping on signal " << interrupt_signal()
+                << ": finished cells are kept and running cells save a checkpoint; run the same "
+                   "command again to continue\n";
+    }
     std::optional<Communicator::Message> message = group.poll_json(kTagToScheduler);
     if (!message) {
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
@@ -147,6 +157,7 @@ std::vector<CellOutcome> run_cells(const Communicator& group, const std::vector<
   }
   CellQueue queue(cells, runs_failed_before);
   std::thread scheduler;
+  if (group.size() > 1) install_interrupt_handlers();  // so that serve() can say what a signal means
   if (group.size() > 1)
     scheduler = std::thread([&] {
       try {

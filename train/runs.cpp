@@ -100,7 +100,7 @@ RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fol
   if (fs::exists(metrics_path)) {
     const nlohmann::json done = read_json(metrics_path);
     if (done.value("config", nlohmann::json()) == config.json) {
-      std::cerr << label << ": already finished (" << metrics_path << "), skipped\n";
+      if (group.is_root()) std::cerr << label << ": already finished (" << metrics_path << "), skipped\n";
       outcome.test_scores = done.at("test");
       outcome.training.finished = true;
       outcome.training.best_val_maxf = done.value("best_val_maxf", -1.0);

@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# Data-parallel `mpirun -np 2 roadfuse train` from the command line: rank 0 alone writes the run
+# folder and prints the result; the same command twice gives the same bits; a second run with
+# --resume finds the run finished. (Equivalence with one process, sync_bn and resume after an
+# interrupt are checked in process by tests/mpi/test_distributed.cpp.)
+# Usage: train_dp.sh ROADFUSE_BINARY SOURCE_DIR MPIEXEC
+set -euo pipefail
+bin="$1"
+src="$2"
+mpiexec="${3:-mpirun}"
+export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
+export OMPI_MCA_rmaps_base_oversubscribe=1 OMPI_MCA_hwloc_base_binding_policy=none
+work="$(mktemp -d)"
+trap 'rm -rf "$work"' EXIT
+cd "$work"
+fail() { echo "FAIL: $*"; exit 1; }
+
+"$bin" synth --out ds --frames 12 --seed 4 --width 208 --height 64 >/dev/null
+train=(train "$src/configs/demo/early_rgb_adi.json" --set data.root="$work/ds"
+       --set data.cache_dir="$work/cache" --set data.height=32 --set data.width=96
+       --set data.augment.copies=2 --set model.base=4 --set model.depth=2 --set model.sync_bn=true
+       --set train.epochs=2 --set train.batch=4 --set train.log_every=1 --set eval.pictures=0)
+"$bin" --threads 1 prepare "$src/configs/demo/early_rgb_adi.json" --set data.root="$work/ds" \
+  --set data.cache_dir="$work/cache" --set data.height=32 --set data.width=96 \
+  --set data.augment.copies=2 >/dev/null
+for run in a b; do
+  "$mpiexec" -np 2 "$bin" --threads 1 "${train[@]}" --out "$run" > "$run.log" 2>&1 \
+    || { cat "$run.log"; fail "mpirun train ($run) failed"; }
+done
+[ "$(grep -c "best val MaxF" a.log)" -eq 1 ] || { cat a.log; fail "expected rank 0's result line once"; }
+! grep -q "^rank 1" a.log || { cat a.log; fail "rank 1 printed progress"; }
+for f in last.safetensors best.safetensors metrics.json metrics.jsonl config.resolved.json; do
+  [ -s "a/$f" ] || fail "missing a/$f"
+  cmp -s "a/$f" "b/$f" || fail "a/$f and b/$f differ: data parallelism is not deterministic"
+done
+grep -q '"sync_bn": true' a/config.resolved.json || fail "the resolved config lacks model.sync_bn"
+"$mpiexec" -np 2 "$bin" --threads 1 "${train[@]}" --out a --resume > again.log 2>&1 \
+  || { cat again.log; fail "the second run failed"; }
+grep -q "already finished" again.log || { cat again.log; fail "the finished run was not recognised"; }
+echo "all checks passed"
