@@ -150,7 +150,10 @@ std::vector<CellOutcome> run_cells(const Communicator& group, const std::vector<
     for (;;) {
       group.send_json(0, kTagToScheduler, request);
       const int64_t cell = group.recv_json(0, kTagFromScheduler).at("cell").get<int64_t>();
-      if (cell < 0) return {};
+      if (cell < 0) {
+        group.barrier();  // sleeps until the last cell is done (MPI_Finalize might spin)
+        return {};
+      }
       const CellOutcome outcome = train_guarded(train_cell, cells.at(static_cast<std::size_t>(cell)));
       request = {{"cell", cell}, {"outcome", outcome_to_json(outcome)}};
     }
@@ -170,6 +173,7 @@ std::vector<CellOutcome> run_cells(const Communicator& group, const std::vector<
   while (const std::optional<std::size_t> cell = queue.take())
     queue.report(*cell, train_guarded(train_cell, cells[*cell]));
   if (scheduler.joinable()) scheduler.join();
+  group.barrier();
   return queue.outcomes();
 }
 
