@@ -125,6 +125,10 @@ if(ROADFUSE_BUILD_TESTS)
     # distributed cv and data-parallel train. Root may run OpenMPI here; 2 ranks may share cores.
     set(mpi_test_env OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
                      OMPI_MCA_rmaps_base_oversubscribe=1 OMPI_MCA_hwloc_base_binding_policy=none)
+    if(ROADFUSE_SANITIZE)
+      # What OpenMPI allocates for the process's lifetime is not ours to report.
+      list(APPEND mpi_test_env ASAN_OPTIONS=detect_leaks=0)
+    endif()
     add_executable(test_mpi tests/mpi/test_distributed.cpp)
     target_compile_options(test_mpi PRIVATE ${ROADFUSE_WARNINGS})
     target_link_libraries(test_mpi PRIVATE roadfuse_train Catch2::Catch2)
