@@ -108,12 +108,27 @@ MpiSession::MpiSession(int& argc, char**& argv) {
 #else
   (void)argc;
   (void)argv;
+  // Started by mpirun with several ranks, each copy would train alone into the same folders.
+  for (const char* name : {"OMPI_COMM_WORLD_SIZE", "PMI_SIZE"}) {
+    const char* v = std::getenv(name);
+    if (v && std::atoi(v) > 1) {
+      std::fprintf(stderr,
+                   "roadfuse: error: started as one of %s processes (%s), but this build has no MPI "
+                   "(configured with -DROADFUSE_MPI=OFF): rebuild with MPI, or start one process\n",
+                   v, name);
+      std::exit(1);
+    }
+  }
 #endif
 }
 
 MpiSession::~MpiSession() {
 #ifdef ROADFUSE_WITH_MPI
-  if (g_initialised) MPI_Finalize();
+  if (!g_initialised) return;
+  // MPI_Finalize synchronises the ranks anyway; a rank done early (its shard of the test
+  // scoring is rank 0's alone) waits here asleep rather than polling in there.
+  g_world.barrier();
+  MPI_Finalize();
 #endif
 }
 
