@@ -12,8 +12,10 @@ measured early-fusion base-64 step. Data parallelism on k ranks: each computes b
 and the gradients go through a ring allreduce of P x 4 bytes,
     t_step(k) = t_step(1) / k + 2 (k - 1) / k * 4 P / bandwidth + 2 (k - 1) * latency,
 with k <= batch (one image per rank at least). Cells are scheduled longest first on the least
-loaded unit (what rank 0 does); with data parallelism, units left over once every cell has one
-go to the cell that currently ends last, doubling its ranks (greedy).
+loaded unit (what rank 0 does). Cells + data parallelism: the shortest wall time W such that
+the cells fit on N units when every cell either shares units with others (packed first fit,
+longest first, when it ends by W on one unit) or gets the fewest of 2, 4, ... ranks that end it
+by W (run as a job of its own, docs/SCALING.md).
 """
 import argparse
 import heapq
@@ -86,23 +88,41 @@ def main():
     print("|---:|---:|---:|---|")
     for n in (int(u) for u in args.units.split(",")):
         only = lpt([cell_hours(p, s, 1) for _, p, s in cells], n)
-        if n <= len(cells):
-            print(f"| {n} | {only:,.1f} | {only:,.1f} | 1 (no unit to spare) |")
-            continue
-        k = [1] * len(cells)
-        spare = n - len(cells)
-        while True:
-            times = [cell_hours(p, s, k[i]) for i, (_, p, s) in enumerate(cells)]
-            i = max(range(len(cells)), key=lambda j: times[j])
-            if k[i] * 2 > args.batch or spare < k[i]:
-                break
-            if cell_hours(cells[i][1], cells[i][2], 2 * k[i]) >= times[i]:
-                break  # communication would eat the gain
-            spare -= k[i]
-            k[i] *= 2
-        wall = max(cell_hours(p, s, k[i]) for i, (_, p, s) in enumerate(cells))
-        mix = ", ".join(f"{c} cells x {r}" for r, c in sorted({r: k.count(r) for r in k}.items()))
-        print(f"| {n} | {only:,.1f} | {wall:,.1f} | {mix} |")
+        # Cells + data parallelism: the shortest wall time W for which the cells fit on n units,
+        # each cell either packed with others on shared units (first fit, longest first, if it
+        # takes <= W on one unit) or given the fewest k in 1, 2, 4, ... ranks that end it by W.
+        def units_needed(wall):
+            bins, dedicated, ranks = [], 0, []
+            for _, p, s in sorted(cells, key=lambda c: -c[2]):
+                t1 = cell_hours(p, s, 1)
+                if t1 <= wall:
+                    for b in range(len(bins)):
+                        if bins[b] + t1 <= wall:
+                            bins[b] += t1
+                            break
+                    else:
+                        bins.append(t1)
+                    ranks.append(1)
+                    continue
+                k = 2
+                while k <= args.batch and cell_hours(p, s, k) > wall:
+                    k *= 2
+                if k > args.batch:
+                    return None, None
+                dedicated += k
+                ranks.append(k)
+            return len(bins) + dedicated, ranks
+        lo, hi = 0.0, only
+        for _ in range(60):
+            mid = (lo + hi) / 2
+            need, _ = units_needed(mid)
+            if need is not None and need <= n:
+                hi = mid
+            else:
+                lo = mid
+        _, ranks = units_needed(hi)
+        mix = ", ".join(f"{c} cells x {r}" for r, c in sorted({r: ranks.count(r) for r in ranks}.items()))
+        print(f"| {n} | {only:,.1f} | {hi:,.1f} | {mix} |")
 
 
 if __name__ == "__main__":
