@@ -50,6 +50,7 @@ std::vector<int> int_list(const std::string& text) {
 
 int main(int argc, char** argv) {
   train::MpiSession mpi(argc, argv);
+  nn::set_num_threads(train::default_threads_per_rank());  // as roadfuse: the host's cores / its ranks
   const train::Communicator& world = train::world();
   std::vector<int> bases = {16, 32, 64};
   int batch = 4, height = 128, width = 416, reps = 3;

@@ -78,6 +78,12 @@ const Communicator& world() { return g_world; }
 const Communicator& self() { return g_self; }
 int ranks_on_this_host() { return g_ranks_on_host; }
 
+int default_threads_per_rank() {
+  if (g_ranks_on_host <= 1 || env_set("ROADFUSE_THREADS")) return 0;
+  const int cores = static_cast<int>(std::thread::hardware_concurrency());
+  return std::max(1, cores / g_ranks_on_host);
+}
+
 std::string rank_prefix() {
   if (g_world.size() <= 1) return "";
   return "rank " + std::to_string(g_world.rank()) + "/" + std::to_string(g_world.size()) + ": ";

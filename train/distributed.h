@@ -71,6 +71,10 @@ bool launched_by_mpi();
 bool built_with_mpi();
 // How many ranks of the job run on this host (1 without MPI), for the default thread count.
 int ranks_on_this_host();
+// The thread count a rank takes by default: 0 (nn::set_num_threads' own default: $ROADFUSE_THREADS,
+// else all cores) unless several ranks share this host and $ROADFUSE_THREADS is unset; then the
+// host's cores / its ranks, at least 1.
+int default_threads_per_rank();
 
 // Initialises MPI when launched_by_mpi() (else nothing) and finalises it when destroyed.
 class MpiSession {

@@ -2,9 +2,7 @@
 #include <CLI/CLI.hpp>
 
 #include <algorithm>
-#include <cstdlib>
 #include <exception>
-#include <thread>
 #include <iostream>
 #include <vector>
 
@@ -40,14 +38,7 @@ namespace {
 // Under MPI, several ranks share a host: by default each takes its share of the cores, unless
 // --threads or $ROADFUSE_THREADS says otherwise. Without MPI: set_num_threads as always.
 void apply_threads() {
-  const int ranks = train::ranks_on_this_host();
-  const char* env = std::getenv("ROADFUSE_THREADS");
-  if (threads_option() == 0 && ranks > 1 && !(env && *env)) {
-    const unsigned cores = std::thread::hardware_concurrency();
-    nn::set_num_threads(std::max(1, static_cast<int>(cores) / ranks));
-    return;
-  }
-  nn::set_num_threads(threads_option());
+  nn::set_num_threads(threads_option() != 0 ? threads_option() : train::default_threads_per_rank());
 }
 
 // The subcommands that know about ranks; the others would have every rank write the same files.

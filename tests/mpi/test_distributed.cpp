@@ -133,7 +133,8 @@ TEST_CASE("mpi: cells go out most expensive first, every cell once; a failed run
   }
   CHECK(outcomes[3].status == train::CellOutcome::Status::Failed);
   CHECK(outcomes[3].error == "bad data in run 1");
-  // Cell 4 was handed out at once with cell 3 (two ranks), so it ran; it is not skipped.
+  // Cell 4 (the failed run's other fold) went out either before cell 3 failed (Done) or after
+  // (Skipped, as one process would not start it); it never fails itself.
   CHECK(outcomes[4].status != train::CellOutcome::Status::Failed);
 }
 
