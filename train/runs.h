@@ -47,7 +47,8 @@ nlohmann::json run_cross_validation(const RunConfig& config, const std::string& 
 // table out_dir/ablation.{md,csv,json}. Finished runs are skipped; a failed run is reported
 // and the others go on. Returns the number of failed runs. Under MPI: every (run, fold) is a
 // cell (train/cells.h); rank 0 writes the table once all are done (the others return 0).
+// `strict` sets data.strict of every run (--strict).
 int run_ablation(const std::string& grid_path, const std::vector<std::string>& overrides,
-                 const std::string& out_dir);
+                 const std::string& out_dir, bool strict = false);
 
 }  // namespace roadfuse::train
