@@ -302,18 +302,23 @@ nlohmann::json distributed_cross_validation(const RunConfig& config, const std::
   return eval::report_json({model}, options);
 }
 
+// Creates an ablation's output folder and removes the temp files its killed table writes left.
+void make_ablation_folder(const std::string& out_dir) {
+  std::error_code ec;
+  fs::create_directories(out_dir, ec);
+  if (ec || !fs::is_directory(out_dir))
+    throw std::runtime_error(out_dir + ": cannot create the output folder: " + ec.message());
+  nn::remove_stale_temp_files(out_dir, [](const std::string& name) {
+    return name == "ablation.md" || name == "ablation.csv" || name == "ablation.json";
+  });
+}
+
 int distributed_ablation(const std::vector<GridRun>& runs, const std::string& out_dir) {
   const Communicator& group = world();
   std::vector<bool> failed_before(runs.size(), false);
   std::vector<std::string> errors(runs.size());
   if (group.is_root()) {
-    std::error_code ec;
-    fs::create_directories(out_dir, ec);
-    if (ec || !fs::is_directory(out_dir))
-      throw std::runtime_error(out_dir + ": cannot create the output folder: " + ec.message());
-    nn::remove_stale_temp_files(out_dir, [](const std::string& name) {
-      return name == "ablation.md" || name == "ablation.csv" || name == "ablation.json";
-    });
+    make_ablation_folder(out_dir);
     for (std::size_t i = 0; i < runs.size(); ++i) {
       try {
         prepare_cv_folder(runs[i].config, out_dir + "/" + runs[i].name);
@@ -383,13 +388,7 @@ int run_ablation(const std::string& grid_path, const std::vector<std::string>& o
   std::vector<GridRun> runs = load_grid(grid_path, overrides);
   for (GridRun& run : runs) run.config.data.strict = strict;
   if (world().size() > 1) return distributed_ablation(runs, out_dir);
-  std::error_code ec;
-  fs::create_directories(out_dir, ec);
-  if (ec || !fs::is_directory(out_dir))
-    throw std::runtime_error(out_dir + ": cannot create the output folder: " + ec.message());
-  nn::remove_stale_temp_files(out_dir, [](const std::string& name) {
-    return name == "ablation.md" || name == "ablation.csv" || name == "ablation.json";
-  });
+  make_ablation_folder(out_dir);
   std::vector<eval::ModelResult> rows;
   int failed = 0;
   for (std::size_t i = 0; i < runs.size(); ++i) {
