@@ -13,13 +13,64 @@ const char* surface_name(SurfaceId id) {
   static const char* names[kSurfaceCount] = {"sky",      "road",     "lane_marking", "curb",
                                              "sidewalk", "grass",    "gravel",       "low_ground",
                                              "car",      "building", "wall",         "pole",
-                                             "trunk",    "foliage",  "railing"};
+                                             "trunk",    "foliage",  "railing",      "parking",
+                                             "driveway", "person"};
   return id < kSurfaceCount ? names[id] : "unknown";
 }
 
 bool SynthRoadGeometry::contains(double x, double y, double margin) const {
   if (x < x_begin || x > x_end) return false;
-  return std::abs(y - (c0 + c1 * x + c2 * x * x)) <= half_width + margin;
+  const double s = y - (c0 + c1 * x + c2 * x * x);
+  if (std::abs(s) <= half_width + margin) return true;
+  for (const SynthSideRoad& r : side_roads)
+    if (s * r.side > 0 && std::abs(x - r.x_centre) <= r.half_width + margin) return true;
+  return false;
+}
+
+const std::vector<SynthElement>& synth_elements() {
+  using R = SynthRealism;
+  static const std::vector<SynthElement> table = {
+      {"lidar_range_noise", &R::lidar_range_noise, "LiDAR range noise along the beam (sigma 2 cm)"},
+      {"lidar_return_loss", &R::lidar_return_loss,
+       "LiDAR returns lost by received power (dark, far, grazing) and on glass and wet asphalt"},
+      {"lidar_blind_zone", &R::lidar_blind_zone, "the ego car's roof and bonnet block the steepest beams"},
+      {"lidar_intensity", &R::lidar_intensity, "LiDAR intensity falls with incidence angle and range"},
+      {"flush_verges", &R::flush_verges, "verges without a curb are gravel/grass at road height"},
+      {"driveways", &R::driveways, "lowered curbs at driveways (sidewalk nearly flush with the road)"},
+      {"parking_bays", &R::parking_bays, "parking lanes, bays and car parks at road height (not road)"},
+      {"slopes", &R::slopes, "the road plane pitched (up to 3.5 %) and rolled against the calibrated one"},
+      {"drops", &R::drops, "embankments and bridges: ground metres below the road"},
+      {"cast_shadows", &R::cast_shadows, "hard sun shadows of buildings, trees, poles, cars"},
+      {"road_like_pavements", &R::road_like_pavements, "sidewalks in asphalt close to the road's colour"},
+      {"wet_patches", &R::wet_patches, "wet asphalt: darker, mirrors the sky and the sun; LiDAR loses it"},
+      {"asphalt_patches", &R::asphalt_patches, "road repairs in darker or lighter asphalt with tar seams"},
+      {"lane_markings", &R::lane_markings, "lane paint on um/umm roads"},
+      {"exposure_extremes", &R::exposure_extremes, "over- and under-exposed frames (noise rises with gain)"},
+      {"side_roads", &R::side_roads, "intersections: side roads branching off (road in the ground truth)"},
+      {"people", &R::people, "pedestrians on sidewalks, cyclists at the road edge"},
+  };
+  return table;
+}
+
+void disable_synth_elements(SynthRealism& realism, const std::vector<std::string>& names) {
+  for (const std::string& name : names) {
+    if (name == "all") {
+      for (const SynthElement& e : synth_elements()) realism.*e.flag = false;
+      continue;
+    }
+    bool found = false;
+    for (const SynthElement& e : synth_elements())
+      if (name == e.name) {
+        realism.*e.flag = false;
+        found = true;
+      }
+    if (!found) {
+      std::string expected;
+      for (const SynthElement& e : synth_elements()) expected += std::string(expected.empty() ? "" : ", ") + e.name;
+      throw std::runtime_error("synth: --without: unknown element \"" + name + "\" (expected \"all\" or one of " +
+                               expected + ")");
+    }
+  }
 }
 
 Calib kitti_um000000_calib(int width, int height) {
@@ -98,8 +149,11 @@ SynthFrame render_synthetic_frame(const SynthOptions& opt, int index) {
   fr.category = fr.id.substr(0, fr.id.find('_'));
   fr.calib = kitti_um000000_calib(opt.width, opt.height);
   const uint64_t fseed = frame_seed(opt.seed, index);
-  const synth_detail::Scene sc = synth_detail::make_scene(fr.category, fseed, fr.calib);
+  const synth_detail::Scene sc = synth_detail::make_scene(fr.category, fseed, fr.calib, opt.realism);
   fr.road = sc.road;
+  fr.road.plane_z0 = sc.pz0;
+  fr.road.plane_zx = sc.pzx;
+  fr.road.plane_zy = sc.pzy;
   // The camera and the LiDAR draw their noise from their own streams of fseed, so the order of
   // these calls does not matter.
   synth_detail::render_camera(sc, opt, fseed, fr);

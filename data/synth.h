@@ -35,19 +35,59 @@
 
 namespace roadfuse::data {
 
+// The realism elements of the scenes (docs/SYNTH.md says what each is, why and what it moves).
+// Each is on by default; `roadfuse synth --without NAME[,NAME...]` switches elements off. A scene
+// draws the random numbers of every element whether it is on or not, so switching one element
+// off changes only what that element renders, never the rest of the scene.
+struct SynthRealism {
+  // LiDAR as a 64-beam Velodyne sees it.
+  bool lidar_range_noise = true;  // Gaussian range noise, sigma SynthOptions::lidar_range_noise_m
+  bool lidar_return_loss = true;  // returns lost by received power: dark, far, grazing; glass, wet
+  bool lidar_blind_zone = true;   // the ego car's roof and bonnet block the steepest beams
+  bool lidar_intensity = true;    // intensity from material, incidence angle and range
+  // Places where LiDAR geometry alone is wrong.
+  bool flush_verges = true;   // gravel/grass at road height without a kerb
+  bool driveways = true;      // lowered kerbs at driveways: sidewalk nearly flush with the road
+  bool parking_bays = true;   // parking lanes and bays at road height, not road in the ground truth
+  bool slopes = true;         // the road plane pitched and rolled against the calibrated one (ALT)
+  bool drops = true;          // embankments and bridges: ground metres below the road (ALT)
+  // Places where the camera alone is wrong.
+  bool cast_shadows = true;        // hard sun shadows of buildings, trees, poles and cars
+  bool road_like_pavements = true; // sidewalks in asphalt close to the road's colour
+  bool wet_patches = true;         // darker wet asphalt reflecting the sky and the sun
+  bool asphalt_patches = true;     // repairs in darker or lighter asphalt, tar seams
+  bool lane_markings = true;       // lane paint on um/umm roads
+  bool exposure_extremes = true;   // over- and under-exposed frames (noise rises with gain)
+  // Scene variety.
+  bool side_roads = true;  // intersections: side roads branching off (road in the ground truth)
+  bool people = true;      // pedestrians and cyclists on sidewalks and at the road edge
+};
+
+// One row per element of SynthRealism: its name for --without and a one-line description.
+struct SynthElement {
+  const char* name;
+  bool SynthRealism::*flag;
+  const char* description;
+};
+const std::vector<SynthElement>& synth_elements();
+// Switches off the named elements ("lidar_return_loss", ...; "all" switches off every one).
+// Throws `synth: --without: unknown element "x" (expected one of ...)`.
+void disable_synth_elements(SynthRealism& realism, const std::vector<std::string>& names);
+
 struct SynthOptions {
   int frames = 289;
   uint64_t seed = 0;
   int width = 1242, height = 375;  // P0..P3 are scaled from KITTI's 1242x375 intrinsics
   // LiDAR: 64 beams from +2 deg to -24.8 deg (KITTI HDL-64E layout), azimuth step and the
   // horizontal field covered, centred on the camera axis (the camera sees about +-41 deg).
-  double lidar_azimuth_step_deg = 0.09;
+  double lidar_azimuth_step_deg = 0.17;  // ~2100 returns per beam and turn, as KITTI scans hold
   double lidar_azimuth_fov_deg = 100.0;  // 360 for a full sweep (4x bigger .bin files)
-  double lidar_range_noise_m = 0.02;     // Gaussian sigma along the beam
-  double lidar_dropout = 0.02;           // fraction of returns lost
+  double lidar_range_noise_m = 0.02;     // Gaussian sigma along the beam (HDL-64E: < 2 cm)
+  double lidar_dropout = 0.02;           // fraction of returns lost at random, on top of the rest
   double lidar_max_range_m = 120.0;
-  double image_noise_sigma = 2.5;        // sensor noise in 8-bit levels
+  double image_noise_sigma = 2.5;        // sensor noise in 8-bit levels at exposure 1
   int invalid_band_px = 1;               // 0 disables the invalid band
+  SynthRealism realism;
 };
 
 // Material of the surface a ray hit; stored per pixel and per LiDAR point.
@@ -67,7 +107,10 @@ enum SurfaceId : uint8_t {
   kTrunk = 12,
   kFoliage = 13,
   kRailing = 14,
-  kSurfaceCount = 15,
+  kParking = 15,   // parking lane or bay at road height: not road in the ground truth
+  kDriveway = 16,  // sidewalk stretch at a lowered kerb
+  kPerson = 17,    // pedestrian or cyclist
+  kSurfaceCount = 18,
 };
 const char* surface_name(SurfaceId id);
 inline bool is_road_surface(int id) { return id == kRoad || id == kLaneMarking; }
@@ -77,12 +120,23 @@ inline bool is_road_surface(int id) { return id == kRoad || id == kLaneMarking; 
 Calib kitti_um000000_calib(int width = 1242, int height = 375);
 
 // The road's footprint in velodyne x/y: centre line y = c0 + c1 x + c2 x^2, road where
-// |y - centre(x)| <= half_width, for x in [x_begin, x_end].
+// |y - centre(x)| <= half_width, for x in [x_begin, x_end], plus the side roads: beyond the
+// edge of side `side` (+1 left, -1 right), road where |x - x_centre| <= half_width.
+// The ground the road lies on is the plane z = plane_z0 + plane_zx x + plane_zy y (velodyne
+// coordinates; the calibrated Tr_cam_to_road plane unless the slopes element tilts it), plus a
+// crown and undulation of at most a few centimetres.
+struct SynthSideRoad {
+  int side = 1;
+  double x_centre = 30, half_width = 3;
+};
 struct SynthRoadGeometry {
   double c0 = 0, c1 = 0, c2 = 0;
   double half_width = 3.5;
   double x_begin = -10, x_end = 200;
+  std::vector<SynthSideRoad> side_roads;
+  double plane_z0 = -1.7, plane_zx = 0, plane_zy = 0;
   bool contains(double x, double y, double margin = 0.0) const;
+  double height_above_plane(double x, double y, double z) const { return z - (plane_z0 + plane_zx * x + plane_zy * y); }
 };
 
 struct SynthFrame {

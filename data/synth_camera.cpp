@@ -21,8 +21,29 @@ Rgb surface_albedo(const Scene& sc, const Hit& hit, const Vec3& p) {
     switch (hit.id) {
       case kRoad: {
         const double patch = value_noise(x, y, 6.0, salt + 3) > 0.72 ? -0.25 : 0.0;
-        return sc.road_albedo * (1 + 0.25 * fine + sc.road_patchiness * 2 * blotch + patch * sc.road_patchiness * 3);
+        double tone = 1;
+        if (!sc.patches.empty()) {
+          const double s = y - sc.centre(x);
+          for (const AsphaltPatch& patch_rect : sc.patches) {
+            if (x < patch_rect.x0 || x > patch_rect.x1 || s < patch_rect.s0 || s > patch_rect.s1) continue;
+            // A seam of tar around the repair.
+            const double border = std::min({x - patch_rect.x0, patch_rect.x1 - x, s - patch_rect.s0, patch_rect.s1 - s});
+            tone = border < 0.06 ? 0.45 : patch_rect.tone;
+          }
+        }
+        return sc.road_albedo * (tone * (1 + 0.25 * fine + sc.road_patchiness * 2 * blotch + patch * sc.road_patchiness * 3));
       }
+      case kParking: {
+        const Side& side = y > sc.centre(x) ? sc.left : sc.right;
+        if (side.bay_marked) {
+          const double e = std::abs(y - sc.centre(x)) - sc.road.half_width;
+          const bool line = std::fmod(x - side.bay_x0 + 1000 * side.bay_len, side.bay_len) < 0.12 || e < 0.12;
+          if (line) return Rgb{0.7, 0.7, 0.68} * (0.8 + 0.3 * value_noise(x, y, 0.4, salt + 4));
+        }
+        return sc.parking_albedo * (1 + 0.25 * fine + sc.road_patchiness * 2 * blotch);
+      }
+      case kDriveway: return sc.driveway_albedo * (1 + 0.2 * fine + 0.2 * blotch);
+      case kPerson: return Rgb{0.3, 0.3, 0.3};
       case kLaneMarking: return Rgb{0.75, 0.75, 0.72} * (0.8 + 0.3 * value_noise(x, y, 0.4, salt + 4));
       case kCurb: return sc.curb_albedo * (1 + 0.2 * fine);
       case kSidewalk: {
@@ -106,6 +127,7 @@ void render_camera(const Scene& sc, const SynthOptions& opt, uint64_t frame_seed
   nn::Rng pixel_noise(splitmix64(frame_seed + 1));
   const double sun_up = std::max(0.0, sc.sun.z());
   const SunGrid sun_grid(sc);
+  const double noise_sigma = opt.image_noise_sigma * sc.noise_gain;
   // Image rectangle of each object (its bounding cube's projected corners; the whole image when
   // the cube reaches behind the camera), and the objects that can cover each row.
   struct ImageRect {
@@ -157,11 +179,22 @@ void render_camera(const Scene& sc, const SynthOptions& opt, uint64_t frame_seed
         Vec3 n = hit.normal;
         if (n.dot(rd) > 0) n = -n;
         const double lambert = std::max(0.0, n.dot(sc.sun));
-        const bool shadow = lambert > 0 && in_shadow(sc, sun_grid, p + n * 0.02);
+        const bool shadow = sc.realism.cast_shadows && lambert > 0 && in_shadow(sc, sun_grid, p + n * 0.02);
         shadow_row[u] = shadow;
-        const Rgb albedo = surface_albedo(sc, hit, p);
+        Rgb albedo = surface_albedo(sc, hit, p);
+        const bool asphalt = hit.id == kRoad || hit.id == kLaneMarking || hit.id == kParking;
+        const double wet = asphalt ? sc.wetness(p.x(), p.y()) : 0.0;
+        if (wet > 0) albedo = albedo * (1 - 0.5 * wet);
         const double sky_vis = 0.6 + 0.4 * std::max(0.0, n.z());
         radiance = albedo * (sc.ambient_rgb * sky_vis + sc.sun_rgb * (shadow ? 0.0 : lambert));
+        if (wet > 0) {
+          // A wet film is a mirror: Fresnel-weighted sky, and the sun's glint unless shadowed.
+          const Vec3 r = rd - 2 * rd.dot(n) * n;
+          const double c = std::abs(rd.dot(n));
+          const double fresnel = 0.02 + 0.98 * std::pow(1 - c, 5);
+          radiance = radiance + sky_colour(sc, r) * (0.7 * wet * fresnel);
+          if (!shadow) radiance = radiance + sc.sun_rgb * (wet * 4.0 * std::pow(std::max(0.0, r.dot(sc.sun)), 300));
+        }
         const double fog = 1 - std::exp(-hit.t / 350.0);
         radiance = mix(radiance, sc.sky_horizon * (0.8 + 0.4 * sun_up), fog);
         id_row[u] = hit.id;
@@ -173,7 +206,7 @@ void render_camera(const Scene& sc, const SynthOptions& opt, uint64_t frame_seed
       const double k = sc.exposure * vignette;
       auto tone = [&](double c) {
         const double lin = std::clamp(c * k, 0.0, 1.0);
-        const double val = 255.0 * std::pow(lin, 1 / 2.2) + opt.image_noise_sigma * pixel_noise.normal();
+        const double val = 255.0 * std::pow(lin, 1 / 2.2) + noise_sigma * pixel_noise.normal();
         return static_cast<uint8_t>(std::clamp(std::lround(val), 0l, 255l));
       };
       rgb_row[u] = cv::Vec3b(tone(radiance.b), tone(radiance.g), tone(radiance.r));

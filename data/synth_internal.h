@@ -110,14 +110,29 @@ struct Hit {
 
 // One side of the road (left: s > 0, right: s < 0), as a profile over the distance e from the
 // road edge.
+struct Driveway {
+  double x, half_len;  // centre and half length of the lowered kerb along the road
+};
 struct Side {
   bool curb = true;
   double curb_h = 0.12, curb_w = 0.2, walk_w = 2.5;
   double shoulder_w = 0.6;  // gravel when there is no curb
   double verge_amp = 0.04;  // grass unevenness (m)
+  bool flush = false;       // no curb: shoulder and grass at road height (flush_verges)
   bool drop = false;        // embankment falling away beyond e_drop
   double e_drop = 4, drop_depth = 3, drop_w = 2;
+  // A parking lane or bay at road height between the road edge and the curb/verge, for x in
+  // [bay_x0, bay_x1] (parking_bays); `bay_marked`: white bay lines.
+  bool bay = false, bay_marked = false;
+  double bay_x0 = 0, bay_x1 = 0, bay_w = 2.2, bay_len = 5.5;
+  std::vector<Driveway> driveways;  // lowered kerbs (driveways)
   double walk_end() const { return curb ? curb_w + walk_w : shoulder_w; }
+};
+
+// A repair patch of the road's asphalt, in road coordinates (x along, s lateral).
+struct AsphaltPatch {
+  double x0, x1, s0, s1;
+  double tone;  // albedo factor
 };
 
 struct Marking {
@@ -129,6 +144,7 @@ struct Marking {
 
 struct Scene {
   std::string category;
+  SynthRealism realism;
   // Base plane z = pz0 + pzx x + pzy y (from Tr_cam_to_road), plus slow undulation.
   double pz0 = -1.7, pzx = 0, pzy = 0;
   double und_amp = 0, und_k = 0.1, und_phase = 0;
@@ -142,6 +158,12 @@ struct Scene {
   std::vector<Object> objects;
   // Appearance.
   Rgb road_albedo, walk_albedo, curb_albedo, grass_albedo, gravel_albedo, low_albedo;
+  Rgb parking_albedo, driveway_albedo;
+  std::vector<AsphaltPatch> patches;
+  // Wet patches: where value noise of cell `wet_cell` exceeds wet_threshold (wet_patches).
+  bool wet = false;
+  double wet_cell = 4, wet_threshold = 0.6;
+  double noise_gain = 1;  // image noise factor (under-exposure amplifies it)
   bool walk_paving = true;
   double road_patchiness = 0.15;
   double road_intensity = 0.2, walk_intensity = 0.3;
@@ -153,6 +175,11 @@ struct Scene {
   double centre(double x) const { return road.c0 + road.c1 * x + road.c2 * x * x; }
   double plane_z(double x, double y) const { return pz0 + pzx * x + pzy * y; }
   double undulation(double x) const { return und_amp * std::sin(und_k * x + und_phase); }
+  // 0 dry .. 1 wet, on road-level asphalt (road, markings, parking).
+  double wetness(double x, double y) const {
+    if (!wet) return 0;
+    return smoothstep(wet_threshold, wet_threshold + 0.06, value_noise(x, y, wet_cell, salt + 21));
+  }
 };
 
 struct GroundSample {
@@ -166,7 +193,8 @@ GroundSample ground(const Scene& sc, double x, double y);
 double ground_z(const Scene& sc, double x, double y);
 Vec3 ground_normal(const Scene& sc, double x, double y);
 // The whole scene of one frame, drawn from Dice(frame_seed) only.
-Scene make_scene(const std::string& category, uint64_t frame_seed, const Calib& calib);
+Scene make_scene(const std::string& category, uint64_t frame_seed, const Calib& calib,
+                 const SynthRealism& realism);
 
 // Ray casting (synth_raycast.cpp).
 bool hit_object(const Object& o, const Vec3& ro, const Vec3& rd, double tmax, double& t, Vec3& n);

@@ -15,7 +15,7 @@ namespace roadfuse::data::synth_detail {
 GroundSample ground(const Scene& sc, double x, double y) {
   const double s = y - sc.centre(x);
   const double hw = sc.road.half_width;
-  const double e = std::abs(s) - hw;
+  double e = std::abs(s) - hw;
   const double base = sc.undulation(x);
   if (e <= 0) {
     const double q = s / hw;
@@ -28,18 +28,52 @@ GroundSample ground(const Scene& sc, double x, double y) {
     }
     return g;
   }
-  const Side& side = s > 0 ? sc.left : sc.right;
+  const int sign = s > 0 ? 1 : -1;
+  const Side& side = sign > 0 ? sc.left : sc.right;
   const double edge = base - sc.crown;
+  // A side road: road across its width; beside it the side's profile follows its edges, so its
+  // curbs and sidewalks turn the corner.
+  for (const SynthSideRoad& r : sc.road.side_roads) {
+    if (r.side != sign) continue;
+    const double d = std::abs(x - r.x_centre) - r.half_width;
+    if (d <= 0) return {edge, kRoad};
+    e = std::min(e, d);
+  }
+  if (side.bay && x >= side.bay_x0 && x <= side.bay_x1) {
+    if (e <= side.bay_w) return {edge, kParking};
+    e -= side.bay_w;
+  }
   GroundSample g{edge, kGravel};
   if (side.curb) {
-    g.h = edge + side.curb_h * smoothstep(0.0, 0.02, e);
+    // A driveway lowers the curb to 2.5 cm and ramps back up to the sidewalk's height across it.
+    double lowered = 0;
+    bool in_driveway = false;
+    for (const Driveway& d : side.driveways) {
+      const double a = std::abs(x - d.x) - d.half_len;
+      if (a >= 1.0) continue;
+      lowered = std::max(lowered, 1 - smoothstep(0.0, 1.0, a));
+      in_driveway |= a < 0;
+    }
+    const double curb_h = side.curb_h - (side.curb_h - 0.025) * lowered;
+    g.h = edge + curb_h * smoothstep(0.0, 0.02, e);
     if (e < side.curb_w) {
       g.id = kCurb;
     } else if (e < side.curb_w + side.walk_w) {
-      g.id = kSidewalk;
+      g.id = in_driveway ? kDriveway : kSidewalk;
+      if (lowered > 0) g.h += (side.curb_h - curb_h) * (e - side.curb_w) / side.walk_w;
     } else {
       const double n = value_noise(x, y, 2.5, sc.salt + 11) + 0.5 * value_noise(x, y, 0.7, sc.salt + 12);
       g.h = edge + side.curb_h - 0.04 + side.verge_amp * n;
+      g.id = kGrass;
+    }
+  } else if (side.flush) {
+    // Gravel and grass at the road's height: only the camera sees where the road ends.
+    const double n = value_noise(x, y, 0.3, sc.salt + 13);
+    if (e < side.shoulder_w) {
+      g.h = edge + 0.005 * n;
+    } else {
+      const double v = value_noise(x, y, 2.5, sc.salt + 11) + 0.5 * value_noise(x, y, 0.7, sc.salt + 12);
+      g.h = edge + side.verge_amp * (v - 0.75) * smoothstep(side.shoulder_w, side.shoulder_w + 3.0, e);
       g.id = kGrass;
     }
   } else {
@@ -135,7 +169,7 @@ void add_car(Scene& sc, Dice& dice, double x, double s) {
                                 Texture::kGlass, salt));
 }
 
-Side random_side(Dice& dice, const std::string& cat) {
+Side random_side(Dice& dice, const std::string& cat, const SynthRealism& realism) {
   Side side;
   side.curb = dice.chance(cat == "uu" ? 0.35 : 0.92);
   side.curb_h = dice.uni(0.10, 0.15);
@@ -143,15 +177,21 @@ Side random_side(Dice& dice, const std::string& cat) {
   side.walk_w = dice.uni(1.5, 4.0);
   side.shoulder_w = dice.uni(0.3, 1.5);
   side.verge_amp = dice.uni(0.02, 0.10);
+  // Most verges without a curb are level with the road (rural lanes, unkerbed urban streets).
+  const bool flush = dice.chance(0.75);
+  side.flush = !side.curb && flush && realism.flush_verges;
+  if (side.flush) side.verge_amp *= 0.25;
   return side;
 }
 
 }  // namespace
 
-Scene make_scene(const std::string& category, uint64_t frame_seed, const Calib& calib) {
+Scene make_scene(const std::string& category, uint64_t frame_seed, const Calib& calib,
+                 const SynthRealism& realism) {
   Dice dice(frame_seed);
   Scene sc;
   sc.category = category;
+  sc.realism = realism;
   sc.salt = static_cast<uint32_t>(dice.rng.next_u32());
 
   // Base plane from Tr_cam_to_road: the road frame's y (down) is 0 on the road.
@@ -162,6 +202,15 @@ Scene make_scene(const std::string& category, uint64_t frame_seed, const Calib& 
     sc.pz0 = -plane(3) / plane(2);
     sc.pzx = -plane(0) / plane(2);
     sc.pzy = -plane(1) / plane(2);
+  }
+  // Slopes: the road ahead pitched (grade) and rolled (crossfall) against the plane the car
+  // stands on, which is the calibrated one; the plane still passes under the car at x = 0.
+  {
+    const double pitch = dice.uni(-0.035, 0.035), roll = dice.uni(-0.015, 0.015);
+    if (realism.slopes) {
+      sc.pzx += pitch;
+      sc.pzy += roll;
+    }
   }
   sc.und_amp = dice.chance(0.5) ? dice.uni(0.0, 0.12) : 0.0;
   sc.und_k = 2 * kPi / dice.uni(40, 120);
@@ -203,8 +252,9 @@ Scene make_scene(const std::string& category, uint64_t frame_seed, const Calib& 
   } else {
     sc.road.c0 = dice.uni(-0.2, 0.8);
   }
-  sc.left = random_side(dice, category);
-  sc.right = random_side(dice, category);
+  if (!realism.lane_markings) sc.markings.clear();
+  sc.left = random_side(dice, category, realism);
+  sc.right = random_side(dice, category, realism);
 
   // The ALT outlier cases: an embankment beside the road, or the road on a bridge.
   const double outlier = dice.uni(0, 1);
@@ -220,6 +270,46 @@ Scene make_scene(const std::string& category, uint64_t frame_seed, const Calib& 
     sc.bridge_x1 = sc.bridge_x0 + dice.uni(20, 60);
     sc.bridge_depth = dice.uni(3.0, 7.0);
   }
+  if (!realism.drops) {
+    sc.left.drop = sc.right.drop = false;
+    sc.bridge = false;
+  }
+  // Side roads (intersections), parking bays and driveways, drawn whether on or not.
+  {
+    const bool has_side_road = dice.chance(category == "uu" ? 0.3 : 0.4);
+    const int side_road_sign = dice.chance(0.5) ? 1 : -1;
+    const double side_road_x = dice.uni(12, 45), side_road_hw = dice.uni(2.5, 4.5);
+    const bool second_side_road = dice.chance(0.3);
+    const double second_x = side_road_x + dice.uni(-2, 2);
+    Side& sr_side = side_road_sign > 0 ? sc.left : sc.right;
+    Side& other_side = side_road_sign > 0 ? sc.right : sc.left;
+    if (realism.side_roads && has_side_road && !sc.bridge) {
+      if (!sr_side.drop) sc.road.side_roads.push_back({side_road_sign, side_road_x, side_road_hw});
+      if (second_side_road && !other_side.drop)
+        sc.road.side_roads.push_back({-side_road_sign, second_x, side_road_hw});
+    }
+    for (Side* side : {&sc.left, &sc.right}) {
+      const bool bay = dice.chance(category == "uu" ? 0.25 : 0.35);
+      const double x0 = dice.uni(-5, 30), len = dice.uni(15, 50);
+      const bool lot = dice.chance(0.2);  // a car park or other road area rather than a lane
+      const double w = lot ? dice.uni(5, 12) : dice.uni(2.0, 2.6);
+      const bool marked = dice.chance(category == "uu" ? 0.2 : 0.5);
+      const double bay_len = dice.uni(5.0, 6.0);
+      if (realism.parking_bays && bay && !sc.bridge && !side->drop) {
+        side->bay = true;
+        side->bay_x0 = x0;
+        side->bay_x1 = x0 + len;
+        side->bay_w = w;
+        side->bay_marked = marked;
+        side->bay_len = bay_len;
+      }
+      const int driveways = dice.below(category == "uu" ? 3 : 4);
+      for (int k = 0; k < driveways; ++k) {
+        const double x = dice.uni(4, 60), half_len = dice.uni(1.5, 3.0);
+        if (realism.driveways && side->curb) side->driveways.push_back({x, half_len});
+      }
+    }
+  }
   double max_drop = 0;
   for (const Side* s : {&sc.left, &sc.right})
     if (s->drop) max_drop = std::max(max_drop, s->drop_depth);
@@ -231,13 +321,35 @@ Scene make_scene(const std::string& category, uint64_t frame_seed, const Calib& 
   const double grey = dice.uni(0.09, 0.22);
   sc.road_albedo = jitter(dice, {grey, grey, grey * dice.uni(0.98, 1.08)}, 0.03);
   sc.road_patchiness = dice.uni(0.05, 0.25);
-  sc.walk_paving = !dice.chance(0.3);
-  if (sc.walk_paving) {
-    static const Rgb pavings[] = {{0.38, 0.37, 0.36}, {0.42, 0.30, 0.26}, {0.30, 0.30, 0.31}, {0.48, 0.46, 0.42}};
-    sc.walk_albedo = jitter(dice, pavings[dice.below(4)], 0.12);
-  } else {
-    const double k = dice.uni(1.0, 1.35);
-    sc.walk_albedo = sc.road_albedo * k;
+  static const Rgb pavings[] = {{0.38, 0.37, 0.36}, {0.42, 0.30, 0.26}, {0.30, 0.30, 0.31}, {0.48, 0.46, 0.42}};
+  {
+    const bool asphalt_walk = dice.chance(0.35);
+    const Rgb paving = jitter(dice, pavings[dice.below(4)], 0.12);
+    const double k = dice.uni(0.95, 1.25);
+    sc.walk_paving = !(asphalt_walk && realism.road_like_pavements);
+    sc.walk_albedo = sc.walk_paving ? paving : sc.road_albedo * k;
+  }
+  {
+    const bool paved_bay = dice.chance(0.3);
+    const Rgb paving = jitter(dice, pavings[dice.below(4)], 0.12);
+    const double k = dice.uni(0.8, 1.25);
+    sc.parking_albedo = paved_bay ? paving : sc.road_albedo * k;
+    const bool asphalt_drive = dice.chance(0.5);
+    const Rgb drive_paving = jitter(dice, pavings[dice.below(4)], 0.12);
+    const double kd = dice.uni(0.9, 1.2);
+    sc.driveway_albedo = asphalt_drive ? sc.road_albedo * kd : drive_paving;
+  }
+  {
+    const int patches = dice.below(7);
+    for (int k = 0; k < patches; ++k) {
+      AsphaltPatch p;
+      p.x0 = dice.uni(4, 70);
+      p.x1 = p.x0 + dice.uni(1.5, 12);
+      p.s0 = dice.uni(-sc.road.half_width, sc.road.half_width - 0.8);
+      p.s1 = p.s0 + dice.uni(0.8, 4.0);
+      p.tone = dice.chance(0.6) ? dice.uni(0.5, 0.75) : dice.uni(1.3, 1.9);
+      if (realism.asphalt_patches) sc.patches.push_back(p);
+    }
   }
   sc.curb_albedo = jitter(dice, {0.40, 0.40, 0.39}, 0.15);
   sc.grass_albedo = dice.chance(0.2) ? jitter(dice, {0.22, 0.20, 0.10}, 0.15) : jitter(dice, {0.10, 0.20, 0.06}, 0.2);
@@ -259,12 +371,38 @@ Scene make_scene(const std::string& category, uint64_t frame_seed, const Calib& 
   sc.sky_zenith = overcast ? Rgb{0.75, 0.77, 0.8} : jitter(dice, {0.35, 0.55, 0.95}, 0.15);
   sc.sky_horizon = overcast ? Rgb{0.9, 0.9, 0.92} : jitter(dice, {0.85, 0.88, 0.95}, 0.05);
   sc.exposure = dice.uni(0.75, 1.25);
+  {
+    const double extreme = dice.uni(0, 1), over = dice.uni(1.7, 2.5), under = dice.uni(0.3, 0.5);
+    if (realism.exposure_extremes && extreme < 0.1) {
+      sc.exposure *= over;
+    } else if (realism.exposure_extremes && extreme < 0.2) {
+      sc.exposure *= under;
+      sc.noise_gain = 1 / under;  // the gain that brightens the image amplifies its noise
+    }
+  }
+  {
+    const bool wet = dice.chance(0.25);
+    sc.wet_cell = dice.uni(2.0, 6.0);
+    sc.wet_threshold = dice.uni(0.45, 0.7);
+    sc.wet = wet && realism.wet_patches;
+  }
 
   // Objects beside the road.
   const double x_far = 90;
-  auto blocked = [&](double x) { return sc.bridge && x > sc.bridge_x0 - 4 && x < sc.bridge_x1 + 4; };
   for (int side_sign : {1, -1}) {
+    // Nothing stands on a bridge's approach or across a side road.
+    auto blocked_span = [&](double x0, double x1) {
+      if (sc.bridge && x1 > sc.bridge_x0 - 4 && x0 < sc.bridge_x1 + 4) return true;
+      for (const SynthSideRoad& r : sc.road.side_roads)
+        if (r.side == side_sign && x1 > r.x_centre - r.half_width - 1 && x0 < r.x_centre + r.half_width + 1) return true;
+      return false;
+    };
+    auto blocked = [&](double x) { return blocked_span(x - 2, x + 2); };
     const Side& side = side_sign > 0 ? sc.left : sc.right;
+    // Objects beside a parking bay stand beyond it.
+    auto bay_offset = [&](double x) {
+      return side.bay && x >= side.bay_x0 - 1 && x <= side.bay_x1 + 1 ? side.bay_w : 0.0;
+    };
     const double free_e = side.drop ? side.e_drop - 0.5 : 1e9;
     const double row_e = side.walk_end() + (side.curb ? dice.uni(0.0, 3.0) : dice.uni(1.5, 5.0));
     // Buildings, with gaps.
@@ -276,9 +414,9 @@ Scene make_scene(const std::string& category, uint64_t frame_seed, const Calib& 
       while (x < x_far + 30) {
         const double len = dice.uni(8, 25);
         const double xc = x + len / 2;
-        if (!blocked(xc)) {
+        if (!blocked_span(x, x + len)) {
           const double depth = dice.uni(8, 14), height = dice.uni(5, 20);
-          const Vec3 front = beside_road(sc, xc, side_sign, row_e);
+          const Vec3 front = beside_road(sc, xc, side_sign, row_e + bay_offset(xc));
           const double yaw = road_yaw(sc, xc);
           const Vec3 c = front + Vec3(-std::sin(yaw), std::cos(yaw), 0) * (side_sign * depth / 2) +
                          Vec3(0, 0, height / 2 - 0.3);
@@ -296,8 +434,9 @@ Scene make_scene(const std::string& category, uint64_t frame_seed, const Calib& 
       const double height = dice.uni(1.0, 2.6), thick = dice.uni(0.3, 0.8);
       const uint32_t salt = static_cast<uint32_t>(dice.rng.next_u32());
       for (double x = dice.uni(-10, 10); x < x_far; x += 6) {
-        if (blocked(x + 3)) continue;
-        const Vec3 c = beside_road(sc, x + 3, side_sign, row_e + thick / 2) + Vec3(0, 0, height / 2 - 0.2);
+        if (blocked_span(x, x + 6.1)) continue;
+        const Vec3 c = beside_road(sc, x + 3, side_sign, row_e + thick / 2 + bay_offset(x + 3)) +
+                       Vec3(0, 0, height / 2 - 0.2);
         sc.objects.push_back(make_box(kWall, c, Vec3(3.05, thick / 2, height / 2), road_yaw(sc, x + 3), albedo,
                                       hedge ? 0.45 : 0.3, hedge ? Texture::kFoliage : Texture::kBrick, salt));
       }
@@ -308,7 +447,7 @@ Scene make_scene(const std::string& category, uint64_t frame_seed, const Calib& 
       if (tree_e + 1 < free_e) {
         for (double x = dice.uni(-5, 10); x < x_far; x += dice.uni(7, 20)) {
           if (blocked(x)) continue;
-          const Vec3 base = beside_road(sc, x, side_sign, tree_e + dice.uni(0, 1.5));
+          const Vec3 base = beside_road(sc, x, side_sign, tree_e + dice.uni(0, 1.5) + bay_offset(x));
           const double trunk_h = dice.uni(2.0, 4.0), crown_r = dice.uni(1.5, 3.5);
           sc.objects.push_back(make_cylinder(kTrunk, base.x(), base.y(), base.z() - 0.2, dice.uni(0.12, 0.3),
                                              trunk_h + crown_r * 0.5, jitter(dice, {0.22, 0.16, 0.1}, 0.15), 0.25));
@@ -322,7 +461,8 @@ Scene make_scene(const std::string& category, uint64_t frame_seed, const Calib& 
     if (dice.chance(0.7)) {
       const double pole_e = side.curb ? side.curb_w + 0.3 : side.shoulder_w + 0.3;
       for (double x = dice.uni(0, 15); x < x_far; x += dice.uni(15, 35)) {
-        const Vec3 base = beside_road(sc, x, side_sign, pole_e);
+        if (blocked(x)) continue;
+        const Vec3 base = beside_road(sc, x, side_sign, pole_e + bay_offset(x));
         sc.objects.push_back(make_cylinder(kPole, base.x(), base.y(), base.z() - 0.2, dice.uni(0.06, 0.13),
                                            dice.uni(5, 9), jitter(dice, {0.45, 0.45, 0.47}, 0.15), 0.4));
       }
@@ -339,15 +479,47 @@ Scene make_scene(const std::string& category, uint64_t frame_seed, const Calib& 
     }
   }
   // Cars: parked at the road edges and driving in the lanes.
+  // A car parked where a bay is stands in the bay.
   const int parked = dice.below(category == "uu" ? 4 : 6);
   for (int k = 0; k < parked; ++k) {
     const int sign = dice.chance(0.6) ? -1 : 1;
-    add_car(sc, dice, dice.uni(6, 70), sign * (sc.road.half_width - dice.uni(0.9, 1.2)));
+    const double x = dice.uni(6, 70), inset = dice.uni(0.9, 1.2);
+    const Side& side = sign > 0 ? sc.left : sc.right;
+    const bool in_bay = side.bay && x > side.bay_x0 + 2.5 && x < side.bay_x1 - 2.5;
+    add_car(sc, dice, x, sign * (sc.road.half_width + (in_bay ? std::min(side.bay_w, 2.4) - inset : -inset)));
+  }
+  for (const Side* side : {&sc.left, &sc.right}) {
+    if (!side->bay) continue;
+    const int sign = side == &sc.left ? 1 : -1;
+    for (double x = side->bay_x0 + 3; x < side->bay_x1 - 3; x += side->bay_len)
+      if (dice.chance(0.55)) add_car(sc, dice, x, sign * (sc.road.half_width + std::min(side->bay_w, 2.4) / 2 + 0.1));
   }
   const int moving = dice.below(4);
   for (int k = 0; k < moving; ++k) {
     const double s = dice.uni(-sc.road.half_width + 1.2, sc.road.half_width - 1.2);
     add_car(sc, dice, dice.uni(10, 80), s);
+  }
+  // Pedestrians on the sidewalks and cyclists at the road edge (people).
+  const int people = dice.below(4);
+  for (int k = 0; k < people; ++k) {
+    const int sign = dice.chance(0.5) ? 1 : -1;
+    const bool cyclist = dice.chance(0.4);
+    const double x = dice.uni(6, 45), height = dice.uni(1.5, 1.85), radius = dice.uni(0.2, 0.28);
+    const Side& side = sign > 0 ? sc.left : sc.right;
+    const double e = cyclist ? -dice.uni(0.5, 0.9) : side.walk_end() * dice.uni(0.3, 0.9);
+    static const Rgb clothes[] = {{0.1, 0.1, 0.12}, {0.5, 0.1, 0.1}, {0.15, 0.2, 0.45}, {0.7, 0.7, 0.65}, {0.35, 0.3, 0.2}};
+    const Rgb albedo = jitter(dice, clothes[dice.below(5)], 0.15);
+    if (!realism.people) continue;
+    const Vec3 base = beside_road(sc, x, sign, e);
+    // On the road the body starts 15 cm up, as a car's (legs and wheels are thinner than a pixel).
+    const double z0 = base.z() + (cyclist ? 0.15 : 0.0);
+    sc.objects.push_back(make_cylinder(kPerson, base.x(), base.y(), z0, radius, height - radius, albedo, 0.3));
+    sc.objects.push_back(make_sphere(kPerson, Vec3(base.x(), base.y(), z0 + height - radius * 0.6), radius * 0.6,
+                                     jitter(dice, {0.45, 0.33, 0.25}, 0.2), 0.3, 0));
+    sc.objects.back().texture = Texture::kPlain;
+    if (cyclist)
+      sc.objects.push_back(make_box(kPerson, Vec3(base.x(), base.y(), base.z() + 0.48), Vec3(0.85, 0.04, 0.33),
+                                    road_yaw(sc, x), Rgb{0.08, 0.08, 0.08}, 0.25, Texture::kPlain, 0));
   }
   return sc;
 }

@@ -2,6 +2,7 @@
 #include <Eigen/Dense>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -9,6 +10,7 @@
 #include <set>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include "data/calib.h"
 #include "data/kitti.h"
@@ -99,7 +101,7 @@ TEST_CASE("data: synthetic LiDAR points land on the surface the camera image sho
     const Calib calib = read_calib(layout.calib_path(fr.id));
     const PointCloud cloud = read_velodyne_bin(layout.velodyne_path(fr.id));
     REQUIRE(cloud.xyzi == fr.cloud.xyzi);
-    REQUIRE(cloud.size() > 20000);
+    REQUIRE(cloud.size() > 12000);
     const ProjectedPoints pts = project_points(cloud, calib, opt.width, opt.height);
     REQUIRE(pts.size() > 3000);
     size_t same_surface = 0, same_depth = 0;
@@ -126,16 +128,17 @@ TEST_CASE("data: synthetic LiDAR points land on the surface the camera image sho
     INFO("same surface " << surface_rate << ", same depth " << depth_rate << " of " << pts.size());
     CHECK(surface_rate >= 0.95);
     CHECK(depth_rate >= 0.95);
-    // Road returns lie on the calibrated road plane: ALT on the road is meaningful.
+    // Road returns lie on the frame's road plane (the calibrated one, pitched and rolled by the
+    // slopes element): ALT on the road is meaningful.
     int road_points = 0, on_plane = 0;
     for (size_t i = 0; i < cloud.size(); ++i) {
       if (!is_road_surface(fr.point_surface[i])) continue;
       ++road_points;
       const Eigen::Vector3d p(cloud.x(i), cloud.y(i), cloud.z(i));
-      if (std::abs(height_above_road_plane(calib, p)) < 0.2) ++on_plane;
+      if (std::abs(fr.road.height_above_plane(p.x(), p.y(), p.z())) < 0.2) ++on_plane;
       CHECK(fr.road.contains(p.x(), p.y(), 0.1));
     }
-    CHECK(road_points > 2000);
+    CHECK(road_points > 1500);
     CHECK(on_plane >= 0.99 * road_points);
   }
 }
@@ -174,7 +177,7 @@ TEST_CASE("data: synthetic ground truth is the rendered road surface", "[data][s
         // Independently of the surface ids: the 3-D point of a road pixel is inside the road's
         // footprint and on the road plane, not on a curb or sidewalk.
         const Eigen::Vector3d p = back_project(fr.calib, x, y, fr.depth.at<float>(y, x));
-        const double h = height_above_road_plane(fr.calib, p);
+        const double h = fr.road.height_above_plane(p.x(), p.y(), p.z());
         if (!fr.road.contains(p.x(), p.y(), 0.05) || std::abs(h) > 0.2) ++off_footprint;
       }
     const double n = double(opt.width) * opt.height;
@@ -186,16 +189,24 @@ TEST_CASE("data: synthetic ground truth is the rendered road surface", "[data][s
     CHECK(road_pixels < 0.6 * n);
     CHECK(invalid > 0);
     CHECK(invalid < 0.05 * n);
-    // Non-road pixels whose 3-D point is inside the road footprint are objects standing on it.
+    // Non-road pixels whose 3-D point is inside the road footprint are objects standing on it:
+    // at least 10 cm above the road seen just below them in the image.
     int flat_non_road_in_footprint = 0;
+    auto height_at = [&](int x, int y) {
+      const Eigen::Vector3d p = back_project(fr.calib, x, y, fr.depth.at<float>(y, x));
+      return fr.road.height_above_plane(p.x(), p.y(), p.z());
+    };
     for (int y = 0; y < opt.height; ++y)
       for (int x = 0; x < opt.width; ++x) {
         if (!valid.at<uint8_t>(y, x) || road.at<uint8_t>(y, x)) continue;
         const float w = fr.depth.at<float>(y, x);
         if (w <= 0) continue;
         const Eigen::Vector3d p = back_project(fr.calib, x, y, w);
-        if (fr.road.contains(p.x(), p.y(), -0.1) && height_above_road_plane(fr.calib, p) < 0.1)
-          ++flat_non_road_in_footprint;
+        if (!fr.road.contains(p.x(), p.y(), -0.1)) continue;
+        int below = y + 1;
+        while (below < opt.height && below < y + 20 && !is_road_surface(fr.surface.at<uint8_t>(below, x))) ++below;
+        if (below == opt.height || below == y + 20) continue;  // no road below: an object's top
+        if (height_at(x, y) - height_at(x, below) < 0.1) ++flat_non_road_in_footprint;
       }
     CHECK(flat_non_road_in_footprint == 0);
   }
@@ -316,7 +327,7 @@ TEST_CASE("data: synthetic scenes hold the content the thesis' cases need", "[da
     int low = 0;
     for (size_t k = 0; k < fr.cloud.size(); ++k) {
       const Eigen::Vector3d p(fr.cloud.x(k), fr.cloud.y(k), fr.cloud.z(k));
-      low += height_above_road_plane(fr.calib, p) < -1.2;
+      low += fr.road.height_above_plane(p.x(), p.y(), p.z()) < -1.2;
     }
     frames_with_low_points += low > 50;
     const bool marked = seen.count(kLaneMarking) > 0;
@@ -339,5 +350,233 @@ TEST_CASE("data: synthetic scenes hold the content the thesis' cases need", "[da
   for (SurfaceId id : {kRoad, kCurb, kSidewalk, kGrass, kCar, kBuilding, kPole, kFoliage, kSky}) {
     INFO(surface_name(id));
     CHECK(surface_frames[id] >= 2);
+  }
+}
+
+namespace {
+
+// LiDAR statistics of a scan as the camera sees it, for comparing a synthetic scan with the real
+// one of tests/data/kitti: the points inside the 1242x375 image (before z-buffering), their share
+// per group of 8 beams (beam index from the elevation angle, nearest of the HDL-64E's nominal
+// elevations: group 0 is the 8 highest beams) and their median range.
+struct ScanStats {
+  size_t in_image = 0;
+  double group_share[8] = {0};
+  double median_range = 0;
+};
+
+ScanStats scan_stats(const PointCloud& cloud, const Calib& calib) {
+  double elevations[64];
+  for (int b = 0; b < 32; ++b) elevations[b] = 2.0 - b * (10.33 / 31.0);
+  for (int b = 0; b < 32; ++b) elevations[32 + b] = -8.83 - b * ((24.8 - 8.83) / 31.0);
+  const Matrix34d A = calib.velo_to_image();
+  ScanStats st;
+  std::vector<double> ranges;
+  int groups[8] = {0};
+  for (size_t i = 0; i < cloud.size(); ++i) {
+    const Eigen::Vector3d img = A * Eigen::Vector4d(cloud.x(i), cloud.y(i), cloud.z(i), 1.0);
+    if (img.z() < kMinCameraDepth) continue;
+    const double u = img.x() / img.z(), v = img.y() / img.z();
+    if (u < 0 || v < 0 || u >= 1242 || v >= 375) continue;
+    const double horizontal = std::hypot(cloud.x(i), cloud.y(i));
+    ranges.push_back(std::hypot(horizontal, double(cloud.z(i))));
+    const double el = std::atan2(double(cloud.z(i)), horizontal) * 180 / M_PI;
+    int beam = 0;
+    for (int b = 1; b < 64; ++b)
+      if (std::abs(el - elevations[b]) < std::abs(el - elevations[beam])) beam = b;
+    groups[beam / 8]++;
+  }
+  st.in_image = ranges.size();
+  if (ranges.empty()) return st;
+  std::sort(ranges.begin(), ranges.end());
+  st.median_range = ranges[ranges.size() / 2];
+  for (int g = 0; g < 8; ++g) st.group_share[g] = double(groups[g]) / ranges.size();
+  return st;
+}
+
+bool same_frame(const SynthFrame& a, const SynthFrame& b) {
+  auto same_mat = [](const cv::Mat& x, const cv::Mat& y) {
+    return x.size() == y.size() && x.type() == y.type() && cv::countNonZero(x.reshape(1) != y.reshape(1)) == 0;
+  };
+  return same_mat(a.rgb, b.rgb) && same_mat(a.gt, b.gt) && a.cloud.xyzi == b.cloud.xyzi;
+}
+
+SynthOptions tiny_options(int frames, uint64_t seed) {
+  SynthOptions o = small_options(frames, seed);
+  o.width = 207;
+  o.height = 63;
+  o.lidar_azimuth_step_deg = 0.36;
+  return o;
+}
+
+}  // namespace
+
+TEST_CASE("data: synthetic LiDAR scans match the real KITTI scan's statistics", "[data][synth][lidar]") {
+  const std::string kitti = std::string(ROADFUSE_TEST_DATA) + "/kitti/training/";
+  const Calib calib = read_calib(kitti + "calib/um_000000.txt");
+  const ScanStats real = scan_stats(read_velodyne_bin(kitti + "velodyne/um_000000.bin"), calib);
+  // The real scan, for reference: 18932 points in the image, median range 12.7 m.
+  REQUIRE(real.in_image > 15000);
+  // Default LiDAR, small images (the scan does not depend on the image size); two frames of each
+  // category, projected through the full-size calibration the real scan is measured with.
+  SynthOptions opt;
+  opt.frames = 60;
+  opt.width = 207;
+  opt.height = 63;
+  const Calib full = kitti_um000000_calib();
+  double in_image = 0, median = 0, share[8] = {0};
+  const int indices[] = {0, 10, 21, 31, 42, 52};
+  for (int index : indices) {
+    const SynthFrame fr = render_synthetic_frame(opt, index);
+    const ScanStats st = scan_stats(fr.cloud, full);
+    INFO(fr.id << ": " << st.in_image << " points in the image, median range " << st.median_range);
+    // Each frame: within a factor 2 of the real scan's point count, median range 8-25 m.
+    CHECK(st.in_image > 0.5 * real.in_image);
+    CHECK(st.in_image < 2.0 * real.in_image);
+    CHECK(st.median_range > 8.0);
+    CHECK(st.median_range < 25.0);
+    in_image += st.in_image / 6.0;
+    median += st.median_range / 6.0;
+    for (int g = 0; g < 8; ++g) share[g] += st.group_share[g] / 6.0;
+  }
+  INFO("mean " << in_image << " points in the image (real " << real.in_image << "), median range " << median
+               << " m (real " << real.median_range << ")");
+  CHECK(in_image > 0.7 * real.in_image);
+  CHECK(in_image < 1.4 * real.in_image);
+  CHECK(median > 0.8 * real.median_range);
+  CHECK(median < 1.35 * real.median_range);
+  for (int g = 0; g < 8; ++g) {
+    INFO("beams " << 8 * g << "-" << 8 * g + 7 << ": share " << share[g] << ", real " << real.group_share[g]);
+    CHECK(std::abs(share[g] - real.group_share[g]) < 0.07);
+  }
+}
+
+TEST_CASE("data: every synthetic realism element can be switched off and changes the output", "[data][synth]") {
+  SynthRealism none;
+  disable_synth_elements(none, {"all"});
+  for (const SynthElement& e : synth_elements()) CHECK_FALSE(none.*e.flag);
+  SynthRealism one;
+  disable_synth_elements(one, {"wet_patches", "people"});
+  CHECK_FALSE(one.wet_patches);
+  CHECK_FALSE(one.people);
+  CHECK(one.cast_shadows);
+  REQUIRE_THROWS_WITH(disable_synth_elements(one, {"shadows"}),
+                      Catch::Contains("unknown element \"shadows\"") && Catch::Contains("cast_shadows"));
+  // Each element, switched off alone, changes some of the first 12 frames (the blind zone only
+  // shows in a full sweep) and leaves the output deterministic.
+  SynthOptions opt = tiny_options(12, 5);
+  opt.lidar_azimuth_fov_deg = 360;
+  opt.lidar_azimuth_step_deg = 0.72;
+  std::vector<SynthFrame> reference;
+  for (int i = 0; i < opt.frames; ++i) reference.push_back(render_synthetic_frame(opt, i));
+  CHECK(same_frame(reference[3], render_synthetic_frame(opt, 3)));
+  for (const SynthElement& e : synth_elements()) {
+    INFO(e.name);
+    SynthOptions off = opt;
+    disable_synth_elements(off.realism, {e.name});
+    int changed = 0;
+    for (int i = 0; i < opt.frames && changed == 0; ++i) changed += !same_frame(reference[i], render_synthetic_frame(off, i));
+    CHECK(changed > 0);
+  }
+}
+
+TEST_CASE("data: synthetic elements do what they say", "[data][synth]") {
+  SynthOptions on = tiny_options(24, 9);
+  const int n = on.frames;
+  auto without = [&](std::vector<std::string> names) {
+    SynthOptions o = on;
+    disable_synth_elements(o.realism, names);
+    return o;
+  };
+  const Calib calib = kitti_um000000_calib(on.width, on.height);
+  // Counts over all frames of an options set. "Level" non-road ground: a grass, gravel, parking,
+  // driveway or sidewalk return within 1.5 m of road returns and within 2.5 cm of their mean
+  // height, where LiDAR geometry cannot tell road from not-road.
+  struct Counts {
+    long far_road = 0, near_road = 0, level_non_road = 0, ground_non_road = 0;
+    long glass = 0, points = 0, shadow = 0, marking = 0, person = 0, side_road_frames = 0;
+    double max_pitch = 0;
+  };
+  auto count = [&](const SynthOptions& o) {
+    Counts c;
+    for (int i = 0; i < n; ++i) {
+      const SynthFrame fr = render_synthetic_frame(o, i);
+      for (size_t k = 0; k < fr.cloud.size(); ++k) {
+        const int id = fr.point_surface[k];
+        const Eigen::Vector3d p(fr.cloud.x(k), fr.cloud.y(k), fr.cloud.z(k));
+        ++c.points;
+        if (is_road_surface(id)) (p.head<2>().norm() > 30 ? c.far_road : c.near_road)++;
+        if (id == kCar && fr.road.height_above_plane(p.x(), p.y(), p.z()) > 1.15) ++c.glass;  // roughly the cabin
+      }
+      // Road returns within 30 m binned in 1 m cells: sum of z and count.
+      std::map<std::pair<int, int>, std::pair<double, int>> road_cells;
+      auto cell_of = [](double v) { return static_cast<int>(std::floor(v)); };
+      for (size_t k = 0; k < fr.cloud.size(); ++k)
+        if (is_road_surface(fr.point_surface[k]) && fr.cloud.x(k) < 30) {
+          auto& cell = road_cells[{cell_of(fr.cloud.x(k)), cell_of(fr.cloud.y(k))}];
+          cell.first += fr.cloud.z(k);
+          cell.second += 1;
+        }
+      for (size_t k = 0; k < fr.cloud.size(); ++k) {
+        const int id = fr.point_surface[k];
+        if (!(id == kGrass || id == kGravel || id == kParking || id == kDriveway || id == kSidewalk) || fr.cloud.x(k) > 29)
+          continue;
+        double best = 1e9, road_z = 0;
+        for (int dx = -1; dx <= 1; ++dx)
+          for (int dy = -1; dy <= 1; ++dy) {
+            const auto it = road_cells.find({cell_of(fr.cloud.x(k)) + dx, cell_of(fr.cloud.y(k)) + dy});
+            if (it == road_cells.end()) continue;
+            const double d = std::abs(dx) + std::abs(dy);
+            if (d < best) best = d, road_z = it->second.first / it->second.second;
+          }
+        if (best > 100) continue;
+        ++c.ground_non_road;
+        c.level_non_road += std::abs(fr.cloud.z(k) - road_z) < 0.025;
+      }
+      c.shadow += cv::countNonZero(fr.shadow);
+      c.marking += cv::countNonZero(fr.surface == kLaneMarking);
+      c.person += cv::countNonZero(fr.surface == kPerson);
+      c.side_road_frames += !fr.road.side_roads.empty();
+      // The frame's road plane against the calibrated one, 40 m ahead.
+      const double calib_z = [&] {
+        const Eigen::Vector3d a(40, 0, fr.road.plane_z0 + fr.road.plane_zx * 40);
+        return height_above_road_plane(calib, a);
+      }();
+      c.max_pitch = std::max(c.max_pitch, std::abs(calib_z));
+    }
+    return c;
+  };
+  const Counts all = count(on);
+  {
+    // Return loss thins the road beyond 30 m much more than near it.
+    const Counts c = count(without({"lidar_return_loss"}));
+    INFO("far road " << all.far_road << " of " << all.near_road << " near; without loss " << c.far_road << " of " << c.near_road);
+    CHECK(all.far_road < 0.7 * c.far_road);
+    CHECK(all.near_road > 0.8 * c.near_road);
+    CHECK(all.glass < c.glass);
+    CHECK(all.points < c.points);
+  }
+  {
+    // Flush verges, driveways and bays put non-road ground at the road's height.
+    const Counts c = count(without({"flush_verges", "driveways", "parking_bays"}));
+    const double share_on = double(all.level_non_road) / all.ground_non_road;
+    const double share_off = double(c.level_non_road) / c.ground_non_road;
+    INFO("level non-road ground: " << share_on << " with, " << share_off << " without");
+    CHECK(share_on > 1.5 * share_off);
+    CHECK(share_on > 0.2);
+  }
+  {
+    const Counts c = count(without({"slopes", "cast_shadows", "lane_markings", "people", "side_roads"}));
+    INFO("road plane 40 m ahead up to " << all.max_pitch << " m off the calibrated one; without slopes " << c.max_pitch);
+    CHECK(all.max_pitch > 0.5);
+    CHECK(c.max_pitch < 0.01);
+    CHECK(all.shadow > 0);
+    CHECK(c.shadow == 0);
+    CHECK(all.marking > 0);
+    CHECK(c.marking == 0);
+    CHECK(all.person > 0);
+    CHECK(c.person == 0);
+    CHECK(all.side_road_frames >= 3);
+    CHECK(c.side_road_frames == 0);
   }
 }

@@ -3,6 +3,8 @@
 #include <cstdio>
 #include <iostream>
 #include <memory>
+#include <string>
+#include <vector>
 
 #include "data/synth.h"
 #include "nn/threads.h"
@@ -13,13 +15,17 @@ namespace {
 const roadfuse::cli::Registrar reg{"synth", 10, [](CLI::App& app) {
   auto opt = std::make_shared<roadfuse::data::SynthOptions>();
   auto out = std::make_shared<std::string>();
+  auto without = std::make_shared<std::vector<std::string>>();
   auto* cmd = app.add_subcommand(
       "synth",
       "Generate a synthetic dataset in the KITTI road layout: ray-cast 3-D street scenes with\n"
       "camera images (through KITTI's P2), 64-beam LiDAR scans, calib files with KITTI's um_000000\n"
       "values and road ground truth in KITTI's colours, over um_/umm_/uu_ ids.\n"
-      "Deterministic per seed, whatever the thread count.\n"
-      "Example: roadfuse synth --out datasets/synth --frames 289 --seed 0");
+      "Each sensor fails where it does on KITTI (LiDAR return loss, verges and bays at road height,\n"
+      "shadows, road-coloured sidewalks, wet asphalt, ...; docs/SYNTH.md); --without switches\n"
+      "such realism elements off. Deterministic per seed, whatever the thread count.\n"
+      "Example: roadfuse synth --out datasets/synth --frames 289 --seed 0\n"
+      "         roadfuse synth --out /tmp/easy --frames 50 --without lidar_return_loss,parking_bays");
   cmd->add_option("--out", *out, "Output folder (gets training/{image_2,gt_image_2,calib,velodyne})")
       ->required();
   cmd->add_option("--frames", opt->frames, "Number of frames (default 289, as KITTI road training)")
@@ -31,7 +37,12 @@ const roadfuse::cli::Registrar reg{"synth", 10, [](CLI::App& app) {
   cmd->add_option("--lidar-fov", opt->lidar_azimuth_fov_deg,
                   "LiDAR azimuth field in degrees around the camera axis (default 100; 360 = full sweep)")
       ->check(CLI::Range(1.0, 360.0));
-  cmd->callback([opt, out] {
+  std::string element_help = "Realism elements to switch off, comma-separated (\"all\": every one):";
+  for (const auto& e : roadfuse::data::synth_elements())
+    element_help += std::string("\n  ") + e.name + ": " + e.description;
+  cmd->add_option("--without", *without, element_help)->delimiter(',');
+  cmd->callback([opt, out, without] {
+    roadfuse::data::disable_synth_elements(opt->realism, *without);
     const auto start = std::chrono::steady_clock::now();
     roadfuse::data::write_synthetic_dataset(*out, *opt);
     const double seconds =
