@@ -3,22 +3,23 @@
 //
 // Each frame is one procedurally generated 3-D street scene in velodyne coordinates (x forward,
 // y left, z up, LiDAR at the origin). The road plane is the one given by KITTI's Tr_cam_to_road
-// of um_000000 (about 1.67 m below the LiDAR), with per-frame slight undulation on top.
-// The scene holds a road of varying width and curvature (lane markings on um/umm frames),
-// 10-15 cm curbs and sidewalks or gravel shoulders, uneven grass, embankments and bridges whose
-// ground lies metres below the road (the ALT outlier case), cars, buildings, walls, poles and
-// trees. The camera image is ray-cast through P2 (the KITTI chain P2 * R0_rect * Tr_velo_to_cam
-// inverted per pixel) with a sun casting hard shadows; the 64-beam LiDAR is ray-cast into the
-// same scene from the velodyne origin. Pixel (x, y) is the ray through (x + 0.5, y + 0.5), the
-// pixel-centre convention of data/projection.h, so every point lies on a surface the image shows.
+// of um_000000 (about 1.67 m below the LiDAR), pitched and rolled per frame (slopes), with slight
+// undulation on top. The scene holds a road of varying width and curvature (lane markings on
+// um/umm frames), side roads, 10-15 cm curbs (lowered at driveways) and sidewalks, parking bays,
+// gravel shoulders and grass (often level with the road where there is no curb), embankments
+// and bridges whose ground lies metres below the road (the ALT outlier case), cars, people,
+// buildings, walls, poles and trees. The camera image is ray-cast through P2 (the KITTI chain
+// P2 * R0_rect * Tr_velo_to_cam inverted per pixel) with a sun casting hard shadows, wet and
+// repaired asphalt and exposure errors; the 64-beam LiDAR is ray-cast into the same scene from
+// the velodyne origin, losing returns as a Velodyne does (dark, far, grazing, glass, wet).
+// Pixel (x, y) is the ray through (x + 0.5, y + 0.5), the pixel-centre convention of
+// data/projection.h, so every point lies on a surface the image shows.
 //
-// Frequencies per frame: about 15% embankments and 12% bridges (LiDAR returns metres below the
-// road), 30% sidewalks with an asphalt-like colour close to the road's (RGB-only hard case),
-// 12% overcast (soft light); otherwise the sun is mostly to the side, so buildings, trees, poles
-// and cars cast hard shadows across the road. uu frames have no lane paint and mostly no curbs.
+// docs/SYNTH.md lists the realism elements (SynthRealism), their frequencies, parameters and
+// reasons, and what each changes in the demo models.
 //
-// Ground truth: a pixel is road when the camera ray hits the road surface or its lane paint
-// (sidewalks, curbs and shoulders are not road). Pixels within `invalid_band_px` (Chebyshev
+// Ground truth: a pixel is road when the camera ray hits the road surface (side roads included)
+// or its lane paint (sidewalks, curbs, shoulders, parking bays and driveways are not road). Pixels within `invalid_band_px` (Chebyshev
 // distance) of a road/non-road label change are invalid (black), like the thin unlabelled
 // borders of KITTI's annotations; everything else is valid non-road (red).
 //

@@ -323,7 +323,7 @@ Scene make_scene(const std::string& category, uint64_t frame_seed, const Calib& 
   sc.road_patchiness = dice.uni(0.05, 0.25);
   static const Rgb pavings[] = {{0.38, 0.37, 0.36}, {0.42, 0.30, 0.26}, {0.30, 0.30, 0.31}, {0.48, 0.46, 0.42}};
   {
-    const bool asphalt_walk = dice.chance(0.35);
+    const bool asphalt_walk = dice.chance(0.3);
     const Rgb paving = jitter(dice, pavings[dice.below(4)], 0.12);
     const double k = dice.uni(0.95, 1.25);
     sc.walk_paving = !(asphalt_walk && realism.road_like_pavements);
@@ -372,16 +372,16 @@ Scene make_scene(const std::string& category, uint64_t frame_seed, const Calib& 
   sc.sky_horizon = overcast ? Rgb{0.9, 0.9, 0.92} : jitter(dice, {0.85, 0.88, 0.95}, 0.05);
   sc.exposure = dice.uni(0.75, 1.25);
   {
-    const double extreme = dice.uni(0, 1), over = dice.uni(1.7, 2.5), under = dice.uni(0.3, 0.5);
-    if (realism.exposure_extremes && extreme < 0.1) {
+    const double extreme = dice.uni(0, 1), over = dice.uni(1.5, 2.2), under = dice.uni(0.35, 0.55);
+    if (realism.exposure_extremes && extreme < 0.06) {
       sc.exposure *= over;
-    } else if (realism.exposure_extremes && extreme < 0.2) {
+    } else if (realism.exposure_extremes && extreme < 0.12) {
       sc.exposure *= under;
       sc.noise_gain = 1 / under;  // the gain that brightens the image amplifies its noise
     }
   }
   {
-    const bool wet = dice.chance(0.25);
+    const bool wet = dice.chance(0.2);
     sc.wet_cell = dice.uni(2.0, 6.0);
     sc.wet_threshold = dice.uni(0.45, 0.7);
     sc.wet = wet && realism.wet_patches;

@@ -1,0 +1,47 @@
+#!/usr/bin/env bash
+# The ablation demo on the embedded default dataset (what scripts/run.sh synthesises): fold 0 of
+# the demo configs single RGB, single ADI, single ALT, early RGB+ADI and cross RGB+ADI, then
+# their test MaxF as one table. About 10 minutes on an idle 2-core machine.
+#   ROADFUSE_SYNTH_FRAMES (200), ROADFUSE_SYNTH_ARGS (extra `roadfuse synth` arguments, e.g.
+#   "--without parking_bays"; the dataset then goes to datasets/synth_ablation unless
+#   ROADFUSE_DATASET says where), ROADFUSE_RUN_DIR (runs/ablation_demo), ROADFUSE_BUILD_DIR.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+build="${ROADFUSE_BUILD_DIR:-$root/build}"
+frames="${ROADFUSE_SYNTH_FRAMES:-200}"
+synth_args="${ROADFUSE_SYNTH_ARGS:-}"
+if [ -n "$synth_args" ]; then dataset="${ROADFUSE_DATASET:-datasets/synth_ablation}"; else dataset="${ROADFUSE_DATASET:-datasets/synth}"; fi
+out="${ROADFUSE_RUN_DIR:-runs/ablation_demo}"
+models=(single_rgb single_adi single_alt early_rgb_adi cross_rgb_adi)
+
+"$root/scripts/setup.sh"
+"$root/scripts/build.sh" roadfuse
+bin="$build/roadfuse"
+cd "$root"
+
+# The same marker as scripts/run.sh (the frame count), plus the extra arguments when there are any.
+marker="$frames${synth_args:+ $synth_args}"
+if [ ! -f "$dataset/.complete" ] || [ "$(cat "$dataset/.complete")" != "$marker" ]; then
+  rm -rf "$dataset"
+  # shellcheck disable=SC2086  # the extra arguments are words
+  "$bin" synth --out "$dataset" --frames "$frames" --seed 0 $synth_args
+  echo "$marker" > "$dataset/.complete"
+fi
+
+mkdir -p "$out"
+for m in "${models[@]}"; do
+  rm -rf "${out:?}/$m"
+  "$bin" train "configs/demo/$m.json" --fold 0 --set "data.root=$dataset" --out "$out/$m" | tee "$out/$m.txt"
+done
+
+echo
+echo "## fold 0 on $dataset ($frames frames${synth_args:+, $synth_args}), test set"
+echo "| model | test MaxF | test PRE | test REC |"
+echo "|---|---:|---:|---:|"
+for m in "${models[@]}"; do
+  line="$(grep -E '^[^ ]+: best val MaxF' "$out/$m.txt" | tail -1)"
+  maxf="$(sed -E 's/.*test MaxF ([0-9.]+) %.*/\1/' <<<"$line")"
+  pre="$(sed -E 's/.*PRE ([0-9.]+) %.*/\1/' <<<"$line")"
+  rec="$(sed -E 's/.*REC ([0-9.]+) %.*/\1/' <<<"$line")"
+  echo "| $m | $maxf | $pre | $rec |"
+done
