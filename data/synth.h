@@ -75,6 +75,12 @@ const std::vector<SynthElement>& synth_elements();
 // Throws `synth: --without: unknown element "x" (expected one of ...)`.
 void disable_synth_elements(SynthRealism& realism, const std::vector<std::string>& names);
 
+// The scene generator's version: raised whenever the bytes written for a given seed and options
+// change, so that scripts (scripts/run.sh) regenerate a dataset an earlier roadfuse wrote
+// (`roadfuse synth --generator` prints it). 1: the first scenes; 2: the realism elements of
+// docs/SYNTH.md.
+inline constexpr int kSynthGenerator = 2;
+
 struct SynthOptions {
   int frames = 289;
   uint64_t seed = 0;

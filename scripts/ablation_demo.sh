@@ -20,8 +20,8 @@ models=(single_rgb single_adi single_alt early_rgb_adi cross_rgb_adi)
 bin="$build/roadfuse"
 cd "$root"
 
-# The same marker as scripts/run.sh (the frame count), plus the extra arguments when there are any.
-marker="$frames${synth_args:+ $synth_args}"
+# The same marker as scripts/run.sh (frame count and generator), plus the extra arguments if any.
+marker="$frames frames, generator $("$bin" synth --generator)${synth_args:+, $synth_args}"
 if [ ! -f "$dataset/.complete" ] || [ "$(cat "$dataset/.complete")" != "$marker" ]; then
   rm -rf "$dataset"
   # shellcheck disable=SC2086  # the extra arguments are words

@@ -13,10 +13,13 @@ frames="${ROADFUSE_SYNTH_FRAMES:-200}"
 bin="$build/roadfuse"
 cd "$root"
 
-if [ ! -f datasets/synth/.complete ] || [ "$(cat datasets/synth/.complete)" != "$frames" ]; then
+# Regenerated when the frame count or the scene generator changed (a dataset an earlier roadfuse
+# wrote is not the default any more).
+marker="$frames frames, generator $("$bin" synth --generator)"
+if [ ! -f datasets/synth/.complete ] || [ "$(cat datasets/synth/.complete)" != "$marker" ]; then
   rm -rf datasets/synth
   "$bin" synth --out datasets/synth --frames "$frames" --seed 0
-  echo "$frames" > datasets/synth/.complete
+  echo "$marker" > datasets/synth/.complete
 fi
 
 "$bin" cv "$config" --out "$out"

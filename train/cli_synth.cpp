@@ -26,8 +26,15 @@ const roadfuse::cli::Registrar reg{"synth", 10, [](CLI::App& app) {
       "such realism elements off. Deterministic per seed, whatever the thread count.\n"
       "Example: roadfuse synth --out datasets/synth --frames 289 --seed 0\n"
       "         roadfuse synth --out /tmp/easy --frames 50 --without lidar_return_loss,parking_bays");
-  cmd->add_option("--out", *out, "Output folder (gets training/{image_2,gt_image_2,calib,velodyne})")
-      ->required();
+  cmd->add_flag_callback(
+      "--generator",
+      [] {
+        std::printf("%d\n", roadfuse::data::kSynthGenerator);
+        throw CLI::Success();
+      },
+      "Print the scene generator's version and exit (raised whenever a seed's output changes)");
+  // Required, but checked in the callback: --generator runs without it.
+  cmd->add_option("--out", *out, "Output folder (gets training/{image_2,gt_image_2,calib,velodyne}); required");
   cmd->add_option("--frames", opt->frames, "Number of frames (default 289, as KITTI road training)")
       ->check(CLI::Range(1, 1000000));
   cmd->add_option("--seed", opt->seed, "Random seed (default 0)");
@@ -42,6 +49,7 @@ const roadfuse::cli::Registrar reg{"synth", 10, [](CLI::App& app) {
     element_help += std::string("\n  ") + e.name + ": " + e.description;
   cmd->add_option("--without", *without, element_help)->delimiter(',');
   cmd->callback([opt, out, without] {
+    if (out->empty()) throw CLI::RequiredError("--out");
     roadfuse::data::disable_synth_elements(opt->realism, *without);
     const auto start = std::chrono::steady_clock::now();
     roadfuse::data::write_synthetic_dataset(*out, *opt);

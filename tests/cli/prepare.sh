@@ -8,6 +8,11 @@ work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 cd "$work"
 
+# The generator's version (scripts/run.sh regenerates a dataset of another one): a bare integer,
+# printed without --out.
+"$bin" synth --generator >generator.txt
+grep -Eqx '[1-9][0-9]*' generator.txt
+
 "$bin" --threads 2 synth --out data --frames 12 --seed 3 --width 320 --height 96 >/dev/null
 common=(--set data.root=data --set data.cache_dir=cache --set data.height=32 --set data.width=104
         --set 'data.inputs=["rgb","adi"]' --set model.topology=early --set data.augment.copies=3)
