@@ -151,9 +151,6 @@ SynthFrame render_synthetic_frame(const SynthOptions& opt, int index) {
   const uint64_t fseed = frame_seed(opt.seed, index);
   const synth_detail::Scene sc = synth_detail::make_scene(fr.category, fseed, fr.calib, opt.realism);
   fr.road = sc.road;
-  fr.road.plane_z0 = sc.pz0;
-  fr.road.plane_zx = sc.pzx;
-  fr.road.plane_zy = sc.pzy;
   // The camera and the LiDAR draw their noise from their own streams of fseed, so the order of
   // these calls does not matter.
   synth_detail::render_camera(sc, opt, fseed, fr);

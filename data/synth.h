@@ -143,7 +143,8 @@ struct SynthRoadGeometry {
   std::vector<SynthSideRoad> side_roads;
   double plane_z0 = -1.7, plane_zx = 0, plane_zy = 0;
   bool contains(double x, double y, double margin = 0.0) const;
-  double height_above_plane(double x, double y, double z) const { return z - (plane_z0 + plane_zx * x + plane_zy * y); }
+  double plane_z(double x, double y) const { return plane_z0 + plane_zx * x + plane_zy * y; }
+  double height_above_plane(double x, double y, double z) const { return z - plane_z(x, y); }
 };
 
 struct SynthFrame {

@@ -145,8 +145,7 @@ struct Marking {
 struct Scene {
   std::string category;
   SynthRealism realism;
-  // Base plane z = pz0 + pzx x + pzy y (from Tr_cam_to_road), plus slow undulation.
-  double pz0 = -1.7, pzx = 0, pzy = 0;
+  // Base plane: road.plane_z (from Tr_cam_to_road, tilted by slopes), plus slow undulation.
   double und_amp = 0, und_k = 0.1, und_phase = 0;
   SynthRoadGeometry road;
   double crown = 0.015;
@@ -173,7 +172,7 @@ struct Scene {
   uint32_t salt = 0;
 
   double centre(double x) const { return road.c0 + road.c1 * x + road.c2 * x * x; }
-  double plane_z(double x, double y) const { return pz0 + pzx * x + pzy * y; }
+  double plane_z(double x, double y) const { return road.plane_z(x, y); }
   double undulation(double x) const { return und_amp * std::sin(und_k * x + und_phase); }
   // 0 dry .. 1 wet, on road-level asphalt (road, markings, parking).
   double wetness(double x, double y) const {

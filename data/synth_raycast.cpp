@@ -94,7 +94,7 @@ bool ray_sphere(const Object& o, const Vec3& ro, const Vec3& rd, double tmax, do
 // Ray march through the slab [hmin, hmax] above the base plane, then bisect the crossing.
 bool trace_ground(const Scene& sc, const Vec3& ro, const Vec3& rd, double tmax, double& t_hit) {
   const double g0 = ro.z() - sc.plane_z(ro.x(), ro.y());
-  const double g1 = rd.z() - sc.pzx * rd.x() - sc.pzy * rd.y();
+  const double g1 = rd.z() - sc.road.plane_zx * rd.x() - sc.road.plane_zy * rd.y();
   if (g1 >= -1e-9) return false;
   const double t_in = std::max(0.0, (sc.hmax - g0) / g1);
   const double t_out = std::min(tmax, (sc.hmin - g0) / g1);

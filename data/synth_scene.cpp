@@ -199,17 +199,17 @@ Scene make_scene(const std::string& category, uint64_t frame_seed, const Calib& 
     // Tr_cam_to_road maps rectified camera coordinates, so the chain includes R0_rect.
     const Eigen::RowVector4d road_y = calib.Tr_cam_to_road->row(1);
     const Eigen::RowVector4d plane = road_y * calib.velo_to_rect_cam();  // 0 on the road
-    sc.pz0 = -plane(3) / plane(2);
-    sc.pzx = -plane(0) / plane(2);
-    sc.pzy = -plane(1) / plane(2);
+    sc.road.plane_z0 = -plane(3) / plane(2);
+    sc.road.plane_zx = -plane(0) / plane(2);
+    sc.road.plane_zy = -plane(1) / plane(2);
   }
   // Slopes: the road ahead pitched (grade) and rolled (crossfall) against the plane the car
   // stands on, which is the calibrated one; the plane still passes under the car at x = 0.
   {
     const double pitch = dice.uni(-0.035, 0.035), roll = dice.uni(-0.015, 0.015);
     if (realism.slopes) {
-      sc.pzx += pitch;
-      sc.pzy += roll;
+      sc.road.plane_zx += pitch;
+      sc.road.plane_zy += roll;
     }
   }
   sc.und_amp = dice.chance(0.5) ? dice.uni(0.0, 0.12) : 0.0;
@@ -322,20 +322,22 @@ Scene make_scene(const std::string& category, uint64_t frame_seed, const Calib& 
   sc.road_albedo = jitter(dice, {grey, grey, grey * dice.uni(0.98, 1.08)}, 0.03);
   sc.road_patchiness = dice.uni(0.05, 0.25);
   static const Rgb pavings[] = {{0.38, 0.37, 0.36}, {0.42, 0.30, 0.26}, {0.30, 0.30, 0.31}, {0.48, 0.46, 0.42}};
+  // One of four pavings (concrete, red brick, dark and light stone), its tone varied.
+  const auto random_paving = [&dice] { return jitter(dice, pavings[dice.below(4)], 0.12); };
   {
     const bool asphalt_walk = dice.chance(0.3);
-    const Rgb paving = jitter(dice, pavings[dice.below(4)], 0.12);
+    const Rgb paving = random_paving();
     const double k = dice.uni(0.95, 1.25);
     sc.walk_paving = !(asphalt_walk && realism.road_like_pavements);
     sc.walk_albedo = sc.walk_paving ? paving : sc.road_albedo * k;
   }
   {
     const bool paved_bay = dice.chance(0.3);
-    const Rgb paving = jitter(dice, pavings[dice.below(4)], 0.12);
+    const Rgb paving = random_paving();
     const double k = dice.uni(0.8, 1.25);
     sc.parking_albedo = paved_bay ? paving : sc.road_albedo * k;
     const bool asphalt_drive = dice.chance(0.5);
-    const Rgb drive_paving = jitter(dice, pavings[dice.below(4)], 0.12);
+    const Rgb drive_paving = random_paving();
     const double kd = dice.uni(0.9, 1.2);
     sc.driveway_albedo = asphalt_drive ? sc.road_albedo * kd : drive_paving;
   }
