@@ -3,9 +3,14 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include <algorithm>
+#include <array>
+#include <climits>
+#include <cstdio>
 #include <filesystem>
 #include <regex>
 #include <stdexcept>
+
+#include "nn/atomic_file.h"
 
 namespace roadfuse::data {
 
@@ -48,6 +53,25 @@ cv::Mat read_color_or_throw(const std::string& path, const char* what) {
     throw std::runtime_error(path + ": " + what + ": expected 8-bit colour, got OpenCV type " +
                              std::to_string(image.type()));
   return image;
+}
+
+// KITTI's gt_image_2 files are PNG. imdecode would try every codec OpenCV has on anything else
+// (DICOM, TIFF, ...), so a JPEG or a truncated download named .png is refused by its first bytes.
+void require_png_signature(const std::string& path, const char* what, const std::string& bytes) {
+  static constexpr std::array<unsigned char, 8> kPng = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+  const std::size_t got = std::min(bytes.size(), kPng.size());
+  if (got == kPng.size() && std::equal(kPng.begin(), kPng.end(), bytes.begin(),
+                                       [](unsigned char a, char b) { return a == static_cast<unsigned char>(b); }))
+    return;
+  std::string hex;
+  for (std::size_t i = 0; i < got; ++i) {
+    char byte[4];
+    std::snprintf(byte, sizeof byte, "%s%02x", i ? " " : "", static_cast<unsigned char>(bytes[i]));
+    hex += byte;
+  }
+  throw std::runtime_error(path + ": " + what + ": not a PNG file (" +
+                           (got == 0 ? std::string("empty") : "starts with bytes " + hex) +
+                           "; KITTI's gt_image_2 is PNG, whose first bytes are 89 50 4e 47 0d 0a 1a 0a)");
 }
 
 }  // namespace
@@ -146,8 +170,23 @@ std::vector<std::string> list_frames(const std::string& root, const std::string&
 
 void read_road_gt(const std::string& path, cv::Mat& road, cv::Mat& valid) {
   const char* what = "road ground truth";
+  if (!fs::exists(path)) throw std::runtime_error(path + ": " + what + " not found");
+  // The file is read once: the signature check and the decoder see the same bytes.
+  const std::string bytes = nn::read_file(path);
+  require_png_signature(path, what, bytes);
+  if (bytes.size() > static_cast<std::size_t>(INT_MAX))
+    throw std::runtime_error(path + ": " + what + ": " + std::to_string(bytes.size()) +
+                             " bytes, too large for a road ground truth PNG");
   // Unchanged, not IMREAD_COLOR: a grey GT would otherwise become white, i.e. all road.
-  const cv::Mat bgr = decode_or_throw(path, what, cv::IMREAD_UNCHANGED);
+  cv::Mat bgr;
+  try {
+    bgr = cv::imdecode(cv::Mat(1, static_cast<int>(bytes.size()), CV_8U, const_cast<char*>(bytes.data())),
+                       cv::IMREAD_UNCHANGED);
+  } catch (const cv::Exception& e) {
+    throw std::runtime_error(path + ": cannot decode " + std::string(what) + ": " + e.what());
+  }
+  if (bgr.empty())
+    throw std::runtime_error(path + ": cannot decode " + std::string(what) + " (unreadable or corrupt image)");
   if (bgr.type() != CV_8UC3)
     throw std::runtime_error(path + ": " + what + ": expected an 8-bit 3-channel colour PNG "
                              "(KITTI road magenta, not-road red, don't-care black), got " +

@@ -272,6 +272,21 @@ TEST_CASE("data: ground truth must be 3-channel with KITTI's class colours only"
   REQUIRE(cv::imwrite(deep, cv::Mat(20, 30, CV_16UC3, cv::Scalar(65535, 0, 65535))));
   REQUIRE_THROWS_WITH(read_road_gt(deep, road, valid), Catch::Contains(deep) && Catch::Contains("16-bit"));
 
+  // Another format behind a .png name (here a JPEG and an empty file) is refused by its first bytes,
+  // before any decoder guesses at it.
+  const std::string jpeg = dir + "/jpeg_named.png";
+  {
+    std::vector<uchar> bytes;
+    REQUIRE(cv::imencode(".jpg", cv::Mat(20, 30, CV_8UC3, cv::Scalar(255, 0, 255)), bytes));
+    std::ofstream(jpeg, std::ios::binary).write(reinterpret_cast<const char*>(bytes.data()),
+                                                static_cast<std::streamsize>(bytes.size()));
+  }
+  REQUIRE_THROWS_WITH(read_road_gt(jpeg, road, valid), Catch::Contains(jpeg) && Catch::Contains("not a PNG") &&
+                                                           Catch::Contains("ff d8"));
+  const std::string empty = dir + "/empty.png";
+  std::ofstream(empty, std::ios::binary).close();
+  REQUIRE_THROWS_WITH(read_road_gt(empty, road, valid), Catch::Contains(empty) && Catch::Contains("empty"));
+
   // Road painted green (BGR 0,255,0) used to become don't care.
   cv::Mat gt(20, 30, CV_8UC3, cv::Scalar(0, 0, 255));
   gt(cv::Rect(0, 10, 30, 10)).setTo(cv::Scalar(255, 0, 255));
