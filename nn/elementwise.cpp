@@ -1,4 +1,5 @@
 // Elementwise ops and reductions. Forward assigns; backward adds into the inputs' gradients.
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
@@ -101,6 +102,114 @@ Tensor mul(const Tensor& a, const Tensor& b) {
     autograd::record(y, [a = a, b = b, y]() mutable {
       if (a.requires_grad()) grad_map(a) += out_grad(y).cwiseProduct(b.vec());
       if (b.requires_grad()) grad_map(b) += out_grad(y).cwiseProduct(a.vec());
+    });
+  }
+  return y;
+}
+
+Tensor mul_broadcast(const Tensor& x, const Tensor& s) {
+  if (!x.defined() || !s.defined() || x.rank() != 4 || s.rank() != 4)
+    throw std::invalid_argument("mul_broadcast: expected 4-D x and s, got " +
+                                (x.defined() ? shape_str(x.shape()) : "undefined") + " and " +
+                                (s.defined() ? shape_str(s.shape()) : "undefined"));
+  for (int d = 0; d < 4; ++d)
+    if (s.size(d) != 1 && s.size(d) != x.size(d))
+      throw std::invalid_argument("mul_broadcast: s " + shape_str(s.shape()) +
+                                  " does not broadcast to x " + shape_str(x.shape()) + " (dim " +
+                                  std::to_string(d) + " must be 1 or " + std::to_string(x.size(d)) +
+                                  ")");
+  const int64_t N = x.size(0), C = x.size(1), H = x.size(2), W = x.size(3);
+  // Strides of s over x's index space: 0 along a broadcast dim.
+  const int64_t sw = s.size(3) == 1 ? 0 : 1;
+  const int64_t sh = s.size(2) == 1 ? 0 : s.size(3);
+  const int64_t sc = s.size(1) == 1 ? 0 : s.size(2) * s.size(3);
+  const int64_t sn = s.size(0) == 1 ? 0 : s.size(1) * s.size(2) * s.size(3);
+  Tensor y = Tensor::empty(x.shape());
+  {
+    const float* xp = x.data();
+    const float* sp = s.data();
+    float* yp = y.data();
+    const int threads = threads_for(x.numel(), kParallelElements);
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
+    for (int64_t plane = 0; plane < N * C; ++plane) {
+      const int64_t n = plane / C, c = plane % C;
+      const float* xr = xp + plane * H * W;
+      float* yr = yp + plane * H * W;
+      const float* sr = sp + n * sn + c * sc;
+      for (int64_t h = 0; h < H; ++h)
+        for (int64_t w = 0; w < W; ++w) yr[h * W + w] = xr[h * W + w] * sr[h * sh + w * sw];
+    }
+  }
+  if (autograd::should_record({&x, &s})) {
+    autograd::record(y, [x = x, s = s, y, N, C, H, W, sn, sc, sh, sw]() mutable {
+      const float* gy = y.grad();
+      const int threads = threads_for(x.numel(), kParallelElements);
+      if (x.requires_grad()) {
+        const float* sp = s.data();
+        float* gx = x.grad();
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
+        for (int64_t plane = 0; plane < N * C; ++plane) {
+          const int64_t n = plane / C, c = plane % C;
+          const float* sr = sp + n * sn + c * sc;
+          for (int64_t h = 0; h < H; ++h)
+            for (int64_t w = 0; w < W; ++w)
+              gx[plane * H * W + h * W + w] += gy[plane * H * W + h * W + w] * sr[h * sh + w * sw];
+        }
+      }
+      if (s.requires_grad()) {
+        // Each image's entries of ds are summed by one thread, over c, h, w in order; an s shared
+        // by all images (sn == 0) is summed serially.
+        const float* xp = x.data();
+        float* gs = s.grad();
+        const int image_threads = sn == 0 ? 1 : threads;
+#pragma omp parallel for schedule(static) num_threads(image_threads) if (image_threads > 1)
+        for (int64_t n = 0; n < N; ++n)
+          for (int64_t c = 0; c < C; ++c) {
+            const int64_t plane = n * C + c;
+            float* gr = gs + n * sn + c * sc;
+            for (int64_t h = 0; h < H; ++h)
+              for (int64_t w = 0; w < W; ++w)
+                gr[h * sh + w * sw] += gy[plane * H * W + h * W + w] * xp[plane * H * W + h * W + w];
+          }
+      }
+    });
+  }
+  return y;
+}
+
+Tensor softmax_channels(const Tensor& x) {
+  if (!x.defined() || x.rank() != 4)
+    throw std::invalid_argument("softmax_channels: expected a 4-D tensor, got " +
+                                (x.defined() ? shape_str(x.shape()) : "undefined"));
+  const int64_t N = x.size(0), C = x.size(1), HW = x.size(2) * x.size(3);
+  Tensor y = Tensor::empty(x.shape());
+  const float* xp = x.data();
+  float* yp = y.data();
+  for (int64_t n = 0; n < N; ++n) {
+    const float* xi = xp + n * C * HW;
+    float* yi = yp + n * C * HW;
+    for (int64_t p = 0; p < HW; ++p) {
+      float top = xi[p];
+      for (int64_t c = 1; c < C; ++c) top = std::max(top, xi[c * HW + p]);
+      float total = 0.0f;
+      for (int64_t c = 0; c < C; ++c) total += (yi[c * HW + p] = std::exp(xi[c * HW + p] - top));
+      for (int64_t c = 0; c < C; ++c) yi[c * HW + p] /= total;
+    }
+  }
+  if (autograd::should_record({&x})) {
+    autograd::record(y, [x = x, y, N, C, HW]() mutable {
+      // dx_c = y_c * (g_c - sum_k g_k y_k)
+      const float* yv = y.data();
+      const float* gy = y.grad();
+      float* gx = x.grad();
+      for (int64_t n = 0; n < N; ++n)
+        for (int64_t p = 0; p < HW; ++p) {
+          const int64_t at = n * C * HW + p;
+          float inner = 0.0f;
+          for (int64_t c = 0; c < C; ++c) inner += gy[at + c * HW] * yv[at + c * HW];
+          for (int64_t c = 0; c < C; ++c)
+            gx[at + c * HW] += yv[at + c * HW] * (gy[at + c * HW] - inner);
+        }
     });
   }
   return y;

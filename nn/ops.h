@@ -65,6 +65,9 @@ class ShapesOnlyGuard {
 };
 // stride 0 means stride = kernel. Floor mode, no padding. Remembers the argmax for backward.
 Tensor max_pool2d(const Tensor& input, int kernel, int stride = 0);
+// [N, C, H, W] -> [N, C, 1, 1], the mean of each plane (torch.nn.AdaptiveAvgPool2d(1)); summed in
+// double, in one fixed order.
+Tensor global_avg_pool2d(const Tensor& input);
 
 // --- elementwise (nn/elementwise.cpp) ---
 Tensor relu(const Tensor& x);
@@ -73,6 +76,13 @@ Tensor sigmoid(const Tensor& x);
 Tensor tanh(const Tensor& x);
 Tensor add(const Tensor& a, const Tensor& b);  // same shape
 Tensor mul(const Tensor& a, const Tensor& b);  // same shape
+// x * s for a 4-D x and a 4-D s whose every dim is x's or 1, broadcast as PyTorch's `x * s`:
+// [N, C, 1, 1] scales channels (squeeze-and-excitation), [N, 1, H, W] weights pixels (a spatial
+// gate). The gradient of s sums over its broadcast dims in a fixed order (thread-count free).
+Tensor mul_broadcast(const Tensor& x, const Tensor& s);
+// Softmax over dim 1 of a 4-D tensor (torch.softmax(x, dim=1)): at every (n, h, w) the C values
+// become exp(x - max) / sum. Across the streams of a fusion gate, one logit map per stream.
+Tensor softmax_channels(const Tensor& x);
 Tensor scale(const Tensor& x, float factor);
 Tensor sum(const Tensor& x);   // scalar
 Tensor mean(const Tensor& x);  // scalar

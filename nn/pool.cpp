@@ -71,4 +71,33 @@ Tensor max_pool2d(const Tensor& input, int kernel, int stride) {
   return output;
 }
 
+Tensor global_avg_pool2d(const Tensor& input) {
+  if (!input.defined() || input.rank() != 4 || input.size(2) * input.size(3) == 0)
+    throw std::invalid_argument("global_avg_pool2d: input must be 4-D NCHW with H, W > 0, got " +
+                                (input.defined() ? shape_str(input.shape()) : "undefined"));
+  const int64_t planes = input.size(0) * input.size(1), HW = input.size(2) * input.size(3);
+  Tensor output = Tensor::empty({input.size(0), input.size(1), 1, 1});
+  const float* in = input.data();
+  float* out = output.data();
+  const int threads = threads_for(planes * HW, kParallelElements);
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
+  for (int64_t plane = 0; plane < planes; ++plane) {
+    double total = 0.0;
+    for (int64_t p = 0; p < HW; ++p) total += in[plane * HW + p];
+    out[plane] = static_cast<float>(total / static_cast<double>(HW));
+  }
+  if (autograd::should_record({&input})) {
+    autograd::record(output, [input = input, output, planes, HW]() mutable {
+      const float* dy = output.grad();
+      float* dx = input.grad();
+      const float inv = 1.0f / static_cast<float>(HW);
+      const int grad_threads = threads_for(planes * HW, kParallelElements);
+#pragma omp parallel for schedule(static) num_threads(grad_threads) if (grad_threads > 1)
+      for (int64_t plane = 0; plane < planes; ++plane)
+        for (int64_t p = 0; p < HW; ++p) dx[plane * HW + p] += dy[plane] * inv;
+    });
+  }
+  return output;
+}
+
 }  // namespace roadfuse::nn

@@ -4,6 +4,7 @@
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "nn/autograd.h"
@@ -248,6 +249,54 @@ TEST_CASE("nn: max_pool2d values and argmax routing", "[nn][pool]") {
   sum(max_pool2d(z, 2, 1)).backward();
   CHECK(z.grad_tensor().to_vector() == std::vector<float>{0, 2, 0, 0, 0, 0});
   CHECK_THROWS_WITH(max_pool2d(Tensor::zeros({1, 1, 1, 4}), 2), Catch::Contains("smaller"));
+}
+
+TEST_CASE("nn: attention ops by hand: global_avg_pool2d, mul_broadcast, softmax_channels", "[nn][attention]") {
+  Tensor x = Tensor::from_vector({1, 2, 1, 3}, {1, 2, 6,  //
+                                                -3, 0, 0});
+  CHECK(global_avg_pool2d(x).to_vector() == std::vector<float>{3, -1});
+  CHECK(global_avg_pool2d(x).shape() == Shape{1, 2, 1, 1});
+  // Channel scale [1, 2, 1, 1] and pixel weight [1, 1, 1, 3].
+  CHECK(mul_broadcast(x, Tensor::from_vector({1, 2, 1, 1}, {2, -1})).to_vector() ==
+        std::vector<float>{2, 4, 12, 3, 0, 0});
+  CHECK(mul_broadcast(x, Tensor::from_vector({1, 1, 1, 3}, {1, 0, 0.5f})).to_vector() ==
+        std::vector<float>{1, 0, 3, -3, 0, 0});
+  CHECK_THROWS_WITH(mul_broadcast(x, Tensor::zeros({1, 3, 1, 1})), Catch::Contains("dim 1 must be 1 or 2"));
+  // Softmax across the 2 channels at each pixel: equal logits give 1/2 each; sums are 1.
+  const std::vector<float> p = softmax_channels(x).to_vector();
+  CHECK(p[1] == Approx(1 / (1 + std::exp(-2.0f))));
+  CHECK(p[4] == Approx(std::exp(-2.0f) / (1 + std::exp(-2.0f))));
+  CHECK(p[2] + p[5] == Approx(1.0f));
+  // Large logits do not overflow (the max is subtracted first).
+  const std::vector<float> big = softmax_channels(Tensor::from_vector({1, 2, 1, 1}, {1000, 999})).to_vector();
+  CHECK(big[0] == Approx(1 / (1 + std::exp(-1.0f))));
+  CHECK(std::isfinite(big[1]));
+}
+
+TEST_CASE("nn: attention ops give the same values and gradients at 1 and 2 threads", "[nn][attention]") {
+  Rng rng(77);
+  Tensor x = Tensor::empty({4, 16, 32, 40});
+  Tensor s = Tensor::empty({4, 1, 32, 40});
+  for (int64_t i = 0; i < x.numel(); ++i) x.data()[i] = rng.uniform(-1.0f, 1.0f);
+  for (int64_t i = 0; i < s.numel(); ++i) s.data()[i] = rng.uniform(-1.0f, 1.0f);
+  // A spatial gate from a softmax over two logit maps, then a channel scale from the pooled map:
+  // every op's forward and backward at a size that runs them multi-threaded.
+  auto run = [&](int threads) {
+    set_num_threads(threads);
+    Tensor xa = x.clone().set_requires_grad(true), sa = s.clone().set_requires_grad(true);
+    Tensor weights = softmax_channels(concat({sa, scale(sa, -1.0f)}, 1));
+    Tensor gated = mul_broadcast(xa, slice_channels(weights, 0, 1));
+    Tensor y = mul_broadcast(gated, global_avg_pool2d(xa));
+    sum(y).backward();
+    return std::make_tuple(y.to_vector(), xa.grad_tensor().to_vector(), sa.grad_tensor().to_vector());
+  };
+  const int before = num_threads();
+  const auto one = run(1);
+  const auto two = run(2);
+  set_num_threads(before);
+  CHECK(std::get<0>(one) == std::get<0>(two));
+  CHECK(std::get<1>(one) == std::get<1>(two));
+  CHECK(std::get<2>(one) == std::get<2>(two));
 }
 
 TEST_CASE("nn: pad2d and crop2d values", "[nn][shape]") {
