@@ -11,6 +11,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "data/frame.h"
 #include "nn/rng.h"
@@ -38,6 +39,11 @@ struct AugmentOptions {
   double elastic_sigma = 4.0;
   double brightness = 0.2;  // beta in +-brightness
   double contrast = 0.2;    // alpha in 1 +- contrast
+  // Robust training (data/corruptions.h corrupt_planes_online): applied to each training sample
+  // as it is read, after the cache, in every mode; not part of the cache key.
+  std::vector<std::string> corruptions;  // names with on_planes; one drawn per corrupted sample
+  double corruption_probability = 0.5;   // share of samples corrupted (when corruptions is set)
+  double modality_dropout = 0.0;         // probability of zeroing one whole input of a sample
 };
 
 // Which transforms one sample gets, in the order they are applied: mirror, elastic, colour.

@@ -156,4 +156,39 @@ void write_png_atomic(const std::string& path, const cv::Mat& image) {
                                                buffer.size()));
 }
 
+cv::Mat gate_picture(const cv::Mat& image, const std::vector<cv::Mat>& weights,
+                     const std::vector<std::string>& names) {
+  if (image.empty() || image.type() != CV_8UC3)
+    throw std::invalid_argument("gate_picture: expected a CV_8UC3 camera image");
+  if (weights.empty() || weights.size() != names.size())
+    throw std::invalid_argument("gate_picture: expected one name per weight map, got " +
+                                std::to_string(weights.size()) + " maps and " +
+                                std::to_string(names.size()) + " names");
+  cv::Mat grey, grey_bgr;
+  cv::cvtColor(image, grey, cv::COLOR_BGR2GRAY);
+  cv::cvtColor(grey, grey_bgr, cv::COLOR_GRAY2BGR);
+  std::vector<cv::Mat> panels;
+  for (std::size_t s = 0; s < weights.size(); ++s) {
+    if (weights[s].empty() || weights[s].type() != CV_32F)
+      throw std::invalid_argument("gate_picture: weight map of \"" + names[s] + "\" must be CV_32F");
+    cv::Mat full, bytes, heat, panel;
+    cv::resize(weights[s], full, image.size(), 0, 0, cv::INTER_LINEAR);
+    full = cv::min(cv::max(full, 0.0), 1.0);
+    full.convertTo(bytes, CV_8U, 255.0);
+    cv::applyColorMap(bytes, heat, cv::COLORMAP_JET);
+    cv::addWeighted(grey_bgr, 0.45, heat, 0.55, 0.0, panel);
+    char label[160];
+    std::snprintf(label, sizeof label, "weight of %s (mean %.2f; blue 0, red 1)", names[s].c_str(),
+                  cv::mean(full)[0]);
+    const cv::Point at(8, 22);
+    cv::putText(panel, label, at, cv::FONT_HERSHEY_SIMPLEX, 0.6, cv::Scalar(0, 0, 0), 3, cv::LINE_AA);
+    cv::putText(panel, label, at, cv::FONT_HERSHEY_SIMPLEX, 0.6, cv::Scalar(255, 255, 255), 1,
+                cv::LINE_AA);
+    panels.push_back(panel);
+  }
+  cv::Mat out;
+  cv::vconcat(panels, out);
+  return out;
+}
+
 }  // namespace roadfuse::eval

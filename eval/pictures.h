@@ -32,6 +32,14 @@ cv::Mat pr_curve_image(const std::vector<PrSeries>& series, const std::string& t
 // One series per category of an evaluator (KITTI order, "all" last).
 std::vector<PrSeries> pr_series_by_category(const RoadEvaluator& evaluator);
 
+// The spatial gate of an attention-fusion model on one frame (which sensor the model trusts
+// where): one panel per stream, stacked top to bottom, each the stream's weight (0..1, CV_32F at
+// any size, resized to the image) as a heat map (OpenCV's "jet": blue 0, red 1) blended over
+// the grey camera image, with the stream's name and its mean weight written on it.
+// image: CV_8UC3 BGR; weights[s] and names[s] per stream. Returns CV_8UC3 BGR.
+cv::Mat gate_picture(const cv::Mat& image, const std::vector<cv::Mat>& weights,
+                     const std::vector<std::string>& names);
+
 // PNG through a temp file and a rename (nn::write_file_atomic); throws naming the path.
 void write_png_atomic(const std::string& path, const cv::Mat& image);
 

@@ -16,7 +16,8 @@ std::string quoted_list(const std::vector<std::string>& items) {
 }
 
 bool multi_stream(const std::string& topology) {
-  return topology == "late" || topology == "cross" || topology == "cross_add";
+  return topology == "late" || topology == "cross" || topology == "cross_add" ||
+         topology == "attention";
 }
 
 bool routed(const std::string& topology) { return topology == "cross" || topology == "cross_add"; }
@@ -24,7 +25,8 @@ bool routed(const std::string& topology) { return topology == "cross" || topolog
 }  // namespace
 
 const std::vector<std::string>& topology_names() {
-  static const std::vector<std::string> names = {"single", "early", "late", "cross", "cross_add"};
+  static const std::vector<std::string> names = {"single", "early", "late", "cross", "cross_add",
+                                                    "attention"};
   return names;
 }
 
@@ -68,6 +70,13 @@ void check_model_options(const ModelOptions& o) {
       if (routing[i] < 0 || routing[i] >= n)
         fail("model.skip_routing[" + std::to_string(i) + "]: stream index must be in [0, " +
              std::to_string(n - 1) + "], got " + std::to_string(routing[i]));
+  }
+  if (topology == "attention") {
+    if (!o.attention.channel && !o.attention.spatial)
+      fail("model.attention: \"channel\" and \"spatial\" are both false; the attention topology "
+           "needs at least one gate (or use \"late\" for ungated streams)");
+    if (o.attention.reduction < 1)
+      fail("model.attention.reduction: expected >= 1, got " + std::to_string(o.attention.reduction));
   }
   if (o.depth < 1 || o.base < 1)
     fail("model.depth/model.base: expected positive values, got " + std::to_string(o.depth) + " and " +
@@ -127,18 +136,30 @@ FusionModel::FusionModel(const ModelOptions& options) : options_(options), dropo
   // Dropout masks get their own stream, so enabling dropout never changes the initial weights.
   dropout_rng_.seed_with(seed ^ 0x9E3779B97F4A7C15ull);
 
+  const bool attention = plan_.topology == "attention";
   stream_dict_ = register_module("streams", std::make_shared<ModuleDict<UNetStream>>());
+  StreamOptions stream;
   for (const auto& sp : plan_.streams) {
-    StreamOptions stream;
     stream.in_channels = sp.channel_end - sp.channel_begin;
     stream.depth = depth_;
     stream.base = options_.base;
     stream.batch_norm = options_.batch_norm;
     stream.dropout = static_cast<float>(options_.dropout);
+    stream.decoder = !attention;
     // Every stream has the same widths, so a routed or added skip has the own skip's channels.
     streams_.push_back(stream_dict_->add(sp.name, std::make_shared<UNetStream>(stream, init_rng)));
   }
-  const int head_in = static_cast<int>(streams_.size()) * streams_.front()->width(0);
+  int head_in = static_cast<int>(streams_.size()) * streams_.front()->width(0);
+  if (attention) {
+    std::vector<std::string> names;
+    for (const auto& sp : plan_.streams) names.push_back(sp.name);
+    std::vector<int> widths;
+    for (int level = 0; level <= depth_; ++level) widths.push_back(streams_.front()->width(level));
+    attention_ = register_module(
+        "attention", std::make_shared<AttentionGates>(names, widths, options_.attention, init_rng));
+    decoder_ = register_module("dec", make_decoder(stream, init_rng));
+    head_in = streams_.front()->width(0);
+  }
   head_ = register_module("head", std::make_shared<nn::Conv2d>(head_in, 1, 1, init_rng));
 }
 
@@ -213,7 +234,32 @@ nn::Tensor FusionModel::run(const nn::Tensor& input, const nn::ForwardScope& sco
   }
 
   std::vector<nn::Tensor> last_maps;
-  for (std::size_t s = 0; s < n; ++s) {
+  if (attention_) {
+    // The gates fuse the streams' skips and bottlenecks; one shared decoder reads the fused maps.
+    const nn::ForwardScope gates = scope.child("attention");
+    std::vector<nn::Tensor> fused_skips;
+    for (int level = 0; level < depth_; ++level) {
+      std::vector<nn::Tensor> maps;
+      for (std::size_t s = 0; s < n; ++s) maps.push_back(encoded[s].skips[level]);
+      fused_skips.push_back(
+          (*attention_->enc)[level].forward(maps, gates.child("enc").child(level)).map);
+    }
+    std::vector<nn::Tensor> bottlenecks;
+    for (std::size_t s = 0; s < n; ++s) bottlenecks.push_back(encoded[s].bottleneck);
+    nn::Tensor h = attention_->bottleneck->forward(bottlenecks, gates.child("bottleneck")).map;
+    const nn::ForwardScope dec = scope.child("dec");
+    for (int block = 0; block < depth_; ++block) {
+      const int level = depth_ - 1 - block;
+      ConvBlock& decoder_block = (*decoder_)[block];
+      const nn::ForwardScope at = dec.child(block);
+      nn::Tensor upsampled = decoder_block.upsample(h, at);
+      std::string from;
+      if (at) from = "attention.enc." + std::to_string(level);
+      h = decode_block(decoder_block, upsampled, fused_skips[level], at, from);
+    }
+    last_maps.push_back(h);
+  }
+  for (std::size_t s = 0; s < n && !attention_; ++s) {
     const StreamPlan& sp = plan_.streams[s];
     const nn::ForwardScope at = streams.child(sp.name);
     const auto& own = encoded[s].skips;
@@ -239,8 +285,8 @@ nn::Tensor FusionModel::run(const nn::Tensor& input, const nn::ForwardScope& sco
     }
     last_maps.push_back(h);
   }
-  nn::Tensor fused = n == 1 ? last_maps.front() : nn::concat(last_maps, 1);
-  if (n > 1) scope.op("fuse", "Concat", fused, "last decoder maps");
+  nn::Tensor fused = last_maps.size() == 1 ? last_maps.front() : nn::concat(last_maps, 1);
+  if (last_maps.size() > 1) scope.op("fuse", "Concat", fused, "last decoder maps");
   nn::Tensor logits = head_->forward(fused);
   scope.conv("head", *head_, logits);
   if (padded) {

@@ -1,5 +1,5 @@
 #pragma once
-// FusionModel: every topology (single, early, late, cross, cross_add) from one builder.
+// FusionModel: every topology (single, early, late, cross, cross_add, attention) from one builder.
 //
 // A topology is a FusionPlan, a description rather than a class:
 //   - which streams exist and which input channels each reads;
@@ -8,7 +8,9 @@
 //     (concatenated as is, or added to the stream's own skip first: cross_add);
 //   - the fusion point of the outputs: the last decoder maps of all streams are concatenated
 //     and a 1x1 conv ("head") maps them to one logit.
-// Early fusion is one stream over all input channels (fusion at the input).
+// Early fusion is one stream over all input channels (fusion at the input). Attention fusion
+// (fusion/attention.h) has one encoder per input, fuses them by learned gates at every skip
+// level and the bottleneck, and decodes the fused maps with one shared decoder ("dec").
 //
 // Inputs whose H or W is not divisible by 2^depth are padded at the bottom/right (model.padding:
 // zeros, replicate or reflect) before the streams and the logits are cropped back, so a
@@ -18,6 +20,7 @@
 #include <string>
 #include <vector>
 
+#include "fusion/attention.h"
 #include "fusion/unet.h"
 #include "nn/module.h"
 #include "nn/observer.h"
@@ -41,10 +44,11 @@ struct ModelOptions {
   double dropout = 0.0;                       // at the bottleneck
   nn::PadMode padding = nn::PadMode::Replicate;  // of the input up to a multiple of 2^depth
   std::vector<int> skip_routing;  // cross/cross_add: skip source of each stream; [] = s -> s+1 mod N
+  AttentionOptions attention;     // model.attention, for the "attention" topology
   uint64_t seed = 0;              // train.seed: initialises the weights (and the dropout stream)
 };
 
-// "single", "early", "late", "cross", "cross_add".
+// "single", "early", "late", "cross", "cross_add", "attention".
 const std::vector<std::string>& topology_names();
 // model.padding: "zeros", "replicate", "reflect" and the mode each names (throws on another).
 const std::vector<std::string>& padding_names();
@@ -86,12 +90,15 @@ class FusionModel : public nn::Module {
   // The same forward (same values), reporting every layer it runs, in order, to `observer`
   // (nn/observer.h; fusion/summary.h builds the model summary from it): "input", "pad",
   // "streams.<name>.input" (the channel slice), the layers of each stream (fusion/unet.h) with
-  // "streams.<name>.dec.<i>.skip_add" for cross_add, "fuse", "head" and "crop"; and the outputs
+  // "streams.<name>.dec.<i>.skip_add" for cross_add, "attention.enc.<i>...", "dec.<i>..." for
+  // attention, "fuse", "head" and "crop"; and the outputs
   // of the blocks, the maps forward_trace keeps.
   nn::Tensor forward(const nn::Tensor& input, nn::ForwardObserver& observer);
 
   // The forward pass keeping the intermediate maps, keyed "streams.<name>.enc.<i>",
-  // "streams.<name>.bottleneck", "streams.<name>.dec.<i>" (at the padded size) and "logits".
+  // "streams.<name>.bottleneck", "streams.<name>.dec.<i>" (at the padded size) and "logits";
+  // for attention also "attention.enc.<i>" and "attention.bottleneck" (the fused maps),
+  // "attention.enc.<i>.weights" (the spatial gate, [N, streams, H, W]) and "dec.<i>".
   struct Trace {
     nn::Tensor logits;
     std::map<std::string, nn::Tensor> activations;
@@ -107,6 +114,8 @@ class FusionModel : public nn::Module {
   std::pair<int64_t, int64_t> padded_size(int64_t height, int64_t width) const;
 
   const std::vector<std::shared_ptr<UNetStream>>& streams() const { return streams_; }
+  // The gates and the shared decoder of the attention topology (null otherwise).
+  const AttentionGates* attention() const { return attention_.get(); }
   const nn::Conv2d& head() const { return *head_; }
   const ModelOptions& options() const { return options_; }
   // The dropout stream (checkpointed so a resumed run draws the same masks).
@@ -124,6 +133,8 @@ class FusionModel : public nn::Module {
   nn::PadMode padding_ = nn::PadMode::Replicate;
   std::shared_ptr<ModuleDict<UNetStream>> stream_dict_;
   std::vector<std::shared_ptr<UNetStream>> streams_;
+  std::shared_ptr<AttentionGates> attention_;         // attention topology only
+  std::shared_ptr<ModuleList<ConvBlock>> decoder_;   // attention topology only: the shared "dec"
   std::shared_ptr<nn::Conv2d> head_;
   nn::Rng dropout_rng_;
 };

@@ -73,15 +73,31 @@ UNetStream::UNetStream(const StreamOptions& options, nn::Rng& rng) : options_(op
   }
   bottleneck_ = register_module(
       "bottleneck", std::make_shared<ConvBlock>(in, width(depth), options.batch_norm, rng));
-  dec_ = register_module("dec", std::make_shared<ModuleList<ConvBlock>>());
+  if (options.decoder) dec_ = register_module("dec", make_decoder(options, rng));
+}
+
+std::shared_ptr<ModuleList<ConvBlock>> make_decoder(const StreamOptions& options, nn::Rng& rng) {
+  auto dec = std::make_shared<ModuleList<ConvBlock>>();
+  auto width = [&](int level) { return options.base << level; };
+  const int depth = options.depth;
   int below = width(depth);
   for (int block = 0; block < depth; ++block) {
     int level = depth - 1 - block;
     int skip = options.skip_channels.empty() ? width(level) : options.skip_channels[block];
-    dec_->add(std::make_shared<ConvBlock>(width(level) + skip, width(level), options.batch_norm,
-                                          rng, below));
+    dec->add(std::make_shared<ConvBlock>(width(level) + skip, width(level), options.batch_norm,
+                                         rng, below));
     below = width(level);
   }
+  return dec;
+}
+
+nn::Tensor decode_block(ConvBlock& block, const nn::Tensor& upsampled, const nn::Tensor& skip,
+                        const nn::ForwardScope& scope, std::string_view skip_from) {
+  nn::Tensor merged = nn::concat({upsampled, skip}, 1);
+  if (scope) scope.op("concat", "Concat", merged, "skip: " + std::string(skip_from));
+  nn::Tensor h = block.forward(merged, scope);
+  scope.output(h);
+  return h;
 }
 
 UNetStream::Encoded UNetStream::encode(const nn::Tensor& x, nn::Rng& dropout_rng,
@@ -110,17 +126,14 @@ UNetStream::Encoded UNetStream::encode(const nn::Tensor& x, nn::Rng& dropout_rng
 
 nn::Tensor UNetStream::upsample(int block, const nn::Tensor& below,
                                 const nn::ForwardScope& scope) {
+  if (!dec_) throw std::logic_error("UNetStream::upsample on an encoder-only stream");
   return (*dec_)[block].upsample(below, scope.child("dec").child(block));
 }
 
 nn::Tensor UNetStream::decode(int block, const nn::Tensor& upsampled, const nn::Tensor& skip,
                               const nn::ForwardScope& scope, std::string_view skip_from) {
-  const nn::ForwardScope at = scope.child("dec").child(block);
-  nn::Tensor merged = nn::concat({upsampled, skip}, 1);
-  if (at) at.op("concat", "Concat", merged, "skip: " + std::string(skip_from));
-  nn::Tensor h = (*dec_)[block].forward(merged, at);
-  at.output(h);
-  return h;
+  if (!dec_) throw std::logic_error("UNetStream::decode on an encoder-only stream");
+  return decode_block((*dec_)[block], upsampled, skip, scope.child("dec").child(block), skip_from);
 }
 
 }  // namespace roadfuse::fusion

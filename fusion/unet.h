@@ -78,7 +78,18 @@ struct StreamOptions {
   // Channels of the skip each decoder block concatenates, by decoder index; empty means the
   // usual U-Net (the width of the matching encoder block).
   std::vector<int> skip_channels;
+  // false: an encoder only (enc + bottleneck), for a model whose decoder is shared by the
+  // streams (attention fusion); upsample() and decode() then throw.
+  bool decoder = true;
 };
+
+// The decoder blocks of a stream with `options` (dec.0 deepest), the widths of the class comment.
+std::shared_ptr<ModuleList<ConvBlock>> make_decoder(const StreamOptions& options, nn::Rng& rng);
+// Decoder block `block` on an upsampled map: concatenates [upsampled, skip] along channels and
+// runs the two convs. `scope` is the block's ("streams.rgb.dec.0"); `skip_from` the observer's
+// note on the skip's origin.
+nn::Tensor decode_block(ConvBlock& block, const nn::Tensor& upsampled, const nn::Tensor& skip,
+                        const nn::ForwardScope& scope = {}, std::string_view skip_from = {});
 
 class UNetStream : public nn::Module {
  public:
@@ -105,6 +116,7 @@ class UNetStream : public nn::Module {
 
   ModuleList<ConvBlock>& encoder() { return *enc_; }
   ConvBlock& bottleneck() { return *bottleneck_; }
+  bool has_decoder() const { return dec_ != nullptr; }
   ModuleList<ConvBlock>& decoder() { return *dec_; }
   const ModuleList<ConvBlock>& encoder() const { return *enc_; }
   const ConvBlock& bottleneck() const { return *bottleneck_; }

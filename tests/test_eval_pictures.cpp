@@ -74,3 +74,22 @@ TEST_CASE("eval: PR curve picture and atomic PNG writing", "[eval][pictures]") {
                     Catch::Contains("missing"));
   fs::remove_all(dir);
 }
+
+TEST_CASE("eval: the gate picture stacks one heat-map panel per stream", "[eval][pictures][attention]") {
+  const cv::Mat image(40, 60, CV_8UC3, cv::Scalar(128, 128, 128));
+  // rgb trusted on the left half, adi on the right (weights at a quarter of the size).
+  cv::Mat rgb(10, 15, CV_32F, cv::Scalar(0.0f));
+  rgb(cv::Rect(0, 0, 7, 10)).setTo(1.0f);
+  const cv::Mat adi = 1.0f - rgb;
+  const cv::Mat picture = gate_picture(image, {rgb, adi}, {"rgb", "adi"});
+  REQUIRE(picture.type() == CV_8UC3);
+  REQUIRE(picture.size() == cv::Size(60, 80));
+  // jet: weight 1 is red (high R, low B), weight 0 blue; the label sits in the top rows.
+  auto bgr = [&](int y, int x) { return picture.at<cv::Vec3b>(y, x); };
+  CHECK(bgr(35, 5)[2] > bgr(35, 5)[0] + 40);    // rgb panel, left: red
+  CHECK(bgr(35, 55)[0] > bgr(35, 55)[2] + 40);  // rgb panel, right: blue
+  CHECK(bgr(75, 55)[2] > bgr(75, 55)[0] + 40);  // adi panel, right: red
+  CHECK(bgr(75, 5)[0] > bgr(75, 5)[2] + 40);    // adi panel, left: blue
+  CHECK_THROWS_WITH(gate_picture(image, {rgb}, {"rgb", "adi"}), Catch::Contains("one name per weight map"));
+  CHECK_THROWS_WITH(gate_picture(image, {cv::Mat(10, 15, CV_8U)}, {"rgb"}), Catch::Contains("CV_32F"));
+}

@@ -13,6 +13,7 @@
 #include "nn/ops.h"
 #include "nn/rng.h"
 #include "nn/threads.h"
+#include "tests/gradcheck.h"
 
 using namespace roadfuse;
 using namespace roadfuse::fusion;
@@ -65,6 +66,14 @@ nn::Tensor perturb_channels(const nn::Tensor& x, int64_t begin, int64_t end) {
   return y;
 }
 
+// The shape of one state_dict entry, which must exist once.
+template <class StateDict>
+nn::Shape shape_of(const StateDict& state, const std::string& name) {
+  INFO(name);
+  REQUIRE(state.count(name) == 1);
+  return state.at(name).shape();
+}
+
 const std::vector<std::pair<std::string, std::vector<std::string>>> kTopologies = {
     {"single", {"rgb"}},
     {"early", {"rgb", "adi"}},
@@ -72,6 +81,8 @@ const std::vector<std::pair<std::string, std::vector<std::string>>> kTopologies 
     {"cross", {"rgb", "adi"}},
     {"cross", {"rgb", "adi", "alt"}},
     {"cross_add", {"adi", "alt"}},
+    {"attention", {"rgb", "adi"}},
+    {"attention", {"rgb", "adi", "alt"}},
 };
 
 }  // namespace
@@ -131,11 +142,7 @@ TEST_CASE("fusion: input channels and stream names follow data.inputs", "[fusion
 TEST_CASE("fusion: parameters are named like a PyTorch module tree", "[fusion][model]") {
   FusionModel model(make_config("cross", {"rgb", "adi"}, 8, 4, true));
   auto state = model.state_dict();
-  auto shape = [&](const std::string& name) {
-    INFO(name);
-    REQUIRE(state.count(name) == 1);
-    return state.at(name).shape();
-  };
+  auto shape = [&](const std::string& name) { return shape_of(state, name); };
   CHECK(shape("streams.rgb.enc.0.conv1.weight") == nn::Shape{8, 3, 3, 3});
   CHECK(shape("streams.adi.enc.0.conv1.weight") == nn::Shape{8, 1, 3, 3});
   CHECK(shape("streams.rgb.enc.0.bn1.weight") == nn::Shape{8});
@@ -251,8 +258,9 @@ TEST_CASE("fusion: gradients reach every parameter of every stream", "[fusion][m
   for (bool batch_norm : {false, true}) {
     for (const auto& [topology, inputs] : kTopologies) {
       INFO(topology << (batch_norm ? " with batch norm" : ""));
-      // Narrow streams (base 2) can start with every ReLU of a layer dead; base 8 does not.
-      ModelOptions c = make_config(topology, inputs, 8, 3, batch_norm);
+      // Narrow streams (base 2) can start with every ReLU of a layer dead; base 8 does not. The
+      // attention gates' squeeze-and-excitation has C/4 hidden units: base 16 gives 4 at level 0.
+      ModelOptions c = make_config(topology, inputs, topology == "attention" ? 16 : 8, 3, batch_norm);
       c.dropout = 0.2;
       FusionModel model(c);
       model.train();
@@ -355,4 +363,128 @@ TEST_CASE("fusion: the summary lists every layer and sums to the model", "[fusio
   CHECK(table.find("(run at 56x72)") != std::string::npos);
   CHECK(with_thousands(1941249) == "1,941,249");
   CHECK(with_thousands(12) == "12");
+}
+
+TEST_CASE("fusion: attention fusion has one encoder per input, gates per level, one decoder",
+          "[fusion][model][attention]") {
+  FusionModel model(make_config("attention", {"rgb", "adi"}, 8, 4, true));
+  auto state = model.state_dict();
+  auto shape = [&](const std::string& name) { return shape_of(state, name); };
+  CHECK(shape("streams.rgb.enc.0.conv1.weight") == nn::Shape{8, 3, 3, 3});
+  CHECK(shape("streams.adi.bottleneck.conv2.weight") == nn::Shape{128, 128, 3, 3});
+  // Channel attention C -> C/4 -> C, and a 1x1 spatial logit per stream, at every level.
+  CHECK(shape("attention.enc.0.rgb.channel.fc1.weight") == nn::Shape{2, 8, 1, 1});
+  CHECK(shape("attention.enc.0.rgb.channel.fc2.weight") == nn::Shape{8, 2, 1, 1});
+  CHECK(shape("attention.enc.3.adi.spatial.weight") == nn::Shape{1, 64, 1, 1});
+  CHECK(shape("attention.bottleneck.adi.channel.fc1.weight") == nn::Shape{32, 128, 1, 1});
+  CHECK(shape("attention.bottleneck.rgb.spatial.bias") == nn::Shape{1});
+  // One shared decoder reads the fused maps; the streams have none.
+  CHECK(shape("dec.0.up.weight") == nn::Shape{128, 64, 2, 2});
+  CHECK(shape("dec.3.conv2.weight") == nn::Shape{8, 8, 3, 3});
+  CHECK(shape("head.weight") == nn::Shape{1, 8, 1, 1});
+  for (const auto& [name, t] : state) {
+    INFO(name);
+    CHECK(name.find("streams.rgb.dec") == std::string::npos);
+  }
+  CHECK(model.named_parameters().back().first == "head.bias");
+
+  // Options: no channel attention, reduction; neither gate is an error naming the key.
+  ModelOptions spatial_only = make_config("attention", {"rgb", "adi"}, 8);
+  spatial_only.attention.channel = false;
+  FusionModel s(spatial_only);
+  CHECK(s.state_dict().count("attention.enc.0.rgb.channel.fc1.weight") == 0);
+  CHECK(s.state_dict().count("attention.enc.0.rgb.spatial.weight") == 1);
+  ModelOptions neither = spatial_only;
+  neither.attention.spatial = false;
+  CHECK_THROWS_WITH(FusionModel(neither), Catch::StartsWith("model.attention:"));
+  CHECK_THROWS_WITH(FusionModel(make_config("attention", {"rgb"})), Catch::Contains("at least two"));
+}
+
+TEST_CASE("fusion: the spatial gate weights are a softmax across the streams and steer the sum",
+          "[fusion][model][attention]") {
+  nn::NoGradGuard no_grad;
+  ModelOptions c = make_config("attention", {"rgb", "adi", "alt"}, 4, 2);
+  FusionModel model(c);
+  nn::Tensor x = random_input(2, 5, 16, 24, 3);
+  FusionModel::Trace trace = model.forward_trace(x);
+  REQUIRE(trace.activations.count("attention.enc.0.weights") == 1);
+  const nn::Tensor& w = trace.activations.at("attention.enc.0.weights");
+  REQUIRE(w.shape() == nn::Shape{2, 3, 16, 24});
+  const int64_t hw = 16 * 24;
+  for (int64_t n = 0; n < 2; ++n)
+    for (int64_t p = 0; p < hw; ++p) {
+      double total = 0;
+      for (int64_t s = 0; s < 3; ++s) {
+        const float v = w.data()[(n * 3 + s) * hw + p];
+        CHECK(v > 0.0f);
+        total += v;
+      }
+      CHECK(total == Approx(1.0).epsilon(1e-5));
+    }
+  CHECK(trace.activations.at("attention.enc.1.weights").shape() == nn::Shape{2, 3, 8, 12});
+  CHECK(trace.activations.at("attention.bottleneck.weights").shape() == nn::Shape{2, 3, 4, 6});
+  CHECK(trace.activations.count("dec.1") == 1);
+
+  // A gate that puts all weight on one stream makes the fused map that stream's (attended) map:
+  // a large bias on rgb's spatial logit at level 0.
+  auto* gates = const_cast<AttentionGates*>(model.attention());
+  REQUIRE(gates != nullptr);
+  auto state = model.state_dict();
+  state.at("attention.enc.0.rgb.spatial.bias").data()[0] = 80.0f;
+  FusionModel::Trace steered = model.forward_trace(x);
+  const nn::Tensor& ws = steered.activations.at("attention.enc.0.weights");
+  for (int64_t n = 0; n < 2; ++n)
+    for (int64_t p = 0; p < hw; ++p) CHECK(ws.data()[(n * 3 + 0) * hw + p] == Approx(1.0f));
+  // Changing only the adi input then leaves the fused level-0 map unchanged.
+  nn::Tensor other = perturb_channels(x, 3, 4);
+  FusionModel::Trace moved = model.forward_trace(other);
+  CHECK(max_abs_diff(moved.activations.at("attention.enc.0"), steered.activations.at("attention.enc.0")) <
+        1e-6);
+  CHECK(max_abs_diff(moved.logits, steered.logits) > 1e-6);  // deeper levels still see adi
+}
+
+TEST_CASE("fusion: the summary lists the attention gates and sums to the model",
+          "[fusion][summary][attention]") {
+  FusionModel model(make_config("attention", {"rgb", "adi"}, 4, 2, true));
+  Summary s = summarize(model, 20, 28);
+  CHECK(s.total_params == model.parameter_count());
+  bool fc1 = false, weights = false, decoder = false;
+  for (const auto& r : s.rows) {
+    if (r.name == "attention.enc.1.adi.channel.fc1") {
+      fc1 = true;
+      CHECK(r.params == 8 * 2 + 2);
+    }
+    if (r.name == "attention.bottleneck.weights") {
+      weights = true;
+      CHECK(r.type == "Softmax");
+      CHECK(r.output == nn::Shape{1, 2, 5, 7});
+    }
+    if (r.name == "dec.0.concat") {
+      decoder = true;
+      CHECK(r.note == "skip: attention.enc.1");
+    }
+  }
+  CHECK(fc1);
+  CHECK(weights);
+  CHECK(decoder);
+}
+
+TEST_CASE("fusion: gradcheck of one attention fusion point (both gates, two and three streams)",
+          "[fusion][attention][gradcheck]") {
+  for (int streams : {2, 3}) {
+    INFO(streams << " streams");
+    nn::Rng rng(21);
+    AttentionOptions options;
+    options.reduction = 2;
+    std::vector<std::string> names = {"rgb", "adi", "alt"};
+    names.resize(static_cast<std::size_t>(streams));
+    AttentionFusion fusion(names, 4, options, rng);
+    std::vector<nn::Tensor> maps;
+    for (int s = 0; s < streams; ++s)
+      maps.push_back(nn::testing::random_tensor({2, 4, 3, 5}, rng, 0.0f, 2.0f));  // post-ReLU maps
+    auto op = [&](const std::vector<nn::Tensor>& in) { return fusion.forward(in).map; };
+    const auto result = nn::testing::gradcheck(op, maps);
+    INFO(result.message);
+    CHECK(result.ok);
+  }
 }

@@ -11,6 +11,7 @@
 #include <stdexcept>
 #include <type_traits>
 
+#include "data/corruptions.h"
 #include "data/modality.h"
 #include "nn/atomic_file.h"
 
@@ -35,6 +36,7 @@ struct Field {
   Kind kind = Kind::Object;
   json default_value;
   std::vector<std::string> choices;  // allowed strings (String, StringArray elements)
+  std::string choice_noun = "modality";  // what a StringArray element is, in errors
   std::optional<double> min, max;    // inclusive bounds
   bool min_exclusive = false;
   bool max_exclusive = false;
@@ -120,6 +122,10 @@ const Field& schema() {
     Field inputs = bound(Kind::StringArray, AT(data.inputs));
     inputs.choices = data::modality_names();
 
+    Field corruptions = bound(Kind::StringArray, AT(data.augment.corruptions));
+    corruptions.choices = data::plane_corruption_names();
+    corruptions.choice_noun = "corruption (of those that act on cached planes)";
+
     Field routing = bound(Kind::IntArray, AT(model.skip_routing));
 
     Field betas;
@@ -161,6 +167,9 @@ const Field& schema() {
                         {"elastic_sigma", number_field(AT(data.augment.elastic_sigma), 0.0, {}, true)},
                         {"brightness", number_field(AT(data.augment.brightness), 0.0, 1.0)},
                         {"contrast", number_field(AT(data.augment.contrast), 0.0, 1.0, false, true)},
+                        {"corruptions", corruptions},
+                        {"corruption_probability", number_field(AT(data.augment.corruption_probability), 0.0, 1.0)},
+                        {"modality_dropout", number_field(AT(data.augment.modality_dropout), 0.0, 1.0)},
                     })},
         {"lidar", object({
                       {"adi_radius", int_field(AT(data.lidar.adi_radius), 1, 64)},
@@ -177,6 +186,11 @@ const Field& schema() {
         {"dropout", number_field(AT(model.dropout), 0.0, 1.0, false, true)},
         {"padding", padding},
         {"skip_routing", routing},
+        {"attention", object({
+                          {"channel", bool_field(AT(model.attention.channel))},
+                          {"spatial", bool_field(AT(model.attention.spatial))},
+                          {"reduction", int_field(AT(model.attention.reduction), 1, 1024)},
+                      })},
     });
     Field train = object({
         {"epochs", int_field(AT(train.epochs), 1)},
@@ -383,7 +397,7 @@ void check_value(const Field& field, const json& value, const std::string& path)
           throw std::runtime_error(item_path + ": expected a string, got " +
                                    describe_value(value[i]));
         std::string s = value[i].get<std::string>();
-        check_choice(field, s, item_path, "modality");
+        check_choice(field, s, item_path, field.choice_noun);
         if (!seen.insert(s).second)
           throw std::runtime_error(item_path + ": \"" + s + "\" is listed twice");
       }

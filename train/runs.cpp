@@ -7,6 +7,7 @@
 #include <map>
 
 #include "data/cache.h"
+#include "data/corruptions.h"
 #include "data/hash.h"
 #include "eval/report.h"
 #include "fusion/summary.h"
@@ -35,11 +36,16 @@ void write_json(const std::string& path, const nlohmann::json& j) {
   nn::write_file_atomic(path, j.dump(2) + "\n");
 }
 
-// The cache as the trainer's sample set.
+// The cache as the trainer's sample set. Training reads (epoch >= 0) get the online
+// augmentation (mode "online") and then the robust-training step (data.augment.corruptions,
+// modality_dropout; data/corruptions.h), both after the cache, so cached samples never change.
 class CacheSamples : public SampleSet {
  public:
-  explicit CacheSamples(data::CacheView cache, bool online)
-      : cache_(std::move(cache)), online_(online) {}
+  CacheSamples(data::CacheView cache, const data::DataOptions& options)
+      : cache_(std::move(cache)),
+        online_(options.augment.mode == "online"),
+        augment_(options.augment),
+        seed_(options.split.seed) {}
   int64_t size() const override { return cache_.size(); }
   int channels() const override { return cache_.channels(); }
   int height() const override { return cache_.height(); }
@@ -55,15 +61,21 @@ class CacheSamples : public SampleSet {
         road[p] = s.road[p];
         valid[p] = s.valid[p];
       }
-      return;
+    } else {
+      std::copy_n(cache_.input(k), planes, input);
+      const uint8_t* r = cache_.road(k);
+      const uint8_t* v = cache_.valid(k);
+      for (std::size_t p = 0; p < plane; ++p) {
+        road[p] = r[p];
+        valid[p] = v[p];
+      }
     }
-    std::copy_n(cache_.input(k), planes, input);
-    const uint8_t* r = cache_.road(k);
-    const uint8_t* v = cache_.valid(k);
-    for (std::size_t p = 0; p < plane; ++p) {
-      road[p] = r[p];
-      valid[p] = v[p];
-    }
+    const data::SampleInfo& info = cache_.info(k);
+    if (epoch >= 0 && !info.test && (!augment_.corruptions.empty() || augment_.modality_dropout > 0))
+      data::corrupt_planes_online(augment_,
+                                  data::seed_from_key("robust/" + std::to_string(seed_) + "/" +
+                                                      std::to_string(epoch) + "/" + info.id),
+                                  input, cache_.inputs(), height(), width());
   }
   std::string source_id(int64_t i) const override { return cache_.info(static_cast<int>(i)).source; }
   std::string category(int64_t i) const override { return cache_.info(static_cast<int>(i)).category; }
@@ -71,6 +83,8 @@ class CacheSamples : public SampleSet {
  private:
   data::CacheView cache_;
   bool online_;
+  data::AugmentOptions augment_;
+  int64_t seed_;
 };
 
 std::vector<int64_t> widen(const std::vector<int>& v) { return {v.begin(), v.end()}; }
@@ -88,7 +102,7 @@ Dataset open_dataset(const data::DataOptions& options) {
     d.fold_train.push_back(widen(cache.fold_train(k)));
     d.fold_val.push_back(widen(cache.fold_val(k)));
   }
-  d.samples = std::make_unique<CacheSamples>(std::move(cache), options.augment.mode == "online");
+  d.samples = std::make_unique<CacheSamples>(std::move(cache), options);
   return d;
 }
 

@@ -118,6 +118,27 @@ std::vector<cv::Mat> predict_subset(fusion::FusionModel& model, const Subset& su
   return out;
 }
 
+std::vector<cv::Mat> spatial_gates(fusion::FusionModel& model, const Subset& subset,
+                                   int64_t index) {
+  if (!model.attention() || !model.options().attention.spatial) return {};
+  check_compatible(subset, model, "spatial gates");
+  nn::NoGradGuard no_grad;
+  model.eval();
+  const std::vector<int64_t> order = identity_order(subset.size());
+  Batch b = make_batch(subset, order, index, index + 1);
+  const fusion::FusionModel::Trace trace = model.forward_trace(b.input);
+  const nn::Tensor& weights = trace.activations.at("attention.enc.0.weights");  // padded size
+  const int h = subset.set->height(), w = subset.set->width();
+  const int64_t padded_h = weights.size(2), padded_w = weights.size(3);
+  std::vector<cv::Mat> out;
+  for (int64_t s = 0; s < weights.size(1); ++s) {
+    const cv::Mat plane(static_cast<int>(padded_h), static_cast<int>(padded_w), CV_32F,
+                        const_cast<float*>(weights.data()) + s * padded_h * padded_w);
+    out.push_back(plane(cv::Rect(0, 0, w, h)).clone());
+  }
+  return out;
+}
+
 double evaluate_subset(fusion::FusionModel& model, const Subset& subset, int batch,
                        const LossOptions& loss, eval::RoadEvaluator& evaluator) {
   check_compatible(subset, model, "evaluate");

@@ -59,6 +59,12 @@ double evaluate_subset(fusion::FusionModel& model, const Subset& subset, int bat
 std::vector<cv::Mat> predict_subset(fusion::FusionModel& model, const Subset& subset,
                                     int64_t begin, int64_t end);
 
+// The level-0 spatial gate of an attention-fusion model for sample `index` of a subset: one
+// CV_32F height x width map of weights (summing to 1 over the streams) per stream, in the order
+// of model.plan().streams. Empty for other topologies and without model.attention.spatial.
+std::vector<cv::Mat> spatial_gates(fusion::FusionModel& model, const Subset& subset,
+                                   int64_t index);
+
 // The loss named by train.loss ("bce", "dice", "bce_dice") on logits [N,1,H,W].
 nn::Tensor training_loss(const nn::Tensor& logits, const nn::Tensor& road, const nn::Tensor& valid,
                          const LossOptions& loss);
