@@ -19,15 +19,10 @@ models=(single_rgb single_adi single_alt early_rgb_adi cross_rgb_adi)
 "$root/scripts/build.sh" roadfuse
 bin="$build/roadfuse"
 cd "$root"
+# shellcheck source=scripts/synth_dataset.sh
+source "$root/scripts/synth_dataset.sh"
 
-# The same marker as scripts/run.sh (frame count and generator), plus the extra arguments if any.
-marker="$frames frames, generator $("$bin" synth --generator)${synth_args:+, $synth_args}"
-if [ ! -f "$dataset/.complete" ] || [ "$(cat "$dataset/.complete")" != "$marker" ]; then
-  rm -rf "$dataset"
-  # shellcheck disable=SC2086  # the extra arguments are words
-  "$bin" synth --out "$dataset" --frames "$frames" --seed 0 $synth_args
-  echo "$marker" > "$dataset/.complete"
-fi
+ensure_synth_dataset "$bin" "$dataset" "$frames" "$synth_args"
 
 mkdir -p "$out"
 for m in "${models[@]}"; do

@@ -12,15 +12,10 @@ frames="${ROADFUSE_SYNTH_FRAMES:-200}"
 "$root/scripts/build.sh" roadfuse  # the tool only; scripts/test.sh builds the tests
 bin="$build/roadfuse"
 cd "$root"
+# shellcheck source=scripts/synth_dataset.sh
+source "$root/scripts/synth_dataset.sh"
 
-# Regenerated when the frame count or the scene generator changed (a dataset an earlier roadfuse
-# wrote is not the default any more).
-marker="$frames frames, generator $("$bin" synth --generator)"
-if [ ! -f datasets/synth/.complete ] || [ "$(cat datasets/synth/.complete)" != "$marker" ]; then
-  rm -rf datasets/synth
-  "$bin" synth --out datasets/synth --frames "$frames" --seed 0
-  echo "$marker" > datasets/synth/.complete
-fi
+ensure_synth_dataset "$bin" datasets/synth "$frames"
 
 "$bin" cv "$config" --out "$out"
 echo
