@@ -5,13 +5,32 @@
 // In bird's-eye view too, when asked and the frame's calib has Tr_cam_to_road.
 #include <nlohmann/json.hpp>
 
+#include <map>
+#include <memory>
 #include <string>
 
 #include "eval/metrics.h"
 #include "fusion/model.h"
 #include "train/samples.h"
 
+namespace roadfuse::eval {
+class BevTransform;
+}
+
 namespace roadfuse::train {
+
+// A frame's full-resolution ground truth and (when its calib has Tr_cam_to_road and BEV is
+// asked) its BEV transform: what score_frames reads per frame. A caller scoring the same frames
+// many times (the robustness benchmark) keeps them in a FrameTruthCache so they are read and
+// built once; the scores are the same as without it.
+struct FrameTruth {
+  cv::Mat road, valid;
+  bool has_bev = false;                           // looked up (bev asked) and the calib allows it
+  bool bev_looked_up = false;
+  std::shared_ptr<const eval::BevTransform> bev;  // when has_bev
+  cv::Mat bev_road, bev_valid;                    // the ground truth in BEV, when has_bev
+};
+using FrameTruthCache = std::map<std::string, FrameTruth>;  // by frame id, one dataset root
 
 struct FrameScoring {
   std::string dataset_root;     // KITTI layout root holding training/
@@ -19,6 +38,7 @@ struct FrameScoring {
   int pictures = 0;             // overlays to write (the first N frames)
   std::string pictures_dir;     // where overlays and PR curves go
   int batch = 4;
+  FrameTruthCache* truth = nullptr;  // optional: reuse ground truth and BEV transforms by frame id
 };
 
 struct FrameScores {

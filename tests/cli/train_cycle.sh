@@ -33,6 +33,16 @@ grep -q "bird's-eye view" cv/report.md || fail "report.md lacks the bird's-eye v
 grep -q '"bev"' cv/fold_0/metrics.json || fail "fold 0 metrics lack the bird's-eye view"
 echo "ok: cv wrote checkpoints, logs, pictures and the report"
 
+# An attention-fusion model draws its spatial gate for each picture frame.
+"$bin" --threads 2 train "$src/configs/demo/attention_rgb_adi.json" "${common[@]}" --set train.epochs=1 \
+  --fold 0 --out att > att.log 2>&1 || { cat att.log; fail "attention train failed"; }
+n=$(ls att/pictures/*_gates.png 2>/dev/null | wc -l)
+[ "$n" -eq 1 ] || fail "attention train wrote $n gate pictures, expected 1 (eval.pictures=1)"
+[ -z "$(ls cv/fold_0/pictures/*_gates.png 2>/dev/null)" ] || fail "early fusion wrote gate pictures"
+"$bin" summary "$src/configs/demo/attention_rgb_adi.json" > att_summary.txt || fail "summary of attention failed"
+grep -q "attention.enc.0.rgb.spatial" att_summary.txt || fail "summary lacks the spatial gates"
+echo "ok: attention fusion trains, draws its gates and is summarised"
+
 # Re-running skips the finished folds and leaves the checkpoints untouched.
 before=$(sha256sum cv/fold_0/best.safetensors)
 "$bin" cv "$src/configs/demo/early_rgb_adi.json" "${common[@]}" --out cv > cv2.log 2>&1 || fail "second cv failed"
