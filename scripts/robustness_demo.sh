@@ -2,7 +2,9 @@
 # The robustness demo (docs/ROBUSTNESS.md) on the default synthetic dataset (what scripts/run.sh
 # synthesises): fold 0 of the demo configs single RGB, single ADI, early, late, cross and
 # attention RGB+ADI, and early RGB+ADI trained with modality dropout 0.25, then `roadfuse
-# robustness` with every corruption at severities 1-5 on their test split, and the table. 25 min 49 s on an idle 2-core AVX2 machine (docs/ROBUSTNESS.md).
+# robustness` with every corruption at severities 1-5 on their test split, and the table. 25 min 49 s
+# on an idle 2-core AVX2 machine before the scoring was parallelised, 8 min 26 s on a Zen 5
+# (AVX-512) after it (docs/ROBUSTNESS.md).
 #   ROADFUSE_SYNTH_FRAMES (200), ROADFUSE_DATASET (datasets/synth), ROADFUSE_RUN_DIR
 #   (runs/robustness_demo), ROADFUSE_BUILD_DIR, ROADFUSE_CORRUPTIONS (all), ROADFUSE_SEVERITIES (1-5).
 set -euo pipefail
