@@ -95,14 +95,14 @@ std::string KittiLayout::image_path(const std::string& id) const {
   return (fs::path(split_dir()) / "image_2" / (id + ".png")).string();
 }
 
-std::string KittiLayout::gt_path(const std::string& id) const {
+std::string road_result_name(const std::string& id) {
   std::smatch match;
-  std::string name;
-  if (std::regex_match(id, match, road_id_pattern()))
-    name = match[1].str() + "_road_" + match[2].str() + ".png";
-  else
-    name = id + "_road.png";  // not a road id: no KITTI convention, keep something predictable
-  return (fs::path(split_dir()) / "gt_image_2" / name).string();
+  if (std::regex_match(id, match, road_id_pattern())) return match[1].str() + "_road_" + match[2].str();
+  return id + "_road";  // not a road id: no KITTI convention, keep something predictable
+}
+
+std::string KittiLayout::gt_path(const std::string& id) const {
+  return (fs::path(split_dir()) / "gt_image_2" / (road_result_name(id) + ".png")).string();
 }
 
 std::string KittiLayout::calib_path(const std::string& id) const {

@@ -13,6 +13,10 @@ namespace roadfuse::data {
 // "um_000000" -> "um"; "" for an id that is not a road-benchmark id (e.g. object "000000").
 std::string frame_category(const std::string& id);
 
+// The devkit's name of a frame's road result, without ".png": "um_000012" -> "um_road_000012"
+// (gt_image_2 and the server's submission use it); "<id>_road" for other ids.
+std::string road_result_name(const std::string& id);
+
 struct KittiLayout {
   std::string root;   // dataset folder holding training/ and testing/
   std::string split;  // "training" or "testing"

@@ -119,10 +119,21 @@ ScoreResult score_directory(const ScoreOptions& options) {
       data::read_road_gt(gt_dir + "/" + f.name, road, valid);
       const std::string pred_path = options.pred_dir + "/" + f.name;
       const cv::Mat prob = read_prediction(pred_path);
-      if (prob.size() != road.size())
+      if (!options.pred_in_bev && prob.size() != road.size())
         throw std::runtime_error(pred_path + ": prediction is " + std::to_string(prob.cols) + "x" +
                                  std::to_string(prob.rows) + " but the ground truth is " +
                                  std::to_string(road.cols) + "x" + std::to_string(road.rows));
+      if (options.pred_in_bev) {
+        const std::string calib_path = layout.calib_path(f.id);
+        const BevTransform transform(data::read_calib(calib_path), road.cols, road.rows, calib_path);
+        if (prob.rows != transform.rows() || prob.cols != transform.cols())
+          throw std::runtime_error(pred_path + ": BEV prediction is " + std::to_string(prob.cols) + "x" +
+                                   std::to_string(prob.rows) + " but the devkit's BEV grid is " +
+                                   std::to_string(transform.cols()) + "x" + std::to_string(transform.rows()));
+        bev[t].add(prob, transform.to_bev(road, pred_path + " (GT road)"),
+                   transform.to_bev(valid, pred_path + " (GT valid)"), f.category, pred_path);
+        continue;
+      }
       perspective[t].add(prob, road, valid, f.category, pred_path);
       if (options.bev) {
         const std::string calib_path = layout.calib_path(f.id);
@@ -166,7 +177,7 @@ std::string metrics_table(const RoadEvaluator& evaluator) {
 nlohmann::json score_json(const ScoreResult& result) {
   nlohmann::json j;
   j["frames"] = result.frame_ids;
-  j["perspective"] = category_metrics_to_json(result.perspective.all_metrics());
+  if (!result.perspective.empty()) j["perspective"] = category_metrics_to_json(result.perspective.all_metrics());
   if (!result.bev.empty()) j["bev"] = category_metrics_to_json(result.bev.all_metrics());
   return j;
 }

@@ -6,7 +6,8 @@
 // PRED/<cat>_road_<NNNNNN>.png must exist, be one grey channel (read_prediction) and have the
 // GT's size. Lane GT (<cat>_lane_*) is ignored.
 // In BEV mode each frame's calib KITTI/training/calib/<cat>_<NNNNNN>.txt must have
-// Tr_cam_to_road; prediction and GT go through the devkit's BEV transform.
+// Tr_cam_to_road; prediction and GT go through the devkit's BEV transform (with pred_in_bev, the
+// GT alone: the predictions are BEV images of the devkit's grid).
 #include <nlohmann/json.hpp>
 
 #include <map>
@@ -21,6 +22,9 @@ struct ScoreOptions {
   std::string pred_dir;
   std::string kitti_dir;  // holds training/gt_image_2 (and training/calib for BEV)
   bool bev = false;
+  // The predictions are already in BEV (400x800, as `predict --bev` writes them for the KITTI
+  // server): only the GT goes through the transform, and only the BEV view is scored.
+  bool pred_in_bev = false;
 };
 
 struct ScoreResult {

@@ -1,86 +1,219 @@
-// `roadfuse predict`: applies a checkpoint to the frames of a KITTI layout folder and writes
-// devkit-style probability PNGs plus overlays.
+// `roadfuse predict`: applies one checkpoint, or several merged into one map (eval/ensemble.h),
+// to the frames of a KITTI layout folder and writes devkit-style probability PNGs plus overlays,
+// and with --bev the bird's-eye-view images the KITTI server scores.
 #include <opencv2/imgproc.hpp>
 
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <memory>
+#include <sstream>
 
 #include "data/cache.h"
+#include "data/calib.h"
 #include "data/kitti.h"
+#include "eval/bev.h"
+#include "eval/ensemble.h"
 #include "eval/metrics.h"
 #include "eval/pictures.h"
-#include "train/config.h"
 #include "nn/autograd.h"
 #include "train/checkpoint_io.h"
 #include "train/cli.h"
+#include "train/config.h"
+#include "train/ensemble.h"
 
 namespace {
 
+namespace fs = std::filesystem;
+
 struct PredictArgs {
-  std::string checkpoint, kitti, split = "testing", out;
+  std::vector<std::string> checkpoints;
+  std::string run;
+  int fold = 0;
+  std::string kitti, split = "testing", out;
+  std::string method = "mean";
+  std::string weights, thresholds;
+  int kernel_size = 5;
+  double alpha = 0.1;
+  bool bev = false;
   bool strict = false;
 };
 
-// "um_000012" -> "um_road_000012", the devkit's name for a road result of that frame.
-std::string devkit_name(const std::string& id) {
-  const auto cut = id.find('_');
-  return id.substr(0, cut) + "_road" + id.substr(cut);
+std::vector<double> parse_numbers(const std::string& text, const std::string& what) {
+  std::vector<double> out;
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    std::size_t used = 0;
+    double v = 0;
+    try {
+      v = std::stod(item, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used == 0 || used != item.size())
+      throw std::runtime_error(what + ": \"" + item + "\" is not a number (one per member, comma-separated)");
+    out.push_back(v);
+  }
+  return out;
+}
+
+struct Member {
+  std::string checkpoint;
+  roadfuse::train::RunConfig config;
+  std::unique_ptr<roadfuse::fusion::FusionModel> model;
+  roadfuse::data::FrameSource source;
+  double val_maxf = -1;
+};
+
+// The MaxF threshold byte (perspective, or BEV) of the test scores `train`/`cv` wrote beside a
+// checkpoint (metrics.json), for vote and confidence without --thresholds.
+int stored_threshold(const std::string& checkpoint, const char* view) {
+  const fs::path metrics = fs::path(checkpoint).parent_path() / "metrics.json";
+  auto missing = [&](const std::string& why) {
+    return std::runtime_error(checkpoint + ": " + why + "; vote and confidence need each member's threshold: "
+                              "give them with --thresholds K1,K2,... (bytes 0..255)");
+  };
+  if (!fs::exists(metrics)) throw missing("no metrics.json beside it to take its MaxF threshold from");
+  std::ifstream in(metrics);
+  nlohmann::json j;
+  try {
+    in >> j;
+    return j.at("test").at(view).at("all").at("threshold_byte").get<int>();
+  } catch (const nlohmann::json::exception&) {
+    throw missing(metrics.string() + " holds no test." + view + ".all.threshold_byte");
+  }
 }
 
 const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
   auto a = std::make_shared<PredictArgs>();
   auto* cmd = app.add_subcommand(
       "predict",
-      "Apply a checkpoint to every frame of DIR/<split> (image_2, calib, velodyne): writes an\n"
-      "8-bit road probability PNG per frame, named as the KITTI devkit and server expect\n"
-      "(<out>/um_road_000000.png), and an overlay (<out>/overlay/<id>.png, road >= 0.5 in green).\n"
+      "Apply a checkpoint, or several merged into one map, to every frame of DIR/<split>\n"
+      "(image_2, calib, velodyne): writes an 8-bit road probability PNG per frame, named as the\n"
+      "KITTI devkit and server expect (<out>/um_road_000000.png), and an overlay\n"
+      "(<out>/overlay/<id>.png, road >= 0.5 in green). With --bev also <out>/bev/um_road_000000.png,\n"
+      "the KITTI server's bird's-eye view (the devkit's transform, as `score --bev`; for a\n"
+      "submission, zip the files of <out>/bev/). Several checkpoints (or --run) are merged with\n"
+      "--method as in `roadfuse ensemble` (in BEV after the transform).\n"
       "`roadfuse score --pred <out> --kitti DIR` then scores them where ground truth exists.\n"
-      "Example: roadfuse predict runs/demo_cv/fold_0/best.safetensors --kitti datasets/synth "
-      "--split training --out runs/pred");
-  cmd->add_option("checkpoint", a->checkpoint, "Model checkpoint (.safetensors)")->required();
+      "Example: roadfuse predict --run runs/demo_cv --kitti data_road --split testing --bev --out runs/sub");
+  cmd->add_option("checkpoint", a->checkpoints, "Model checkpoints (.safetensors)");
+  cmd->add_option("--run", a->run, "A cv run (every fold), a train run, or an ablate run (every model at --fold)");
+  cmd->add_option("--fold", a->fold, "With an ablate --run: the fold of each model (default 0)");
   cmd->add_option("--kitti", a->kitti, "KITTI road layout folder")->required();
   cmd->add_option("--split", a->split, "training or testing (default testing)")
       ->check(CLI::IsMember({"training", "testing"}));
   cmd->add_option("--out", a->out, "Output folder")->required();
+  cmd->add_option("--method", a->method, "Several members: mean (default), weighted, max, logit_mean, vote, confidence");
+  cmd->add_option("--weights", a->weights, "weighted: W1,W2,... (default: each member's validation MaxF)");
+  cmd->add_option("--thresholds", a->thresholds,
+                  "vote, confidence: each member's road threshold byte K1,K2,... (default: its test MaxF "
+                  "threshold from the metrics.json beside it)");
+  cmd->add_option("--kernel-size", a->kernel_size, "confidence: the box filter's size, odd (default 5)");
+  cmd->add_option("--alpha", a->alpha, "confidence: L_C = ceil(k/2)/k - alpha (default 0.1)");
+  cmd->add_flag("--bev", a->bev, "Also write the bird's-eye-view images (<out>/bev/) the KITTI server scores");
   roadfuse::cli::add_strict_flag(cmd, a->strict);
   cmd->callback([a] {
     using namespace roadfuse;
-    train::RunConfig config = train::run_config(train::checkpoint_config(a->checkpoint),
-                                                a->checkpoint + " (stored config)");
-    config.data.strict = a->strict;
-    fusion::FusionModel model(config.model);
-    train::load_run_checkpoint(a->checkpoint, model, nullptr, config.json);
-    model.eval();
-    const data::DataOptions& dc = config.data;
-    const data::FrameSource source = data::kitti_frame_source(dc, a->kitti, a->split);
-    const std::vector<std::string> ids = source.list_ids();
-    if (ids.empty()) throw std::runtime_error(a->kitti + "/" + a->split + "/image_2: no frames");
-    std::filesystem::create_directories(a->out + "/overlay");
-    const int64_t h = dc.height, w = dc.width;
-    for (std::size_t i = 0; i < ids.size(); ++i) {
-      const data::Frame frame = source.load(ids[i]);
-      const std::vector<float> planes = data::network_input(frame, dc, source);
-      const nn::Tensor x = nn::Tensor::from_vector({1, model.input_channels(), h, w}, planes);
-      cv::Mat prob;
-      {
-        nn::NoGradGuard no_grad;
-        const nn::Tensor p = nn::sigmoid(model.forward(x));
-        cv::resize(cv::Mat(static_cast<int>(h), static_cast<int>(w), CV_32F,
-                           const_cast<float*>(p.data())),
-                   prob, frame.rgb.size(), 0, 0, cv::INTER_LINEAR);
+    if (a->checkpoints.empty() == a->run.empty())
+      throw std::runtime_error("predict: give either checkpoints or --run (one of them)");
+    std::vector<std::string> paths = a->checkpoints;
+    if (!a->run.empty())
+      for (const auto& m : train::ensemble_members_of_run(a->run, a->fold)) paths.push_back(m.checkpoint);
+    eval::MergeOptions merge;
+    merge.method = eval::parse_merge_method(a->method, "--method");
+    merge.kernel_size = a->kernel_size;
+    merge.alpha = a->alpha;
+    std::vector<Member> members;
+    for (const std::string& path : paths) {
+      Member m;
+      m.checkpoint = path;
+      m.config = train::run_config(train::checkpoint_config(path), path + " (stored config)");
+      m.config.data.strict = a->strict;
+      m.model = std::make_unique<fusion::FusionModel>(m.config.model);
+      m.val_maxf = train::load_run_checkpoint(path, *m.model, nullptr, m.config.json).best_val_maxf;
+      m.model->eval();
+      m.source = data::kitti_frame_source(m.config.data, a->kitti, a->split);
+      members.push_back(std::move(m));
+    }
+    const std::size_t n = members.size();
+    eval::MergeOptions bev_merge = merge;
+    if (n > 1) {
+      if (!a->weights.empty()) {
+        if (merge.method != eval::MergeMethod::Weighted)
+          throw std::runtime_error("--weights: only --method weighted reads weights");
+        merge.weights = parse_numbers(a->weights, "--weights");
+      } else if (merge.method == eval::MergeMethod::Weighted) {
+        for (const Member& m : members) {
+          if (!(m.val_maxf > 0))
+            throw std::runtime_error(m.checkpoint + ": holds no validation MaxF to weight it by (give --weights)");
+          merge.weights.push_back(m.val_maxf);
+        }
       }
-      const cv::Mat bytes = eval::quantise_probability(cv::min(cv::max(prob, 0.0), 1.0), ids[i]);
-      eval::write_png_atomic(a->out + "/" + devkit_name(ids[i]) + ".png", bytes);
-      cv::Mat overlay = frame.rgb.clone();
+      if (eval::merge_uses_thresholds(merge.method)) {
+        if (!a->thresholds.empty()) {
+          for (double t : parse_numbers(a->thresholds, "--thresholds")) merge.thresholds.push_back(static_cast<int>(t));
+          bev_merge.thresholds = merge.thresholds;
+        } else {
+          for (const Member& m : members) {
+            merge.thresholds.push_back(stored_threshold(m.checkpoint, "perspective"));
+            if (a->bev) bev_merge.thresholds.push_back(stored_threshold(m.checkpoint, "bev"));
+          }
+        }
+      }
+      bev_merge.weights = merge.weights;
+      eval::check_merge_options(merge, n);
+      if (a->bev) eval::check_merge_options(bev_merge, n);
+    }
+    const data::KittiLayout layout(a->kitti, a->split);
+    const std::vector<std::string> ids = members.front().source.list_ids();
+    if (ids.empty()) throw std::runtime_error(a->kitti + "/" + a->split + "/image_2: no frames");
+    fs::create_directories(a->out + "/overlay");
+    if (a->bev) fs::create_directories(a->out + "/bev");
+    for (std::size_t i = 0; i < ids.size(); ++i) {
+      std::vector<cv::Mat> maps;
+      cv::Mat rgb;
+      for (Member& m : members) {
+        const data::DataOptions& dc = m.config.data;
+        const data::Frame frame = m.source.load(ids[i]);
+        if (rgb.empty()) rgb = frame.rgb;
+        const std::vector<float> planes = data::network_input(frame, dc, m.source);
+        const int64_t h = dc.height, w = dc.width;
+        const nn::Tensor x = nn::Tensor::from_vector({1, m.model->input_channels(), h, w}, planes);
+        cv::Mat prob;
+        {
+          nn::NoGradGuard no_grad;
+          const nn::Tensor p = nn::sigmoid(m.model->forward(x));
+          cv::resize(cv::Mat(static_cast<int>(h), static_cast<int>(w), CV_32F, const_cast<float*>(p.data())),
+                     prob, frame.rgb.size(), 0, 0, cv::INTER_LINEAR);
+        }
+        maps.push_back(eval::quantise_probability(cv::min(cv::max(prob, 0.0), 1.0), ids[i]));
+      }
+      // One member is written as it is (its bytes), several merged.
+      const cv::Mat bytes = n == 1 ? maps.front() : eval::quantise_probability(eval::merge_maps(maps, merge, ids[i]), ids[i]);
+      const std::string name = data::road_result_name(ids[i]);
+      eval::write_png_atomic(a->out + "/" + name + ".png", bytes);
+      if (a->bev) {
+        const eval::BevTransform bev(data::read_calib(layout.calib_path(ids[i])), bytes.cols, bytes.rows,
+                                     layout.calib_path(ids[i]));
+        std::vector<cv::Mat> bev_maps;
+        for (const cv::Mat& m : maps) bev_maps.push_back(bev.to_bev(m, ids[i]));
+        const cv::Mat bev_bytes =
+            n == 1 ? bev_maps.front()
+                   : eval::quantise_probability(eval::merge_maps(bev_maps, bev_merge, ids[i] + " (BEV)"), ids[i]);
+        eval::write_png_atomic(a->out + "/bev/" + name + ".png", bev_bytes);
+      }
+      cv::Mat overlay = rgb.clone();
       cv::Mat green(overlay.size(), CV_8UC3, cv::Scalar(0, 255, 0)), blended;
-      cv::addWeighted(frame.rgb, 0.5, green, 0.5, 0.0, blended);
+      cv::addWeighted(rgb, 0.5, green, 0.5, 0.0, blended);
       blended.copyTo(overlay, bytes >= 128);
       eval::write_png_atomic(a->out + "/overlay/" + ids[i] + ".png", overlay);
       std::fprintf(stderr, "\rpredict: %zu/%zu %s", i + 1, ids.size(), ids[i].c_str());
     }
     std::fprintf(stderr, "\n");
-    std::printf("predict: wrote %zu probability PNGs to %s\n", ids.size(), a->out.c_str());
+    std::printf("predict: wrote %zu probability PNGs%s to %s%s\n", ids.size(), a->bev ? " and BEV images" : "",
+                a->out.c_str(), n > 1 ? (" (" + std::to_string(n) + " members, " + a->method + ")").c_str() : "");
   });
 }};
 

@@ -33,13 +33,18 @@ const roadfuse::cli::Registrar reg{"score", 80, [](CLI::App& app) {
   cmd->add_option("--kitti", args->options.kitti_dir, "KITTI road root holding training/gt_image_2")
       ->required();
   cmd->add_flag("--bev", args->options.bev, "Also score in bird's-eye view");
+  cmd->add_flag("--bev-pred", args->options.pred_in_bev,
+                "The predictions are BEV images (400x800, as `predict --bev` writes for the KITTI "
+                "server): score them in bird's-eye view only");
   cmd->add_option("--out", args->out, "Write the metrics as JSON to this file");
   cmd->callback([args] {
+    if (args->options.pred_in_bev && args->options.bev)
+      throw std::runtime_error("score: --bev-pred scores BEV predictions; --bev transforms perspective ones (give one)");
     const auto result = roadfuse::eval::score_directory(args->options);
-    std::printf("score: %zu frames from %s\n\nperspective view\n%s", result.frame_ids.size(),
-                args->options.pred_dir.c_str(),
-                roadfuse::eval::metrics_table(result.perspective).c_str());
-    if (args->options.bev)
+    std::printf("score: %zu frames from %s\n", result.frame_ids.size(), args->options.pred_dir.c_str());
+    if (!args->options.pred_in_bev)
+      std::printf("\nperspective view\n%s", roadfuse::eval::metrics_table(result.perspective).c_str());
+    if (args->options.bev || args->options.pred_in_bev)
       std::printf("\nbird's-eye view\n%s", roadfuse::eval::metrics_table(result.bev).c_str());
     if (!args->out.empty()) {
       roadfuse::nn::write_file_atomic(args->out, roadfuse::eval::score_json(result).dump(2) + "\n");

@@ -39,6 +39,8 @@ struct FrameScoring {
   std::string pictures_dir;     // where overlays and PR curves go
   int batch = 4;
   FrameTruthCache* truth = nullptr;  // optional: reuse ground truth and BEV transforms by frame id
+  std::vector<cv::Mat>* maps = nullptr;  // optional: each sample's full-resolution probability
+                                         // bytes (what the devkit PNG would hold), in subset order
 };
 
 struct FrameScores {

@@ -175,6 +175,8 @@ void summarise(nlohmann::json& model, const std::vector<std::string>& corruption
 }
 
 std::string folder_name_of(const fs::path& checkpoint) {
+  // A bare file name (a checkpoint in the working folder) is named by itself.
+  if (!checkpoint.has_parent_path()) return checkpoint.stem().string();
   fs::path dir = checkpoint.parent_path();
   if (dir.filename().string().rfind("fold_", 0) == 0 && dir.has_parent_path()) dir = dir.parent_path();
   const std::string name = fs::absolute(dir).lexically_normal().filename().string();

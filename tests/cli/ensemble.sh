@@ -1,0 +1,132 @@
+#!/usr/bin/env bash
+# roadfuse ensemble on tiny 1-epoch models of a small synthetic set: one member equals its own
+# `roadfuse eval` scores exactly, identical members give the member back (mean, max,
+# logit_mean, vote), members trained at different image sizes are merged at full resolution,
+# a cv-style run folder gives every fold, --bev and confidence write their parts, the same
+# input gives the same report, and bad input is a clear error that writes nothing.
+# Usage: ensemble.sh ROADFUSE_BINARY SOURCE_DIR
+set -euo pipefail
+bin="$1"
+src="$2"
+work="$(mktemp -d)"
+trap 'rm -rf "$work"' EXIT
+cd "$work"
+fail() { echo "FAIL: $*"; exit 1; }
+
+"$bin" synth --out ds --frames 10 --seed 5 --width 208 --height 64 >/dev/null
+common=(--set data.root="$work/ds" --set data.cache_dir="$work/cache" --set data.augment.mode=none
+        --set model.base=4 --set model.depth=2 --set train.epochs=1 --set eval.pictures=0)
+train() {  # name config extra-args...
+  local name="$1" config="$2"
+  shift 2
+  "$bin" --threads 2 train "$src/configs/demo/$config.json" "${common[@]}" "$@" --out "runs/$name" \
+    > "train_$name.log" 2>&1 || { cat "train_$name.log"; fail "train $name"; }
+}
+train rgb single_rgb --set data.height=32 --set data.width=96
+train early early_rgb_adi --set data.height=32 --set data.width=96
+train early_big early_rgb_adi --set data.height=40 --set data.width=128
+A=runs/rgb/best.safetensors
+B=runs/early/best.safetensors
+C=runs/early_big/best.safetensors
+
+# A row of ensemble.csv: precision,recall,maxf,ap,iou of (view, category, row label).
+csv_row() { awk -F, -v v="$2" -v c="$3" -v r="\"$4\"" '$1 == v && $2 == c && $3 == r {print $4","$5","$6","$7","$8}' "$1"; }
+
+# One member: the ensemble is the member, which is what `roadfuse eval` reports.
+"$bin" --threads 2 ensemble "$A" --out one > one.log 2>&1 || { cat one.log; fail "ensemble of one"; }
+member=$(csv_row one/ensemble.csv perspective all rgb)
+[ -n "$member" ] || { cat one/ensemble.csv; fail "no member row"; }
+[ "$(csv_row one/ensemble.csv perspective all 'ensemble (mean)')" = "$member" ] || fail "one member: ensemble != member"
+"$bin" --threads 2 eval "$A" --out ev > ev.log 2>&1 || { cat ev.log; fail "eval"; }
+eval_maxf=$(awk '/"perspective"/{p=1} p && /"all"/{a=1} p && a && /"maxf"/{gsub(/[",]/, ""); print $2; exit}' ev/metrics.json)
+[ "$(printf "%.6f" "$eval_maxf")" = "$(echo "$member" | cut -d, -f3)" ] || fail "member MaxF $member, eval $eval_maxf"
+frames=$(ls ds/training/image_2 | wc -l)
+pngs=$(ls one/*_road_*.png | wc -l)
+[ "$pngs" -ge 1 ] && [ "$pngs" -lt "$frames" ] || fail "expected one merged PNG per test frame, got $pngs of $frames frames"
+# PNG width and height: big-endian 32-bit words at bytes 16 and 20 (the IHDR chunk).
+png_size() { od -An -tu1 -j16 -N8 "$1" | awk '{print ($1*16777216 + $2*65536 + $3*256 + $4) "x" ($5*16777216 + $6*65536 + $7*256 + $8)}'; }
+size=$(png_size "one/$(ls one | grep -m1 _road_)")
+[ "$size" = "208x64" ] || fail "merged PNG is $size, not the full 208x64"
+echo "ok: an ensemble of one member is that member, as eval scores it"
+
+# Identical members give the member back (vote at the member's MaxF threshold: its PRE, REC, MaxF).
+for method in mean max logit_mean vote; do
+  "$bin" --threads 2 ensemble "$B" "$B" "$B" --method "$method" --no-maps --out "same_$method" > "same_$method.log" 2>&1 \
+    || { cat "same_$method.log"; fail "ensemble of identical members, $method"; }
+  m=$(csv_row "same_$method/ensemble.csv" perspective all "$B" | head -1)
+  e=$(csv_row "same_$method/ensemble.csv" perspective all "ensemble ($method)")
+  [ -n "$m" ] || { cat "same_$method/ensemble.csv"; fail "$method: no member row"; }
+  if [ "$method" = vote ]; then m=$(echo "$m" | cut -d, -f1-3); e=$(echo "$e" | cut -d, -f1-3); fi
+  [ "$m" = "$e" ] || fail "$method of identical members: ensemble $e, member $m"
+done
+[ -z "$(ls same_mean/*.png 2>/dev/null)" ] || fail "--no-maps wrote maps"
+echo "ok: identical members give the member back"
+
+# Members trained at different sizes (and with different inputs) merge at full resolution; weighted
+# takes the validation MaxF as weights; confidence writes its indices; --bev its BEV maps and table.
+"$bin" --threads 2 ensemble "$A" "$B" "$C" --method weighted --bev --out mixed > mixed.log 2>&1 \
+  || { cat mixed.log; fail "ensemble of mixed sizes"; }
+grep -q "^| early_big |" mixed/ensemble.md || fail "mixed: no early_big member row"
+grep -q "bird's-eye view" mixed/ensemble.md || fail "mixed --bev: no BEV table"
+[ "$(ls mixed/bev/*_road_*.png | wc -l)" = "$pngs" ] || fail "mixed --bev: expected $pngs BEV maps"
+grep -q '"weight"' mixed/ensemble.json || fail "weighted: no weights in the report"
+"$bin" --threads 2 ensemble "$A" "$B" --method confidence --kernel-size 3 --alpha 0.2 --bev --no-maps --out conf \
+  > conf.log 2>&1 || { cat conf.log; fail "confidence"; }
+grep -q "Confidence indices (kernel_size 3, alpha 0.2" conf/ensemble.md || fail "confidence: no indices table"
+grep -q '"mean_i1"' conf/ensemble.json || fail "confidence: no I1 in the json"
+echo "ok: mixed sizes, weighted, confidence and --bev"
+
+# A cv-style run folder: every fold, then the members' mean.
+mkdir -p cv
+ln -s "$work/runs/early" cv/fold_0
+ln -s "$work/runs/early_big" cv/fold_1
+"$bin" --threads 2 ensemble --run cv --no-maps > cv.log 2>&1 || { cat cv.log; fail "ensemble --run"; }
+for row in fold_0 fold_1 "mean of members" "ensemble (mean)"; do
+  grep -q "^| $row |" cv/ensemble_mean/ensemble.md || fail "--run: no '$row' row"
+done
+"$bin" --threads 2 ensemble --run cv --no-maps --out again > again.log 2>&1 || { cat again.log; fail "second --run"; }
+cmp -s cv/ensemble_mean/ensemble.json again/ensemble.json || fail "the same members gave another report"
+echo "ok: --run of a cv folder merges its folds, deterministically"
+
+# predict with several checkpoints writes the same merged maps as ensemble (the frames read
+# fresh instead of from the cache); vote reads each member's threshold from its metrics.json.
+"$bin" --threads 2 ensemble "$A" "$B" --method logit_mean --out ens_lm > ens_lm.log 2>&1 || { cat ens_lm.log; fail "ensemble logit_mean"; }
+"$bin" --threads 2 predict "$A" "$B" --method logit_mean --kitti ds --split training --out pred_lm > pred_lm.log 2>&1 \
+  || { cat pred_lm.log; fail "predict of two members"; }
+[ "$(ls pred_lm/*_road_*.png | wc -l)" = "$frames" ] || fail "predict wrote $(ls pred_lm/*_road_*.png | wc -l) maps for $frames frames"
+for f in ens_lm/*_road_*.png; do
+  cmp -s "$f" "pred_lm/$(basename "$f")" || fail "predict's merged $(basename "$f") differs from ensemble's"
+done
+"$bin" --threads 2 predict "$A" "$B" --method vote --kitti ds --split training --out pred_vote > pred_vote.log 2>&1 \
+  || { cat pred_vote.log; fail "predict vote"; }
+mkdir -p loose && cp "$A" loose/a.safetensors
+if "$bin" predict loose/a.safetensors "$B" --method vote --kitti ds --split training --out bad_vote > bad_vote.log 2>&1; then
+  fail "vote without a threshold was accepted"
+fi
+grep -q "loose/a.safetensors" bad_vote.log && grep -q -- "--thresholds" bad_vote.log || { cat bad_vote.log; fail "no clear threshold error"; }
+"$bin" --threads 2 predict loose/a.safetensors "$B" --method vote --thresholds 128,100 --kitti ds --split training \
+  --out pred_vote2 > pred_vote2.log 2>&1 || { cat pred_vote2.log; fail "predict vote --thresholds"; }
+echo "ok: predict merges several checkpoints as ensemble does"
+
+# KITTI submission: predict --bev writes the server's BEV images; scored as BEV predictions they
+# give what scoring the perspective maps with --bev gives.
+"$bin" --threads 2 predict "$B" --kitti ds --split training --bev --out sub > sub.log 2>&1 || { cat sub.log; fail "predict --bev"; }
+[ "$(ls sub/bev/*_road_*.png | wc -l)" = "$frames" ] || fail "predict --bev wrote $(ls sub/bev | wc -l) BEV images for $frames frames"
+[ "$(png_size "sub/bev/$(ls sub/bev | head -1)")" = "400x800" ] || fail "BEV image is not the devkit's 400x800 grid"
+"$bin" score --pred sub --kitti ds --bev --out s_persp.json > s1.log 2>&1 || { cat s1.log; fail "score --bev"; }
+"$bin" score --pred sub/bev --kitti ds --bev-pred --out s_bev.json > s2.log 2>&1 || { cat s2.log; fail "score --bev-pred"; }
+bev_section() { awk '/^  "bev": \{/{on=1} on{print} on && /^  \},?$/{exit}' "$1"; }
+[ -n "$(bev_section s_bev.json)" ] || { cat s_bev.json; fail "no bev section"; }
+[ "$(bev_section s_persp.json)" = "$(bev_section s_bev.json)" ] || fail "the BEV images score differently from the perspective maps in BEV"
+echo "ok: predict --bev writes what score --bev scores"
+
+# Bad input: named, non-zero, nothing written.
+if "$bin" ensemble "$A" runs/nope/best.safetensors --out bad1 > bad1.log 2>&1; then fail "a missing member was accepted"; fi
+grep -q "runs/nope/best.safetensors" bad1.log || { cat bad1.log; fail "the missing member is not named"; }
+head -c 100 "$A" > truncated.safetensors
+if "$bin" ensemble "$A" truncated.safetensors --out bad2 > bad2.log 2>&1; then fail "a corrupt member was accepted"; fi
+grep -q "truncated.safetensors" bad2.log || { cat bad2.log; fail "the corrupt member is not named"; }
+if "$bin" ensemble "$A" --method median --out bad3 > bad3.log 2>&1; then fail "an unknown method was accepted"; fi
+grep -q "mean, weighted, max, logit_mean, vote, confidence" bad3.log || { cat bad3.log; fail "the valid methods are not listed"; }
+[ ! -e bad1 ] && [ ! -e bad2 ] && [ ! -e bad3 ] || fail "a refused ensemble wrote its output folder"
+echo "ok: bad members and methods are refused"

@@ -1,0 +1,51 @@
+#pragma once
+// `roadfuse ensemble`: several checkpoints (the folds of a cv run, or models of different
+// topologies and inputs) scored on the test frames one by one and as one merged confidence map
+// (eval/ensemble.h has the merging methods).
+//
+// Each member is scored exactly as `roadfuse eval` scores it (its own cached test samples, its
+// own preprocessing, the devkit metrics on its full-resolution 8-bit map), so the member rows
+// are its eval numbers. The members' maps are then merged per frame at full resolution; with
+// bev, also after the BEV transform (each member's map is transformed, then merged: the same
+// for the pointwise methods, not for confidence's box filter). vote and confidence read each
+// member's MaxF threshold on the frames being scored (perspective, or BEV for the BEV merge):
+// the operating point the devkit's MaxF itself takes. The frames are those in every member's
+// test split (all of them for the folds of one cv run), read from the first member's data.root,
+// which every member must share.
+#include <nlohmann/json.hpp>
+
+#include <string>
+#include <vector>
+
+#include "eval/ensemble.h"
+
+namespace roadfuse::train {
+
+struct EnsembleMember {
+  std::string name;        // row label
+  std::string checkpoint;  // .safetensors
+};
+
+struct EnsembleOptions {
+  eval::MergeOptions merge;            // weights empty: each member's validation MaxF
+  bool bev = false;                    // also merge and score in bird's-eye view, write bev/ maps
+  bool write_maps = true;              // the merged probability PNGs (devkit names)
+  std::vector<std::string> overrides;  // --set on every stored config (e.g. data.root=DIR)
+};
+
+// A cv run: every fold_<k>/best.safetensors, named fold_<k>. A train run: its best.safetensors.
+// An ablate run: every <model>/fold_<fold>/best.safetensors, named by model. Throws naming the
+// folder when it holds none.
+std::vector<EnsembleMember> ensemble_members_of_run(const std::string& run_dir, int fold);
+// Named by their folders, as robustness names them.
+std::vector<EnsembleMember> ensemble_members_of_checkpoints(const std::vector<std::string>& checkpoints);
+
+// Scores and merges; writes out_dir/ensemble.{md,csv,json} (atomically) and, with write_maps,
+// out_dir/<devkit name>.png per frame (and out_dir/bev/ with bev). Returns the json.
+nlohmann::json run_ensemble(const std::vector<EnsembleMember>& members, const EnsembleOptions& options,
+                            const std::string& out_dir);
+
+std::string ensemble_markdown(const nlohmann::json& report);
+std::string ensemble_csv(const nlohmann::json& report);
+
+}  // namespace roadfuse::train
