@@ -87,7 +87,12 @@ cv::Mat normalize_modality(const std::string& modality, const cv::Mat& raw);
 // "intensity" with lidar_valid. Errors name the offending file; a frame without LiDAR coverage
 // loads with all-zero maps, a warning on stderr (warn_if_no_lidar_coverage) and the reason in
 // Frame::lidar_warning.
+// With `timing`, the wall seconds of reading the files (image, GT, calib, point cloud) and of
+// making the LiDAR images (projection, ALT/ADI/depth) are stored there.
+struct LoadTiming {
+  double read = 0, lidar = 0;
+};
 Frame load_frame(const std::string& root, const std::string& split, const std::string& id,
-                 const LidarImageOptions& options = {});
+                 const LidarImageOptions& options = {}, LoadTiming* timing = nullptr);
 
 }  // namespace roadfuse::data

@@ -1,4 +1,5 @@
 // normalize_modality and load_frame (declared in data/lidar_images.h).
+#include <chrono>
 #include <stdexcept>
 
 #include "data/calib.h"
@@ -17,7 +18,9 @@ cv::Mat normalize_modality(const std::string& name, const cv::Mat& raw) {
 }
 
 Frame load_frame(const std::string& root, const std::string& split, const std::string& id,
-                 const LidarImageOptions& options) {
+                 const LidarImageOptions& options, LoadTiming* timing) {
+  using clock = std::chrono::steady_clock;
+  const auto t0 = clock::now();
   const KittiLayout layout(root, split);
   Frame frame;
   frame.id = id;
@@ -36,7 +39,12 @@ Frame load_frame(const std::string& root, const std::string& split, const std::s
   const Calib calib = read_calib(layout.calib_path(id));
   const std::string cloud_path = layout.velodyne_path(id);
   const PointCloud cloud = read_point_cloud(cloud_path);
+  const auto t1 = clock::now();
   LidarImages images = make_lidar_images(cloud, calib, frame.rgb.cols, frame.rgb.rows, options);
+  if (timing) {
+    timing->read = std::chrono::duration<double>(t1 - t0).count();
+    timing->lidar = std::chrono::duration<double>(clock::now() - t1).count();
+  }
   frame.lidar_warning = warn_if_no_lidar_coverage(id, cloud_path, cloud, images);
   for (const Modality& m : modalities())
     if (m.lidar_map) frame.lidar[std::string(m.name)] = images.*m.lidar_map;

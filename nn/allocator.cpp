@@ -21,6 +21,9 @@
 // release_pooled_buffers() (nn/allocator_stats.h) hands all idle memory back, e.g. after
 // training a model. ROADFUSE_POOL=0 turns pooling off (for measurements).
 #include <sys/mman.h>
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
 
 #include <algorithm>
 #include <cstdint>
@@ -212,5 +215,14 @@ PoolStats pool_stats() { return pool().stats(); }
 void reset_pool_peaks() { pool().reset_peaks(); }
 
 void release_pooled_buffers() { pool().release_idle(); }
+
+void keep_freed_memory() {
+#if defined(__GLIBC__)
+  const char* env = std::getenv("ROADFUSE_KEEP_FREED_MEMORY");
+  if (env && std::strcmp(env, "0") == 0) return;  // glibc's defaults, for measurements
+  mallopt(M_MMAP_THRESHOLD, 32 << 20);
+  mallopt(M_TRIM_THRESHOLD, INT32_MAX);
+#endif
+}
 
 }  // namespace roadfuse::nn

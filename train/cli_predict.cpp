@@ -3,8 +3,11 @@
 // and with --bev the bird's-eye-view images the KITTI server scores.
 #include <opencv2/imgproc.hpp>
 
+#include <algorithm>
+#include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <map>
 #include <fstream>
 #include <memory>
 #include <sstream>
@@ -12,11 +15,14 @@
 #include "data/cache.h"
 #include "data/calib.h"
 #include "data/kitti.h"
+#include "data/lidar_images.h"
+#include "data/modality.h"
 #include "eval/bev.h"
 #include "eval/ensemble.h"
 #include "eval/metrics.h"
 #include "eval/pictures.h"
 #include "nn/autograd.h"
+#include "nn/threads.h"
 #include "train/checkpoint_io.h"
 #include "train/cli.h"
 #include "train/config.h"
@@ -171,12 +177,30 @@ const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
     if (ids.empty()) throw std::runtime_error(a->kitti + "/" + a->split + "/image_2: no frames");
     fs::create_directories(a->out + "/overlay");
     if (a->bev) fs::create_directories(a->out + "/bev");
+    using clock = std::chrono::steady_clock;
+    auto seconds_since = [](clock::time_point t) { return std::chrono::duration<double>(clock::now() - t).count(); };
+    std::vector<double> t_read, t_lidar, t_network, t_write;
+    const auto start = clock::now();
     for (std::size_t i = 0; i < ids.size(); ++i) {
       std::vector<cv::Mat> maps;
       cv::Mat rgb;
+      double read = 0, lidar = 0, network = 0;
+      // Members with the same LiDAR options share one read of the frame.
+      std::map<std::string, data::Frame> frames;
       for (Member& m : members) {
         const data::DataOptions& dc = m.config.data;
-        const data::Frame frame = m.source.load(ids[i]);
+        const std::string key = m.config.json.at("data").value("lidar", nlohmann::json::object()).dump();
+        if (!frames.count(key)) {
+          data::LoadTiming timing;
+          data::Frame f = data::load_frame(a->kitti, a->split, ids[i], dc.lidar, &timing);
+          if (dc.strict && data::uses_lidar(dc.inputs) && !f.lidar_warning.empty())
+            throw std::runtime_error(f.lidar_warning + " (an error with --strict)");
+          read += timing.read;
+          lidar += timing.lidar;
+          frames.emplace(key, std::move(f));
+        }
+        const data::Frame& frame = frames.at(key);
+        const auto t_net = clock::now();
         if (rgb.empty()) rgb = frame.rgb;
         const std::vector<float> planes = data::network_input(frame, dc, m.source);
         const int64_t h = dc.height, w = dc.width;
@@ -189,9 +213,13 @@ const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
                      prob, frame.rgb.size(), 0, 0, cv::INTER_LINEAR);
         }
         maps.push_back(eval::quantise_probability(cv::min(cv::max(prob, 0.0), 1.0), ids[i]));
+        network += seconds_since(t_net);
       }
       // One member is written as it is (its bytes), several merged.
+      const auto t_merge = clock::now();
       const cv::Mat bytes = n == 1 ? maps.front() : eval::quantise_probability(eval::merge_maps(maps, merge, ids[i]), ids[i]);
+      network += seconds_since(t_merge);
+      const auto t_out = clock::now();
       const std::string name = data::road_result_name(ids[i]);
       eval::write_png_atomic(a->out + "/" + name + ".png", bytes);
       if (a->bev) {
@@ -209,9 +237,27 @@ const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
       cv::addWeighted(rgb, 0.5, green, 0.5, 0.0, blended);
       blended.copyTo(overlay, bytes >= 128);
       eval::write_png_atomic(a->out + "/overlay/" + ids[i] + ".png", overlay);
+      t_read.push_back(read);
+      t_lidar.push_back(lidar);
+      t_network.push_back(network);
+      t_write.push_back(seconds_since(t_out));
       std::fprintf(stderr, "\rpredict: %zu/%zu %s", i + 1, ids.size(), ids[i].c_str());
     }
+    const double wall = seconds_since(start);
     std::fprintf(stderr, "\n");
+    // Per-frame latency by stage, one frame after another (no pipelining across frames).
+    auto quantile = [](std::vector<double> v, double q) {
+      std::sort(v.begin(), v.end());
+      return v[static_cast<std::size_t>(q * static_cast<double>(v.size() - 1) + 0.5)];
+    };
+    std::vector<double> total(ids.size());
+    for (std::size_t i = 0; i < ids.size(); ++i) total[i] = t_read[i] + t_lidar[i] + t_network[i] + t_write[i];
+    std::printf("predict: latency per frame in ms, median / p95 (%d threads): read %.1f / %.1f, LiDAR images "
+                "%.1f / %.1f, network %.1f / %.1f, write %.1f / %.1f, total %.1f / %.1f; %.1f frames/s\n",
+                nn::num_threads(), 1e3 * quantile(t_read, 0.5), 1e3 * quantile(t_read, 0.95),
+                1e3 * quantile(t_lidar, 0.5), 1e3 * quantile(t_lidar, 0.95), 1e3 * quantile(t_network, 0.5),
+                1e3 * quantile(t_network, 0.95), 1e3 * quantile(t_write, 0.5), 1e3 * quantile(t_write, 0.95),
+                1e3 * quantile(total, 0.5), 1e3 * quantile(total, 0.95), static_cast<double>(ids.size()) / wall);
     std::printf("predict: wrote %zu probability PNGs%s to %s%s\n", ids.size(), a->bev ? " and BEV images" : "",
                 a->out.c_str(), n > 1 ? (" (" + std::to_string(n) + " members, " + a->method + ")").c_str() : "");
   });

@@ -6,6 +6,7 @@
 #include <iostream>
 #include <vector>
 
+#include "nn/allocator.h"
 #include "nn/threads.h"
 #include "train/cli.h"
 #include "train/distributed.h"
@@ -57,6 +58,7 @@ void check_runs_under_mpi(const CLI::App& app) {
 
 int main(int argc, char** argv) {
   using namespace roadfuse;
+  nn::keep_freed_memory();  // the data path's frame buffers are reused, not page-faulted anew
   // MPI starts only when a launcher started us (train/distributed.h); a plain run is unchanged.
   train::MpiSession mpi(argc, argv);
   CLI::App app{
