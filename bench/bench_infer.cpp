@@ -10,15 +10,20 @@
 // - pipelined: a loader thread reads frame i+1 and makes its LiDAR images and network input
 //   while the network runs on frame i (a queue of two frames), so the throughput is set by the
 //   slower stage, not by the sum of the stages.
+// - frames_in_parallel (threads > 1): one worker per thread, each taking whole frames (read to
+//   threshold) on one core with its own copy of the model: no stage waits on another and no
+//   parallel region is shared, at the price of a frame's latency being its one-core time.
 // Frames: the real um_000000 of tests/data/kitti and 8 synthetic frames written to a temp
 // folder, cycled for --frames frames (after 3 warm-up frames).
 //   bench_infer [--threads 1,2] [--models early16,...] [--frames N] [--kitti DIR]
 // One line per (model, threads, mode); the last line {"bench":"infer_summary",...} holds the
-// bar of bench/README.md: early16 pipelined at 2 threads, frames/s.
+// bar of bench/README.md: early16 at 2 threads, the faster of the two overlapped modes, frames/s.
 #include <opencv2/imgproc.hpp>
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
+#include <memory>
 #include <chrono>
 #include <condition_variable>
 #include <cstdio>
@@ -69,7 +74,11 @@ data::DataOptions data_options() {
 Prepared prepare(const Source& s, const data::DataOptions& d, const data::FrameSource& normaliser) {
   Prepared p;
   data::LoadTiming timing;
-  const data::Frame frame = data::load_frame(s.root, "training", s.id, d.lidar, &timing);
+  data::LoadOptions load;
+  load.ground_truth = false;
+  load.maps = data::LidarMaps::for_inputs(d.inputs);
+  load.timing = &timing;
+  const data::Frame frame = data::load_frame(s.root, "training", s.id, d.lidar, load);
   p.read_ms = 1e3 * timing.read;
   p.lidar_ms = 1e3 * timing.lidar;
   const auto t = Clock::now();
@@ -236,10 +245,41 @@ int main(int argc, char** argv) {
                   name.c_str(), threads, frames, pipe_fps, quantile(latency, 0.5), quantile(latency, 0.95),
                   pipe_fps / seq_fps);
       std::fflush(stdout);
-      if (name == "early16" && threads == 2) bar_fps = pipe_fps;
+      // Frames in parallel: `threads` workers, each a whole frame at a time on one core (its own
+      // copy of the model; the engine's tape and grad mode are per thread), no nested threads.
+      double frames_fps = 0;
+      if (threads > 1) {
+        nn::set_num_threads(1);
+        std::vector<std::unique_ptr<fusion::FusionModel>> copies;
+        for (int w = 0; w < threads; ++w) {
+          copies.push_back(std::make_unique<fusion::FusionModel>(model_options(name)));
+          copies.back()->eval();
+        }
+        std::atomic<int> next{0};
+        std::vector<double> frame_ms(static_cast<std::size_t>(frames));
+        const auto par_start = Clock::now();
+        std::vector<std::thread> workers;
+        for (int w = 0; w < threads; ++w)
+          workers.emplace_back([&, w] {
+            for (int f = next++; f < frames; f = next++) {
+              const auto t = Clock::now();
+              run_network(*copies[static_cast<std::size_t>(w)],
+                          prepare(sources[static_cast<std::size_t>(f) % sources.size()], d, normaliser), d);
+              frame_ms[static_cast<std::size_t>(f)] = ms_since(t);
+            }
+          });
+        for (auto& t : workers) t.join();
+        frames_fps = frames / (ms_since(par_start) / 1e3);
+        std::printf("{\"bench\":\"infer\",\"model\":\"%s\",\"threads\":%d,\"mode\":\"frames_in_parallel\",\"frames\":%d,"
+                    "\"fps\":%.2f,\"latency_ms_median\":%.2f,\"latency_ms_p95\":%.2f,\"speedup_vs_sequential\":%.2f}\n",
+                    name.c_str(), threads, frames, frames_fps, quantile(frame_ms, 0.5), quantile(frame_ms, 0.95),
+                    frames_fps / seq_fps);
+        std::fflush(stdout);
+      }
+      if (name == "early16" && threads == 2) bar_fps = std::max(pipe_fps, frames_fps);
     }
   }
-  std::printf("{\"bench\":\"infer_summary\",\"bar\":\"early16 RGB+ADI 128x416 end to end, pipelined, 2 threads\","
+  std::printf("{\"bench\":\"infer_summary\",\"bar\":\"early16 RGB+ADI 128x416 end to end, 2 threads, the faster of pipelined and frames in parallel\","
               "\"fps\":%.2f,\"goal_fps\":30,\"met\":%s}\n",
               bar_fps, bar_fps >= 30 ? "true" : "false");
   std::error_code ignore;

@@ -261,8 +261,18 @@ cv::Mat altitude_difference_image_reference(const cv::Mat& alt, const cv::Mat& v
   return adi;
 }
 
+LidarMaps LidarMaps::for_inputs(const std::vector<std::string>& modalities) {
+  auto has = [&](const char* name) { return std::find(modalities.begin(), modalities.end(), name) != modalities.end(); };
+  LidarMaps m;
+  m.adi = has("adi");
+  m.alt = has("alt");
+  m.depth = has("depth");
+  m.intensity = has("intensity");
+  return m;
+}
+
 LidarImages make_lidar_images(const PointCloud& cloud, const Calib& calib, int width, int height,
-                              const LidarImageOptions& options) {
+                              const LidarImageOptions& options, const LidarMaps& wanted) {
   if (options.alt_clip_percentile < 0 || options.alt_clip_percentile > 100)
     throw std::runtime_error("lidar images: alt_clip_percentile " +
                              std::to_string(options.alt_clip_percentile) + ": expected 0..100");
@@ -284,16 +294,21 @@ LidarImages make_lidar_images(const PointCloud& cloud, const Calib& calib, int w
     for (float& z : altitude) z = std::max(z, floor_z);
   }
 
+  // The maps asked for, as channels of one interpolation (each channel on its own).
+  std::vector<const std::vector<float>*> values;
+  std::vector<cv::Mat*> targets;
+  if (wanted.alt || wanted.adi) values.push_back(&altitude), targets.push_back(&images.alt);
+  if (wanted.depth) values.push_back(&points.cam_z), targets.push_back(&images.depth);
+  if (wanted.intensity) values.push_back(&points.intensity), targets.push_back(&images.intensity);
   std::vector<cv::Mat> maps;
-  interpolate_linear(points.u, points.v, {&altitude, &points.cam_z, &points.intensity}, width,
-                     height, maps, images.valid);
+  interpolate_linear(points.u, points.v, values, width, height, maps, images.valid);
   const std::vector<int> source_row = nearest_inside_row(images.valid);
   const std::vector<int> source_column = nearest_inside_column(images.valid);
-  for (auto& m : maps) fill_with_sources(m, images.valid, source_row, source_column);
-  images.alt = maps[0];
-  images.depth = maps[1];
-  images.intensity = maps[2];
-  images.adi = altitude_difference_image(images.alt, images.valid, options.adi_radius);
+  for (std::size_t k = 0; k < maps.size(); ++k) {
+    fill_with_sources(maps[k], images.valid, source_row, source_column);
+    *targets[k] = maps[k];
+  }
+  if (wanted.adi) images.adi = altitude_difference_image(images.alt, images.valid, options.adi_radius);
   return images;
 }
 

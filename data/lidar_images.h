@@ -43,8 +43,16 @@ struct LidarImages {
   ProjectedPoints points;  // the z-buffered points the maps were made from
 };
 
+// Which dense maps make_lidar_images makes; the others stay empty (each map is computed on its
+// own, so a map is the same whether or not the others are made). The ADI needs the ALT, which
+// is then made too. Inference asks for its model's inputs only (for_inputs).
+struct LidarMaps {
+  bool alt = true, adi = true, depth = true, intensity = true;
+  static LidarMaps for_inputs(const std::vector<std::string>& modalities);
+};
+
 LidarImages make_lidar_images(const PointCloud& cloud, const Calib& calib, int width, int height,
-                              const LidarImageOptions& options = {});
+                              const LidarImageOptions& options = {}, const LidarMaps& maps = {});
 
 // When `images` has no LiDAR coverage at all (valid is 0 everywhere: an empty point cloud, or
 // fewer than 3 non-collinear points project into the image), every map is all zero. That is
@@ -92,7 +100,12 @@ cv::Mat normalize_modality(const std::string& modality, const cv::Mat& raw);
 struct LoadTiming {
   double read = 0, lidar = 0;
 };
+struct LoadOptions {
+  bool ground_truth = true;  // read gt_image_2 when the frame has one (inference does not)
+  LidarMaps maps;            // Frame::lidar holds these only
+  LoadTiming* timing = nullptr;
+};
 Frame load_frame(const std::string& root, const std::string& split, const std::string& id,
-                 const LidarImageOptions& options = {}, LoadTiming* timing = nullptr);
+                 const LidarImageOptions& options = {}, const LoadOptions& load = {});
 
 }  // namespace roadfuse::data

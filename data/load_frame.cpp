@@ -18,7 +18,7 @@ cv::Mat normalize_modality(const std::string& name, const cv::Mat& raw) {
 }
 
 Frame load_frame(const std::string& root, const std::string& split, const std::string& id,
-                 const LidarImageOptions& options, LoadTiming* timing) {
+                 const LidarImageOptions& options, const LoadOptions& load) {
   using clock = std::chrono::steady_clock;
   const auto t0 = clock::now();
   const KittiLayout layout(root, split);
@@ -27,7 +27,7 @@ Frame load_frame(const std::string& root, const std::string& split, const std::s
   frame.category = frame_category(id);
   const std::string image_path = layout.image_path(id);
   frame.rgb = read_image(image_path);
-  if (layout.has_gt(id)) {
+  if (load.ground_truth && layout.has_gt(id)) {
     const std::string gt_path = layout.gt_path(id);
     read_road_gt(gt_path, frame.road, frame.valid);
     if (frame.road.size() != frame.rgb.size())
@@ -40,14 +40,14 @@ Frame load_frame(const std::string& root, const std::string& split, const std::s
   const std::string cloud_path = layout.velodyne_path(id);
   const PointCloud cloud = read_point_cloud(cloud_path);
   const auto t1 = clock::now();
-  LidarImages images = make_lidar_images(cloud, calib, frame.rgb.cols, frame.rgb.rows, options);
-  if (timing) {
-    timing->read = std::chrono::duration<double>(t1 - t0).count();
-    timing->lidar = std::chrono::duration<double>(clock::now() - t1).count();
+  LidarImages images = make_lidar_images(cloud, calib, frame.rgb.cols, frame.rgb.rows, options, load.maps);
+  if (load.timing) {
+    load.timing->read = std::chrono::duration<double>(t1 - t0).count();
+    load.timing->lidar = std::chrono::duration<double>(clock::now() - t1).count();
   }
   frame.lidar_warning = warn_if_no_lidar_coverage(id, cloud_path, cloud, images);
   for (const Modality& m : modalities())
-    if (m.lidar_map) frame.lidar[std::string(m.name)] = images.*m.lidar_map;
+    if (m.lidar_map && !(images.*m.lidar_map).empty()) frame.lidar[std::string(m.name)] = images.*m.lidar_map;
   frame.lidar_valid = images.valid;
   return frame;
 }

@@ -387,6 +387,40 @@ TEST_CASE("data: lidar images of um_000000 are consistent with their points", "[
   CHECK(cv::norm(again.adi, images.adi, cv::NORM_INF) == 0);
 }
 
+TEST_CASE("data: the maps asked for are the same as when every map is made", "[data][lidar_images]") {
+  const Calib calib = read_calib(kRoadCalib);
+  const PointCloud cloud = read_velodyne_bin(kRoadBin);
+  const LidarImages all = make_lidar_images(cloud, calib, kWidth, kHeight);
+  auto same = [](const cv::Mat& a, const cv::Mat& b) {
+    return a.size() == b.size() && a.type() == b.type() && std::memcmp(a.data, b.data, a.total() * a.elemSize()) == 0;
+  };
+  // ADI alone (an RGB+ADI model): the ALT it needs comes along, depth and intensity are not made.
+  const LidarMaps adi_only = LidarMaps::for_inputs({"rgb", "adi"});
+  CHECK(adi_only.adi);
+  CHECK_FALSE(adi_only.alt);
+  const LidarImages adi = make_lidar_images(cloud, calib, kWidth, kHeight, {}, adi_only);
+  CHECK(same(adi.adi, all.adi));
+  CHECK(same(adi.alt, all.alt));
+  CHECK(same(adi.valid, all.valid));
+  CHECK(adi.depth.empty());
+  CHECK(adi.intensity.empty());
+  const LidarImages depth = make_lidar_images(cloud, calib, kWidth, kHeight, {}, LidarMaps::for_inputs({"depth", "intensity"}));
+  CHECK(same(depth.depth, all.depth));
+  CHECK(same(depth.intensity, all.intensity));
+  CHECK(depth.alt.empty());
+  CHECK(depth.adi.empty());
+  // load_frame hands over only those, and without ground truth when asked.
+  LoadOptions load;
+  load.ground_truth = false;
+  load.maps = adi_only;
+  const Frame frame = load_frame(kKitti, "training", "um_000000", {}, load);
+  CHECK(frame.lidar.count("adi") == 1);
+  CHECK(frame.lidar.count("depth") == 0);
+  CHECK(frame.road.empty());
+  CHECK(same(frame.lidar.at("adi"), all.adi));
+  CHECK_FALSE(load_frame(kKitti, "training", "um_000000").road.empty());
+}
+
 TEST_CASE("data: object frame with real intensity gives an intensity image in [0, 1]", "[data][lidar_images]") {
   const Calib calib = read_calib(kKitti + "/object_extra/training/calib/000000.txt");
   const PointCloud cloud = read_velodyne_bin(kKitti + "/object_extra/training/velodyne/000000.bin");

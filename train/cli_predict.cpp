@@ -173,6 +173,10 @@ const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
       if (a->bev) eval::check_merge_options(bev_merge, n);
     }
     const data::KittiLayout layout(a->kitti, a->split);
+    // The LiDAR maps any member reads (a frame is read once per distinct data.lidar).
+    std::vector<std::string> lidar_inputs;
+    for (const Member& m : members)
+      for (const std::string& in : m.config.data.inputs) lidar_inputs.push_back(in);
     const std::vector<std::string> ids = members.front().source.list_ids();
     if (ids.empty()) throw std::runtime_error(a->kitti + "/" + a->split + "/image_2: no frames");
     fs::create_directories(a->out + "/overlay");
@@ -192,7 +196,11 @@ const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
         const std::string key = m.config.json.at("data").value("lidar", nlohmann::json::object()).dump();
         if (!frames.count(key)) {
           data::LoadTiming timing;
-          data::Frame f = data::load_frame(a->kitti, a->split, ids[i], dc.lidar, &timing);
+          data::LoadOptions load;
+          load.ground_truth = false;  // predictions need none
+          load.maps = data::LidarMaps::for_inputs(lidar_inputs);
+          load.timing = &timing;
+          data::Frame f = data::load_frame(a->kitti, a->split, ids[i], dc.lidar, load);
           if (dc.strict && data::uses_lidar(dc.inputs) && !f.lidar_warning.empty())
             throw std::runtime_error(f.lidar_warning + " (an error with --strict)");
           read += timing.read;
