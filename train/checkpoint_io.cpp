@@ -92,4 +92,20 @@ RunState load_run_checkpoint(const std::string& path, fusion::FusionModel& model
   return state;
 }
 
+CheckpointModel load_checkpoint_model(const std::string& path, const std::vector<std::string>& overrides) {
+  CheckpointModel m;
+  nlohmann::json config = checkpoint_config(path);
+  for (const auto& o : overrides) apply_override(config, o);
+  m.run = run_config(config, path + " (stored config)");
+  m.model = std::make_unique<fusion::FusionModel>(m.run.model);
+  m.state = load_run_checkpoint(path, *m.model, nullptr, m.run.json);
+  return m;
+}
+
+std::string inputs_text(const std::vector<std::string>& inputs) {
+  std::string s;
+  for (const auto& m : inputs) s += (s.empty() ? "" : "+") + m;
+  return s;
+}
+
 }  // namespace roadfuse::train

@@ -4,10 +4,13 @@
 #include <nlohmann/json.hpp>
 
 #include <cstdint>
+#include <memory>
 #include <string>
+#include <vector>
 
 #include "fusion/model.h"
 #include "nn/optim.h"
+#include "train/config.h"
 
 namespace roadfuse::train {
 
@@ -38,5 +41,18 @@ RunState load_run_checkpoint(const std::string& path, fusion::FusionModel& model
 
 // The resolved config stored in a checkpoint's metadata (for eval/predict).
 nlohmann::json checkpoint_config(const std::string& path);
+
+// A checkpoint ready to apply: its stored config with `overrides` applied ("data.root=DIR"),
+// the model built from that config and its weights, and the trainer's state (best_val_maxf...).
+// Errors name the checkpoint (and the config field).
+struct CheckpointModel {
+  RunConfig run;
+  std::unique_ptr<fusion::FusionModel> model;
+  RunState state;
+};
+CheckpointModel load_checkpoint_model(const std::string& path, const std::vector<std::string>& overrides = {});
+
+// A model's inputs as a table cell: "rgb+adi".
+std::string inputs_text(const std::vector<std::string>& inputs);
 
 }  // namespace roadfuse::train

@@ -39,6 +39,10 @@ struct RunArgs {
 void add_run_options(CLI::App* cmd, RunArgs& args, const std::string& input_help,
                      const std::string& set_example, const std::string& out_help);
 
+// "0.9,1,2.5" -> {0.9, 1, 2.5}: one number per member for --weights and --thresholds; throws
+// naming `what` and the item that is not a number.
+std::vector<double> parse_number_list(const std::string& text, const std::string& what);
+
 // --strict, for the subcommands that read frames: a frame without LiDAR coverage (no point, or
 // fewer than 3 in the image) is an error when the inputs use LiDAR, instead of a warning.
 CLI::Option* add_strict_flag(CLI::App* cmd, bool& strict);

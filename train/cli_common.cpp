@@ -1,5 +1,9 @@
 // Option boilerplate shared by the subcommands that run configs (declared in train/cli.h).
 #include "train/cli.h"
+
+#include <sstream>
+#include <stdexcept>
+
 #include "train/interrupt.h"
 
 namespace roadfuse::cli {
@@ -20,6 +24,25 @@ CLI::Option* add_strict_flag(CLI::App* cmd, bool& strict) {
 
 void exit_if_interrupted() {
   if (train::interrupt_requested()) throw ExitCode{128 + train::interrupt_signal()};
+}
+
+std::vector<double> parse_number_list(const std::string& text, const std::string& what) {
+  std::vector<double> out;
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    std::size_t used = 0;
+    double v = 0;
+    try {
+      v = std::stod(item, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used == 0 || used != item.size())
+      throw std::runtime_error(what + ": \"" + item + "\" is not a number (one per member, comma-separated)");
+    out.push_back(v);
+  }
+  return out;
 }
 
 }  // namespace roadfuse::cli

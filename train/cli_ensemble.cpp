@@ -2,7 +2,6 @@
 #include <cstdio>
 #include <filesystem>
 #include <memory>
-#include <sstream>
 
 #include "eval/ensemble.h"
 #include "train/cli.h"
@@ -24,25 +23,6 @@ struct EnsembleArgs {
   std::string out;
   std::vector<std::string> overrides;
 };
-
-std::vector<double> parse_weights(const std::string& text) {
-  std::vector<double> out;
-  std::stringstream ss(text);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
-    std::size_t used = 0;
-    double v = 0;
-    try {
-      v = std::stod(item, &used);
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    if (used == 0 || used != item.size())
-      throw std::runtime_error("--weights: \"" + item + "\" is not a number (expected W1,W2,... one per member)");
-    out.push_back(v);
-  }
-  return out;
-}
 
 const roadfuse::cli::Registrar reg{"ensemble", 56, [](CLI::App& app) {
   auto a = std::make_shared<EnsembleArgs>();
@@ -84,7 +64,7 @@ const roadfuse::cli::Registrar reg{"ensemble", 56, [](CLI::App& app) {
     if (!a->weights.empty()) {
       if (options.merge.method != eval::MergeMethod::Weighted)
         throw std::runtime_error("--weights: only --method weighted reads weights");
-      options.merge.weights = parse_weights(a->weights);
+      options.merge.weights = cli::parse_number_list(a->weights, "--weights");
     }
     options.merge.kernel_size = a->kernel_size;
     options.merge.alpha = a->alpha;

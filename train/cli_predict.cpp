@@ -7,10 +7,9 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
-#include <map>
 #include <fstream>
+#include <map>
 #include <memory>
-#include <sstream>
 
 #include "data/cache.h"
 #include "data/calib.h"
@@ -44,25 +43,6 @@ struct PredictArgs {
   bool bev = false;
   bool strict = false;
 };
-
-std::vector<double> parse_numbers(const std::string& text, const std::string& what) {
-  std::vector<double> out;
-  std::stringstream ss(text);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
-    std::size_t used = 0;
-    double v = 0;
-    try {
-      v = std::stod(item, &used);
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    if (used == 0 || used != item.size())
-      throw std::runtime_error(what + ": \"" + item + "\" is not a number (one per member, comma-separated)");
-    out.push_back(v);
-  }
-  return out;
-}
 
 struct Member {
   std::string checkpoint;
@@ -135,10 +115,11 @@ const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
     for (const std::string& path : paths) {
       Member m;
       m.checkpoint = path;
-      m.config = train::run_config(train::checkpoint_config(path), path + " (stored config)");
+      train::CheckpointModel loaded = train::load_checkpoint_model(path);
+      m.config = std::move(loaded.run);
       m.config.data.strict = a->strict;
-      m.model = std::make_unique<fusion::FusionModel>(m.config.model);
-      m.val_maxf = train::load_run_checkpoint(path, *m.model, nullptr, m.config.json).best_val_maxf;
+      m.model = std::move(loaded.model);
+      m.val_maxf = loaded.state.best_val_maxf;
       m.model->eval();
       m.source = data::kitti_frame_source(m.config.data, a->kitti, a->split);
       members.push_back(std::move(m));
@@ -149,7 +130,7 @@ const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
       if (!a->weights.empty()) {
         if (merge.method != eval::MergeMethod::Weighted)
           throw std::runtime_error("--weights: only --method weighted reads weights");
-        merge.weights = parse_numbers(a->weights, "--weights");
+        merge.weights = roadfuse::cli::parse_number_list(a->weights, "--weights");
       } else if (merge.method == eval::MergeMethod::Weighted) {
         for (const Member& m : members) {
           if (!(m.val_maxf > 0))
@@ -159,7 +140,7 @@ const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
       }
       if (eval::merge_uses_thresholds(merge.method)) {
         if (!a->thresholds.empty()) {
-          for (double t : parse_numbers(a->thresholds, "--thresholds")) merge.thresholds.push_back(static_cast<int>(t));
+          for (double t : roadfuse::cli::parse_number_list(a->thresholds, "--thresholds")) merge.thresholds.push_back(static_cast<int>(t));
           bev_merge.thresholds = merge.thresholds;
         } else {
           for (const Member& m : members) {

@@ -39,11 +39,10 @@ struct Loaded {
 Loaded load_member(const EnsembleMember& spec, const EnsembleOptions& options) {
   Loaded m;
   m.spec = spec;
-  nlohmann::json config = checkpoint_config(spec.checkpoint);
-  for (const auto& o : options.overrides) apply_override(config, o);
-  m.run = run_config(config, spec.checkpoint + " (stored config)");
-  m.model = std::make_unique<fusion::FusionModel>(m.run.model);
-  m.val_maxf = load_run_checkpoint(spec.checkpoint, *m.model, nullptr, m.run.json).best_val_maxf;
+  CheckpointModel loaded = load_checkpoint_model(spec.checkpoint, options.overrides);
+  m.run = std::move(loaded.run);
+  m.model = std::move(loaded.model);
+  m.val_maxf = loaded.state.best_val_maxf;
   m.dataset = open_dataset(m.run.data);
   for (int64_t i : m.dataset.test) {
     const std::string id = m.dataset.samples->source_id(i);
@@ -52,12 +51,6 @@ Loaded load_member(const EnsembleMember& spec, const EnsembleOptions& options) {
   if (m.test_ids.empty())
     throw std::runtime_error(spec.checkpoint + ": its data config holds no test frames (data.test_frames is 0)");
   return m;
-}
-
-std::string inputs_text(const std::vector<std::string>& inputs) {
-  std::string s;
-  for (const auto& m : inputs) s += (s.empty() ? "" : "+") + m;
-  return s;
 }
 
 std::string normal_root(const std::string& root) { return fs::absolute(root).lexically_normal().string(); }

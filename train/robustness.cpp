@@ -77,20 +77,12 @@ struct LoadedModel {
   std::string frames_key;              // models with the same key read the same corrupted frames
 };
 
-std::string inputs_text(const std::vector<std::string>& inputs) {
-  std::string s;
-  for (const auto& m : inputs) s += (s.empty() ? "" : "+") + m;
-  return s;
-}
-
 LoadedModel load_model(const RobustnessModel& spec, const RobustnessOptions& options) {
   LoadedModel m;
   m.spec = spec;
-  nlohmann::json config = checkpoint_config(spec.checkpoint);
-  for (const auto& o : options.overrides) apply_override(config, o);
-  m.run = run_config(config, spec.checkpoint + " (stored config)");
-  m.model = std::make_unique<fusion::FusionModel>(m.run.model);
-  load_run_checkpoint(spec.checkpoint, *m.model, nullptr, m.run.json);
+  CheckpointModel loaded = load_checkpoint_model(spec.checkpoint, options.overrides);
+  m.run = std::move(loaded.run);
+  m.model = std::move(loaded.model);
   m.dataset = open_dataset(m.run.data);
   m.source = data::kitti_frame_source(m.run.data);
   for (int64_t i : m.dataset.test) {
@@ -100,7 +92,7 @@ LoadedModel load_model(const RobustnessModel& spec, const RobustnessOptions& opt
   if (m.test_ids.empty())
     throw std::runtime_error(spec.checkpoint + ": its data config holds no test frames (data.test_frames is 0)");
   m.frames_key = fs::absolute(m.run.data.root).lexically_normal().string() + "|" +
-                 config.at("data").value("lidar", nlohmann::json::object()).dump();
+                 m.run.json.at("data").value("lidar", nlohmann::json::object()).dump();
   return m;
 }
 
