@@ -31,7 +31,7 @@ const roadfuse::cli::Registrar reg{"ensemble", 56, [](CLI::App& app) {
   auto* cmd = app.add_subcommand(
       "ensemble",
       "Merge the road confidence maps of several checkpoints (the folds of a cv run, or models\n"
-      "of different topologies and inputs) frame by frame on the test split, and score the\n"
+      "of different topologies and inputs) frame by frame on the test (or val) split, and score the\n"
       "merged map against every member with the KITTI devkit's metrics. Writes\n"
       "<out>/ensemble.md/csv/json and the merged probability PNGs (<out>/um_road_000000.png...;\n"
       "with --bev also merged after the BEV transform, <out>/bev/).\n"
@@ -49,8 +49,9 @@ const roadfuse::cli::Registrar reg{"ensemble", 56, [](CLI::App& app) {
   cmd->add_option("--kernel-size", a->kernel_size, "confidence: the box filter's size, odd (default 5)");
   cmd->add_option("--alpha", a->alpha, "confidence: L_C = ceil(k/2)/k - alpha (default 0.1)");
   cmd->add_option("--split", a->split,
-                  "test (the held-out frames; validation samples are augmented copies and differ by fold)")
-      ->check(CLI::IsMember({"test"}));
+                  "test (default: the held-out frames) or val (the originals of the members' validation "
+                  "split; a cv run's folds validate on different frames)")
+      ->check(CLI::IsMember({"test", "val"}));
   cmd->add_flag("--bev", a->bev, "Also merge and score in the KITTI server's bird's-eye view");
   cmd->add_flag("--no-maps", a->no_maps, "Write the report only, not the merged PNGs");
   cmd->add_option("--set", a->overrides, "Override a key of every stored config: --set data.root=DIR");
@@ -71,6 +72,7 @@ const roadfuse::cli::Registrar reg{"ensemble", 56, [](CLI::App& app) {
     options.bev = a->bev;
     options.write_maps = !a->no_maps;
     options.overrides = a->overrides;
+    options.split = a->split;
     const std::vector<train::EnsembleMember> members =
         a->run.empty() ? train::ensemble_members_of_checkpoints(a->checkpoints)
                        : train::ensemble_members_of_run(a->run, a->fold);
@@ -81,8 +83,8 @@ const roadfuse::cli::Registrar reg{"ensemble", 56, [](CLI::App& app) {
     const nlohmann::json report = train::run_ensemble(members, options, out);
     const auto& all = report.at("ensemble").at("scores").at("perspective").at("all");
     const auto& mean = report.at("mean_of_members").at("perspective").at("all");
-    std::printf("ensemble: %zu members, %s: test MaxF %.2f %% (members' mean %.2f %%); %s/ensemble.md\n",
-                report.at("members").size(), a->method.c_str(), 100 * all.at("maxf").get<double>(),
+    std::printf("ensemble: %zu members, %s: %s MaxF %.2f %% (members' mean %.2f %%); %s/ensemble.md\n",
+                report.at("members").size(), a->method.c_str(), a->split.c_str(), 100 * all.at("maxf").get<double>(),
                 100 * mean.at("maxf").get<double>(), out.c_str());
   });
 }};

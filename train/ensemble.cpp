@@ -36,6 +36,9 @@ struct Loaded {
   std::vector<std::string> test_ids;           // in the member's order
 };
 
+// The fold a checkpoint was trained on (-1: the plain train/val split).
+int fold_of(const CheckpointModel& m) { return m.state.fold; }
+
 Loaded load_member(const EnsembleMember& spec, const EnsembleOptions& options) {
   Loaded m;
   m.spec = spec;
@@ -44,12 +47,21 @@ Loaded load_member(const EnsembleMember& spec, const EnsembleOptions& options) {
   m.model = std::move(loaded.model);
   m.val_maxf = loaded.state.best_val_maxf;
   m.dataset = open_dataset(m.run.data);
-  for (int64_t i : m.dataset.test) {
+  const int fold = fold_of(loaded);
+  if (options.split == "val" && fold >= static_cast<int>(m.dataset.fold_val.size()))
+    throw std::runtime_error(spec.checkpoint + ": trained on fold " + std::to_string(fold) + ", its data config has " +
+                             std::to_string(m.dataset.fold_val.size()) + " folds");
+  const std::vector<int64_t>& split =
+      options.split == "test" ? m.dataset.test
+      : fold >= 0              ? m.dataset.fold_val[static_cast<std::size_t>(fold)]
+                               : m.dataset.val;
+  for (int64_t i : split) {
+    if (!m.dataset.samples->is_original(i)) continue;
     const std::string id = m.dataset.samples->source_id(i);
     if (m.test_sample.emplace(id, i).second) m.test_ids.push_back(id);
   }
   if (m.test_ids.empty())
-    throw std::runtime_error(spec.checkpoint + ": its data config holds no test frames (data.test_frames is 0)");
+    throw std::runtime_error(spec.checkpoint + ": its data config holds no " + options.split + " frames");
   return m;
 }
 
@@ -148,17 +160,20 @@ nlohmann::json run_ensemble(const std::vector<EnsembleMember>& specs, const Ense
     categories.push_back(members.front().dataset.samples->category(members.front().test_sample.at(id)));
   }
   if (ids.empty())
-    throw std::runtime_error("ensemble: the members' test splits share no frame (data.split, data.test_frames)");
+    throw std::runtime_error("ensemble: the members' " + options.split + " splits share no frame" +
+                             (options.split == "val" ? std::string(" (the folds of a cv run validate on different frames: use --split test)")
+                                                     : std::string(" (data.split, data.test_frames)")));
   for (const Loaded& m : members)
     if (m.test_ids.size() != ids.size())
-      std::cerr << "ensemble: " << m.spec.name << ": " << m.test_ids.size() << " test frames, " << ids.size()
-                << " of them in every member's test split are scored\n";
+      std::cerr << "ensemble: " << m.spec.name << ": " << m.test_ids.size() << " " << options.split << " frames, " << ids.size()
+                << " of them in every member's " << options.split << " split are scored\n";
 
   // Pass 1: each member as `eval` scores it, keeping its full-resolution bytes.
   FrameTruthCache truth;
   std::vector<std::vector<cv::Mat>> maps(n);
   nlohmann::json report;
   report["method"] = eval::merge_method_name(merge.method);
+  report["split"] = options.split;
   report["frames"] = ids;
   report["members"] = nlohmann::json::array();
   std::vector<int> bev_thresholds(n, 0);
@@ -291,8 +306,9 @@ std::string ensemble_markdown(const nlohmann::json& report) {
   std::ostringstream md;
   const std::size_t members = report.at("members").size();
   md << "# Ensemble\n\n" << members << " members merged by `" << report.at("method").get<std::string>()
-     << "` on " << report.at("frames").size()
-     << " test frames. In %, the KITTI devkit's metrics at each row's MaxF threshold; \"mean of "
+     << "` on " << report.at("frames").size() << " "
+     << (report.value("split", std::string("test")) == "val" ? "validation" : "test")
+     << " frames. In %, the KITTI devkit's metrics at each row's MaxF threshold; \"mean of "
         "members\" averages the member rows (for the folds of a cv run: the mean of folds).\n\n";
   md << "| member | inputs | topology | val MaxF | threshold |"
      << (report.at("members").front().contains("weight") ? " weight |" : "") << "\n|---|---|---|---:|---:|"

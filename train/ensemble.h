@@ -10,8 +10,10 @@
 // for the pointwise methods, not for confidence's box filter). vote and confidence read each
 // member's MaxF threshold on the frames being scored (perspective, or BEV for the BEV merge):
 // the operating point the devkit's MaxF itself takes. The frames are those in every member's
-// test split (all of them for the folds of one cv run), read from the first member's data.root,
-// which every member must share.
+// test split (all of them for the folds of one cv run), or with split "val" in every member's
+// validation split (the originals, not the augmented copies; of a cv run's folds, none: each
+// validates on other frames), read from the first member's data.root, which every member must
+// share. A member trained with --fold K validates on fold K's frames.
 #include <nlohmann/json.hpp>
 
 #include <string>
@@ -31,6 +33,7 @@ struct EnsembleOptions {
   bool bev = false;                    // also merge and score in bird's-eye view, write bev/ maps
   bool write_maps = true;              // the merged probability PNGs (devkit names)
   std::vector<std::string> overrides;  // --set on every stored config (e.g. data.root=DIR)
+  std::string split = "test";          // or "val": the originals of each member's validation split
 };
 
 // A cv run: every fold_<k>/best.safetensors, named fold_<k>. A train run: its best.safetensors.

@@ -79,6 +79,7 @@ class CacheSamples : public SampleSet {
   }
   std::string source_id(int64_t i) const override { return cache_.info(static_cast<int>(i)).source; }
   std::string category(int64_t i) const override { return cache_.info(static_cast<int>(i)).category; }
+  bool is_original(int64_t i) const override { return cache_.info(static_cast<int>(i)).copy == 0; }
 
  private:
   data::CacheView cache_;

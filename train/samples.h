@@ -21,6 +21,8 @@ class SampleSet {
   virtual void copy(int64_t i, int epoch, float* input, float* road, float* valid) const = 0;
   virtual std::string source_id(int64_t i) const = 0;  // the KITTI frame it came from
   virtual std::string category(int64_t i) const = 0;   // "um", "umm", "uu"
+  // Whether sample i is its frame as recorded (copy 0), not an augmented copy of it.
+  virtual bool is_original(int64_t) const { return true; }
 };
 
 // A view of some samples of a set, by index (a fold's training part, the test frames, ...).

@@ -88,6 +88,19 @@ done
 cmp -s cv/ensemble_mean/ensemble.json again/ensemble.json || fail "the same members gave another report"
 echo "ok: --run of a cv folder merges its folds, deterministically"
 
+# --split val: the originals of the members' validation split (the same frames for two plain
+# train runs of one split); a cv run's folds share none, which is said.
+"$bin" --threads 2 ensemble "$A" "$B" --split val --no-maps --out val > val.log 2>&1 || { cat val.log; fail "ensemble --split val"; }
+grep -q "validation frames" val/ensemble.md || fail "--split val: the report does not say validation"
+[ "$(grep -c '"split": "val"' val/ensemble.json)" = 1 ] || fail "--split val: not in the json"
+"$bin" --threads 2 cv "$src/configs/demo/single_rgb.json" "${common[@]}" --set data.height=32 --set data.width=96 \
+  --set data.folds=2 --out realcv > realcv.log 2>&1 || { cat realcv.log; fail "cv of 2 folds"; }
+"$bin" --threads 2 ensemble --run realcv --no-maps > realcv_ens.log 2>&1 || { cat realcv_ens.log; fail "ensemble of a real cv run"; }
+grep -q "^| fold_1 |" realcv/ensemble_mean/ensemble.md || fail "the real cv run's fold_1 is not a member"
+if "$bin" ensemble --run realcv --split val --no-maps --out cv_val > cv_val.log 2>&1; then fail "val of cv folds was accepted"; fi
+grep -q "validate on different frames" cv_val.log || { cat cv_val.log; fail "no clear message for val of cv folds"; }
+echo "ok: --split val"
+
 # predict with several checkpoints writes the same merged maps as ensemble (the frames read
 # fresh instead of from the cache); vote reads each member's threshold from its metrics.json.
 "$bin" --threads 2 ensemble "$A" "$B" --method logit_mean --out ens_lm > ens_lm.log 2>&1 || { cat ens_lm.log; fail "ensemble logit_mean"; }
