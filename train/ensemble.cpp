@@ -32,12 +32,9 @@ struct Loaded {
   std::unique_ptr<fusion::FusionModel> model;
   Dataset dataset;
   double val_maxf = -1;
-  std::map<std::string, int64_t> test_sample;  // frame id -> its test sample
-  std::vector<std::string> test_ids;           // in the member's order
+  std::map<std::string, int64_t> scored_sample;  // frame id -> its sample in the scored split
+  std::vector<std::string> scored_ids;           // in the member's order
 };
-
-// The fold a checkpoint was trained on (-1: the plain train/val split).
-int fold_of(const CheckpointModel& m) { return m.state.fold; }
 
 Loaded load_member(const EnsembleMember& spec, const EnsembleOptions& options) {
   Loaded m;
@@ -47,7 +44,7 @@ Loaded load_member(const EnsembleMember& spec, const EnsembleOptions& options) {
   m.model = std::move(loaded.model);
   m.val_maxf = loaded.state.best_val_maxf;
   m.dataset = open_dataset(m.run.data);
-  const int fold = fold_of(loaded);
+  const int fold = loaded.state.fold;  // -1: the plain train/val split
   if (options.split == "val" && fold >= static_cast<int>(m.dataset.fold_val.size()))
     throw std::runtime_error(spec.checkpoint + ": trained on fold " + std::to_string(fold) + ", its data config has " +
                              std::to_string(m.dataset.fold_val.size()) + " folds");
@@ -58,9 +55,9 @@ Loaded load_member(const EnsembleMember& spec, const EnsembleOptions& options) {
   for (int64_t i : split) {
     if (!m.dataset.samples->is_original(i)) continue;
     const std::string id = m.dataset.samples->source_id(i);
-    if (m.test_sample.emplace(id, i).second) m.test_ids.push_back(id);
+    if (m.scored_sample.emplace(id, i).second) m.scored_ids.push_back(id);
   }
-  if (m.test_ids.empty())
+  if (m.scored_ids.empty())
     throw std::runtime_error(spec.checkpoint + ": its data config holds no " + options.split + " frames");
   return m;
 }
@@ -152,20 +149,20 @@ nlohmann::json run_ensemble(const std::vector<EnsembleMember>& specs, const Ense
                                members.front().spec.checkpoint + "'s is " + root +
                                " (members are scored on the same frames: --set data.root=DIR)");
   std::vector<std::string> ids, categories;
-  for (const std::string& id : members.front().test_ids) {
+  for (const std::string& id : members.front().scored_ids) {
     bool everywhere = true;
-    for (const Loaded& m : members) everywhere &= m.test_sample.count(id) > 0;
+    for (const Loaded& m : members) everywhere &= m.scored_sample.count(id) > 0;
     if (!everywhere) continue;
     ids.push_back(id);
-    categories.push_back(members.front().dataset.samples->category(members.front().test_sample.at(id)));
+    categories.push_back(members.front().dataset.samples->category(members.front().scored_sample.at(id)));
   }
   if (ids.empty())
     throw std::runtime_error("ensemble: the members' " + options.split + " splits share no frame" +
                              (options.split == "val" ? std::string(" (the folds of a cv run validate on different frames: use --split test)")
                                                      : std::string(" (data.split, data.test_frames)")));
   for (const Loaded& m : members)
-    if (m.test_ids.size() != ids.size())
-      std::cerr << "ensemble: " << m.spec.name << ": " << m.test_ids.size() << " " << options.split << " frames, " << ids.size()
+    if (m.scored_ids.size() != ids.size())
+      std::cerr << "ensemble: " << m.spec.name << ": " << m.scored_ids.size() << " " << options.split << " frames, " << ids.size()
                 << " of them in every member's " << options.split << " split are scored\n";
 
   // Pass 1: each member as `eval` scores it, keeping its full-resolution bytes.
@@ -182,7 +179,7 @@ nlohmann::json run_ensemble(const std::vector<EnsembleMember>& specs, const Ense
     Loaded& m = members[k];
     std::cerr << "ensemble: scoring " << m.spec.name << "\n";
     Subset subset{m.dataset.samples.get(), {}};
-    for (const std::string& id : ids) subset.indices.push_back(m.test_sample.at(id));
+    for (const std::string& id : ids) subset.indices.push_back(m.scored_sample.at(id));
     FrameScoring scoring;
     scoring.dataset_root = root;
     scoring.bev = options.bev;
