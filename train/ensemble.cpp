@@ -202,6 +202,10 @@ nlohmann::json run_ensemble(const std::vector<EnsembleMember>& specs, const Ense
     row["scores"] = scores_to_json(scores);
     report["members"].push_back(row);
   }
+  if (options.bev && !bev_everywhere)
+    throw std::runtime_error(data::KittiLayout(root, "training").calib_path(ids.front()) +
+                             ": no Tr_cam_to_road in this frame's calib (nor in any scored frame's): --bev "
+                             "needs it for the bird's-eye view; leave --bev out to merge in perspective only");
   if (!eval::merge_uses_thresholds(merge.method)) merge.thresholds.clear();
   eval::MergeOptions bev_merge = merge;
   if (eval::merge_uses_thresholds(merge.method)) bev_merge.thresholds = bev_thresholds;

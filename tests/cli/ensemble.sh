@@ -141,5 +141,10 @@ if "$bin" ensemble "$A" truncated.safetensors --out bad2 > bad2.log 2>&1; then f
 grep -q "truncated.safetensors" bad2.log || { cat bad2.log; fail "the corrupt member is not named"; }
 if "$bin" ensemble "$A" --method median --out bad3 > bad3.log 2>&1; then fail "an unknown method was accepted"; fi
 grep -q "mean, weighted, max, logit_mean, vote, confidence" bad3.log || { cat bad3.log; fail "the valid methods are not listed"; }
-[ ! -e bad1 ] && [ ! -e bad2 ] && [ ! -e bad3 ] || fail "a refused ensemble wrote its output folder"
+# --bev on a dataset whose calibs lack Tr_cam_to_road: an error naming a calib, nothing written.
+cp -r ds ds_nobev
+sed -i '/^Tr_cam_to_road/d' ds_nobev/training/calib/*.txt
+if "$bin" ensemble "$A" --bev --set data.root="$work/ds_nobev" --out bad4 > bad4.log 2>&1; then fail "--bev without Tr_cam_to_road was accepted"; fi
+grep -q "Tr_cam_to_road" bad4.log && grep -q "ds_nobev/training/calib/" bad4.log || { cat bad4.log; fail "no clear --bev error"; }
+[ ! -e bad1 ] && [ ! -e bad2 ] && [ ! -e bad3 ] && [ ! -e bad4 ] || fail "a refused ensemble wrote its output folder"
 echo "ok: bad members and methods are refused"
