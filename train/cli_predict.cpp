@@ -132,11 +132,13 @@ const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
           throw std::runtime_error("--weights: only --method weighted reads weights");
         merge.weights = roadfuse::cli::parse_number_list(a->weights, "--weights");
       } else if (merge.method == eval::MergeMethod::Weighted) {
+        std::vector<std::string> checkpoints;
+        std::vector<double> val_maxf;
         for (const Member& m : members) {
-          if (!(m.val_maxf > 0))
-            throw std::runtime_error(m.checkpoint + ": holds no validation MaxF to weight it by (give --weights)");
-          merge.weights.push_back(m.val_maxf);
+          checkpoints.push_back(m.checkpoint);
+          val_maxf.push_back(m.val_maxf);
         }
+        merge.weights = train::validation_weights(checkpoints, val_maxf);
       }
       if (eval::merge_uses_thresholds(merge.method)) {
         if (!a->thresholds.empty()) {

@@ -121,6 +121,15 @@ std::vector<EnsembleMember> ensemble_members_of_run(const std::string& run_dir, 
   return out;
 }
 
+std::vector<double> validation_weights(const std::vector<std::string>& checkpoints,
+                                       const std::vector<double>& val_maxf) {
+  for (std::size_t k = 0; k < checkpoints.size(); ++k)
+    if (!(val_maxf.at(k) > 0))
+      throw std::runtime_error(checkpoints[k] + ": holds no validation MaxF to weight it by "
+                               "(give the weights: --weights W1,W2,...)");
+  return val_maxf;
+}
+
 nlohmann::json run_ensemble(const std::vector<EnsembleMember>& specs, const EnsembleOptions& options,
                             const std::string& out_dir) {
   if (specs.empty()) throw std::runtime_error("ensemble: no member to merge");
@@ -130,13 +139,15 @@ nlohmann::json run_ensemble(const std::vector<EnsembleMember>& specs, const Ense
 
   // Weights: given, or each member's validation MaxF.
   eval::MergeOptions merge = options.merge;
-  if (merge.method == eval::MergeMethod::Weighted && merge.weights.empty())
+  if (merge.method == eval::MergeMethod::Weighted && merge.weights.empty()) {
+    std::vector<std::string> checkpoints;
+    std::vector<double> val_maxf;
     for (const Loaded& m : members) {
-      if (!(m.val_maxf > 0))
-        throw std::runtime_error(m.spec.checkpoint + ": holds no validation MaxF to weight it by "
-                                 "(give the weights: --weights W1,W2,...)");
-      merge.weights.push_back(m.val_maxf);
+      checkpoints.push_back(m.spec.checkpoint);
+      val_maxf.push_back(m.val_maxf);
     }
+    merge.weights = validation_weights(checkpoints, val_maxf);
+  }
   if (merge.method != eval::MergeMethod::Weighted) merge.weights.clear();
   merge.thresholds.assign(n, 0);  // set below from the members' scores
   eval::check_merge_options(merge, n);

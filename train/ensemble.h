@@ -43,6 +43,11 @@ std::vector<EnsembleMember> ensemble_members_of_run(const std::string& run_dir, 
 // Named by their folders, as robustness names them.
 std::vector<EnsembleMember> ensemble_members_of_checkpoints(const std::vector<std::string>& checkpoints);
 
+// The weights of `weighted` when none are given: each member's validation MaxF (best_val_maxf of
+// its checkpoint, in member order). Throws naming the checkpoint that holds none.
+std::vector<double> validation_weights(const std::vector<std::string>& checkpoints,
+                                       const std::vector<double>& val_maxf);
+
 // Scores and merges; writes out_dir/ensemble.{md,csv,json} (atomically) and, with write_maps,
 // out_dir/<devkit name>.png per frame (and out_dir/bev/ with bev). Returns the json.
 nlohmann::json run_ensemble(const std::vector<EnsembleMember>& members, const EnsembleOptions& options,
