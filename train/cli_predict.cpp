@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -142,7 +143,11 @@ const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
       }
       if (eval::merge_uses_thresholds(merge.method)) {
         if (!a->thresholds.empty()) {
-          for (double t : roadfuse::cli::parse_number_list(a->thresholds, "--thresholds")) merge.thresholds.push_back(static_cast<int>(t));
+          for (double t : roadfuse::cli::parse_number_list(a->thresholds, "--thresholds")) {
+            if (t != std::floor(t) || t < 0 || t > 255)
+              throw std::runtime_error("--thresholds: " + std::to_string(t) + " is not a byte 0..255");
+            merge.thresholds.push_back(static_cast<int>(t));
+          }
           bev_merge.thresholds = merge.thresholds;
         } else {
           for (const Member& m : members) {

@@ -119,6 +119,9 @@ fi
 grep -q "loose/a.safetensors" bad_vote.log && grep -q -- "--thresholds" bad_vote.log || { cat bad_vote.log; fail "no clear threshold error"; }
 "$bin" --threads 2 predict loose/a.safetensors "$B" --method vote --thresholds 128,100 --kitti ds --split training \
   --out pred_vote2 > pred_vote2.log 2>&1 || { cat pred_vote2.log; fail "predict vote --thresholds"; }
+if "$bin" predict loose/a.safetensors "$B" --method vote --thresholds 127.5,100 --kitti ds --split training \
+     --out bad_thr > bad_thr.log 2>&1; then fail "a fractional threshold was accepted"; fi
+grep -q "not a byte" bad_thr.log || { cat bad_thr.log; fail "no clear message for a fractional threshold"; }
 echo "ok: predict merges several checkpoints as ensemble does"
 
 # KITTI submission: predict --bev writes the server's BEV images; scored as BEV predictions they
