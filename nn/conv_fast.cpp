@@ -154,6 +154,10 @@ void sum_partials_into(const float* partials, int count, int64_t size, float* ou
 
 // y (+)= conv2d(x, w) + b over row tiles; `accumulate` adds into y instead of assigning, `relu`
 // clamps each finished tile at 0 (not with accumulate).
+// Tasks write disjoint outputs and each is computed the same whichever thread runs it, so they are
+// handed out dynamically: on a shared core the fast thread takes more tiles (bench/
+// shared_machine.sh), and the result stays the same bits. The weight gradients below keep static
+// schedules, because their per-thread partial sums must group the same tasks every run.
 void conv2d_tiles(const float* x, const float* w, const float* b, float* y, const ConvGeometry& g,
                   bool accumulate, bool relu = false) {
   const int64_t col_rows = int64_t{g.C} * g.K * g.K;
@@ -168,7 +172,7 @@ void conv2d_tiles(const float* x, const float* w, const float* b, float* y, cons
   const int64_t col_floats = pointwise ? 0 : col_rows * tiling.rows * g.OW;
   Buffer cols(static_cast<std::size_t>(col_floats * threads));
   const Eigen::Map<const RowMatrix> weight(w, g.O, col_rows);
-#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
+#pragma omp parallel for schedule(dynamic) num_threads(threads) if (threads > 1)
   for (int task = 0; task < tasks; ++task) {
     const int n = task / tiling.tiles;
     const int oh0 = (task % tiling.tiles) * tiling.rows;
@@ -371,7 +375,8 @@ void conv_transpose2d_forward_gemm(const float* x, const float* w, const float* 
   const int64_t col_floats = col_rows * tiling.rows * g.W;
   Buffer cols(static_cast<std::size_t>(col_floats * threads));
   const Eigen::Map<const RowMatrix> weight(w, g.C, col_rows);  // [C, O*K*K]
-#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
+  // Disjoint output tiles (stride == K): dynamic, as conv2d_tiles.
+#pragma omp parallel for schedule(dynamic) num_threads(threads) if (threads > 1)
   for (int task = 0; task < tasks; ++task) {
     const int n = task / tiling.tiles;
     const int ih0 = (task % tiling.tiles) * tiling.rows;
