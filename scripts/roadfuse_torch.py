@@ -1,0 +1,493 @@
+#!/usr/bin/env python3
+"""roadfuse checkpoints in PyTorch: the same networks as torch.nn.Modules, with the same names.
+
+    import roadfuse_torch as rt
+    model = rt.load("runs/a/best.safetensors")        # torch.nn.Module, weights loaded strictly
+    prob = torch.sigmoid(model(x))                      # x: [N, C, H, W], data.inputs in order
+    rt.save(model, rt.config_of(model), "runs/b/last.safetensors", optimizer=opt, epoch=3, step=120)
+
+`build(config)` makes the network of a resolved run config (what a checkpoint stores in its
+`config` metadata) exactly as fusion/model.cpp does: the same module tree, so `state_dict()` keys
+are roadfuse's ("streams.rgb.enc.0.conv1.weight"), and the same forward (bottom/right input pad
+with model.padding, 3x3 convs with zero padding 1, conv -> [BN] -> ReLU, 2x2 max-pools, 2x2
+stride-2 transposed convs, decoder concat [upsampled, skip], cross routing, late concat of the
+last decoder maps in stream order, a 1x1 head giving logits, crop back). The forward returns
+logits; probabilities are sigmoid(logits), as in roadfuse.
+
+Files are read and written with json + struct + numpy (no safetensors package needed).
+Parameters are float32; `num_batches_tracked` is int64 in PyTorch and written as I64 (roadfuse
+reads it). `save` writes the model file and, given an optimizer (torch.optim.Adam, AdamW or SGD
+over `model.parameters()`), the optimizer file roadfuse's --resume reads (nn/checkpoint.h).
+
+Run as a script it checks a file: `python3 scripts/roadfuse_torch.py CHECKPOINT` prints the
+model and its parameter count after a strict load.
+"""
+import json
+import os
+import struct
+import sys
+import tempfile
+
+import numpy as np
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+FORMAT = "roadfuse-1"
+CHANNELS = {"rgb": 3, "alt": 1, "adi": 1, "depth": 1, "intensity": 1}  # data/modality.cpp
+MULTI_STREAM = ("late", "cross", "cross_add", "attention")
+PADDING = {"zeros": "constant", "replicate": "replicate", "reflect": "reflect"}
+
+_DTYPES = {"F64": np.float64, "F32": np.float32, "F16": np.float16, "BF16": None,
+           "I64": np.int64, "I32": np.int32, "I16": np.int16, "I8": np.int8, "U8": np.uint8,
+           "BOOL": np.bool_}
+
+
+class CheckpointError(RuntimeError):
+    """A file or config that cannot become a model; the message names the file and tensor/field."""
+
+
+# --- safetensors ---
+
+def read_safetensors(path):
+    """({name: numpy array}, metadata) of a safetensors file, validated like nn/safetensors.h."""
+    with open(path, "rb") as f:
+        blob = f.read()
+    if len(blob) < 8:
+        raise CheckpointError(f"{path}: shorter than 8 bytes, not a safetensors file")
+    (n,) = struct.unpack("<Q", blob[:8])
+    if 8 + n > len(blob):
+        raise CheckpointError(f"{path}: header length {n} runs past the end of the file")
+    try:
+        header = json.loads(blob[8:8 + n].decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise CheckpointError(f"{path}: header is not JSON ({e})") from None
+    data = memoryview(blob)[8 + n:]
+    metadata = header.pop("__metadata__", {}) or {}
+    tensors = {}
+    for name, info in header.items():
+        dtype = _DTYPES.get(info.get("dtype"))
+        if dtype is None:
+            raise CheckpointError(f"{path}: tensor '{name}': unsupported dtype {info.get('dtype')}")
+        begin, end = info["data_offsets"]
+        shape = [int(d) for d in info["shape"]]
+        count = int(np.prod(shape, dtype=np.int64))
+        if not 0 <= begin <= end <= len(data) or count * np.dtype(dtype).itemsize != end - begin:
+            raise CheckpointError(f"{path}: tensor '{name}': shape {shape} does not fit "
+                                  f"offsets [{begin}, {end}]")
+        tensors[name] = np.frombuffer(data[begin:end], dtype=np.dtype(dtype).newbyteorder("<")) \
+            .reshape(shape).copy()
+    return tensors, {str(k): str(v) for k, v in metadata.items()}
+
+
+def _dtype_name(array):
+    for name, dtype in _DTYPES.items():
+        if dtype is not None and array.dtype == np.dtype(dtype):
+            return name
+    raise CheckpointError(f"cannot write dtype {array.dtype}")
+
+
+def write_safetensors(path, tensors, metadata=None):
+    """Writes {name: array or tensor} as safetensors, atomically (temp file, then rename)."""
+    arrays = {}
+    for name, t in tensors.items():
+        a = t.detach().cpu().numpy() if isinstance(t, torch.Tensor) else np.asarray(t)
+        arrays[name] = np.ascontiguousarray(a.astype(a.dtype.newbyteorder("<"), copy=False))
+    header, offset = {}, 0
+    if metadata:
+        header["__metadata__"] = {str(k): str(v) for k, v in metadata.items()}
+    for name in sorted(arrays):
+        a = arrays[name]
+        header[name] = {"dtype": _dtype_name(a), "shape": list(a.shape),
+                        "data_offsets": [offset, offset + a.nbytes]}
+        offset += a.nbytes
+    text = json.dumps(header, separators=(",", ":")).encode("utf-8")
+    text += b" " * (-len(text) % 8)
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=os.path.basename(path) + ".", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(struct.pack("<Q", len(text)))
+            f.write(text)
+            for name in sorted(arrays):
+                f.write(arrays[name].tobytes())
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+# --- the networks (fusion/unet.h, fusion/model.h, fusion/attention.h) ---
+
+class ConvBlock(nn.Module):
+    """conv1 -> [bn1] -> relu -> conv2 -> [bn2] -> relu; decoder blocks first have `up`."""
+
+    def __init__(self, cin, cout, batch_norm, upsample_from=0):
+        super().__init__()
+        # Registration order = state_dict order, as in fusion/unet.cpp: up, conv1, bn1, conv2, bn2.
+        if upsample_from:
+            self.up = nn.ConvTranspose2d(upsample_from, cout, 2, stride=2)
+        self.conv1 = nn.Conv2d(cin, cout, 3, padding=1, bias=not batch_norm)
+        if batch_norm:
+            self.bn1 = nn.BatchNorm2d(cout, eps=1e-5, momentum=0.1)
+        self.conv2 = nn.Conv2d(cout, cout, 3, padding=1, bias=not batch_norm)
+        if batch_norm:
+            self.bn2 = nn.BatchNorm2d(cout, eps=1e-5, momentum=0.1)
+        self.batch_norm = batch_norm
+
+    def forward(self, x):
+        x = self.conv1(x)
+        x = F.relu(self.bn1(x) if self.batch_norm else x)
+        x = self.conv2(x)
+        return F.relu(self.bn2(x) if self.batch_norm else x)
+
+
+def make_decoder(depth, base, batch_norm, skip_widths=None):
+    dec = nn.ModuleList()
+    below = base << depth
+    for block in range(depth):
+        level = depth - 1 - block
+        skip = base << level if skip_widths is None else skip_widths[block]
+        dec.append(ConvBlock((base << level) + skip, base << level, batch_norm, upsample_from=below))
+        below = base << level
+    return dec
+
+
+class UNetStream(nn.Module):
+    def __init__(self, cin, depth, base, batch_norm, dropout, decoder=True):
+        super().__init__()
+        self.enc = nn.ModuleList()
+        for level in range(depth):
+            self.enc.append(ConvBlock(cin, base << level, batch_norm))
+            cin = base << level
+        self.bottleneck = ConvBlock(cin, base << depth, batch_norm)
+        if decoder:
+            self.dec = make_decoder(depth, base, batch_norm)
+        self.dropout = dropout
+
+    def encode(self, x):
+        skips = []
+        for block in self.enc:
+            x = block(x)
+            skips.append(x)
+            x = F.max_pool2d(x, 2)
+        x = self.bottleneck(x)
+        if self.dropout > 0:
+            x = F.dropout(x, self.dropout, self.training)
+        return skips, x
+
+
+class ChannelAttention(nn.Module):
+    def __init__(self, channels, reduction):
+        super().__init__()
+        hidden = max(1, channels // max(1, reduction))
+        self.fc1 = nn.Conv2d(channels, hidden, 1)
+        self.fc2 = nn.Conv2d(hidden, channels, 1)
+
+    def forward(self, x):
+        w = torch.sigmoid(self.fc2(F.relu(self.fc1(F.adaptive_avg_pool2d(x, 1)))))
+        return x * w
+
+
+class StreamGate(nn.Module):
+    def __init__(self, channels, options):
+        super().__init__()
+        if options.get("channel", True):
+            self.channel = ChannelAttention(channels, int(options.get("reduction", 4)))
+        if options.get("spatial", True):
+            self.spatial = nn.Conv2d(channels, 1, 1)
+
+
+class AttentionFusion(nn.ModuleDict):
+    """The gates of every stream at one level, keyed by stream name (attention.enc.<i>.<stream>)."""
+
+    def __init__(self, names, channels, options):
+        super().__init__({name: StreamGate(channels, options) for name in names})
+        self.names = list(names)
+
+    def fuse(self, maps):
+        attended, logits = [], []
+        for name, x in zip(self.names, maps):
+            gate = self[name]
+            a = gate.channel(x) if hasattr(gate, "channel") else x
+            if hasattr(gate, "spatial"):
+                logits.append(gate.spatial(a))
+            attended.append(a)
+        if not logits:
+            return sum(attended[1:], attended[0]), None
+        weights = torch.softmax(torch.cat(logits, 1), dim=1)
+        out = attended[0] * weights[:, 0:1]
+        for s in range(1, len(attended)):
+            out = out + attended[s] * weights[:, s:s + 1]
+        return out, weights
+
+
+class AttentionGates(nn.Module):
+    def __init__(self, names, widths, options):
+        super().__init__()
+        self.enc = nn.ModuleList([AttentionFusion(names, w, options) for w in widths[:-1]])
+        self.bottleneck = AttentionFusion(names, widths[-1], options)
+
+
+def _field(config, *keys):
+    node = config
+    for k in keys:
+        if not isinstance(node, dict) or k not in node:
+            raise CheckpointError(f"config field {'.'.join(keys)} is missing")
+        node = node[k]
+    return node
+
+
+def plan(config):
+    """[(stream name, channel begin, channel end, skip source)] and the topology, as
+    fusion::plan_from_options makes them."""
+    model = _field(config, "model")
+    inputs = list(_field(config, "data", "inputs"))
+    topology = _field(config, "model", "topology")
+    for m in inputs:
+        if m not in CHANNELS:
+            raise CheckpointError(f"config field data.inputs: unknown modality '{m}'")
+    begins, c = [], 0
+    for m in inputs:
+        begins.append(c)
+        c += CHANNELS[m]
+    if topology in ("single", "early"):
+        return topology, [("_".join(inputs), 0, c, 0)], c
+    if topology not in MULTI_STREAM:
+        raise CheckpointError(f"config field model.topology: unknown topology '{topology}'")
+    routing = list(model.get("skip_routing", []) or [])
+    n = len(inputs)
+    streams = []
+    for s, m in enumerate(inputs):
+        if topology in ("cross", "cross_add"):
+            src = routing[s] if routing else (s + 1) % n
+        else:
+            src = s
+        streams.append((m, begins[s], begins[s] + CHANNELS[m], src))
+    return topology, streams, c
+
+
+class RoadfuseNet(nn.Module):
+    """fusion::FusionModel in PyTorch: forward(x [N, C, H, W]) -> logits [N, 1, H, W]."""
+
+    def __init__(self, config):
+        super().__init__()
+        self.config = config
+        self.topology, self.plan, self.in_channels = plan(config)
+        m = _field(config, "model")
+        self.depth = int(m.get("depth", 4))
+        base = int(m.get("base", 16))
+        bn = bool(m.get("batch_norm", False))
+        padding = m.get("padding", "replicate")
+        if padding not in PADDING:
+            raise CheckpointError(f"config field model.padding: unknown mode '{padding}'")
+        self.pad_mode = PADDING[padding]
+        attention = self.topology == "attention"
+        self.streams = nn.ModuleDict()
+        for name, begin, end, _ in self.plan:
+            self.streams[name] = UNetStream(end - begin, self.depth, base, bn,
+                                            float(m.get("dropout", 0.0)), decoder=not attention)
+        head_in = len(self.plan) * base
+        if attention:
+            names = [p[0] for p in self.plan]
+            widths = [base << level for level in range(self.depth + 1)]
+            self.attention = AttentionGates(names, widths, m.get("attention", {}) or {})
+            self.dec = make_decoder(self.depth, base, bn)
+            head_in = base
+        self.head = nn.Conv2d(head_in, 1, 1)
+
+    def forward(self, x):
+        if x.dim() != 4 or x.shape[1] != self.in_channels:
+            raise ValueError(f"expected input [N, {self.in_channels}, H, W], got {list(x.shape)}")
+        h, w = x.shape[2], x.shape[3]
+        multiple = 1 << self.depth
+        ph, pw = -h % multiple, -w % multiple
+        if ph or pw:
+            x = F.pad(x, (0, pw, 0, ph), mode=self.pad_mode)
+        encoded = []
+        for name, begin, end, _ in self.plan:
+            sx = x if (begin == 0 and end == self.in_channels) else x[:, begin:end]
+            encoded.append(self.streams[name].encode(sx))
+        last = []
+        if self.topology == "attention":
+            skips = [self.attention.enc[level].fuse([e[0][level] for e in encoded])[0]
+                     for level in range(self.depth)]
+            y = self.attention.bottleneck.fuse([e[1] for e in encoded])[0]
+            for block in range(self.depth):
+                b = self.dec[block]
+                y = b(torch.cat([b.up(y), skips[self.depth - 1 - block]], 1))
+            last.append(y)
+        else:
+            for s, (name, _, _, src) in enumerate(self.plan):
+                stream = self.streams[name]
+                own, routed = encoded[s][0], encoded[src][0]
+                y = encoded[s][1]
+                for block in range(self.depth):
+                    level = self.depth - 1 - block
+                    b = stream.dec[block]
+                    skip = routed[level]
+                    if self.topology == "cross_add":
+                        skip = own[level] + routed[level]
+                    y = b(torch.cat([b.up(y), skip], 1))
+                last.append(y)
+        fused = last[0] if len(last) == 1 else torch.cat(last, 1)
+        logits = self.head(fused)
+        return logits[:, :, :h, :w]
+
+
+def build(config):
+    """The network of a resolved run config (a dict, or its JSON text)."""
+    if isinstance(config, str):
+        config = json.loads(config)
+    return RoadfuseNet(config)
+
+
+def config_of(module):
+    return module.config
+
+
+# --- checkpoints (nn/checkpoint.h) ---
+
+def _state_from_arrays(module, arrays, path):
+    """A strict state_dict from file arrays: every tensor present, none extra, shapes equal;
+    dtypes as PyTorch has them. Raises CheckpointError naming the tensor."""
+    expected = module.state_dict()
+    missing = [k for k in expected if k not in arrays]
+    extra = [k for k in arrays if k not in expected]
+    if missing:
+        raise CheckpointError(f"{path}: missing tensor '{missing[0]}'"
+                              + (f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""))
+    if extra:
+        raise CheckpointError(f"{path}: unexpected tensor '{extra[0]}' (not in the "
+                              f"{module.topology} model of the stored config)")
+    state = {}
+    for name, ref in expected.items():
+        a = arrays[name]
+        if tuple(a.shape) != tuple(ref.shape):
+            raise CheckpointError(f"{path}: tensor '{name}' has shape {list(a.shape)}, the model "
+                                  f"expects {list(ref.shape)}")
+        if not np.all(np.isfinite(a.astype(np.float64))):
+            raise CheckpointError(f"{path}: tensor '{name}' holds NaN or infinite values")
+        state[name] = torch.from_numpy(np.array(a)).to(ref.dtype)
+    return state
+
+
+def load(path, map_location="cpu"):
+    """The model of a roadfuse checkpoint, its weights loaded with strict=True. The module's
+    `.metadata` is the file's metadata (epoch, step, trainer_state)."""
+    arrays, metadata = read_safetensors(path)
+    if metadata.get("format") != FORMAT:
+        raise CheckpointError(f"{path}: __metadata__ 'format' is {metadata.get('format')!r}, "
+                              f"expected '{FORMAT}'")
+    if "config" not in metadata:
+        raise CheckpointError(f"{path}: __metadata__ has no 'config' (the resolved run config)")
+    try:
+        config = json.loads(metadata["config"])
+    except json.JSONDecodeError as e:
+        raise CheckpointError(f"{path}: __metadata__ 'config' is not JSON ({e})") from None
+    try:
+        module = build(config)
+    except CheckpointError as e:
+        raise CheckpointError(f"{path}: {e}") from None
+    module.load_state_dict(_state_from_arrays(module, arrays, path), strict=True)
+    module.metadata = metadata
+    return module.to(map_location)
+
+
+def _optimizer_file(path, step):
+    stem = path[:-len(".safetensors")] if path.endswith(".safetensors") else path
+    return f"{stem}.optim.step{step}.safetensors"
+
+
+def _optimizer_state(module, optimizer):
+    """roadfuse's names for a torch optimizer's state: <param>.momentum_buffer (SGD),
+    <param>.exp_avg, .exp_avg_sq, .step (Adam/AdamW; step a float32 scalar), and its metadata."""
+    names = {id(p): n for n, p in module.named_parameters()}
+    if len(optimizer.param_groups) != 1:
+        raise CheckpointError("save: roadfuse optimizers have one parameter group")
+    group = optimizer.param_groups[0]
+    if isinstance(optimizer, torch.optim.AdamW):
+        kind = "adamw"
+    elif isinstance(optimizer, torch.optim.Adam):
+        kind = "adam"
+    elif isinstance(optimizer, torch.optim.SGD):
+        kind = "sgd"
+    else:
+        raise CheckpointError(f"save: optimizer {type(optimizer).__name__} is not Adam, AdamW or SGD")
+    if kind in ("adam", "adamw"):
+        if group.get("amsgrad"):
+            raise CheckpointError("save: amsgrad has no roadfuse equivalent")
+        hyper = {"lr": group["lr"], "beta1": group["betas"][0], "beta2": group["betas"][1],
+                 "eps": group["eps"], "weight_decay": group["weight_decay"]}
+        fields = ("exp_avg", "exp_avg_sq", "step")
+    else:
+        hyper = {"lr": group["lr"], "momentum": group["momentum"],
+                 "dampening": group["dampening"], "weight_decay": group["weight_decay"],
+                 "nesterov": bool(group["nesterov"])}
+        fields = ("momentum_buffer",)
+    tensors = {}
+    for p in group["params"]:
+        if id(p) not in names:
+            raise CheckpointError("save: the optimizer holds a tensor that is not a model parameter")
+        st = optimizer.state.get(p, {})
+        for field in fields:
+            if field not in st or st[field] is None:
+                continue
+            v = st[field]
+            v = torch.tensor(float(v)) if not isinstance(v, torch.Tensor) else v
+            tensors[f"{names[id(p)]}.{field}"] = v.detach().to(torch.float32).reshape(
+                [] if field == "step" else v.shape)
+    return kind, hyper, group["lr"], tensors
+
+
+def save(module, config, path, optimizer=None, epoch=0, step=0, trainer_state=None):
+    """Writes a checkpoint roadfuse can `eval`, `predict` and (with an optimizer) `--resume`
+    from: the model file `path`, and the optimizer file it names, both atomically, the
+    optimizer file first. `config` is the resolved run config (dict); it must rebuild `module`."""
+    if isinstance(config, str):
+        config = json.loads(config)
+    built = build(config)
+    _state_from_arrays(built, {k: v.detach().cpu().numpy() for k, v in module.state_dict().items()},
+                       "save")
+    weights = {}
+    for name, t in module.state_dict().items():
+        weights[name] = t.detach().cpu().to(torch.int64 if name.endswith("num_batches_tracked")
+                                            else torch.float32)
+        if not torch.isfinite(weights[name].to(torch.float64)).all():
+            raise CheckpointError(f"{path}: refusing to write tensor '{name}': NaN or infinite")
+    meta = {"format": FORMAT, "epoch": str(int(epoch)), "step": str(int(step))}
+    if trainer_state is not None:
+        meta["trainer_state"] = json.dumps(trainer_state)
+    if optimizer is not None:
+        kind, hyper, lr, state = _optimizer_state(module, optimizer)
+        optim_path = _optimizer_file(path, int(step))
+        steps = max([int(v) for k, v in state.items() if k.endswith(".step")] or [int(step)])
+        optim_meta = dict(meta, optimizer=kind, hyperparameters=json.dumps(hyper),
+                          lr=json.dumps(float(lr)), optimizer_steps=str(steps))
+        write_safetensors(optim_path, state, optim_meta)
+        meta["optimizer_file"] = os.path.basename(optim_path)
+    meta["config"] = json.dumps(config, separators=(",", ":"))
+    write_safetensors(path, weights, meta)
+
+
+def main(argv):
+    if len(argv) != 2:
+        print(__doc__.strip().splitlines()[0], file=sys.stderr)
+        print("usage: roadfuse_torch.py CHECKPOINT", file=sys.stderr)
+        return 2
+    try:
+        model = load(argv[1])
+    except (CheckpointError, OSError) as e:
+        print(f"roadfuse_torch: error: {e}", file=sys.stderr)
+        return 1
+    count = sum(p.numel() for p in model.parameters())
+    print(f"{argv[1]}: {model.topology} model, {len(model.plan)} stream(s), "
+          f"{count} parameters, loaded strictly")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))

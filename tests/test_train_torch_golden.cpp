@@ -1,0 +1,333 @@
+// Whole models against PyTorch: the fixtures in tests/data/torch/ were recorded by
+// scripts/make_torch_fixtures.py (PyTorch 1.13, scripts/roadfuse_torch.py's modules with
+// roadfuse's names, started from roadfuse's own initial weights). For every topology, with and
+// without batch norm, roadfuse must give PyTorch's logits, BCE and Dice losses, every parameter
+// gradient, and the state (parameters and running statistics) after 1 and 3 optimizer steps,
+// and with batch norm the eval-mode logits from the running statistics.
+//
+// Tolerance: both sides compute in float32 but sum in different orders (PyTorch's convolutions
+// vs our GEMM and direct kernels, BN statistics, loss reductions), so values agree to a few
+// float32 ulps of the tensor's scale, not bit for bit. Each tensor is compared as
+//   max |roadfuse - torch| <= kTolerance * max |torch|
+// (the state after k steps as its change from the initial state, so that the tolerance is
+// relative to the update, not to the weights). Measured on an AVX2 EPYC: logits, losses and
+// gradients agree to <= 3e-6, the states after 1 and 3 steps to <= 1.2e-5 ("worst" prints it);
+// kTolerance = 1e-4 leaves a factor ~8 for other CPUs and kernel paths, while each deliberate
+// error below moves some tensor by > 1 (100 %). The fixtures' Adam uses eps = 1e-3 so that an
+// update is a smooth function of its gradient (with 1e-8 a near-cancelling gradient element
+// steps by +-lr on the last float32 digit of a sum), which also pins where eps is added.
+#include <catch2/catch.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <map>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "fusion/model.h"
+#include "nn/ops.h"
+#include "nn/optim.h"
+#include "nn/safetensors.h"
+#include "nn/threads.h"
+#include "train/config.h"
+
+using namespace roadfuse;
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr double kTolerance = 1e-4;
+
+const std::string kFixtures = std::string(ROADFUSE_TEST_DATA) + "/torch";
+
+const std::vector<std::string>& fixture_names() {
+  static const std::vector<std::string> names = {
+      "single", "single_bn", "early",     "early_bn",     "late",   "late_bn",
+      "cross",  "cross_bn",  "cross_add", "cross_add_bn", "cross3", "cross3_bn",
+      "attention", "attention_bn"};
+  return names;
+}
+
+// A deliberate error, to show the comparison catches it.
+struct Mutation {
+  std::vector<std::string> overrides;  // config overrides ("model.padding=\"zeros\"")
+  float bn_momentum = -1.0f;           // >= 0: every BatchNorm2d's momentum
+};
+
+// Max |a - b| / max |b| of two equally long float ranges; `what` names them on a size mismatch.
+double relative_error(const float* a, const float* b, std::size_t n) {
+  double diff = 0.0, scale = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    diff = std::max(diff, std::abs(double{a[i]} - double{b[i]}));
+    scale = std::max(scale, std::abs(double{b[i]}));
+  }
+  return scale > 0.0 ? diff / scale : diff;
+}
+
+struct Fixture {
+  std::string name;
+  nn::SafetensorsFile file;
+  nlohmann::json config;
+  std::vector<std::string> state_names, param_names;
+  const nn::Tensor& at(const std::string& key) const {
+    const auto it = file.tensors.find(key);
+    if (it == file.tensors.end()) FAIL(name << ": fixture has no tensor '" << key << "'");
+    return it->second;
+  }
+};
+
+Fixture load_fixture(const std::string& name) {
+  Fixture f;
+  f.name = name;
+  f.file = nn::load_safetensors(kFixtures + "/" + name + ".safetensors");
+  f.config = nlohmann::json::parse(f.file.metadata.at("config"));
+  f.state_names = nlohmann::json::parse(f.file.metadata.at("state_names")).get<std::vector<std::string>>();
+  f.param_names = nlohmann::json::parse(f.file.metadata.at("param_names")).get<std::vector<std::string>>();
+  return f;
+}
+
+// Splits a packed vector into the model's tensors `names` (shapes from `reference`).
+std::map<std::string, nn::Tensor> unpack(const nn::Tensor& packed, const std::vector<std::string>& names,
+                                         const std::map<std::string, nn::Tensor>& reference) {
+  std::map<std::string, nn::Tensor> out;
+  int64_t offset = 0;
+  for (const auto& name : names) {
+    const auto it = reference.find(name);
+    if (it == reference.end()) FAIL("fixture tensor '" << name << "' is not in the model");
+    nn::Tensor t = nn::Tensor::zeros(it->second.shape());
+    REQUIRE(offset + t.numel() <= packed.numel());
+    std::copy(packed.data() + offset, packed.data() + offset + t.numel(), t.data());
+    offset += t.numel();
+    out.emplace(name, t);
+  }
+  REQUIRE(offset == packed.numel());
+  return out;
+}
+
+// The worst relative error of each compared quantity.
+using Errors = std::map<std::string, double>;
+
+struct Comparison {
+  Errors errors;
+  void add(const std::string& what, double e) { errors[what] = e; }
+  void add(const std::string& what, const nn::Tensor& ours, const nn::Tensor& theirs) {
+    REQUIRE(ours.numel() == theirs.numel());
+    add(what, relative_error(ours.data(), theirs.data(), static_cast<std::size_t>(ours.numel())));
+  }
+  double worst() const {
+    double w = 0.0;
+    for (const auto& [k, v] : errors) w = std::max(w, v);
+    return w;
+  }
+  std::string worst_name() const {
+    std::string name;
+    double w = -1.0;
+    for (const auto& [k, v] : errors)
+      if (v > w) w = v, name = k;
+    return name;
+  }
+};
+
+nn::Tensor packed_state(const fusion::FusionModel& model, const std::vector<std::string>& names) {
+  const auto state = model.state_dict();
+  int64_t total = 0;
+  for (const auto& n : names) total += state.at(n).numel();
+  nn::Tensor out = nn::Tensor::zeros({total});
+  int64_t offset = 0;
+  for (const auto& n : names) {
+    const nn::Tensor& t = state.at(n);
+    std::copy(t.data(), t.data() + t.numel(), out.data() + offset);
+    offset += t.numel();
+  }
+  return out;
+}
+
+nn::Tensor packed_grads(const fusion::FusionModel& model, const std::vector<std::string>& names) {
+  std::map<std::string, nn::Tensor> grads;
+  for (const auto& [n, p] : model.named_parameters()) grads.emplace(n, p.grad_tensor());
+  int64_t total = 0;
+  for (const auto& n : names) total += grads.at(n).numel();
+  nn::Tensor out = nn::Tensor::zeros({total});
+  int64_t offset = 0;
+  for (const auto& n : names) {
+    const nn::Tensor& g = grads.at(n);
+    std::copy(g.data(), g.data() + g.numel(), out.data() + offset);
+    offset += g.numel();
+  }
+  return out;
+}
+
+// The change of `state` from `init` (both packed).
+nn::Tensor change(const nn::Tensor& state, const nn::Tensor& init) {
+  nn::Tensor d = nn::Tensor::zeros({state.numel()});
+  for (int64_t i = 0; i < state.numel(); ++i) d.data()[i] = state.data()[i] - init.data()[i];
+  return d;
+}
+
+// Runs the fixture's protocol in roadfuse (see scripts/make_torch_fixtures.py) and compares.
+Comparison compare(const Fixture& f, const Mutation& mutation = {}) {
+  nlohmann::json config = f.config;
+  for (const auto& o : mutation.overrides) train::apply_override(config, o);
+  const train::RunConfig run = train::run_config(config, f.name + " (fixture config)");
+  fusion::FusionModel model(run.model);
+  if (mutation.bn_momentum >= 0.0f) {
+    for (const auto& stream : model.streams()) {
+      auto set = [&](fusion::ConvBlock& b) {
+        if (b.bn1) b.bn1->momentum = mutation.bn_momentum;
+        if (b.bn2) b.bn2->momentum = mutation.bn_momentum;
+      };
+      for (auto& b : stream->encoder().items) set(*b);
+      set(stream->bottleneck());
+      if (stream->has_decoder())
+        for (auto& b : stream->decoder().items) set(*b);
+    }
+  }
+  const auto reference = model.state_dict();
+  // The fixture covers exactly the model's tensors.
+  {
+    std::vector<std::string> ours;
+    for (const auto& [k, v] : reference) ours.push_back(k);
+    std::vector<std::string> theirs = f.state_names;
+    std::sort(theirs.begin(), theirs.end());
+    if (ours != theirs)
+      throw std::runtime_error(f.name + ": the fixture's tensors are not the model's");
+  }
+  const nn::Tensor& init_packed = f.at("init");
+  const auto init = unpack(init_packed, f.state_names, reference);
+  const nn::Tensor& input = f.at("input");
+  const nn::Tensor& target = f.at("target");
+
+  Comparison c;
+  // roadfuse's own initialisation is what the fixture started from.
+  c.add("init (roadfuse's initialisation)", packed_state(model, f.state_names), init_packed);
+
+  auto reset = [&] {
+    model.load_state_dict(init);
+    model.train();
+    model.zero_grad();
+  };
+
+  // Forward, losses and gradients from the initial state.
+  const nn::Tensor& losses = f.at("loss");
+  for (const std::string loss_name : {"bce", "dice"}) {
+    reset();
+    nn::Tensor logits = model.forward(input);
+    nn::Tensor loss = loss_name == "bce" ? nn::binary_cross_entropy_with_logits(logits, target)
+                                         : nn::soft_dice_loss(logits, target);
+    if (loss_name == "bce") c.add("logits", logits, f.at("logits"));
+    const float expected = losses.data()[loss_name == "bce" ? 0 : 1];
+    c.add("loss." + loss_name, std::abs(double{loss.item()} - expected) / std::abs(expected));
+    loss.backward();
+    c.add("grad_" + loss_name, packed_grads(model, f.param_names), f.at("grad_" + loss_name));
+  }
+
+  // 1 and 3 optimizer steps of BCE + Dice from the initial state.
+  const nlohmann::json optimizers = nlohmann::json::parse(f.file.metadata.at("optimizers"));
+  const int steps = std::stoi(f.file.metadata.at("steps"));
+  for (const auto& [opt_name, settings] : optimizers.items()) {
+    nlohmann::json opt_config = config;
+    for (const auto& [k, v] : settings.items()) opt_config["train"][k] = v;
+    const train::RunConfig opt_run = train::run_config(opt_config, f.name + " (" + opt_name + ")");
+    reset();
+    auto optimizer = nn::make_optimizer(opt_run.train.optimizer, model.named_parameters());
+    REQUIRE(optimizer->kind() == opt_name);
+    const nn::Tensor& step_losses = f.at(opt_name + ".losses");
+    for (int step = 1; step <= steps; ++step) {
+      optimizer->zero_grad();
+      nn::Tensor logits = model.forward(input);
+      nn::Tensor loss = nn::add(nn::binary_cross_entropy_with_logits(logits, target),
+                                nn::soft_dice_loss(logits, target));
+      const float expected = step_losses.data()[step - 1];
+      c.add(opt_name + ".loss" + std::to_string(step),
+            std::abs(double{loss.item()} - expected) / std::abs(expected));
+      loss.backward();
+      optimizer->step();
+      if (step == 1 || step == steps) {
+        const std::string key = opt_name + ".step" + std::to_string(step);
+        c.add(key + " (change from init)", change(packed_state(model, f.state_names), init_packed),
+              change(f.at(key), init_packed));
+      }
+    }
+    if (opt_name == "adam" && f.file.tensors.count("eval_logits")) {
+      model.eval();
+      c.add("eval_logits", model.forward(input), f.at("eval_logits"));
+    }
+  }
+  return c;
+}
+
+struct OneThread {
+  int previous = nn::num_threads();
+  OneThread() { nn::set_num_threads(1); }
+  ~OneThread() { nn::set_num_threads(previous); }
+};
+
+}  // namespace
+
+TEST_CASE("every topology gives PyTorch's logits, losses, gradients and optimizer steps",
+          "[torch]") {
+  OneThread one;
+  for (const auto& name : fixture_names()) {
+    DYNAMIC_SECTION(name) {
+      const Fixture f = load_fixture(name);
+      const Comparison c = compare(f);
+      for (const auto& [what, error] : c.errors) {
+        INFO(name << ": " << what << ": relative error " << error);
+        CHECK(error <= kTolerance);
+      }
+    }
+  }
+}
+
+TEST_CASE("the PyTorch comparison is tight: the worst error over every fixture", "[torch]") {
+  OneThread one;
+  double worst = 0.0;
+  std::string where;
+  std::size_t compared = 0;
+  for (const auto& name : fixture_names()) {
+    const Comparison c = compare(load_fixture(name));
+    compared += c.errors.size();
+    if (c.worst() > worst) worst = c.worst(), where = name + ": " + c.worst_name();
+  }
+  std::printf("torch golden: %zu quantities compared, worst relative error %.3g (%s), tolerance %.0e\n",
+              compared, worst, where.c_str(), kTolerance);
+  CHECK(compared > 14 * 8);
+  CHECK(worst <= kTolerance);
+}
+
+// Each deliberate error must move some compared tensor far beyond the tolerance: otherwise the
+// fixtures would not pin that semantic.
+TEST_CASE("a deliberate error fails the PyTorch comparison", "[torch]") {
+  OneThread one;
+  auto worst_with = [](const std::string& name, const Mutation& m) {
+    return compare(load_fixture(name), m).worst();
+  };
+  SECTION("cross fusion reading its own skips instead of the other stream's") {
+    CHECK(worst_with("cross", {{"model.skip_routing=[0,1]"}}) > 100 * kTolerance);
+  }
+  SECTION("3-input cross fusion with another routing") {
+    CHECK(worst_with("cross3", {{"model.skip_routing=[1,2,0]"}}) > 100 * kTolerance);
+  }
+  SECTION("cross_add as plain cross (the own skip not added)") {
+    CHECK(worst_with("cross_add", {{"model.topology=\"cross\""}}) > 100 * kTolerance);
+  }
+  SECTION("the wrong input padding mode") {
+    CHECK(worst_with("single", {{"model.padding=\"zeros\""}}) > 100 * kTolerance);
+    CHECK(worst_with("early", {{"model.padding=\"replicate\""}}) > 100 * kTolerance);
+    CHECK(worst_with("late", {{"model.padding=\"reflect\""}}) > 100 * kTolerance);
+  }
+  SECTION("batch-norm momentum 0.2 instead of PyTorch's 0.1") {
+    Mutation m;
+    m.bn_momentum = 0.2f;
+    CHECK(worst_with("single_bn", m) > 100 * kTolerance);
+  }
+  SECTION("the attention gates without the channel attention's weights") {
+    // Not loadable: the fixture's tensors then differ from the model's, which is an error.
+    CHECK_THROWS(worst_with("attention", {{"model.attention.channel=false"}}));
+  }
+}

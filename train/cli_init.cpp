@@ -1,0 +1,42 @@
+// `roadfuse init`: the initial weights of a config's model as a checkpoint (what train starts from).
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+
+#include "fusion/model.h"
+#include "train/checkpoint_io.h"
+#include "train/cli.h"
+#include "train/config.h"
+
+namespace {
+
+struct InitArgs {
+  std::string config;
+  std::vector<std::string> overrides;
+  std::string out;
+};
+
+const roadfuse::cli::Registrar reg{"init", 35, [](CLI::App& app) {
+  auto a = std::make_shared<InitArgs>();
+  auto* cmd = app.add_subcommand(
+      "init",
+      "Write the model a config builds, with the initial weights `train` starts from (train.seed),\n"
+      "as a checkpoint at epoch 0: to start the same run in PyTorch (scripts/roadfuse_torch.py),\n"
+      "to export or inspect an untrained model. Same config and seed, same weights.\n"
+      "Example: roadfuse init configs/demo/early_rgb_adi.json --out runs/init.safetensors");
+  cmd->add_option("config", a->config, "Config file (JSON, see docs/CONFIG.md)")->required();
+  cmd->add_option("--set", a->overrides, "Override a config key: --set train.seed=3 (repeatable)");
+  cmd->add_option("--out", a->out, "Checkpoint file to write (.safetensors)")->required();
+  cmd->callback([a] {
+    using namespace roadfuse;
+    const train::RunConfig config = train::load_run_config(a->config, a->overrides);
+    const fusion::FusionModel model(config.model);
+    train::RunState state;  // epoch 0, step 0, nothing trained
+    save_run_checkpoint(a->out, model, nullptr, config.json, state);
+    std::printf("%s: initial %s model, %lld parameters (train.seed %llu)\n", a->out.c_str(),
+                model.plan().topology.c_str(), static_cast<long long>(model.parameter_count()),
+                static_cast<unsigned long long>(config.model.seed));
+  });
+}};
+
+}  // namespace
