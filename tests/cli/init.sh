@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # roadfuse init: the initial weights of a config's model as an epoch-0 checkpoint. The same config
-# and seed give the same bytes, another seed other weights; the file loads strictly in `summary`
-# terms (the PyTorch fixtures start from such files); a wrong key
-# and an unwritable output are errors that name them and write nothing.
+# and seed give the same bytes, another seed other weights, the header has the format and epoch 0
+# (tests/data/torch/ starts from such files); a wrong key and an unwritable output are errors
+# that name them and write nothing.
 # Usage: init.sh ROADFUSE_BINARY SOURCE_DIR
 set -euo pipefail
 bin="$1"
