@@ -20,6 +20,8 @@ of 2 at 14x38, which the model pads to 16x40) is built in PyTorch with roadfuse'
     eval_logits (batch norm only)                 the eval-mode forward after adam's 3 steps
                                                   (running statistics)
 
+Also written/ (make_torch_written): a checkpoint PyTorch wrote, for roadfuse to load.
+
 opt is adam for every case, and also adamw and sgd with momentum for "single" and "single_bn"
 (the update rules do not depend on the topology; this keeps each file below ~120 KB).
 A state is the state_dict (parameters and buffers) packed into one float32 vector in the order
@@ -192,6 +194,42 @@ def make_case(name, topology, inputs, extra, batch_norm, roadfuse, seed, optimiz
     return record, metadata
 
 
+def make_torch_written(roadfuse, out):
+    """tests/data/torch/written/: a checkpoint written by PyTorch (roadfuse_torch.save) of a model
+    PyTorch initialised and trained 2 Adam steps (so BN running stats and num_batches_tracked = 2,
+    int64, are PyTorch's), with its optimizer file, and expected.safetensors: an input and
+    PyTorch's eval-mode logits for it."""
+    config = config_for("cross", ["rgb", "adi"], {"padding": "replicate"}, True)
+    with tempfile.TemporaryDirectory() as folder:
+        _, resolved = roadfuse_init(roadfuse, config, folder)
+    torch.manual_seed(11)
+    model = rt.build(resolved)
+    g = torch.Generator().manual_seed(12)
+    x = (torch.rand(BATCH, model.in_channels, HEIGHT, WIDTH, generator=g) * 2 - 1) * INPUT_SCALE
+    target = (torch.rand(BATCH, 1, HEIGHT, WIDTH, generator=g) > 0.5).float()
+    opt = torch.optim.Adam(model.parameters(), lr=1e-3, foreach=False)
+    model.train()
+    for _ in range(2):
+        opt.zero_grad(set_to_none=True)
+        bce(model(x), target).backward()
+        opt.step()
+    folder = os.path.join(out, "written")
+    os.makedirs(folder, exist_ok=True)
+    for f in os.listdir(folder):
+        os.unlink(os.path.join(folder, f))
+    state = {"step_in_epoch": 0, "best_val_maxf": -1, "best_epoch": -1, "stale_epochs": 0,
+             "finished": False, "fold": -1}
+    rt.save(model, resolved, os.path.join(folder, "last.safetensors"), optimizer=opt, epoch=1,
+            step=2, trainer_state=state)
+    model.eval()
+    with torch.no_grad():
+        logits = model(x)
+    rt.write_safetensors(os.path.join(folder, "expected.safetensors"),
+                         {"input": x, "eval_logits": logits},
+                         {"made_by": f"scripts/make_torch_fixtures.py, torch {torch.__version__}"})
+    print(f"{folder}: {', '.join(sorted(os.listdir(folder)))}")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--roadfuse", default="build/roadfuse")
@@ -202,6 +240,8 @@ def main():
     torch.use_deterministic_algorithms(True)
     os.makedirs(args.out, exist_ok=True)
     only = set(filter(None, args.only.split(",")))
+    if not only or "written" in only:
+        make_torch_written(args.roadfuse, args.out)
     for i, (name, (topology, inputs, extra)) in enumerate(CASES.items()):
         for batch_norm in (False, True):
             case = name + ("_bn" if batch_norm else "")

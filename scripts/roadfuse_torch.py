@@ -92,7 +92,8 @@ def write_safetensors(path, tensors, metadata=None):
     arrays = {}
     for name, t in tensors.items():
         a = t.detach().cpu().numpy() if isinstance(t, torch.Tensor) else np.asarray(t)
-        arrays[name] = np.ascontiguousarray(a.astype(a.dtype.newbyteorder("<"), copy=False))
+        # (not np.ascontiguousarray: it turns a 0-d array, num_batches_tracked, into shape [1])
+        arrays[name] = np.array(a, dtype=a.dtype.newbyteorder("<"), order="C", copy=True)
     header, offset = {}, 0
     if metadata:
         header["__metadata__"] = {str(k): str(v) for k, v in metadata.items()}
@@ -105,7 +106,10 @@ def write_safetensors(path, tensors, metadata=None):
     text += b" " * (-len(text) % 8)
     folder = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(prefix=os.path.basename(path) + ".", suffix=".tmp", dir=folder)
+    umask = os.umask(0)
+    os.umask(umask)
     try:
+        os.chmod(tmp, 0o666 & ~umask)  # as an ordinary open() would (mkstemp makes it 0600)
         with os.fdopen(fd, "wb") as f:
             f.write(struct.pack("<Q", len(text)))
             f.write(text)
@@ -397,6 +401,65 @@ def load(path, map_location="cpu"):
     return module.to(map_location)
 
 
+def optimizer_path(path, metadata):
+    """The optimizer file a model file names (its "optimizer_file"), or the legacy companion."""
+    folder = os.path.dirname(path)
+    if "optimizer_file" in metadata:
+        return os.path.join(folder, metadata["optimizer_file"])
+    stem = path[:-len(".safetensors")] if path.endswith(".safetensors") else path
+    return f"{stem}.optim.safetensors"
+
+
+def load_optimizer(path, module):
+    """The torch optimizer (Adam, AdamW or SGD over module.parameters()) with the state roadfuse
+    saved beside the model file `path`, to continue a roadfuse training in PyTorch. Errors name
+    the file and the tensor."""
+    _, metadata = read_safetensors(path)
+    optim = optimizer_path(path, metadata)
+    if not os.path.exists(optim):
+        raise CheckpointError(f"{path}: names the optimizer file {optim}, which does not exist")
+    arrays, meta = read_safetensors(optim)
+    for key in ("epoch", "step"):
+        if meta.get(key) != metadata.get(key):
+            raise CheckpointError(f"{optim}: from {key} {meta.get(key)}, but {path} is from "
+                                  f"{key} {metadata.get(key)} (an interrupted save?)")
+    kind = meta.get("optimizer")
+    try:
+        hyper = json.loads(meta["hyperparameters"])
+        lr = float(json.loads(meta["lr"]))
+    except (KeyError, json.JSONDecodeError) as e:
+        raise CheckpointError(f"{optim}: __metadata__ lacks a readable {e}") from None
+    params = dict(module.named_parameters())
+    if kind in ("adam", "adamw"):
+        cls = torch.optim.Adam if kind == "adam" else torch.optim.AdamW
+        opt = cls(module.parameters(), lr=lr, betas=tuple(hyper["betas"]), eps=hyper["eps"],
+                  weight_decay=hyper["weight_decay"], foreach=False)
+        fields = ("exp_avg", "exp_avg_sq", "step")
+    elif kind == "sgd":
+        opt = torch.optim.SGD(module.parameters(), lr=lr, momentum=hyper["momentum"],
+                              dampening=hyper["dampening"], weight_decay=hyper["weight_decay"],
+                              nesterov=hyper["nesterov"], foreach=False)
+        fields = ("momentum_buffer",)
+    else:
+        raise CheckpointError(f"{optim}: __metadata__ 'optimizer' is {kind!r}, not adam, adamw or sgd")
+    state = {}
+    for key, a in arrays.items():
+        name, _, field = key.rpartition(".")
+        if name not in params or field not in fields:
+            raise CheckpointError(f"{optim}: unexpected tensor '{key}' (not <parameter>.<"
+                                  f"{'|'.join(fields)}> of the stored model)")
+        want = [] if field == "step" else list(params[name].shape)
+        if list(a.shape) != want:
+            raise CheckpointError(f"{optim}: tensor '{key}' has shape {list(a.shape)}, expected {want}")
+        state.setdefault(name, {})[field] = torch.from_numpy(np.array(a, dtype=np.float32))
+    for name, fs in state.items():
+        missing = [f for f in fields if f not in fs]
+        if missing:
+            raise CheckpointError(f"{optim}: parameter '{name}' lacks '{name}.{missing[0]}'")
+        opt.state[params[name]] = fs
+    return opt
+
+
 def _optimizer_file(path, step):
     stem = path[:-len(".safetensors")] if path.endswith(".safetensors") else path
     return f"{stem}.optim.step{step}.safetensors"
@@ -420,7 +483,7 @@ def _optimizer_state(module, optimizer):
     if kind in ("adam", "adamw"):
         if group.get("amsgrad"):
             raise CheckpointError("save: amsgrad has no roadfuse equivalent")
-        hyper = {"lr": group["lr"], "beta1": group["betas"][0], "beta2": group["betas"][1],
+        hyper = {"lr": group["lr"], "betas": [group["betas"][0], group["betas"][1]],
                  "eps": group["eps"], "weight_decay": group["weight_decay"]}
         fields = ("exp_avg", "exp_avg_sq", "step")
     else:

@@ -18,6 +18,8 @@
 // steps by +-lr on the last float32 digit of a sum), which also pins where eps is added.
 #include <catch2/catch.hpp>
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -34,6 +36,7 @@
 #include "nn/optim.h"
 #include "nn/safetensors.h"
 #include "nn/threads.h"
+#include "train/checkpoint_io.h"
 #include "train/config.h"
 
 using namespace roadfuse;
@@ -330,4 +333,91 @@ TEST_CASE("a deliberate error fails the PyTorch comparison", "[torch]") {
     // Not loadable: the fixture's tensors then differ from the model's, which is an error.
     CHECK_THROWS(worst_with("attention", {{"model.attention.channel=false"}}));
   }
+}
+
+// A checkpoint written by PyTorch (scripts/roadfuse_torch.save, num_batches_tracked int64, Adam
+// state with torch's names) of a model PyTorch initialised and trained: roadfuse loads it
+// strictly, gives PyTorch's eval logits, and its optimizer state loads for --resume.
+TEST_CASE("a PyTorch-written checkpoint loads, runs as in PyTorch and resumes", "[torch]") {
+  OneThread one;
+  const std::string dir = kFixtures + "/written";
+  const std::string path = dir + "/last.safetensors";
+  const nn::SafetensorsFile file = nn::load_safetensors(path);
+  int int64_buffers = 0;
+  for (const auto& [name, dtype] : file.dtypes)
+    if (name.find("num_batches_tracked") != std::string::npos) {
+      CHECK(dtype == "I64");
+      CHECK(file.tensors.at(name).item() == 2.0f);  // two training forwards in PyTorch
+      ++int64_buffers;
+    }
+  CHECK(int64_buffers == 20);
+
+  train::CheckpointModel m = train::load_checkpoint_model(path);
+  CHECK(m.state.epoch == 1);
+  CHECK(m.state.step == 2);
+  const nn::SafetensorsFile expected = nn::load_safetensors(dir + "/expected.safetensors");
+  m.model->eval();
+  const nn::Tensor logits = m.model->forward(expected.tensors.at("input"));
+  const nn::Tensor& theirs = expected.tensors.at("eval_logits");
+  REQUIRE(logits.numel() == theirs.numel());
+  CHECK(relative_error(logits.data(), theirs.data(), static_cast<std::size_t>(logits.numel())) <= kTolerance);
+
+  // The optimizer file (Adam, torch's exp_avg / exp_avg_sq / step) restores for --resume.
+  auto optimizer = nn::make_optimizer(m.run.train.optimizer, m.model->named_parameters());
+  fusion::FusionModel again(m.run.model);
+  const train::RunState state = train::load_run_checkpoint(path, again, optimizer.get(), m.run.json);
+  CHECK(state.step == 2);
+  CHECK(optimizer->steps() == 2);
+  CHECK(optimizer->state().size() == 3 * m.model->named_parameters().size());
+}
+
+// Edits of the PyTorch-written file: each is refused with an error naming the tensor or field,
+// and nothing is loaded.
+TEST_CASE("a PyTorch-written checkpoint with a bad tensor or config is refused, naming it", "[torch]") {
+  const std::string source = kFixtures + "/written/last.safetensors";
+  const nn::SafetensorsFile file = nn::load_safetensors(source);
+  const fs::path work = fs::temp_directory_path() / ("roadfuse_torch_bad_" + std::to_string(::getpid()));
+  fs::create_directories(work);
+  auto write = [&](const std::string& name, const std::map<std::string, nn::Tensor>& tensors,
+                   const std::map<std::string, std::string>& metadata) {
+    std::map<std::string, std::string> meta = metadata;
+    meta.erase("optimizer_file");  // the edited model file alone
+    const std::string path = (work / name).string();
+    nn::save_safetensors(path, tensors, meta);
+    return path;
+  };
+  auto error_of = [](const std::string& path) -> std::string {
+    try {
+      train::load_checkpoint_model(path);
+    } catch (const std::exception& e) {
+      return e.what();
+    }
+    return "";
+  };
+  const std::string victim = "streams.adi.enc.1.conv2.weight";
+  REQUIRE(file.tensors.count(victim));
+
+  auto missing = file.tensors;
+  missing.erase(victim);
+  std::string e = error_of(write("missing.safetensors", missing, file.metadata));
+  CHECK_THAT(e, Catch::Contains("missing") && Catch::Contains(victim));
+
+  auto extra = file.tensors;
+  extra.emplace("streams.rgb.enc.0.conv3.weight", nn::Tensor::zeros({2, 3, 3, 3}));
+  e = error_of(write("extra.safetensors", extra, file.metadata));
+  CHECK_THAT(e, Catch::Contains("unexpected") && Catch::Contains("streams.rgb.enc.0.conv3.weight"));
+
+  auto misshaped = file.tensors;
+  misshaped[victim] = nn::Tensor::zeros({1, 4, 3, 3});
+  e = error_of(write("misshaped.safetensors", misshaped, file.metadata));
+  CHECK_THAT(e, Catch::Contains("shape") && Catch::Contains(victim));
+
+  // A stored config that cannot be rebuilt: the error names the config field.
+  auto bad_config = file.metadata;
+  nlohmann::json config = nlohmann::json::parse(bad_config.at("config"));
+  config["model"]["topology"] = "crosss";
+  bad_config["config"] = config.dump();
+  e = error_of(write("bad_config.safetensors", file.tensors, bad_config));
+  CHECK_THAT(e, Catch::Contains("model.topology") && Catch::Contains("crosss"));
+  fs::remove_all(work);
 }
