@@ -30,6 +30,21 @@ if(ROADFUSE_MPI AND NOT MPI_CXX_FOUND)
   message(FATAL_ERROR "ROADFUSE_MPI is ON but no MPI was found: install libopenmpi-dev (scripts/setup.sh) or configure with -DROADFUSE_MPI=OFF")
 endif()
 
+# ONNX (Debian: libonnx-dev + libprotobuf-dev) writes `roadfuse export --onnx` (fusion/onnx_export.h);
+# on when found. Without it the binary builds and `roadfuse export` says it lacks ONNX support.
+find_package(Protobuf QUIET)
+if(Protobuf_FOUND)
+  find_package(ONNX QUIET)
+endif()
+set(ROADFUSE_ONNX_FOUND OFF)
+if(Protobuf_FOUND AND ONNX_FOUND AND TARGET onnx AND TARGET onnx_proto)
+  set(ROADFUSE_ONNX_FOUND ON)
+endif()
+option(ROADFUSE_ONNX "Build with ONNX export (roadfuse export --onnx)" ${ROADFUSE_ONNX_FOUND})
+if(ROADFUSE_ONNX AND NOT ROADFUSE_ONNX_FOUND)
+  message(FATAL_ERROR "ROADFUSE_ONNX is ON but ONNX or Protobuf was not found: install libonnx-dev libprotobuf-dev (scripts/setup.sh) or configure with -DROADFUSE_ONNX=OFF")
+endif()
+
 # GCC 12 reports false maybe-uninitialized positives inside Eigen's AVX-512 kernels.
 set(ROADFUSE_WARNINGS -Wall -Wextra -Wpedantic -Wshadow=local -Wno-unused-parameter -Wno-maybe-uninitialized)
 if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
@@ -91,6 +106,12 @@ if(ROADFUSE_MPI)
   target_compile_definitions(roadfuse_train PRIVATE ROADFUSE_WITH_MPI)
 endif()
 
+if(ROADFUSE_ONNX)
+  # Only fusion/onnx_export.cpp includes the ONNX headers; the rest sees fusion/onnx_export.h.
+  target_link_libraries(roadfuse_fusion PUBLIC onnx_proto)
+  target_compile_definitions(roadfuse_fusion PRIVATE ROADFUSE_WITH_ONNX)
+endif()
+
 # The CLI: every train/cli_*.cpp registers one subcommand (see train/cli.h).
 file(GLOB cli_sources CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/train/cli_*.cpp)
 add_executable(roadfuse train/main.cpp ${cli_sources})
@@ -114,6 +135,12 @@ if(ROADFUSE_BUILD_TESTS)
         ROADFUSE_TEST_DATA="${CMAKE_SOURCE_DIR}/tests/data"
         ROADFUSE_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
         ROADFUSE_BINARY="$<TARGET_FILE:roadfuse>")
+      if(ROADFUSE_ONNX AND area STREQUAL "train")
+        # tests/test_train_export.cpp parses the exported models back and runs ONNX's checker and
+        # shape inference on them.
+        target_link_libraries(test_${area} PRIVATE onnx)
+        target_compile_definitions(test_${area} PRIVATE ROADFUSE_WITH_ONNX)
+      endif()
       # Tests that run the binary find it built: scripts/test.sh builds everything before ctest.
       catch_discover_tests(test_${area} WORKING_DIRECTORY ${CMAKE_BINARY_DIR} PROPERTIES TIMEOUT 600)
     endif()

@@ -12,19 +12,15 @@ namespace roadfuse::data {
 namespace {
 constexpr char kMagic[] = "\x93NUMPY";
 constexpr size_t kMagicSize = 6;
-}  // namespace
 
-void write_npy(const std::string& path, const cv::Mat& mat) {
-  std::string descr;
-  if (mat.type() == CV_32F) descr = "<f4";
-  else if (mat.type() == CV_8U) descr = "|u1";
-  else
-    throw std::runtime_error(path + ": write_npy: expected a 2-D CV_32F or CV_8U matrix, got "
-                                    "OpenCV type " + std::to_string(mat.type()));
-  if (mat.dims != 2) throw std::runtime_error(path + ": write_npy: expected a 2-D matrix");
-  std::string dict = "{'descr': '" + descr + "', 'fortran_order': False, 'shape': (" +
-                     std::to_string(mat.rows) + ", " + std::to_string(mat.cols) + "), }";
-  // Pad with spaces and a final newline so the data starts on a 64-byte boundary (NumPy's rule).
+// The magic, version 1.0 and the header dict padded so the data starts on a 64-byte boundary
+// (NumPy's rule).
+std::string npy_header(const std::string& descr, const std::vector<int64_t>& shape) {
+  std::string dims;  // Python's tuple: (2, 3), (3,) for one dimension
+  for (std::size_t i = 0; i < shape.size(); ++i) dims += (i ? ", " : "") + std::to_string(shape[i]);
+  if (shape.size() == 1) dims += ",";
+  std::string dict =
+      "{'descr': '" + descr + "', 'fortran_order': False, 'shape': (" + dims + "), }";
   const size_t preamble = kMagicSize + 2 + 2;
   const size_t total = (preamble + dict.size() + 1 + 63) / 64 * 64;
   dict.append(total - preamble - dict.size() - 1, ' ');
@@ -35,12 +31,38 @@ void write_npy(const std::string& path, const cv::Mat& mat) {
   const uint16_t header_len = static_cast<uint16_t>(dict.size());
   bytes.push_back(static_cast<char>(header_len & 0xff));
   bytes.push_back(static_cast<char>(header_len >> 8));
-  bytes += dict;
+  return bytes + dict;
+}
+
+}  // namespace
+
+void write_npy(const std::string& path, const cv::Mat& mat) {
+  std::string descr;
+  if (mat.type() == CV_32F) descr = "<f4";
+  else if (mat.type() == CV_8U) descr = "|u1";
+  else
+    throw std::runtime_error(path + ": write_npy: expected a 2-D CV_32F or CV_8U matrix, got "
+                                    "OpenCV type " + std::to_string(mat.type()));
+  if (mat.dims != 2) throw std::runtime_error(path + ": write_npy: expected a 2-D matrix");
+  std::string bytes = npy_header(descr, {mat.rows, mat.cols});
   const size_t row_bytes = mat.cols * mat.elemSize();
   const size_t start = bytes.size();
   bytes.resize(start + row_bytes * mat.rows);
   for (int y = 0; y < mat.rows; ++y)
     std::memcpy(bytes.data() + start + y * row_bytes, mat.ptr(y), row_bytes);
+  nn::write_file_atomic(path, bytes);
+}
+
+void write_npy(const std::string& path, const std::vector<int64_t>& shape, const float* values) {
+  int64_t count = 1;
+  for (int64_t d : shape) {
+    if (d < 0) throw std::runtime_error(path + ": write_npy: negative dimension " + std::to_string(d));
+    count *= d;
+  }
+  std::string bytes = npy_header("<f4", shape);
+  const size_t start = bytes.size();
+  bytes.resize(start + static_cast<size_t>(count) * sizeof(float));
+  if (count > 0) std::memcpy(bytes.data() + start, values, static_cast<size_t>(count) * sizeof(float));
   nn::write_file_atomic(path, bytes);
 }
 

@@ -1,0 +1,381 @@
+// `roadfuse export --onnx` (fusion/onnx_export.h): small models of every topology, exported,
+// parsed back and checked by ONNX's own checker and shape inference; their inputs, outputs,
+// node counts, initializers and the inferred output shape. Plus the bad input: a stored config
+// that cannot be rebuilt, an unwritable output, a size reflect padding cannot pad, and a build
+// without ONNX. (scripts/check_onnx.sh compares the numbers with ONNX Runtime.)
+#include <catch2/catch.hpp>
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "data/npy.h"
+#include "fusion/onnx_export.h"
+#include "nn/atomic_file.h"
+#include "train/checkpoint_io.h"
+#include "train/config.h"
+
+#ifdef ROADFUSE_WITH_ONNX
+#include <onnx/checker.h>
+#include <onnx/defs/schema.h>
+#include <onnx/onnx_pb.h>
+#include <onnx/shape_inference/implementation.h>
+#endif
+
+using namespace roadfuse;
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Output {
+  int status = -1;
+  std::string text;  // stdout and stderr
+};
+
+Output run_roadfuse(const std::string& args) {
+  Output out;
+  const std::string command = std::string("ROADFUSE_THREADS=1 '") + ROADFUSE_BINARY + "' " + args + " 2>&1";
+  FILE* pipe = popen(command.c_str(), "r");
+  REQUIRE(pipe != nullptr);
+  char buffer[4096];
+  while (std::size_t n = std::fread(buffer, 1, sizeof buffer, pipe)) out.text.append(buffer, n);
+  const int raw = pclose(pipe);
+  out.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
+  return out;
+}
+
+struct TempDir {
+  fs::path path;
+  explicit TempDir(const std::string& name)
+      : path(fs::temp_directory_path() / ("roadfuse_test_" + name + "_" + std::to_string(::getpid()))) {
+    fs::remove_all(path);
+    fs::create_directories(path);
+  }
+  ~TempDir() { fs::remove_all(path); }
+};
+
+// A small model's checkpoint (depth 2, base 2) written by the trainer's own save.
+std::string make_checkpoint(const fs::path& dir, const std::string& name,
+                            std::vector<std::string> overrides) {
+  overrides.insert(overrides.begin(), {"model.depth=2", "model.base=2", "data.height=13", "data.width=21"});
+  const train::RunConfig config =
+      train::load_run_config(ROADFUSE_SOURCE_DIR "/configs/base.json", overrides);
+  fusion::FusionModel model(config.model);
+  const std::string path = (dir / (name + ".safetensors")).string();
+  train::save_run_checkpoint(path, model, nullptr, config.json, train::RunState{});
+  return path;
+}
+
+struct Case {
+  std::string name, topology, inputs, routing;
+};
+
+}  // namespace
+
+#ifdef ROADFUSE_WITH_ONNX
+
+namespace {
+
+std::map<std::string, int> op_counts(const onnx::GraphProto& graph) {
+  std::map<std::string, int> counts;
+  for (const auto& node : graph.node()) ++counts[node.op_type()];
+  return counts;
+}
+
+// [batch, C, H, W] as text ("batch,4,13,21"), from a value's type.
+std::string shape_text(const onnx::ValueInfoProto& v) {
+  std::string text;
+  for (const auto& d : v.type().tensor_type().shape().dim())
+    text += (text.empty() ? "" : ",") + (d.has_dim_param() ? d.dim_param() : std::to_string(d.dim_value()));
+  return text;
+}
+
+const onnx::NodeProto* find_node(const onnx::GraphProto& graph, const std::string& name) {
+  for (const auto& node : graph.node())
+    if (node.name() == name) return &node;
+  return nullptr;
+}
+
+// Parses the bytes, runs the checker and strict shape inference with the outputs' shapes
+// cleared, so that the output shapes checked afterwards are the inferred ones.
+onnx::ModelProto parse_checked(const std::string& bytes) {
+  onnx::ModelProto proto;
+  REQUIRE(proto.ParseFromString(bytes));
+  REQUIRE_NOTHROW(onnx::checker::check_model(proto));
+  for (auto& output : *proto.mutable_graph()->mutable_output())
+    output.mutable_type()->mutable_tensor_type()->clear_shape();
+  REQUIRE_NOTHROW(onnx::shape_inference::InferShapes(
+      proto, onnx::OpSchemaRegistry::Instance(), onnx::ShapeInferenceOptions(true, 1, false)));
+  return proto;
+}
+
+}  // namespace
+
+TEST_CASE("export: every topology as an ONNX graph with the model's layers, weights and shapes",
+          "[train][export]") {
+  TempDir dir("export_topologies");
+  const Case c = GENERATE(Case{"single", "single", R"(["rgb"])", ""},
+                          Case{"early", "early", R"(["rgb","adi"])", ""},
+                          Case{"late", "late", R"(["rgb","adi"])", ""},
+                          Case{"cross", "cross", R"(["rgb","adi"])", ""},
+                          Case{"cross_add", "cross_add", R"(["rgb","adi"])", ""},
+                          Case{"cross3", "cross", R"(["rgb","adi","alt"])", "[2,0,1]"},
+                          Case{"attention", "attention", R"(["rgb","adi"])", ""});
+  const bool batch_norm = GENERATE(false, true);
+  // 13x21 pads to 16x24 at depth 2; 16x24 needs no padding.
+  const bool padded = GENERATE(true, false);
+  const int64_t height = padded ? 13 : 16, width = padded ? 21 : 24;
+  INFO(c.name << (batch_norm ? " with batch norm" : "") << ", " << height << "x" << width);
+  std::vector<std::string> overrides = {"model.topology=" + c.topology, "data.inputs=" + c.inputs,
+                                        std::string("model.batch_norm=") + (batch_norm ? "true" : "false")};
+  if (!c.routing.empty()) overrides.push_back("model.skip_routing=" + c.routing);
+  const std::string path = make_checkpoint(dir.path, c.name, overrides);
+
+  train::CheckpointModel loaded = train::load_checkpoint_model(path);
+  const fusion::FusionModel& model = *loaded.model;
+  fusion::OnnxExportOptions options;
+  options.height = height;
+  options.width = width;
+  const onnx::ModelProto proto = parse_checked(fusion::export_onnx(model, options));
+  const onnx::GraphProto& graph = proto.graph();
+  REQUIRE(proto.opset_import_size() == 1);
+  CHECK(proto.opset_import(0).version() == 13);
+
+  // Inputs: one "input" for single/early, one per stream otherwise, each with its channels.
+  const int streams = static_cast<int>(model.plan().streams.size());
+  const bool multi = c.topology != "single" && c.topology != "early";
+  std::vector<std::string> expected_inputs;
+  if (!multi) {
+    expected_inputs.push_back("input:batch," + std::to_string(model.input_channels()) + "," +
+                              std::to_string(height) + "," + std::to_string(width));
+  } else {
+    for (const auto& sp : model.plan().streams)
+      expected_inputs.push_back(sp.name + ":batch," + std::to_string(sp.channel_end - sp.channel_begin) +
+                                "," + std::to_string(height) + "," + std::to_string(width));
+  }
+  std::vector<std::string> inputs;
+  for (const auto& in : graph.input()) inputs.push_back(in.name() + ":" + shape_text(in));
+  CHECK(inputs == expected_inputs);
+
+  // Outputs with their inferred shapes.
+  const std::string out_shape = "batch,1," + std::to_string(height) + "," + std::to_string(width);
+  REQUIRE(graph.output_size() == 2);
+  CHECK(graph.output(0).name() == "probability");
+  CHECK(graph.output(1).name() == "logits");
+  CHECK(shape_text(graph.output(0)) == out_shape);
+  CHECK(shape_text(graph.output(1)) == out_shape);
+  CHECK(graph.output(0).type().tensor_type().elem_type() == onnx::TensorProto::FLOAT);
+
+  // Node counts from the architecture (fusion/unet.h, fusion/attention.h).
+  const int d = model.depth();
+  const bool attention = c.topology == "attention";
+  const int level_gates = attention ? (d + 1) * streams : 0;  // gates per stream and level
+  const int convs3 = attention ? streams * (2 * d + 2) + 2 * d : streams * (4 * d + 2);
+  const int decoder_blocks = attention ? d : streams * d;
+  std::map<std::string, int> expected = {
+      {"Conv", convs3 + 1 + (attention ? level_gates * 3 : 0)},
+      {"Relu", convs3 + level_gates},
+      {"MaxPool", streams * d},
+      {"ConvTranspose", decoder_blocks},
+      {"Concat", decoder_blocks + (attention ? d + 1 : streams > 1 ? 1 : 0)},
+      {"Sigmoid", 1 + level_gates},
+  };
+  if (batch_norm) expected["BatchNormalization"] = convs3;
+  if (padded) {
+    expected["Pad"] = static_cast<int>(expected_inputs.size());
+    expected["Slice"] = 1;
+  }
+  if (c.topology == "cross_add") expected["Add"] = streams * d;
+  if (attention) {
+    expected["GlobalAveragePool"] = level_gates;
+    expected["Mul"] = 2 * level_gates;
+    expected["Softmax"] = d + 1;
+    expected["Slice"] += level_gates;
+    expected["Add"] = (d + 1) * (streams - 1);
+  }
+  CHECK(op_counts(graph) == expected);
+
+  // Every Conv is one of the model's Conv2d: their weights are the rank-4 tensors but "up".
+  const auto state = model.state_dict();
+  int conv_weights = 0;
+  for (const auto& [key, tensor] : state)
+    if (tensor.rank() == 4 && !key.ends_with(".up.weight")) ++conv_weights;
+  CHECK(expected["Conv"] == conv_weights);
+
+  // The initializers are the state_dict under its names, bit for bit (bar num_batches_tracked),
+  // plus the int64 constants of Pad and Slice.
+  int weights = 0;
+  for (const auto& init : graph.initializer()) {
+    if (init.data_type() == onnx::TensorProto::INT64) continue;
+    ++weights;
+    INFO(init.name());
+    const auto it = state.find(init.name());
+    REQUIRE(it != state.end());
+    CHECK(std::vector<int64_t>(init.dims().begin(), init.dims().end()) == it->second.shape());
+    REQUIRE(init.raw_data().size() == static_cast<std::size_t>(it->second.numel()) * sizeof(float));
+    CHECK(std::memcmp(init.raw_data().data(), it->second.data(), init.raw_data().size()) == 0);
+  }
+  int expected_weights = 0;
+  for (const auto& [key, tensor] : state) expected_weights += !key.ends_with(".num_batches_tracked");
+  CHECK(weights == expected_weights);
+
+  // Routing: cross decoders concatenate the routed stream's skip (the last block: level 0).
+  if (c.topology == "cross" || c.topology == "cross_add") {
+    for (const auto& sp : model.plan().streams) {
+      const std::string block = "streams." + sp.name + ".dec." + std::to_string(d - 1);
+      const onnx::NodeProto* concat = find_node(graph, block + ".concat");
+      REQUIRE(concat != nullptr);
+      REQUIRE(concat->input_size() == 2);
+      CHECK(concat->input(0) == block + ".up");
+      const std::string routed = "streams." + model.plan().streams[sp.skip_source].name + ".enc.0.relu2";
+      if (c.topology == "cross") {
+        CHECK(concat->input(1) == routed);
+      } else {
+        const onnx::NodeProto* add = find_node(graph, block + ".skip_add");
+        REQUIRE(add != nullptr);
+        CHECK(concat->input(1) == block + ".skip_add");
+        CHECK(add->input(0) == "streams." + sp.name + ".enc.0.relu2");
+        CHECK(add->input(1) == routed);
+      }
+    }
+  }
+  if (batch_norm) {
+    const onnx::NodeProto* bn = find_node(graph, "streams." + model.plan().streams[0].name + ".enc.0.bn1");
+    REQUIRE(bn != nullptr);
+    REQUIRE(bn->attribute_size() == 1);
+    CHECK(bn->attribute(0).name() == "epsilon");
+    CHECK(bn->attribute(0).f() == Approx(1e-5f));
+  }
+}
+
+TEST_CASE("export: the padding mode becomes Pad's mode, and --no-logits drops the output",
+          "[train][export]") {
+  TempDir dir("export_padding");
+  const auto [padding, mode] = GENERATE(std::pair{"zeros", "constant"}, std::pair{"replicate", "edge"},
+                                        std::pair{"reflect", "reflect"});
+  const std::string path = make_checkpoint(dir.path, padding, {std::string("model.padding=") + padding});
+  train::CheckpointModel loaded = train::load_checkpoint_model(path);
+  fusion::OnnxExportOptions options;
+  options.height = 13;
+  options.width = 21;
+  options.logits_output = false;
+  const onnx::ModelProto proto = parse_checked(fusion::export_onnx(*loaded.model, options));
+  const onnx::NodeProto* pad = find_node(proto.graph(), "pad");
+  REQUIRE(pad != nullptr);
+  REQUIRE(pad->attribute_size() == 1);
+  CHECK(pad->attribute(0).s() == mode);
+  REQUIRE(proto.graph().output_size() == 1);
+  CHECK(proto.graph().output(0).name() == "probability");
+  CHECK(shape_text(proto.graph().output(0)) == "batch,1,13,21");
+}
+
+TEST_CASE("export: the command writes the model and a sample, and refuses bad input",
+          "[train][export][cli]") {
+  TempDir dir("export_cli");
+  const std::string path = make_checkpoint(dir.path, "late", {"model.topology=late", R"(data.inputs=["rgb","adi"])",
+                                                              "model.batch_norm=true"});
+  const std::string onnx_path = (dir.path / "model.onnx").string();
+  const std::string sample = (dir.path / "sample").string();
+  const Output ok = run_roadfuse("export '" + path + "' --onnx '" + onnx_path + "' --sample '" + sample +
+                                 "' --height 9 --width 11");
+  INFO(ok.text);
+  REQUIRE(ok.status == 0);
+  CHECK_THAT(ok.text, Catch::Contains("rgb [batch, 3, 9, 11], adi [batch, 1, 9, 11]"));
+  onnx::ModelProto proto = parse_checked(nn::read_file(onnx_path));
+  CHECK(shape_text(proto.graph().output(0)) == "batch,1,9,11");
+  for (const char* file : {"rgb.npy", "adi.npy", "logits.npy", "probability.npy", "sample.json"})
+    CHECK(fs::exists(fs::path(sample) / file));
+  // The sample's arrays: NumPy headers with the full shape, float32 data after them.
+  const std::string rgb = nn::read_file(sample + "/rgb.npy");
+  CHECK_THAT(rgb, Catch::Contains("{'descr': '<f4', 'fortran_order': False, 'shape': (2, 3, 9, 11), }"));
+  CHECK(rgb.size() % 64 == (2 * 3 * 9 * 11 * 4) % 64);
+  CHECK_THAT(nn::read_file(sample + "/probability.npy"), Catch::Contains("'shape': (2, 1, 9, 11)"));
+  CHECK_THAT(nn::read_file(sample + "/sample.json"), Catch::Contains("\"name\": \"adi\""));
+  bool has_config = false;
+  for (const auto& entry : proto.metadata_props()) has_config |= entry.key() == "roadfuse.config";
+  CHECK(has_config);
+
+  SECTION("an unwritable output is named, and nothing is written") {
+    const std::string blocked = (dir.path / "blocked").string();
+    nn::write_file_atomic(blocked, "a file where a folder should be");
+    const Output out = run_roadfuse("export '" + path + "' --onnx '" + blocked + "/model.onnx'");
+    INFO(out.text);
+    CHECK(out.status != 0);
+    CHECK_THAT(out.text, Catch::Contains(blocked + "/model.onnx"));
+  }
+  SECTION("a stored config that cannot be rebuilt names the field") {
+    train::RunConfig config = train::load_run_config(ROADFUSE_SOURCE_DIR "/configs/base.json",
+                                                     {"model.depth=2", "model.base=2"});
+    fusion::FusionModel model(config.model);
+    nlohmann::json bad = config.json;
+    bad["model"]["topology"] = "spiral";
+    const std::string bad_path = (dir.path / "bad.safetensors").string();
+    train::save_run_checkpoint(bad_path, model, nullptr, bad, train::RunState{});
+    CHECK_THROWS_WITH(train::load_checkpoint_model(bad_path),
+                      Catch::Contains(bad_path) && Catch::Contains("model.topology"));
+    const Output out = run_roadfuse("export '" + bad_path + "' --onnx '" + onnx_path + ".bad'");
+    INFO(out.text);
+    CHECK(out.status != 0);
+    CHECK_THAT(out.text, Catch::Contains("model.topology") && Catch::Contains("spiral"));
+    CHECK_FALSE(fs::exists(onnx_path + ".bad"));
+  }
+  SECTION("a missing checkpoint is named") {
+    const Output out = run_roadfuse("export '" + (dir.path / "none.safetensors").string() + "' --onnx '" +
+                                    onnx_path + ".none'");
+    CHECK(out.status != 0);
+    CHECK_THAT(out.text, Catch::Contains("none.safetensors"));
+  }
+  SECTION("reflect padding wider than the input is refused") {
+    const std::string reflect = make_checkpoint(dir.path, "reflect", {"model.padding=reflect"});
+    const Output out = run_roadfuse("export '" + reflect + "' --onnx '" + onnx_path + ".r' --height 2 --width 21");
+    INFO(out.text);
+    CHECK(out.status != 0);
+    CHECK_THAT(out.text, Catch::Contains("model.padding") && Catch::Contains("--height"));
+    CHECK_FALSE(fs::exists(onnx_path + ".r"));
+  }
+}
+
+#endif
+
+TEST_CASE("export: write_npy of a shape writes what NumPy and read_npy read", "[train][export]") {
+  TempDir dir("export_npy");
+  const std::vector<float> values = {1.5f, -2, 3, 4, 5, 6.25f};
+  const std::string matrix = (dir.path / "m.npy").string();
+  data::write_npy(matrix, {2, 3}, values.data());
+  const cv::Mat m = data::read_npy(matrix);
+  REQUIRE(m.rows == 2);
+  REQUIRE(m.cols == 3);
+  CHECK(m.at<float>(1, 2) == 6.25f);
+  // The same bytes as the matrix writer's.
+  const std::string from_shape = nn::read_file(matrix);
+  data::write_npy(matrix, cv::Mat(2, 3, CV_32F, const_cast<float*>(values.data())));
+  CHECK(nn::read_file(matrix) == from_shape);
+  const std::string vector = (dir.path / "v.npy").string();
+  data::write_npy(vector, {6}, values.data());
+  CHECK_THAT(nn::read_file(vector), Catch::Contains("'shape': (6,), }"));
+}
+
+#ifndef ROADFUSE_WITH_ONNX
+
+TEST_CASE("export: a build without ONNX says so", "[train][export][cli]") {
+  TempDir dir("export_without_onnx");
+  const std::string path = make_checkpoint(dir.path, "single", {});
+  train::CheckpointModel loaded = train::load_checkpoint_model(path);
+  CHECK_FALSE(fusion::onnx_export_available());
+  fusion::OnnxExportOptions options;
+  options.height = 13;
+  options.width = 21;
+  CHECK_THROWS_WITH(fusion::export_onnx(*loaded.model, options), Catch::Contains("without ONNX support"));
+  const Output out = run_roadfuse("export '" + path + "' --onnx '" + (dir.path / "m.onnx").string() + "'");
+  CHECK(out.status != 0);
+  CHECK_THAT(out.text, Catch::Contains("without ONNX support"));
+  CHECK_FALSE(fs::exists(dir.path / "m.onnx"));
+}
+
+#endif
