@@ -4,6 +4,8 @@
 #include <cstdio>
 #include <filesystem>
 #include <memory>
+#include <stdexcept>
+#include <system_error>
 
 #include <nlohmann/json.hpp>
 
@@ -107,6 +109,12 @@ const roadfuse::cli::Registrar reg{"export", 57, [](CLI::App& app) {
                         {"roadfuse.inputs", inputs},
                         {"roadfuse.config", loaded.run.json.dump()}};
     const std::string bytes = fusion::export_onnx(model, options);
+    const std::filesystem::path folder = std::filesystem::path(a->onnx).parent_path();
+    std::error_code error;
+    if (!folder.empty()) std::filesystem::create_directories(folder, error);
+    if (error)
+      throw std::runtime_error(a->onnx + ": cannot create its folder " + folder.string() + ": " +
+                               error.message());
     nn::write_file_atomic(a->onnx, bytes);
     std::string described;
     for (const auto& in : fusion::onnx_inputs(model))
