@@ -1,6 +1,5 @@
 #include "fusion/onnx_export.h"
 
-#include <cstring>
 #include <set>
 #include <stdexcept>
 #include <utility>
