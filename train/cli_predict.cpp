@@ -17,6 +17,7 @@
 #include "data/kitti.h"
 #include "data/lidar_images.h"
 #include "data/modality.h"
+#include "data/npy.h"
 #include "eval/bev.h"
 #include "eval/ensemble.h"
 #include "eval/metrics.h"
@@ -43,6 +44,7 @@ struct PredictArgs {
   double alpha = 0.1;
   bool bev = false;
   bool strict = false;
+  bool save_arrays = false;
 };
 
 struct Member {
@@ -100,6 +102,10 @@ const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
   cmd->add_option("--kernel-size", a->kernel_size, "confidence: the box filter's size, odd (default 5)");
   cmd->add_option("--alpha", a->alpha, "confidence: L_C = ceil(k/2)/k - alpha (default 0.1)");
   cmd->add_flag("--bev", a->bev, "Also write the bird's-eye-view images (<out>/bev/) the KITTI server scores");
+  cmd->add_flag("--save-arrays", a->save_arrays,
+                "One checkpoint: also write <out>/arrays/<id>_input.npy (the network input [1, C, h, w],\n"
+                "data.inputs in order) and <id>_probability.npy (sigmoid of the logits, [h, w] at the\n"
+                "model's size, before the resize to the frame), to check another runtime against roadfuse");
   roadfuse::cli::add_strict_flag(cmd, a->strict);
   cmd->callback([a] {
     using namespace roadfuse;
@@ -126,6 +132,9 @@ const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
       members.push_back(std::move(m));
     }
     const std::size_t n = members.size();
+    if (a->save_arrays && n > 1)
+      throw std::runtime_error("--save-arrays: writes one model's input and output; give one checkpoint, not " +
+                               std::to_string(n));
     eval::MergeOptions bev_merge = merge;
     if (n > 1) {
       if (!a->weights.empty()) {
@@ -169,6 +178,7 @@ const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
     if (ids.empty()) throw std::runtime_error(a->kitti + "/" + a->split + "/image_2: no frames");
     fs::create_directories(a->out + "/overlay");
     if (a->bev) fs::create_directories(a->out + "/bev");
+    if (a->save_arrays) fs::create_directories(a->out + "/arrays");
     using clock = std::chrono::steady_clock;
     auto seconds_since = [](clock::time_point t) { return std::chrono::duration<double>(clock::now() - t).count(); };
     std::vector<double> t_read, t_lidar, t_network, t_write;
@@ -205,6 +215,10 @@ const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
         {
           nn::NoGradGuard no_grad;
           const nn::Tensor p = nn::sigmoid(m.model->forward(x));
+          if (a->save_arrays) {
+            data::write_npy(a->out + "/arrays/" + ids[i] + "_input.npy", x.shape(), x.data());
+            data::write_npy(a->out + "/arrays/" + ids[i] + "_probability.npy", {h, w}, p.data());
+          }
           cv::resize(cv::Mat(static_cast<int>(h), static_cast<int>(w), CV_32F, const_cast<float*>(p.data())),
                      prob, frame.rgb.size(), 0, 0, cv::INTER_LINEAR);
         }
