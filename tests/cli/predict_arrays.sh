@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# roadfuse predict --save-arrays on the real KITTI frame in tests/data: the network input and the
+# probability at the model's size land as .npy with the right shapes, beside the PNG; two
+# checkpoints are refused (one model's arrays). The model is an untrained `roadfuse init` one.
+# Usage: predict_arrays.sh ROADFUSE_BINARY SOURCE_DIR
+set -euo pipefail
+bin="$1"
+src="$2"
+work="$(mktemp -d)"
+trap 'rm -rf "$work"' EXIT
+cd "$work"
+fail() { echo "FAIL: $*"; exit 1; }
+
+"$bin" init "$src/configs/demo/cross_rgb_adi.json" --set model.base=2 --set model.depth=2 \
+  --set data.height=40 --set data.width=130 --out m.safetensors > /dev/null 2>&1 || fail "init"
+"$bin" --threads 1 predict m.safetensors --kitti "$src/tests/data/kitti" --split training --out p \
+  --save-arrays > p.log 2>&1 || { cat p.log; fail "predict --save-arrays"; }
+[ -f p/um_road_000000.png ] || fail "no probability PNG"
+for f in um_000000_input um_000000_probability; do
+  [ -f "p/arrays/$f.npy" ] || fail "no p/arrays/$f.npy"
+done
+head -c 128 p/arrays/um_000000_input.npy | grep -q "'shape': (1, 4, 40, 130)" || fail "input shape: $(head -c 128 p/arrays/um_000000_input.npy)"
+head -c 128 p/arrays/um_000000_probability.npy | grep -q "'shape': (40, 130)" || fail "probability shape: $(head -c 128 p/arrays/um_000000_probability.npy)"
+head -c 128 p/arrays/um_000000_probability.npy | grep -q "'descr': '<f4'" || fail "probability dtype"
+# A probability file holds 40 x 130 float32 after its header.
+size=$(stat -c %s p/arrays/um_000000_probability.npy)
+[ "$size" -gt $((40 * 130 * 4)) ] && [ "$size" -lt $((40 * 130 * 4 + 256)) ] || fail "probability size $size"
+
+set +e
+"$bin" --threads 1 predict m.safetensors m.safetensors --kitti "$src/tests/data/kitti" --split training \
+  --out q --save-arrays > q.log 2>&1
+status=$?
+set -e
+[ $status -ne 0 ] || fail "--save-arrays with two checkpoints was accepted"
+grep -q -- "--save-arrays" q.log || { cat q.log; fail "the error does not name --save-arrays"; }
+[ ! -d q/arrays ] || fail "wrote arrays for a refused run"
+echo "predict_arrays: ok"
