@@ -117,6 +117,7 @@ class FusionModel : public nn::Module {
   // The gates and the shared decoder of the attention topology (null otherwise).
   const AttentionGates* attention() const { return attention_.get(); }
   const nn::Conv2d& head() const { return *head_; }
+  nn::Conv2d& head() { return *head_; }
   const ModelOptions& options() const { return options_; }
   // The dropout stream (checkpointed so a resumed run draws the same masks).
   nn::Rng& dropout_rng() { return dropout_rng_; }

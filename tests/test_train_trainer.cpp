@@ -134,7 +134,9 @@ TEST_CASE("train: a small U-Net learns the toy road and keeps best and last chec
   REQUIRE(losses.size() == 24);
   const double first_epoch = std::accumulate(losses.begin(), losses.begin() + 4, 0.0) / 4;
   const double last_epoch = std::accumulate(losses.end() - 4, losses.end(), 0.0) / 4;
-  CHECK(last_epoch < 0.9 * first_epoch);
+  // The first epoch starts at the prior's loss (train.head_bias: the entropy of the road share,
+  // ~0.69 here), the best any constant can do; the net must learn below it.
+  CHECK(last_epoch < 0.95 * first_epoch);
   fs::remove_all(o.out_dir);
 }
 
@@ -261,4 +263,56 @@ TEST_CASE("train: a non-finite weight or BatchNorm statistic stops the run, nami
   CHECK_FALSE(fs::exists(o.out_dir + "/last.safetensors"));
   CHECK_FALSE(fs::exists(o.out_dir + "/best.safetensors"));
   fs::remove_all(o.out_dir);
+}
+
+TEST_CASE("train: head_bias prior starts the head at the logit of the road share", "[train][trainer]") {
+  const ToySamples set(6, 24, 20, 5);
+  const train::Subset subset = all_of(set, 0, 6);
+  // The share, counted here from the samples' masks (valid pixels only).
+  std::vector<float> input(24 * 20), road(24 * 20), valid(24 * 20);
+  double on = 0, all = 0;
+  for (int64_t i = 0; i < 6; ++i) {
+    set.copy(i, -1, input.data(), road.data(), valid.data());
+    for (std::size_t p = 0; p < road.size(); ++p) on += road[p] * valid[p], all += valid[p];
+  }
+  const double share = on / all;
+  REQUIRE(share > 0.3);
+  REQUIRE(share < 0.8);
+  CHECK(train::road_share(subset) == Approx(share).epsilon(1e-12));
+
+  train::RunConfig config = toy_config(1);
+  fusion::FusionModel model(config.model);
+  const float before = model.head().bias.data()[0];
+  const float bias = train::set_head_bias_prior(model, subset, 1.0);
+  CHECK(bias == Approx(std::log(share / (1 - share))).epsilon(1e-6));
+  CHECK(model.head().bias.data()[0] == bias);
+  CHECK(bias != before);
+  // pos_weight w: the BCE-optimal constant logit is log(w s / (1 - s)).
+  CHECK(train::set_head_bias_prior(model, subset, 3.0) == Approx(std::log(3 * share / (1 - share))).epsilon(1e-6));
+
+  // In a run: "prior" (the default) starts there, "init" keeps the initialisation; a run's first
+  // logged loss (before the first update) is then about the entropy of the share.
+  auto first_loss = [&](const std::string& head_bias) {
+    nlohmann::json j = toy_json(1);
+    j["train"]["head_bias"] = head_bias;
+    const std::string dir = temp_dir("head_bias_" + head_bias);
+    train::TrainOptions options;
+    options.config = toy_config(j);
+    options.out_dir = dir;
+    options.label = "head_bias";
+    train::train_model(options, subset, all_of(set, 0, 2));
+    const std::vector<double> losses = step_losses(dir);
+    fs::remove_all(dir);
+    REQUIRE(!losses.empty());
+    return losses.front();
+  };
+  CHECK(toy_config(toy_json(1)).train.head_bias == "prior");
+  const double entropy = -(share * std::log(share) + (1 - share) * std::log(1 - share));
+  const double prior_loss = first_loss("prior");
+  CHECK(std::abs(prior_loss - entropy) < 0.05);
+  CHECK(first_loss("init") != prior_loss);
+
+  nlohmann::json bad = toy_json(1);
+  bad["train"]["head_bias"] = "zero";
+  CHECK_THROWS_WITH(toy_config(bad), Catch::Contains("train.head_bias"));
 }

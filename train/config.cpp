@@ -212,6 +212,7 @@ const Field& schema() {
         {"threads", int_field(AT(train.threads), 0, 1024)},
         {"seed", int_field(AT(train.seed), 0)},
         {"log_every", int_field(AT(train.log_every), 1)},
+        {"head_bias", string_field(AT(train.head_bias), {"prior", "init"})},
     });
     Field eval = object({
         {"bev", bool_field(AT(eval.bev))},

@@ -43,6 +43,10 @@ struct TrainSettings {
   int threads = 0;                 // 0 = --threads / $ROADFUSE_THREADS / all cores
   uint64_t seed = 0;               // initialisation, batch order, dropout
   int log_every = 10;              // steps between progress lines
+  // "prior": a fresh run starts the head's bias at the logit of the training split's road share
+  // (x pos_weight), so the first steps do not push every head weight negative; "init": keep
+  // the layer's own initialisation (PyTorch's U(-1/sqrt(fan_in), 1/sqrt(fan_in))).
+  std::string head_bias = "prior";
 };
 
 // A resolved, validated run config.

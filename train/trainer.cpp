@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <numeric>
 #include <optional>
@@ -198,6 +199,31 @@ double valid_pixels(const nn::Tensor& valid) {
 
 }  // namespace
 
+double road_share(const Subset& subset) {
+  if (!subset.set) throw std::logic_error("road_share: a subset without samples");
+  const SampleSet& set = *subset.set;
+  const std::size_t plane = static_cast<std::size_t>(set.height()) * static_cast<std::size_t>(set.width());
+  std::vector<float> input(plane * static_cast<std::size_t>(set.channels())), road(plane), valid(plane);
+  double on_road = 0.0, counted = 0.0;
+  for (int64_t i : subset.indices) {
+    set.copy(i, -1, input.data(), road.data(), valid.data());
+    for (std::size_t p = 0; p < plane; ++p) {
+      on_road += double{road[p]} * valid[p];
+      counted += valid[p];
+    }
+  }
+  if (!(counted > 0.0)) throw std::runtime_error("train: the training split has no valid pixel to learn from");
+  return on_road / counted;
+}
+
+float set_head_bias_prior(fusion::FusionModel& model, const Subset& train, double pos_weight) {
+  const double share = std::clamp(road_share(train), 1e-4, 1.0 - 1e-4);
+  const float bias = static_cast<float>(std::log(pos_weight * share / (1.0 - share)));
+  nn::Conv2d& head = model.head();
+  for (int64_t o = 0; o < head.bias.numel(); ++o) head.bias.data()[o] = bias;
+  return bias;
+}
+
 TrainResult train_model(const TrainOptions& options, const Subset& train, const Subset& val) {
   const RunConfig& config = options.config;
   const TrainSettings& tc = config.train;
@@ -235,6 +261,13 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
 
   fusion::FusionModel model(config.model);
   check_compatible(train, model, "train");
+  // A resumed run loads its head below; a fresh one starts it at the road prior.
+  if (tc.head_bias == "prior" && !options.resume) {
+    const float bias = set_head_bias_prior(model, train, tc.loss.pos_weight);
+    if (writer)
+      std::fprintf(stderr, "%s: head bias %.4f, the logit of the training split's road share (train.head_bias)\n",
+                   options.label.c_str(), bias);
+  }
   auto optimizer = nn::make_optimizer(tc.optimizer, model.named_parameters());
   const nn::LrSchedule schedule = nn::LrSchedule::from_options(tc.schedule, tc.optimizer.lr, epochs);
   std::optional<MetricsLog> log;

@@ -65,6 +65,18 @@ std::vector<cv::Mat> predict_subset(fusion::FusionModel& model, const Subset& su
 std::vector<cv::Mat> spatial_gates(fusion::FusionModel& model, const Subset& subset,
                                    int64_t index);
 
+// The share of road among the valid pixels of a subset's samples, as stored (epoch -1).
+// Throws when the subset has no valid pixel.
+double road_share(const Subset& subset);
+
+// train.head_bias "prior": sets the head's bias to log(pos_weight * s / (1 - s)), s the road
+// share of `train` clamped to [1e-4, 1 - 1e-4], the constant logit that minimises the BCE. At the
+// usual initialisation (bias ~ 0, probabilities ~ 0.5) most pixels are not road, so the first
+// gradients push every head weight the same way, negative; over ReLU features (all >= 0) such a
+// head can mark road only by the absence of features, and some initialisations never recover
+// (docs/SYNTH.md). Returns the bias.
+float set_head_bias_prior(fusion::FusionModel& model, const Subset& train, double pos_weight);
+
 // The loss named by train.loss ("bce", "dice", "bce_dice") on logits [N,1,H,W].
 nn::Tensor training_loss(const nn::Tensor& logits, const nn::Tensor& road, const nn::Tensor& valid,
                          const LossOptions& loss);

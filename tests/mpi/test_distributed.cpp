@@ -197,6 +197,10 @@ train::RunConfig toy_config(bool batch_norm, bool sync_bn, int epochs = 3) {
   c["train"]["batch"] = 4;
   c["train"]["lr"] = 1e-2;
   c["train"]["log_every"] = 1;
+  // The layer's own head bias: the road prior (the default) zeroes the head bias's first
+  // gradient up to rounding, which Adam's g / sqrt(v) turns into a step of +-lr whose sign the
+  // summation order decides, so 2 ranks and 1 process would part by more than rounding.
+  c["train"]["head_bias"] = "init";
   return train::run_config(c, "toy config");
 }
 
