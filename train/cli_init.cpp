@@ -1,4 +1,5 @@
-// `roadfuse init`: the initial weights of a config's model as a checkpoint (what train starts from).
+// `roadfuse init`: the initial weights of a config's model as a checkpoint (what train starts from,
+// but for the data-dependent head bias of train.head_bias "prior").
 #include <cstdio>
 #include <filesystem>
 #include <memory>
@@ -20,9 +21,10 @@ const roadfuse::cli::Registrar reg{"init", 35, [](CLI::App& app) {
   auto a = std::make_shared<InitArgs>();
   auto* cmd = app.add_subcommand(
       "init",
-      "Write the model a config builds, with the initial weights `train` starts from (train.seed),\n"
-      "as a checkpoint at epoch 0: to start the same run in PyTorch (scripts/roadfuse_torch.py),\n"
-      "to export or inspect an untrained model. Same config and seed, same weights.\n"
+      "Write the model a config builds, with its initial weights (train.seed), as a checkpoint at\n"
+      "epoch 0: to start the same run in PyTorch (scripts/roadfuse_torch.py), to export or inspect\n"
+      "an untrained model. Same config and seed, same weights. `train` starts from these, except\n"
+      "that with train.head_bias \"prior\" (the default) it sets head.bias from its training data.\n"
       "Example: roadfuse init configs/demo/early_rgb_adi.json --out runs/init.safetensors");
   cmd->add_option("config", a->config, "Config file (JSON, see docs/CONFIG.md)")->required();
   cmd->add_option("--set", a->overrides, "Override a config key: --set train.seed=3 (repeatable)");
