@@ -1,34 +1,21 @@
 #include <catch2/catch.hpp>
 
+#include "tests/run_roadfuse.h"
+
 #include <cstdio>
 #include <string>
-#include <sys/wait.h>
 
 namespace {
 
-struct Output {
-  int status = -1;
-  std::string text;  // stdout and stderr
-};
-
-Output run(const std::string& args) {
-  Output out;
-  std::string command = std::string("ROADFUSE_THREADS=1 '") + ROADFUSE_BINARY + "' " + args + " 2>&1";
-  FILE* pipe = popen(command.c_str(), "r");
-  REQUIRE(pipe != nullptr);
-  char buffer[4096];
-  while (std::size_t n = std::fread(buffer, 1, sizeof buffer, pipe)) out.text.append(buffer, n);
-  int raw = pclose(pipe);
-  out.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
-  return out;
-}
+using roadfuse::testing::Output;
+using roadfuse::testing::run_roadfuse;
 
 const std::string kConfigs = ROADFUSE_SOURCE_DIR "/configs/";
 
 }  // namespace
 
 TEST_CASE("fusion: roadfuse summary prints the layer table and the totals", "[fusion][cli]") {
-  Output thesis = run("summary '" + kConfigs + "thesis/early_rgb_adi.json'");
+  Output thesis = run_roadfuse("summary '" + kConfigs + "thesis/early_rgb_adi.json'");
   INFO(thesis.text);
   CHECK(thesis.status == 0);
   CHECK(thesis.text.find("early fusion of rgb+adi (4 input channels), depth 4, base 64") !=
@@ -37,7 +24,7 @@ TEST_CASE("fusion: roadfuse summary prints the layer table and the totals", "[fu
   CHECK(thesis.text.find("total: 31,032,321 parameters, 39.17 GMAC") != std::string::npos);
   CHECK(thesis.text.find("per 125x414 image (run at 128x416)") != std::string::npos);
 
-  Output small = run("summary '" + kConfigs +
+  Output small = run_roadfuse("summary '" + kConfigs +
                      "thesis/early_rgb_adi.json' --set model.base=16 --height 128 --width 416");
   INFO(small.text);
   CHECK(small.status == 0);
@@ -46,7 +33,7 @@ TEST_CASE("fusion: roadfuse summary prints the layer table and the totals", "[fu
 }
 
 TEST_CASE("fusion: roadfuse summary reports config errors", "[fusion][cli]") {
-  Output bad = run("summary '" + kConfigs + "demo/early_rgb_adi.json' --set model.topologyy=late");
+  Output bad = run_roadfuse("summary '" + kConfigs + "demo/early_rgb_adi.json' --set model.topologyy=late");
   INFO(bad.text);
   CHECK(bad.status == 1);
   CHECK(bad.text.find("roadfuse: error: --set model.topologyy=late: model.topologyy: unknown key "

@@ -2,7 +2,8 @@
 // file and the tensor, before they read any data.
 #include <catch2/catch.hpp>
 
-#include <sys/wait.h>
+#include "tests/run_roadfuse.h"
+
 #include <unistd.h>
 
 #include <cmath>
@@ -21,22 +22,8 @@ namespace fs = std::filesystem;
 
 namespace {
 
-struct Output {
-  int status = -1;
-  std::string text;  // stdout and stderr
-};
-
-Output run(const std::string& args) {
-  Output out;
-  const std::string command = std::string("ROADFUSE_THREADS=1 '") + ROADFUSE_BINARY + "' " + args + " 2>&1";
-  FILE* pipe = popen(command.c_str(), "r");
-  REQUIRE(pipe != nullptr);
-  char buffer[4096];
-  while (std::size_t n = std::fread(buffer, 1, sizeof buffer, pipe)) out.text.append(buffer, n);
-  const int raw = pclose(pipe);
-  out.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
-  return out;
-}
+using roadfuse::testing::Output;
+using roadfuse::testing::run_roadfuse;
 
 }  // namespace
 
@@ -59,13 +46,13 @@ TEST_CASE("train: eval and predict refuse a checkpoint with NaN or infinite weig
   nn::save_safetensors(path, file.tensors, file.metadata);
   const std::string value = std::isnan(bad) ? "NaN" : "+inf";
 
-  const Output eval = run("eval '" + path + "' --out '" + (dir / "ev").string() + "'");
+  const Output eval = run_roadfuse("eval '" + path + "' --out '" + (dir / "ev").string() + "'");
   INFO(eval.text);
   CHECK(eval.status != 0);
   CHECK_THAT(eval.text, Catch::Contains(path) && Catch::Contains("'" + tensor + "' holds " + value + " at index 3"));
   CHECK_FALSE(fs::exists(dir / "ev" / "metrics.json"));
 
-  const Output predict = run("predict '" + path + "' --kitti '" + (dir / "no_kitti").string() +
+  const Output predict = run_roadfuse("predict '" + path + "' --kitti '" + (dir / "no_kitti").string() +
                              "' --out '" + (dir / "pred").string() + "'");
   INFO(predict.text);
   CHECK(predict.status != 0);

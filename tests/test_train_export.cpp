@@ -5,7 +5,8 @@
 // without ONNX. (scripts/check_onnx.sh compares the numbers with ONNX Runtime.)
 #include <catch2/catch.hpp>
 
-#include <sys/wait.h>
+#include "tests/run_roadfuse.h"
+
 #include <unistd.h>
 
 #include <cstdio>
@@ -33,22 +34,8 @@ namespace fs = std::filesystem;
 
 namespace {
 
-struct Output {
-  int status = -1;
-  std::string text;  // stdout and stderr
-};
-
-Output run_roadfuse(const std::string& args) {
-  Output out;
-  const std::string command = std::string("ROADFUSE_THREADS=1 '") + ROADFUSE_BINARY + "' " + args + " 2>&1";
-  FILE* pipe = popen(command.c_str(), "r");
-  REQUIRE(pipe != nullptr);
-  char buffer[4096];
-  while (std::size_t n = std::fread(buffer, 1, sizeof buffer, pipe)) out.text.append(buffer, n);
-  const int raw = pclose(pipe);
-  out.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
-  return out;
-}
+using roadfuse::testing::Output;
+using roadfuse::testing::run_roadfuse;
 
 struct TempDir {
   fs::path path;

@@ -136,33 +136,28 @@ struct Comparison {
   }
 };
 
-nn::Tensor packed_state(const fusion::FusionModel& model, const std::vector<std::string>& names) {
-  const auto state = model.state_dict();
+// `tensors` by `names`, flattened and concatenated (the fixtures' packing).
+nn::Tensor pack(const std::map<std::string, nn::Tensor>& tensors, const std::vector<std::string>& names) {
   int64_t total = 0;
-  for (const auto& n : names) total += state.at(n).numel();
+  for (const auto& n : names) total += tensors.at(n).numel();
   nn::Tensor out = nn::Tensor::zeros({total});
   int64_t offset = 0;
   for (const auto& n : names) {
-    const nn::Tensor& t = state.at(n);
+    const nn::Tensor& t = tensors.at(n);
     std::copy(t.data(), t.data() + t.numel(), out.data() + offset);
     offset += t.numel();
   }
   return out;
 }
 
+nn::Tensor packed_state(const fusion::FusionModel& model, const std::vector<std::string>& names) {
+  return pack(model.state_dict(), names);
+}
+
 nn::Tensor packed_grads(const fusion::FusionModel& model, const std::vector<std::string>& names) {
   std::map<std::string, nn::Tensor> grads;
   for (const auto& [n, p] : model.named_parameters()) grads.emplace(n, p.grad_tensor());
-  int64_t total = 0;
-  for (const auto& n : names) total += grads.at(n).numel();
-  nn::Tensor out = nn::Tensor::zeros({total});
-  int64_t offset = 0;
-  for (const auto& n : names) {
-    const nn::Tensor& g = grads.at(n);
-    std::copy(g.data(), g.data() + g.numel(), out.data() + offset);
-    offset += g.numel();
-  }
-  return out;
+  return pack(grads, names);
 }
 
 // The change of `state` from `init` (both packed).
