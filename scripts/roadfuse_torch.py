@@ -14,7 +14,8 @@ stride-2 transposed convs, decoder concat [upsampled, skip], cross routing, late
 last decoder maps in stream order, a 1x1 head giving logits, crop back). The forward returns
 logits; probabilities are sigmoid(logits), as in roadfuse.
 
-Files are read and written with json + struct + numpy (no safetensors package needed).
+Files are read (scripts/check_safetensors.py's reader) and written with json + struct + numpy;
+no safetensors package is needed.
 Parameters are float32; `num_batches_tracked` is int64 in PyTorch and written as I64 (roadfuse
 reads it). `save` writes the model file and, given an optimizer (torch.optim.Adam, AdamW or SGD
 over `model.parameters()`), the optimizer file roadfuse's --resume reads (nn/checkpoint.h).
@@ -33,14 +34,13 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from check_safetensors import DTYPES, load_plain  # noqa: E402  (json + numpy, no torch)
+
 FORMAT = "roadfuse-1"
 CHANNELS = {"rgb": 3, "alt": 1, "adi": 1, "depth": 1, "intensity": 1}  # data/modality.cpp
 MULTI_STREAM = ("late", "cross", "cross_add", "attention")
 PADDING = {"zeros": "constant", "replicate": "replicate", "reflect": "reflect"}
-
-_DTYPES = {"F64": np.float64, "F32": np.float32, "F16": np.float16, "BF16": None,
-           "I64": np.int64, "I32": np.int32, "I16": np.int16, "I8": np.int8, "U8": np.uint8,
-           "BOOL": np.bool_}
 
 
 class CheckpointError(RuntimeError):
@@ -50,39 +50,21 @@ class CheckpointError(RuntimeError):
 # --- safetensors ---
 
 def read_safetensors(path):
-    """({name: numpy array}, metadata) of a safetensors file, validated like nn/safetensors.h."""
-    with open(path, "rb") as f:
-        blob = f.read()
-    if len(blob) < 8:
-        raise CheckpointError(f"{path}: shorter than 8 bytes, not a safetensors file")
-    (n,) = struct.unpack("<Q", blob[:8])
-    if 8 + n > len(blob):
-        raise CheckpointError(f"{path}: header length {n} runs past the end of the file")
+    """({name: numpy array}, metadata) of a safetensors file, validated by
+    check_safetensors.load_plain (sizes, offsets without holes or overlaps, no trailing bytes)."""
     try:
-        header = json.loads(blob[8:8 + n].decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise CheckpointError(f"{path}: header is not JSON ({e})") from None
-    data = memoryview(blob)[8 + n:]
-    metadata = header.pop("__metadata__", {}) or {}
-    tensors = {}
-    for name, info in header.items():
-        dtype = _DTYPES.get(info.get("dtype"))
-        if dtype is None:
-            raise CheckpointError(f"{path}: tensor '{name}': unsupported dtype {info.get('dtype')}")
-        begin, end = info["data_offsets"]
-        shape = [int(d) for d in info["shape"]]
-        count = int(np.prod(shape, dtype=np.int64))
-        if not 0 <= begin <= end <= len(data) or count * np.dtype(dtype).itemsize != end - begin:
-            raise CheckpointError(f"{path}: tensor '{name}': shape {shape} does not fit "
-                                  f"offsets [{begin}, {end}]")
-        tensors[name] = np.frombuffer(data[begin:end], dtype=np.dtype(dtype).newbyteorder("<")) \
-            .reshape(shape).copy()
-    return tensors, {str(k): str(v) for k, v in metadata.items()}
+        tensors, metadata = load_plain(path)
+    except (ValueError, UnicodeDecodeError) as e:  # json.JSONDecodeError is a ValueError
+        raise CheckpointError(f"{path}: not a readable safetensors file ({e})") from None
+    except KeyError as e:
+        raise CheckpointError(f"{path}: unsupported dtype or missing header field {e}") from None
+    return ({name: a.copy() for name, a in tensors.items()},
+            {str(k): str(v) for k, v in (metadata or {}).items()})
 
 
 def _dtype_name(array):
-    for name, dtype in _DTYPES.items():
-        if dtype is not None and array.dtype == np.dtype(dtype):
+    for name, dtype in DTYPES.items():
+        if array.dtype == np.dtype(dtype):
             return name
     raise CheckpointError(f"cannot write dtype {array.dtype}")
 
