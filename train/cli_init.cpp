@@ -1,7 +1,6 @@
 // `roadfuse init`: the initial weights of a config's model as a checkpoint (what train starts from,
 // but for the data-dependent head bias of train.head_bias "prior").
 #include <cstdio>
-#include <filesystem>
 #include <memory>
 
 #include "fusion/model.h"
@@ -34,7 +33,7 @@ const roadfuse::cli::Registrar reg{"init", 35, [](CLI::App& app) {
     const train::RunConfig config = train::load_run_config(a->config, a->overrides);
     const fusion::FusionModel model(config.model);
     train::RunState state;  // epoch 0, step 0, nothing trained
-    save_run_checkpoint(a->out, model, nullptr, config.json, state);
+    train::save_run_checkpoint(a->out, model, nullptr, config.json, state);
     std::printf("%s: initial %s model, %lld parameters (train.seed %llu)\n", a->out.c_str(),
                 model.plan().topology.c_str(), static_cast<long long>(model.parameter_count()),
                 static_cast<unsigned long long>(config.model.seed));
