@@ -1,7 +1,9 @@
 // bench_infer: end-to-end inference on full 1242x375 KITTI frames, as JSON lines.
 //
 // A frame goes through: read (image, calib, point cloud), LiDAR images (projection, ALT/ADI at
-// full resolution), network input (resize, normalise), network (forward + sigmoid), threshold
+// full resolution, or on the network's grid with data.lidar.resolution "network"; both are
+// measured, side by side, unless --lidar-resolution says otherwise), network input (resize,
+// normalise), network (forward + sigmoid), threshold
 // (probability >= 0.5 at full resolution). The models are the thesis U-Net (no batch norm) with
 // RGB + ADI, early / late / cross fusion, at the training resolution 128x416, random weights
 // (the time does not depend on them).
@@ -16,6 +18,7 @@
 // Frames: the real um_000000 of tests/data/kitti and 8 synthetic frames written to a temp
 // folder, cycled for --frames frames (after 3 warm-up frames).
 //   bench_infer [--threads 1,2] [--models early16,...] [--frames N] [--kitti DIR]
+//               [--lidar-resolution image,network]
 // One line per (model, threads, mode); the last line {"bench":"infer_summary",...} holds the
 // bar of bench/README.md: early16 at 2 threads, the faster of the two overlapped modes, frames/s.
 #include <opencv2/imgproc.hpp>
@@ -29,6 +32,7 @@
 #include <cstdio>
 #include <deque>
 #include <filesystem>
+#include <map>
 #include <mutex>
 #include <sstream>
 #include <string>
@@ -63,11 +67,12 @@ struct Prepared {
   double read_ms = 0, lidar_ms = 0, input_ms = 0;
 };
 
-data::DataOptions data_options() {
+data::DataOptions data_options(const std::string& lidar_resolution) {
   data::DataOptions d;
   d.inputs = {"rgb", "adi"};
   d.height = 128;
   d.width = 416;
+  d.lidar.resolution = lidar_resolution;
   return d;
 }
 
@@ -78,7 +83,7 @@ Prepared prepare(const Source& s, const data::DataOptions& d, const data::FrameS
   load.ground_truth = false;
   load.maps = data::LidarMaps::for_inputs(d.inputs);
   load.timing = &timing;
-  const data::Frame frame = data::load_frame(s.root, "training", s.id, d.lidar, load);
+  const data::Frame frame = data::load_frame(s.root, "training", s.id, data::lidar_image_options(d), load);
   p.read_ms = 1e3 * timing.read;
   p.lidar_ms = 1e3 * timing.lidar;
   const auto t = Clock::now();
@@ -143,6 +148,7 @@ int main(int argc, char** argv) {
   nn::keep_freed_memory();  // as roadfuse does
   std::vector<int> thread_counts = {1, 2};
   std::vector<std::string> models = {"early16", "early32", "early64", "late16", "late32", "cross16", "cross32"};
+  std::vector<std::string> resolutions = {"image", "network"};
   int frames = 40;
   std::string kitti = "tests/data/kitti";  // run from the source folder, as bench_lidar_images
   for (int i = 1; i < argc; ++i) {
@@ -160,8 +166,11 @@ int main(int argc, char** argv) {
       frames = std::stoi(value());
     } else if (arg == "--kitti") {
       kitti = value();
+    } else if (arg == "--lidar-resolution") {
+      resolutions = split_list(value());
     } else {
-      std::fprintf(stderr, "usage: bench_infer [--threads 1,2] [--models early16,...] [--frames N] [--kitti DIR]\n");
+      std::fprintf(stderr, "usage: bench_infer [--threads 1,2] [--models early16,...] [--frames N] [--kitti DIR] "
+                           "[--lidar-resolution image,network]\n");
       return 2;
     }
   }
@@ -174,14 +183,15 @@ int main(int argc, char** argv) {
   std::vector<Source> sources;
   for (const std::string& id : data::list_frames(kitti, "training")) sources.push_back({kitti, id});
   for (const std::string& id : data::list_frames(synth_dir.string(), "training")) sources.push_back({synth_dir.string(), id});
-  const data::DataOptions d = data_options();
-  const data::FrameSource normaliser = data::kitti_frame_source(d, kitti, "training");
-
-  double bar_fps = 0;
+  std::map<std::string, double> bar_fps;  // per data.lidar.resolution
   for (const std::string& name : models) {
     fusion::FusionModel model(model_options(name));
     model.eval();
-    for (int threads : thread_counts) {
+    for (int threads : thread_counts)
+    for (const std::string& resolution : resolutions) {  // side by side
+      const data::DataOptions d = data_options(resolution);
+      const data::FrameSource normaliser = data::kitti_frame_source(d, kitti, "training");
+      const char* res = resolution.c_str();
       nn::set_num_threads(threads);
       // Warm-up (first-touch allocations, caches).
       for (int w = 0; w < 3; ++w) run_network(model, prepare(sources[static_cast<std::size_t>(w) % sources.size()], d, normaliser), d);
@@ -201,10 +211,10 @@ int main(int argc, char** argv) {
         threshold.push_back(r.threshold_ms);
       }
       const double seq_fps = frames / (ms_since(seq_start) / 1e3);
-      std::printf("{\"bench\":\"infer\",\"model\":\"%s\",\"threads\":%d,\"mode\":\"sequential\",\"frames\":%d,"
-                  "\"fps\":%.2f,\"ms_median\":%.2f,\"ms_p95\":%.2f,\"read_ms\":%.2f,\"lidar_ms\":%.2f,"
+      std::printf("{\"bench\":\"infer\",\"model\":\"%s\",\"lidar_resolution\":\"%s\",\"threads\":%d,"
+                  "\"mode\":\"sequential\",\"frames\":%d,\"fps\":%.2f,\"ms_median\":%.2f,\"ms_p95\":%.2f,\"read_ms\":%.2f,\"lidar_ms\":%.2f,"
                   "\"input_ms\":%.2f,\"network_ms\":%.2f,\"threshold_ms\":%.2f,\"network_ms_p95\":%.2f}\n",
-                  name.c_str(), threads, frames, seq_fps, quantile(total, 0.5), quantile(total, 0.95),
+                  name.c_str(), res, threads, frames, seq_fps, quantile(total, 0.5), quantile(total, 0.95),
                   quantile(read, 0.5), quantile(lidar, 0.5), quantile(input, 0.5), quantile(network, 0.5),
                   quantile(threshold, 0.5), quantile(network, 0.95));
       std::fflush(stdout);
@@ -240,9 +250,9 @@ int main(int argc, char** argv) {
       }
       loader.join();
       const double pipe_fps = frames / (ms_since(pipe_start) / 1e3);
-      std::printf("{\"bench\":\"infer\",\"model\":\"%s\",\"threads\":%d,\"mode\":\"pipelined\",\"frames\":%d,"
-                  "\"fps\":%.2f,\"latency_ms_median\":%.2f,\"latency_ms_p95\":%.2f,\"speedup_vs_sequential\":%.2f}\n",
-                  name.c_str(), threads, frames, pipe_fps, quantile(latency, 0.5), quantile(latency, 0.95),
+      std::printf("{\"bench\":\"infer\",\"model\":\"%s\",\"lidar_resolution\":\"%s\",\"threads\":%d,"
+                  "\"mode\":\"pipelined\",\"frames\":%d,\"fps\":%.2f,\"latency_ms_median\":%.2f,\"latency_ms_p95\":%.2f,\"speedup_vs_sequential\":%.2f}\n",
+                  name.c_str(), res, threads, frames, pipe_fps, quantile(latency, 0.5), quantile(latency, 0.95),
                   pipe_fps / seq_fps);
       std::fflush(stdout);
       // Frames in parallel: `threads` workers, each a whole frame at a time on one core (its own
@@ -270,18 +280,19 @@ int main(int argc, char** argv) {
           });
         for (auto& t : workers) t.join();
         frames_fps = frames / (ms_since(par_start) / 1e3);
-        std::printf("{\"bench\":\"infer\",\"model\":\"%s\",\"threads\":%d,\"mode\":\"frames_in_parallel\",\"frames\":%d,"
-                    "\"fps\":%.2f,\"latency_ms_median\":%.2f,\"latency_ms_p95\":%.2f,\"speedup_vs_sequential\":%.2f}\n",
-                    name.c_str(), threads, frames, frames_fps, quantile(frame_ms, 0.5), quantile(frame_ms, 0.95),
+        std::printf("{\"bench\":\"infer\",\"model\":\"%s\",\"lidar_resolution\":\"%s\",\"threads\":%d,"
+                    "\"mode\":\"frames_in_parallel\",\"frames\":%d,\"fps\":%.2f,\"latency_ms_median\":%.2f,\"latency_ms_p95\":%.2f,\"speedup_vs_sequential\":%.2f}\n",
+                    name.c_str(), res, threads, frames, frames_fps, quantile(frame_ms, 0.5), quantile(frame_ms, 0.95),
                     frames_fps / seq_fps);
         std::fflush(stdout);
       }
-      if (name == "early16" && threads == 2) bar_fps = std::max(pipe_fps, frames_fps);
+      if (name == "early16" && threads == 2) bar_fps[resolution] = std::max(pipe_fps, frames_fps);
     }
   }
-  std::printf("{\"bench\":\"infer_summary\",\"bar\":\"early16 RGB+ADI 128x416 end to end, 2 threads, the faster of pipelined and frames in parallel\","
-              "\"fps\":%.2f,\"goal_fps\":30,\"met\":%s}\n",
-              bar_fps, bar_fps >= 30 ? "true" : "false");
+  for (const auto& [resolution, fps] : bar_fps)
+    std::printf("{\"bench\":\"infer_summary\",\"bar\":\"early16 RGB+ADI 128x416 end to end, 2 threads, the faster of pipelined and frames in parallel\","
+                "\"lidar_resolution\":\"%s\",\"fps\":%.2f,\"goal_fps\":30,\"met\":%s}\n",
+                resolution.c_str(), fps, fps >= 30 ? "true" : "false");
   std::error_code ignore;
   fs::remove_all(synth_dir, ignore);
   return 0;

@@ -1,7 +1,8 @@
 // LiDAR image timings on one core for the real um_000000 frame (1242x375, 121238 points).
 // Prints one JSON line per stage: {"bench":"lidar_images","stage":..,"ms":..,"cpu_ms":..}
-// (medians of the runs; ms is wall time, cpu_ms this thread's CPU time). "interpolate" includes
-// its own Delaunay triangulation.
+// (medians of the runs; ms is wall time, cpu_ms this thread's CPU time), at the image's size and
+// on the network's 416x128 grid (data.lidar.resolution "network"). "interpolate" includes its own
+// Delaunay triangulation; "total_alt_adi_only" is what an RGB+ADI model's inference makes.
 // Usage: bench_lidar_images [KITTI_ROOT [FRAME_ID [RUNS]]]  (default: tests/data/kitti um_000000 20)
 #include <time.h>
 
@@ -70,38 +71,51 @@ int main(int argc, char** argv) {
     const cv::Mat image = data::read_image(layout.image_path(id));
     const data::Calib calib = data::read_calib(layout.calib_path(id));
     const data::PointCloud cloud = data::read_point_cloud(layout.velodyne_path(id));
-    const int width = image.cols, height = image.rows;
     const size_t n = cloud.size();
+    // The camera image's grid (data.lidar.resolution "image") and the network's at 416x128
+    // ("network"), each stage side by side.
+    for (const auto& [width, height] : {std::pair{image.cols, image.rows}, std::pair{416, 128}}) {
+      const data::Calib grid_calib = data::calib_for_grid(calib, image.cols, image.rows, width, height);
+      data::ProjectedPoints points;
+      report("project", time_median(runs, [&] { points = data::project_points(cloud, grid_calib, width, height); }), n, width, height);
 
-    data::ProjectedPoints points;
-    report("project", time_median(runs, [&] { points = data::project_points(cloud, calib, width, height); }), n, width, height);
+      std::vector<double> xs(points.u.begin(), points.u.end()), ys(points.v.begin(), points.v.end());
+      data::Triangulation triangulation;
+      report("delaunay", time_median(runs, [&] { triangulation = data::delaunay_triangulate(xs, ys); }), n, width, height);
 
-    std::vector<double> xs(points.u.begin(), points.u.end()), ys(points.v.begin(), points.v.end());
-    data::Triangulation triangulation;
-    report("delaunay", time_median(runs, [&] { triangulation = data::delaunay_triangulate(xs, ys); }), n, width, height);
+      std::vector<cv::Mat> maps;
+      cv::Mat inside;
+      report("interpolate_alt_depth_intensity", time_median(runs, [&] {
+        data::interpolate_linear(points.u, points.v, {&points.velo_z, &points.cam_z, &points.intensity},
+                                 width, height, maps, inside);
+      }), n, width, height);
+      report("interpolate_alt", time_median(runs, [&] {
+        data::interpolate_linear(points.u, points.v, {&points.velo_z}, width, height, maps, inside);
+      }), n, width, height);
 
-    std::vector<cv::Mat> maps;
-    cv::Mat inside;
-    report("interpolate_alt_depth_intensity", time_median(runs, [&] {
-      data::interpolate_linear(points.u, points.v, {&points.velo_z, &points.cam_z, &points.intensity},
-                               width, height, maps, inside);
-    }), n, width, height);
+      cv::Mat filled;
+      report("fill_outside_hull", time_median(runs, [&] {
+        filled = maps[0].clone();
+        data::fill_outside_hull(filled, inside);
+      }), n, width, height);
 
-    std::vector<cv::Mat> filled(maps.size());
-    report("fill_outside_hull_x3", time_median(runs, [&] {
-      for (size_t k = 0; k < maps.size(); ++k) {
-        filled[k] = maps[k].clone();
-        data::fill_outside_hull(filled[k], inside);
+      cv::Mat adi;
+      report("adi_r3", time_median(runs, [&] { adi = data::altitude_difference_image(filled, inside, 3); }), n, width, height);
+
+      data::LidarImageOptions options;
+      if (width != image.cols || height != image.rows) {
+        options.resolution = "network";
+        options.grid_width = width;
+        options.grid_height = height;
       }
-    }), n, width, height);
-
-    cv::Mat adi;
-    report("adi_r3", time_median(runs, [&] { adi = data::altitude_difference_image(filled[0], inside, 3); }), n, width, height);
-
-    data::LidarImages images;
-    report("total_make_lidar_images", time_median(runs, [&] {
-      images = data::make_lidar_images(cloud, calib, width, height, {});
-    }), n, width, height);
+      data::LidarImages images;
+      report("total_make_lidar_images", time_median(runs, [&] {
+        images = data::make_lidar_images(cloud, calib, image.cols, image.rows, options);
+      }), n, width, height);
+      report("total_alt_adi_only", time_median(runs, [&] {
+        images = data::make_lidar_images(cloud, calib, image.cols, image.rows, options, data::LidarMaps::for_inputs({"rgb", "adi"}));
+      }), n, width, height);
+    }
   } catch (const std::exception& e) {
     std::fprintf(stderr, "bench_lidar_images: error: %s\n", e.what());
     return 1;

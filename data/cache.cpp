@@ -73,12 +73,16 @@ std::string sample_id(const std::string& source, int copy) {
   throw std::runtime_error(path + ": " + what + ": " + std::strerror(errno));
 }
 
-void require_plane(const Frame& f, const cv::Mat& m, int type, const std::string& name) {
+// `grid` is a second size the plane may have: the network's, for LiDAR maps made on it
+// (data.lidar.resolution "network").
+void require_plane(const Frame& f, const cv::Mat& m, int type, const std::string& name,
+                   cv::Size grid = {}) {
   if (m.empty()) throw std::runtime_error("frame " + f.id + ": " + name + " is missing");
   if (m.type() != type)
     throw std::runtime_error("frame " + f.id + ": " + name + " has the wrong pixel type");
-  if (m.size() != f.rgb.size())
-    throw std::runtime_error("frame " + f.id + ": " + name + " size differs from the rgb image");
+  if (m.size() != f.rgb.size() && m.size() != grid)
+    throw std::runtime_error("frame " + f.id + ": " + name + " size differs from the rgb image" +
+                             (grid.empty() ? std::string() : " and from the network's grid"));
 }
 
 Frame resized(const Frame& f, int height, int width) {
@@ -214,7 +218,8 @@ void build_cache(const DataOptions& options, const FrameSource& source, const st
         for (const auto& m : inputs)
           if (m != "rgb") {
             if (!full.lidar.count(m)) throw std::runtime_error("frame " + full.id + ": no lidar map \"" + m + "\"");
-            require_plane(full, full.lidar.at(m), CV_32F, "lidar map " + m);
+            require_plane(full, full.lidar.at(m), CV_32F, "lidar map " + m,
+                          options.lidar.resolution == "network" ? cv::Size(width, height) : cv::Size());
           }
         const Frame small = resized(full, height, width);
         std::vector<char> record;
@@ -287,6 +292,8 @@ nlohmann::json cache_key(const DataOptions& options) {
   key["augment"] = augment_json(options.augment);
   key["lidar"] = {{"adi_radius", options.lidar.adi_radius},
                   {"alt_clip_percentile", options.lidar.alt_clip_percentile}};
+  // Only when set, so the caches of every config without the key keep their hash.
+  if (options.lidar.resolution != "image") key["lidar"]["resolution"] = options.lidar.resolution;
   // Numbers as doubles, as they were when the key was read from the JSON config (34 and 34.0
   // give the same key); the format stays an integer.
   key = canonical_numbers(key);

@@ -17,7 +17,7 @@ FrameSource kitti_frame_source(const DataOptions& options) {
 
 FrameSource kitti_frame_source(const DataOptions& options, const std::string& root,
                                const std::string& split) {
-  const LidarImageOptions lidar = options.lidar;
+  const LidarImageOptions lidar = lidar_image_options(options);
   const bool strict = options.strict && uses_lidar(options.inputs);
   FrameSource source;
   source.list_ids = [root, split] { return list_frames(root, split); };

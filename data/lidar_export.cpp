@@ -53,8 +53,8 @@ LidarExportResult export_lidar_images(const std::string& kitti_root, const std::
   if (!std::filesystem::is_directory(out_dir))
     throw std::runtime_error(out_dir + ": cannot create the output folder: " + error.message());
   LidarExportResult result;
-  result.width = image.cols;
-  result.height = image.rows;
+  result.width = images.valid.cols;  // the image's, or the grid of options.resolution "network"
+  result.height = images.valid.rows;
   result.in_image_points = images.points.in_image_count;
   result.kept_points = images.points.size();
   const std::string stem = (std::filesystem::path(out_dir) / id).string();
@@ -78,7 +78,8 @@ LidarExportResult export_lidar_images(const std::string& kitti_root, const std::
   png("_intensity.png", colour_preview("intensity", images.intensity, images.valid));
 
   // Overlay: each kept point as a small disc, JET over depth with near points red.
-  cv::Mat overlay = image.clone();
+  cv::Mat overlay = image.clone();  // on the maps' grid, where the points are
+  if (overlay.size() != images.valid.size()) cv::resize(image, overlay, images.valid.size(), 0, 0, cv::INTER_AREA);
   for (size_t i = 0; i < images.points.size(); ++i) {
     const double t = std::clamp(1.0 - images.points.cam_z[i] / 40.0, 0.0, 1.0);
     cv::Mat swatch(1, 1, CV_8U, cv::Scalar(t * 255)), colour;

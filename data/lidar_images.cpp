@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <iostream>
 #include <limits>
 #include <stdexcept>
@@ -261,6 +262,14 @@ cv::Mat altitude_difference_image_reference(const cv::Mat& alt, const cv::Mat& v
   return adi;
 }
 
+std::string lidar_images_key(const LidarImageOptions& options) {
+  char key[160];
+  std::snprintf(key, sizeof key, "adi_radius=%d alt_clip_percentile=%.17g resolution=%s grid=%dx%d",
+                options.adi_radius, options.alt_clip_percentile, options.resolution.c_str(),
+                options.grid_width, options.grid_height);
+  return key;
+}
+
 LidarMaps LidarMaps::for_inputs(const std::vector<std::string>& modalities) {
   auto has = [&](const char* name) { return std::find(modalities.begin(), modalities.end(), name) != modalities.end(); };
   LidarMaps m;
@@ -271,13 +280,34 @@ LidarMaps LidarMaps::for_inputs(const std::vector<std::string>& modalities) {
   return m;
 }
 
+Calib calib_for_grid(const Calib& calib, int width, int height, int grid_width, int grid_height) {
+  // Continuous image coordinates scale by grid / image: pixel x of the image, [x, x + 1), lands
+  // on [x * sx, (x + 1) * sx) of the grid, the mapping of cv::resize.
+  Calib out = calib;
+  out.P2.row(0) *= double(grid_width) / width;
+  out.P2.row(1) *= double(grid_height) / height;
+  return out;
+}
+
 LidarImages make_lidar_images(const PointCloud& cloud, const Calib& calib, int width, int height,
                               const LidarImageOptions& options, const LidarMaps& wanted) {
   if (options.alt_clip_percentile < 0 || options.alt_clip_percentile > 100)
     throw std::runtime_error("lidar images: alt_clip_percentile " +
                              std::to_string(options.alt_clip_percentile) + ": expected 0..100");
+  Calib grid_calib = calib;
+  if (options.resolution == "network") {
+    if (options.grid_width <= 0 || options.grid_height <= 0)
+      throw std::logic_error("lidar images: resolution \"network\" without the network's grid "
+                             "(data::lidar_image_options fills it from data.width and data.height)");
+    grid_calib = calib_for_grid(calib, width, height, options.grid_width, options.grid_height);
+    width = options.grid_width;
+    height = options.grid_height;
+  } else if (options.resolution != "image") {
+    throw std::runtime_error("lidar images: resolution \"" + options.resolution +
+                             "\": expected \"image\" or \"network\"");
+  }
   LidarImages images;
-  images.points = project_points(cloud, calib, width, height);
+  images.points = project_points(cloud, grid_calib, width, height);
   const ProjectedPoints& points = images.points;
 
   images.sparse_alt = cv::Mat(height, width, CV_32F, cv::Scalar(kNaN));

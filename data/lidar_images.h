@@ -31,7 +31,25 @@ struct LidarImageOptions {
   // the projected points below this percentile (0..100) of their z is raised to it before the
   // ALT is interpolated. Off (0) by default. Only the ALT (and so the ADI) is affected.
   double alt_clip_percentile = 0;
+  // Which pixel grid the maps are made on (data.lidar.resolution):
+  // - "image" (the default, as the thesis): the camera image's. The data pipeline then shrinks
+  //   the maps to the network's size by area averaging, as it does the image.
+  // - "network": the network's (data.width x data.height), directly. The points are projected
+  //   with P2's first two rows scaled by grid / image size, so a map pixel covers the part of the
+  //   scene its network pixel does; the ADI window and distances are in grid pixels. This costs
+  //   about grid / image of the pixel work (1/9 at 416x128 from 1242x375), and the maps are not
+  //   the shrunk "image" ones: a model runs with the setting it was trained with (its checkpoint
+  //   holds it).
+  // The grid is grid_width x grid_height; lidar_image_options (data/options.h) fills it from a
+  // DataOptions. make_lidar_images refuses "network" without a grid, so no caller can make
+  // image-size maps for a model that was trained on network-size ones by forgetting it.
+  std::string resolution = "image";
+  int grid_width = 0, grid_height = 0;
 };
+
+// A string that is equal for two option sets exactly when they make the same maps of a frame
+// (every field, the grid included): loaders that share frames between models group by it.
+std::string lidar_images_key(const LidarImageOptions& options);
 
 struct LidarImages {
   cv::Mat sparse_alt;  // CV_32F, velodyne z at the pixel of each kept point, NaN elsewhere
@@ -51,6 +69,13 @@ struct LidarMaps {
   static LidarMaps for_inputs(const std::vector<std::string>& modalities);
 };
 
+// `calib` with P2's first two rows scaled by grid / image size: it projects into a
+// grid_width x grid_height grid what `calib` projects into a width x height image (the grid of
+// LidarImageOptions::resolution "network").
+Calib calib_for_grid(const Calib& calib, int width, int height, int grid_width, int grid_height);
+
+// `width` x `height` is the camera image's size; the maps are that size, or the grid of
+// options.resolution "network".
 LidarImages make_lidar_images(const PointCloud& cloud, const Calib& calib, int width, int height,
                               const LidarImageOptions& options = {}, const LidarMaps& maps = {});
 

@@ -18,4 +18,13 @@ void check_data_options(const DataOptions& options) {
                              " folds do not fit in data.max_frames = " + std::to_string(split.max_frames));
 }
 
+LidarImageOptions lidar_image_options(const DataOptions& options) {
+  LidarImageOptions lidar = options.lidar;
+  if (lidar.resolution == "network") {
+    lidar.grid_width = options.width;
+    lidar.grid_height = options.height;
+  }
+  return lidar;
+}
+
 }  // namespace roadfuse::data

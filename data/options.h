@@ -28,4 +28,8 @@ struct DataOptions {
 // ("data.inputs: ...").
 void check_data_options(const DataOptions& options);
 
+// options.lidar as make_lidar_images needs it: with data.lidar.resolution "network", the grid is
+// the network's, data.width x data.height. Every loader of a run's frames goes through this.
+LidarImageOptions lidar_image_options(const DataOptions& options);
+
 }  // namespace roadfuse::data

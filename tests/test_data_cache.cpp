@@ -10,6 +10,9 @@
 #include <set>
 
 #include "data/cache.h"
+#include "data/calib.h"
+#include "data/lidar_images.h"
+#include "data/pointcloud.h"
 #include "data/hash.h"
 #include "nn/atomic_file.h"
 #include "nn/threads.h"
@@ -418,4 +421,52 @@ TEST_CASE("data: cache errors name the frame or the key", "[data][cache]") {
     return f;
   };
   REQUIRE_THROWS_WITH(prepare(cfg, no_gt), Catch::Contains("road ground truth"));
+}
+
+TEST_CASE("data: a cache with data.lidar.resolution \"network\" holds the maps made on the network's grid", "[data][cache]") {
+  TempDir tmp("roadfuse_test_cache_lidar_grid");
+  const fs::path root = tmp.path / "kitti";
+  const fs::path kitti = fs::path(ROADFUSE_TEST_DATA) / "kitti" / "training";
+  for (const char* sub : {"image_2", "calib", "velodyne", "gt_image_2"}) fs::create_directories(root / "training" / sub);
+  for (const std::string& id : tiny_ids()) {
+    const std::string cat = id.substr(0, id.find('_')), num = id.substr(id.find('_') + 1);
+    fs::copy_file(kitti / "image_2" / "um_000000.png", root / "training" / "image_2" / (id + ".png"));
+    fs::copy_file(kitti / "calib" / "um_000000.txt", root / "training" / "calib" / (id + ".txt"));
+    fs::copy_file(kitti / "velodyne" / "um_000000.bin", root / "training" / "velodyne" / (id + ".bin"));
+    fs::copy_file(kitti / "gt_image_2" / "um_road_000000.png",
+                  root / "training" / "gt_image_2" / (cat + "_road_" + num + ".png"));
+  }
+  DataOptions cfg = tiny_config(tmp.path / "cache");
+  cfg.root = root.string();
+  cfg.inputs = {"rgb", "adi"};
+  cfg.height = 125;
+  cfg.width = 414;
+  DataOptions image = cfg;
+  cfg.lidar.resolution = "network";
+  const LidarImageOptions grid = lidar_image_options(cfg);
+  CHECK(grid.grid_width == 414);
+  CHECK(grid.grid_height == 125);
+  CHECK(lidar_image_options(image).grid_width == 0);
+  CHECK(cache_hash(cfg) != cache_hash(image));
+  // The key is written only when set: caches of configs without it keep their hash.
+  CHECK(cache_key(image).at("lidar").count("resolution") == 0);
+
+  const CacheView cache = prepare(cfg);  // through the augmentation (mirror, elastic) at 414x125
+  const PointCloud cloud = read_point_cloud((kitti / "velodyne" / "um_000000.bin").string());
+  const Calib calib = read_calib((kitti / "calib" / "um_000000.txt").string());
+  const cv::Mat adi = normalize_modality("adi", make_lidar_images(cloud, calib, 1242, 375, grid).adi);
+  const cv::Mat image_adi = normalize_modality(
+      "adi", load_frame(root.string(), "training", "um_000000", lidar_image_options(image)).lidar.at("adi"));
+  cv::Mat shrunk;
+  cv::resize(image_adi, shrunk, adi.size(), 0, 0, cv::INTER_AREA);
+  const std::size_t plane = 125 * 414;
+  int originals = 0;
+  for (int i = 0; i < cache.size(); ++i) {
+    if (cache.info(i).copy != 0) continue;
+    ++originals;
+    const cv::Mat stored(125, 414, CV_32F, const_cast<float*>(cache.input(i) + 3 * plane));
+    REQUIRE(cv::norm(stored, adi, cv::NORM_INF) == 0);
+    REQUIRE(cv::norm(stored, shrunk, cv::NORM_INF) > 0.1);  // not the image-resolution maps
+  }
+  CHECK(originals == 9);
 }

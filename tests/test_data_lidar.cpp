@@ -498,3 +498,74 @@ TEST_CASE("data: npy files round-trip and have NumPy's v1.0 header", "[data][npy
   roadfuse::nn::write_file_atomic((dir / "junk.npy").string(), "not numpy");
   REQUIRE_THROWS_WITH(read_npy((dir / "junk.npy").string()), Catch::Contains("junk.npy"));
 }
+
+TEST_CASE("data: maps on the network's grid come from the points at their scaled image coordinates", "[data][lidar_images]") {
+  const Calib calib = read_calib(kRoadCalib);
+  const PointCloud cloud = read_velodyne_bin(kRoadBin);
+  const LidarImages full = make_lidar_images(cloud, calib, kWidth, kHeight);
+  LidarImageOptions on_grid;
+  on_grid.resolution = "network";
+  on_grid.grid_width = 416;
+  on_grid.grid_height = 128;
+  const LidarImages net = make_lidar_images(cloud, calib, kWidth, kHeight, on_grid);
+  for (const cv::Mat* m : {&net.alt, &net.adi, &net.depth, &net.intensity, &net.valid, &net.sparse_alt})
+    REQUIRE(m->size() == cv::Size(416, 128));
+  // The same points fall inside the image; each kept one sits at its image (u, v) times grid / image.
+  CHECK(net.points.in_image_count == full.points.in_image_count);
+  const double sx = 416.0 / kWidth, sy = 128.0 / kHeight;
+  std::vector<int> full_of_point(cloud.size(), -1);
+  for (size_t i = 0; i < full.points.size(); ++i) full_of_point[full.points.point_index[i]] = static_cast<int>(i);
+  size_t shared = 0;
+  double worst = 0;
+  for (size_t i = 0; i < net.points.size(); ++i) {
+    const int j = full_of_point[net.points.point_index[i]];
+    if (j < 0) continue;
+    ++shared;
+    worst = std::max({worst, std::abs(net.points.u[i] - full.points.u[j] * sx),
+                      std::abs(net.points.v[i] - full.points.v[j] * sy)});
+  }
+  CHECK(shared > 5000);
+  CHECK(worst < 1e-3);  // float rounding of both coordinates
+  // Fewer points survive the coarser z-buffer; the maps still cover the same part of the scene.
+  CHECK(net.points.size() < full.points.size());
+  cv::Mat shrunk_alt, shrunk_valid;
+  cv::resize(full.alt, shrunk_alt, net.alt.size(), 0, 0, cv::INTER_AREA);
+  cv::resize(full.valid, shrunk_valid, net.alt.size(), 0, 0, cv::INTER_NEAREST_EXACT);
+  std::vector<double> diff;
+  for (int y = 0; y < 128; ++y)
+    for (int x = 0; x < 416; ++x)
+      if (net.valid.at<uint8_t>(y, x) && shrunk_valid.at<uint8_t>(y, x))
+        diff.push_back(std::abs(net.alt.at<float>(y, x) - shrunk_alt.at<float>(y, x)));
+  REQUIRE(diff.size() > 10000);
+  CHECK(median(diff) < 0.01);  // metres: the same surfaces, sampled coarser
+  const double valid_share = cv::countNonZero(net.valid) / double(net.valid.total());
+  CHECK(std::abs(valid_share - cv::countNonZero(full.valid) / double(full.valid.total())) < 0.01);
+  // The ADI is the coarse grid's own: larger per pixel (a grid pixel spans three image pixels).
+  CHECK(cv::mean(net.adi, net.valid)[0] > 1.5 * cv::mean(full.adi, full.valid)[0]);
+  // A grid the image's size gives the image's maps, bit for bit.
+  on_grid.grid_width = kWidth;
+  on_grid.grid_height = kHeight;
+  const LidarImages same = make_lidar_images(cloud, calib, kWidth, kHeight, on_grid);
+  CHECK(cv::norm(same.adi, full.adi, cv::NORM_INF) == 0);
+  CHECK(cv::norm(same.alt, full.alt, cv::NORM_INF) == 0);
+}
+
+TEST_CASE("data: resolution \"network\" needs its grid, and an unknown resolution is an error", "[data][lidar_images]") {
+  const Calib calib = read_calib(kRoadCalib);
+  const PointCloud cloud = read_velodyne_bin(kRoadBin);
+  LidarImageOptions o;
+  o.resolution = "network";
+  REQUIRE_THROWS_WITH(make_lidar_images(cloud, calib, kWidth, kHeight, o), Catch::Contains("lidar_image_options"));
+  o.resolution = "half";
+  REQUIRE_THROWS_WITH(make_lidar_images(cloud, calib, kWidth, kHeight, o), Catch::Contains("\"half\""));
+  // The key that groups loaders tells the grids apart.
+  LidarImageOptions a, b;
+  a.resolution = b.resolution = "network";
+  a.grid_width = b.grid_width = 416;
+  a.grid_height = 128;
+  b.grid_height = 125;
+  CHECK(lidar_images_key(a) != lidar_images_key(b));
+  b.grid_height = 128;
+  CHECK(lidar_images_key(a) == lidar_images_key(b));
+  CHECK(lidar_images_key(a) != lidar_images_key(LidarImageOptions{}));
+}

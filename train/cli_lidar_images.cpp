@@ -8,7 +8,7 @@
 namespace {
 
 struct LidarImagesArgs {
-  std::string kitti, frame, out, split = "training";
+  std::string kitti, frame, out, split = "training", grid;
   roadfuse::data::LidarImageOptions options;
   bool strict = false;
 };
@@ -38,10 +38,24 @@ const roadfuse::cli::Registrar reg{"lidar-images", 20, [](CLI::App& app) {
                   "Raise ALT points below this percentile of their z (0 = off)")
       ->check(CLI::Range(0.0, 100.0))
       ->capture_default_str();
+  cmd->add_option("--grid", args->grid,
+                  "Make the maps on a WxH grid, as data.lidar.resolution \"network\" does at "
+                  "data.width x data.height (e.g. 416x128); default: the image's pixels")
+      ->check([](const std::string& g) {
+        int w = 0, h = 0;
+        char tail = 0;
+        return std::sscanf(g.c_str(), "%dx%d%c", &w, &h, &tail) == 2 && w > 0 && h > 0
+                   ? std::string()
+                   : "expected WIDTHxHEIGHT with positive sizes, e.g. 416x128, got " + g;
+      });
   cmd->add_flag("--strict", args->strict,
                 "Refuse a frame without LiDAR coverage (0 points, or fewer than 3 in the image); "
                 "default: write all-zero maps with a warning");
   cmd->callback([args] {
+    if (!args->grid.empty()) {
+      args->options.resolution = "network";
+      std::sscanf(args->grid.c_str(), "%dx%d", &args->options.grid_width, &args->options.grid_height);
+    }
     const auto result = roadfuse::data::export_lidar_images(args->kitti, args->split, args->frame,
                                                             args->out, args->options, args->strict);
     std::printf("lidar-images: %s %dx%d: %zu points in the image, %zu after z-buffering\n",

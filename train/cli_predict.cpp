@@ -191,14 +191,15 @@ const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
       std::map<std::string, data::Frame> frames;
       for (Member& m : members) {
         const data::DataOptions& dc = m.config.data;
-        const std::string key = m.config.json.at("data").value("lidar", nlohmann::json::object()).dump();
+        const data::LidarImageOptions lidar_options = data::lidar_image_options(dc);
+        const std::string key = data::lidar_images_key(lidar_options);
         if (!frames.count(key)) {
           data::LoadTiming timing;
           data::LoadOptions load;
           load.ground_truth = false;  // predictions need none
           load.maps = data::LidarMaps::for_inputs(lidar_inputs);
           load.timing = &timing;
-          data::Frame f = data::load_frame(a->kitti, a->split, ids[i], dc.lidar, load);
+          data::Frame f = data::load_frame(a->kitti, a->split, ids[i], lidar_options, load);
           if (dc.strict && data::uses_lidar(dc.inputs) && !f.lidar_warning.empty())
             throw std::runtime_error(f.lidar_warning + " (an error with --strict)");
           read += timing.read;

@@ -175,6 +175,7 @@ const Field& schema() {
                       {"adi_radius", int_field(AT(data.lidar.adi_radius), 1, 64)},
                       {"alt_clip_percentile",
                        number_field(AT(data.lidar.alt_clip_percentile), 0.0, 100.0, false, true)},
+                      {"resolution", string_field(AT(data.lidar.resolution), {"image", "network"})},
                   })},
     });
     Field model = object({

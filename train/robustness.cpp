@@ -92,7 +92,7 @@ LoadedModel load_model(const RobustnessModel& spec, const RobustnessOptions& opt
   if (m.test_ids.empty())
     throw std::runtime_error(spec.checkpoint + ": its data config holds no test frames (data.test_frames is 0)");
   m.frames_key = fs::absolute(m.run.data.root).lexically_normal().string() + "|" +
-                 m.run.json.at("data").value("lidar", nlohmann::json::object()).dump();
+                 data::lidar_images_key(data::lidar_image_options(m.run.data));
   return m;
 }
 
@@ -275,7 +275,7 @@ nlohmann::json run_robustness(const std::vector<RobustnessModel>& specs,
       for (std::size_t f = 0; f < ids.size(); ++f) {
         try {
           data::Frame frame = data::load_corrupted_frame(first.run.data.root, "training", ids[f],
-                                                         first.run.data.lidar, "night", 0, options.seed).frame;
+                                                         data::lidar_image_options(first.run.data), "night", 0, options.seed).frame;
           for (auto it = frame.lidar.begin(); it != frame.lidar.end();)
             it = maps.count(it->first) ? std::next(it) : frame.lidar.erase(it);
           frame.rgb = frame.road = frame.valid = cv::Mat();
@@ -328,7 +328,7 @@ nlohmann::json run_robustness(const std::vector<RobustnessModel>& specs,
         for (std::size_t f = 0; f < ids.size(); ++f) {
           try {
             const data::CorruptedFrame cf = data::load_corrupted_frame(
-                first.run.data.root, "training", ids[f], first.run.data.lidar, name, severity, options.seed,
+                first.run.data.root, "training", ids[f], data::lidar_image_options(first.run.data), name, severity, options.seed,
                 clean ? &clean->at(ids[f]) : nullptr);
             for (std::size_t k : members) {
               const LoadedModel& m = models[k];
@@ -373,7 +373,7 @@ nlohmann::json run_robustness(const std::vector<RobustnessModel>& specs,
   if (options.contact_sheet && !models.front().test_ids.empty()) {
     const LoadedModel& m = models.front();
     eval::write_png_atomic(out_dir + "/contact_sheet.png",
-                           corruption_contact_sheet(m.run.data.root, m.test_ids.front(), m.run.data.lidar,
+                           corruption_contact_sheet(m.run.data.root, m.test_ids.front(), data::lidar_image_options(m.run.data),
                                                     options.corruptions, options.severities, options.seed));
   }
   return report;

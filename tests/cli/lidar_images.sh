@@ -25,6 +25,16 @@ for name in alt adi depth intensity overlay; do
   test -s "$out/um_000000_$name.png"
 done
 
+# --grid makes the maps on the network's grid (data.lidar.resolution "network"): 416x128 arrays.
+"$bin" lidar-images --kitti "$src/tests/data/kitti" --frame um_000000 --out "$tmp/grid" --grid 416x128 > "$tmp/log" 2>&1 || {
+  cat "$tmp/log"; exit 1; }
+grep -q "um_000000 416x128: 18932 points in the image" "$tmp/log"
+head -c 128 "$tmp/grid/um_000000_adi.npy" | grep -aq "'shape': (128, 416)"
+test -s "$tmp/grid/um_000000_overlay.png"
+if "$bin" lidar-images --kitti "$src/tests/data/kitti" --frame um_000000 --out "$tmp/g2" --grid 416 2> "$tmp/err"; then
+  echo "expected --grid 416 to fail"; exit 1
+fi
+grep -q "WIDTHxHEIGHT" "$tmp/err"
 if "$bin" lidar-images --kitti "$out/no_such_dataset" --frame um_000000 --out "$out/x" 2> "$tmp/err"; then
   echo "expected a missing dataset to fail"; exit 1
 fi

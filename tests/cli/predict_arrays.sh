@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # roadfuse predict --save-arrays on the real KITTI frame in tests/data: the network input and the
 # probability at the model's size land as .npy with the right shapes, beside the PNG; two
-# checkpoints are refused (one model's arrays). The model is an untrained `roadfuse init` one.
+# checkpoints are refused (one model's arrays); a model with data.lidar.resolution "network" gets
+# its own ADI. The models are untrained `roadfuse init` ones.
 # Usage: predict_arrays.sh ROADFUSE_BINARY SOURCE_DIR
 set -euo pipefail
 bin="$1"
@@ -25,6 +26,21 @@ head -c 128 p/arrays/um_000000_probability.npy | grep -q "'descr': '<f4'" || fai
 # A probability file holds 40 x 130 float32 after its header.
 size=$(stat -c %s p/arrays/um_000000_probability.npy)
 [ "$size" -gt $((40 * 130 * 4)) ] && [ "$size" -lt $((40 * 130 * 4 + 256)) ] || fail "probability size $size"
+
+# A model made with data.lidar.resolution "network" gets its ADI made on its 130x40 grid, from its
+# checkpoint's config: the same RGB planes as the image-resolution model's input, another ADI.
+"$bin" init "$src/configs/demo/cross_rgb_adi.json" --set model.base=2 --set model.depth=2 \
+  --set data.height=40 --set data.width=130 --set data.lidar.resolution=network --out g.safetensors > /dev/null 2>&1 || fail "init (network)"
+"$bin" --threads 1 predict g.safetensors --kitti "$src/tests/data/kitti" --split training --out g \
+  --save-arrays > g.log 2>&1 || { cat g.log; fail "predict --save-arrays (network)"; }
+a=p/arrays/um_000000_input.npy b=g/arrays/um_000000_input.npy
+header=$(( $(od -An -tu2 -j8 -N2 "$a") + 10 ))
+[ "$(stat -c %s "$a")" -eq "$(stat -c %s "$b")" ] || fail "input sizes differ"
+rgb=$((3 * 40 * 130 * 4))
+cmp -s <(tail -c +$((header + 1)) "$a" | head -c $rgb) <(tail -c +$((header + 1)) "$b" | head -c $rgb) ||
+  fail "the RGB planes differ between resolutions"
+! cmp -s <(tail -c +$((header + rgb + 1)) "$a") <(tail -c +$((header + rgb + 1)) "$b") ||
+  fail "the ADI plane is the same at both resolutions"
 
 set +e
 "$bin" --threads 1 predict m.safetensors m.safetensors --kitti "$src/tests/data/kitti" --split training \
