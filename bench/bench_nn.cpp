@@ -2,7 +2,7 @@
 //
 //   bench_nn [--threads T] [--reps R] [--layers] [--models early16,early32,...]
 //            [--passes train,infer] [--bases 16,32,64] [--no-gemm] [--kernels]
-//            [--builder fusion|bench]
+//            [--builder fusion|bench] [--batch N (4)]
 //
 // First an Eigen sgemm 2048^2 on T threads gives the machine's GEMM peak for this run; every
 // figure then reports seconds (median of R timed repetitions after one warm-up), images/s,
@@ -50,7 +50,8 @@ using nn::Tensor;
 
 namespace {
 
-constexpr int kBatch = 4, kHeight = 128, kWidth = 416, kDepth = 4;
+constexpr int kHeight = 128, kWidth = 416, kDepth = 4;
+int g_batch = 4;  // --batch (inference is batch 1)
 
 double now_seconds() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch())
@@ -100,7 +101,7 @@ void emit(const std::string& kind, const std::string& name, const std::string& p
   std::printf(
       "{\"side\":\"ours\",\"kind\":\"%s\",\"name\":\"%s\",\"pass\":\"%s\",\"seconds\":%.6f,"
       "\"images_per_s\":%.3f,\"gflop\":%.4f,\"gflops\":%.2f,\"peak_share\":%.4f%s}\n",
-      kind.c_str(), name.c_str(), pass.c_str(), seconds, kBatch / seconds, gflop, gflops,
+      kind.c_str(), name.c_str(), pass.c_str(), seconds, g_batch / seconds, gflop, gflops,
       g_gemm_peak > 0 ? gflops / g_gemm_peak : 0.0, extra.c_str());
   std::fflush(stdout);
 }
@@ -136,7 +137,7 @@ std::vector<float> random_floats(std::size_t n, nn::Rng& rng) {
 }
 
 void bench_conv3x3(int C, int O, int level, int reps, nn::Rng& rng) {
-  nn::ConvGeometry g{kBatch, C, kHeight >> level, kWidth >> level, O, 3, 1, 1, 1, 0, 0, 0};
+  nn::ConvGeometry g{g_batch, C, kHeight >> level, kWidth >> level, O, 3, 1, 1, 1, 0, 0, 0};
   g.OH = g.H;
   g.OW = g.W;
   const std::size_t xs = std::size_t{1} * g.N * C * g.H * g.W;
@@ -198,7 +199,7 @@ void bench_conv3x3(int C, int O, int level, int reps, nn::Rng& rng) {
 
 void bench_up2x2(int C, int O, int level, int reps, nn::Rng& rng) {
   // From level+1 (C channels) up to level (O channels).
-  nn::ConvGeometry g{kBatch, C, kHeight >> (level + 1), kWidth >> (level + 1), O, 2, 2, 0, 1, 0,
+  nn::ConvGeometry g{g_batch, C, kHeight >> (level + 1), kWidth >> (level + 1), O, 2, 2, 0, 1, 0,
                      kHeight >> level, kWidth >> level};
   const std::size_t xs = std::size_t{1} * g.N * C * g.H * g.W;
   const std::size_t ws = std::size_t{1} * C * O * 4;
@@ -222,7 +223,7 @@ void bench_up2x2(int C, int O, int level, int reps, nn::Rng& rng) {
 
 void bench_maxpool(int C, int level, int reps, nn::Rng& rng) {
   const int H = kHeight >> level, W = kWidth >> level;
-  Tensor x = Tensor::empty({kBatch, C, H, W}, true);
+  Tensor x = Tensor::empty({g_batch, C, H, W}, true);
   for (int64_t i = 0; i < x.numel(); ++i) x.data()[i] = rng.uniform(-1.0f, 1.0f);
   char name[96];
   std::snprintf(name, sizeof name, "maxpool2x2_c%d_%dx%d", C, H, W);
@@ -264,7 +265,7 @@ void bench_layers(const std::vector<int>& bases, int reps) {
 // Sum of conv FLOPs of one forward pass (2 * MACs), accumulated while building.
 struct FlopCounter {
   double forward = 0.0;
-  void conv(int C, int O, int K, int64_t out_pixels) { forward += 2.0 * C * O * K * K * out_pixels * kBatch; }
+  void conv(int C, int O, int K, int64_t out_pixels) { forward += 2.0 * C * O * K * K * out_pixels * g_batch; }
 };
 
 struct Block {
@@ -430,8 +431,8 @@ void bench_model(const std::string& name, const std::vector<std::string>& passes
   }
   int64_t param_count = 0;
   for (const auto& [pname, p] : named) param_count += p.numel();
-  Tensor x = Tensor::empty({kBatch, input_channels, kHeight, kWidth});
-  Tensor target = Tensor::empty({kBatch, 1, kHeight, kWidth});
+  Tensor x = Tensor::empty({g_batch, input_channels, kHeight, kWidth});
+  Tensor target = Tensor::empty({g_batch, 1, kHeight, kWidth});
   for (int64_t i = 0; i < x.numel(); ++i) x.data()[i] = rng.uniform(0.0f, 1.0f);
   for (int64_t i = 0; i < target.numel(); ++i) target.data()[i] = rng.uniform() < 0.3f ? 1.0f : 0.0f;
   for (const std::string& pass : passes) {
@@ -498,6 +499,7 @@ int main(int argc, char** argv) {
       };
       if (arg == "--threads") threads = std::stoi(value());
       else if (arg == "--reps") reps = std::max(1, std::stoi(value()));
+      else if (arg == "--batch") g_batch = std::max(1, std::stoi(value()));
       else if (arg == "--layers") layers = true;
       else if (arg == "--no-gemm") gemm = false;
       else if (arg == "--kernels") g_kernels = true;
@@ -514,7 +516,7 @@ int main(int argc, char** argv) {
       } else if (arg == "--help" || arg == "-h") {
         std::printf(
             "usage: bench_nn [--threads T] [--reps R] [--layers] [--models early16,early32,"
-            "early64,late32,cross32] [--passes train,infer] [--bases 16,32,64] [--no-gemm] [--kernels] [--builder fusion|bench]\n");
+            "early64,late32,cross32] [--passes train,infer] [--bases 16,32,64] [--no-gemm] [--kernels] [--builder fusion|bench] [--batch N]\n");
         return 0;
       } else {
         throw std::invalid_argument("unknown argument '" + arg + "' (see --help)");
