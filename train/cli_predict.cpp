@@ -4,6 +4,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -11,6 +12,8 @@
 #include <fstream>
 #include <map>
 #include <memory>
+#include <mutex>
+#include <thread>
 
 #include "data/cache.h"
 #include "data/calib.h"
@@ -45,6 +48,7 @@ struct PredictArgs {
   bool bev = false;
   bool strict = false;
   bool save_arrays = false;
+  std::string parallel = "frames";
 };
 
 struct Member {
@@ -106,6 +110,11 @@ const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
                 "One checkpoint: also write <out>/arrays/<id>_input.npy (the network input [1, C, h, w],\n"
                 "data.inputs in order) and <id>_probability.npy (sigmoid of the logits, [h, w] at the\n"
                 "model's size, before the resize to the frame), to check another runtime against roadfuse");
+  cmd->add_option("--parallel", a->parallel,
+                  "With several --threads: frames (default) runs that many frames at once, each on one\n"
+                  "core with its own copy of the models (the most frames/s; the same bytes as --threads 1);\n"
+                  "network runs one frame at a time with the network on every thread (the lowest latency)")
+      ->check(CLI::IsMember({"frames", "network"}));
   roadfuse::cli::add_strict_flag(cmd, a->strict);
   cmd->callback([a] {
     using namespace roadfuse;
@@ -118,19 +127,23 @@ const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
     merge.method = eval::parse_merge_method(a->method, "--method");
     merge.kernel_size = a->kernel_size;
     merge.alpha = a->alpha;
-    std::vector<Member> members;
-    for (const std::string& path : paths) {
-      Member m;
-      m.checkpoint = path;
-      train::CheckpointModel loaded = train::load_checkpoint_model(path);
-      m.config = std::move(loaded.run);
-      m.config.data.strict = a->strict;
-      m.model = std::move(loaded.model);
-      m.val_maxf = loaded.state.best_val_maxf;
-      m.model->eval();
-      m.source = data::kitti_frame_source(m.config.data, a->kitti, a->split);
-      members.push_back(std::move(m));
-    }
+    auto load_members = [&] {
+      std::vector<Member> loaded_members;
+      for (const std::string& path : paths) {
+        Member m;
+        m.checkpoint = path;
+        train::CheckpointModel loaded = train::load_checkpoint_model(path);
+        m.config = std::move(loaded.run);
+        m.config.data.strict = a->strict;
+        m.model = std::move(loaded.model);
+        m.val_maxf = loaded.state.best_val_maxf;
+        m.model->eval();
+        m.source = data::kitti_frame_source(m.config.data, a->kitti, a->split);
+        loaded_members.push_back(std::move(m));
+      }
+      return loaded_members;
+    };
+    std::vector<Member> members = load_members();
     const std::size_t n = members.size();
     if (a->save_arrays && n > 1)
       throw std::runtime_error("--save-arrays: writes one model's input and output; give one checkpoint, not " +
@@ -181,15 +194,28 @@ const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
     if (a->save_arrays) fs::create_directories(a->out + "/arrays");
     using clock = std::chrono::steady_clock;
     auto seconds_since = [](clock::time_point t) { return std::chrono::duration<double>(clock::now() - t).count(); };
-    std::vector<double> t_read, t_lidar, t_network, t_write;
-    const auto start = clock::now();
-    for (std::size_t i = 0; i < ids.size(); ++i) {
+    const std::size_t frame_count = ids.size();
+    std::vector<double> t_read(frame_count), t_lidar(frame_count), t_network(frame_count), t_write(frame_count);
+    // --parallel frames (the default): with several threads, each worker takes whole frames, with
+    // its own copy of the models and the network on one core. No stage then waits on another and
+    // no parallel region is shared, which on 2 cores gives 1.2-1.6x the frames/s of running the
+    // network on both (bench/README.md, bench_infer); every frame's bytes are those of
+    // --threads 1. --parallel network runs one frame at a time, the network on every thread: the
+    // lower latency per frame.
+    const int threads = nn::num_threads();
+    const int workers = a->parallel == "frames" ? static_cast<int>(std::min<std::size_t>(threads, frame_count)) : 1;
+    std::vector<std::vector<Member>> crews;
+    crews.push_back(std::move(members));
+    for (int w = 1; w < workers; ++w) crews.push_back(load_members());
+    std::mutex progress_mutex;
+    std::size_t done = 0;
+    auto process = [&](std::size_t i, std::vector<Member>& crew) {
       std::vector<cv::Mat> maps;
       cv::Mat rgb;
       double read = 0, lidar = 0, network = 0;
       // Members with the same LiDAR options share one read of the frame.
       std::map<std::string, data::Frame> frames;
-      for (Member& m : members) {
+      for (Member& m : crew) {
         const data::DataOptions& dc = m.config.data;
         const data::LidarImageOptions lidar_options = data::lidar_image_options(dc);
         const std::string key = data::lidar_images_key(lidar_options);
@@ -248,24 +274,59 @@ const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
       cv::addWeighted(rgb, 0.5, green, 0.5, 0.0, blended);
       blended.copyTo(overlay, bytes >= 128);
       eval::write_png_atomic(a->out + "/overlay/" + ids[i] + ".png", overlay);
-      t_read.push_back(read);
-      t_lidar.push_back(lidar);
-      t_network.push_back(network);
-      t_write.push_back(seconds_since(t_out));
-      std::fprintf(stderr, "\rpredict: %zu/%zu %s", i + 1, ids.size(), ids[i].c_str());
+      t_read[i] = read;
+      t_lidar[i] = lidar;
+      t_network[i] = network;
+      t_write[i] = seconds_since(t_out);
+      const std::lock_guard<std::mutex> lock(progress_mutex);
+      std::fprintf(stderr, "\rpredict: %zu/%zu %s", ++done, frame_count, ids[i].c_str());
+    };
+    const auto start = clock::now();
+    if (workers == 1) {
+      for (std::size_t i = 0; i < frame_count; ++i) process(i, crews.front());
+    } else {
+      // One thread per worker; the engine's threads are 1 inside (restored after, errors too).
+      struct ThreadCount {
+        int saved = nn::num_threads();
+        ~ThreadCount() { nn::set_num_threads(saved); }
+      } restore;
+      nn::set_num_threads(1);
+      std::atomic<std::size_t> next{0};
+      std::atomic<bool> failed{false};
+      std::vector<std::string> errors(frame_count);  // the first by frame order is rethrown
+      std::vector<std::thread> pool;
+      for (int w = 0; w < workers; ++w)
+        pool.emplace_back([&, w] {
+          for (std::size_t i = next++; i < frame_count && !failed; i = next++) {
+            try {
+              process(i, crews[static_cast<std::size_t>(w)]);
+            } catch (const std::exception& e) {
+              errors[i] = e.what();
+              failed = true;
+            }
+          }
+        });
+      for (std::thread& t : pool) t.join();
+      for (const std::string& e : errors)
+        if (!e.empty()) {
+          std::fprintf(stderr, "\n");
+          throw std::runtime_error(e);
+        }
     }
     const double wall = seconds_since(start);
     std::fprintf(stderr, "\n");
-    // Per-frame latency by stage, one frame after another (no pipelining across frames).
+    // Per-frame latency by stage (each frame's own, whether frames ran in parallel or not).
     auto quantile = [](std::vector<double> v, double q) {
       std::sort(v.begin(), v.end());
       return v[static_cast<std::size_t>(q * static_cast<double>(v.size() - 1) + 0.5)];
     };
-    std::vector<double> total(ids.size());
-    for (std::size_t i = 0; i < ids.size(); ++i) total[i] = t_read[i] + t_lidar[i] + t_network[i] + t_write[i];
-    std::printf("predict: latency per frame in ms, median / p95 (%d threads): read %.1f / %.1f, LiDAR images "
+    std::vector<double> total(frame_count);
+    for (std::size_t i = 0; i < frame_count; ++i) total[i] = t_read[i] + t_lidar[i] + t_network[i] + t_write[i];
+    const std::string how = workers > 1 ? std::to_string(workers) + " frames in parallel, 1 thread each"
+                                        : std::to_string(threads) + " thread(s), one frame at a time";
+    std::printf("predict: latency per frame in ms, median / p95 (%s): read %.1f / %.1f, LiDAR images "
                 "%.1f / %.1f, network %.1f / %.1f, write %.1f / %.1f, total %.1f / %.1f; %.1f frames/s\n",
-                nn::num_threads(), 1e3 * quantile(t_read, 0.5), 1e3 * quantile(t_read, 0.95),
+                how.c_str(), 1e3 * quantile(t_read, 0.5), 1e3 * quantile(t_read, 0.95),
                 1e3 * quantile(t_lidar, 0.5), 1e3 * quantile(t_lidar, 0.95), 1e3 * quantile(t_network, 0.5),
                 1e3 * quantile(t_network, 0.95), 1e3 * quantile(t_write, 0.5), 1e3 * quantile(t_write, 0.95),
                 1e3 * quantile(total, 0.5), 1e3 * quantile(total, 0.95), static_cast<double>(ids.size()) / wall);
