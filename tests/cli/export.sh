@@ -5,12 +5,8 @@
 # (tests/test_train_export.cpp checks the graphs; scripts/check_onnx.sh the numbers.)
 # Usage: export.sh ROADFUSE_BINARY SOURCE_DIR
 set -euo pipefail
-bin="$1"
-src="$2"
-work="$(mktemp -d)"
-trap 'rm -rf "$work"' EXIT
-cd "$work"
-fail() { echo "FAIL: $*"; exit 1; }
+# shellcheck source=tests/cli/lib/preamble.sh
+source "$(dirname "${BASH_SOURCE[0]}")/lib/preamble.sh" "$@"
 
 "$bin" synth --out ds --frames 6 --seed 2 --width 160 --height 64 >/dev/null
 "$bin" --threads 2 train "$src/configs/demo/early_rgb_adi.json" --set data.root="$work/ds" \

@@ -5,12 +5,8 @@
 # that name them and write nothing.
 # Usage: init.sh ROADFUSE_BINARY SOURCE_DIR
 set -euo pipefail
-bin="$1"
-src="$2"
-work="$(mktemp -d)"
-trap 'rm -rf "$work"' EXIT
-cd "$work"
-fail() { echo "FAIL: $*"; exit 1; }
+# shellcheck source=tests/cli/lib/preamble.sh
+source "$(dirname "${BASH_SOURCE[0]}")/lib/preamble.sh" "$@"
 cfg="$src/configs/demo/cross_rgb_adi.json"
 
 "$bin" init "$cfg" --set model.base=4 --set model.depth=2 --out a.safetensors > a.log 2>&1 || { cat a.log; fail "init"; }

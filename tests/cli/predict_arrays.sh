@@ -5,12 +5,8 @@
 # its own ADI. The models are untrained `roadfuse init` ones.
 # Usage: predict_arrays.sh ROADFUSE_BINARY SOURCE_DIR
 set -euo pipefail
-bin="$1"
-src="$2"
-work="$(mktemp -d)"
-trap 'rm -rf "$work"' EXIT
-cd "$work"
-fail() { echo "FAIL: $*"; exit 1; }
+# shellcheck source=tests/cli/lib/preamble.sh
+source "$(dirname "${BASH_SOURCE[0]}")/lib/preamble.sh" "$@"
 
 "$bin" init "$src/configs/demo/cross_rgb_adi.json" --set model.base=2 --set model.depth=2 \
   --set data.height=40 --set data.width=130 --out m.safetensors > /dev/null 2>&1 || fail "init"

@@ -5,12 +5,8 @@
 # --parallel network (one frame at a time) and an unknown --parallel value are checked too.
 # Usage: predict_parallel.sh ROADFUSE_BINARY SOURCE_DIR
 set -euo pipefail
-bin="$1"
-src="$2"
-work="$(mktemp -d)"
-trap 'rm -rf "$work"' EXIT
-cd "$work"
-fail() { echo "FAIL: $*"; exit 1; }
+# shellcheck source=tests/cli/lib/preamble.sh
+source "$(dirname "${BASH_SOURCE[0]}")/lib/preamble.sh" "$@"
 
 "$bin" synth --out k --frames 5 --seed 3 > /dev/null 2>&1 || fail "synth"
 # The demo's size (base 8, depth 4, 64x208): there a 2-thread network gives other last bits than a

@@ -5,12 +5,8 @@
 # bad corruption names and severities are clear errors.
 # Usage: robustness.sh ROADFUSE_BINARY SOURCE_DIR
 set -euo pipefail
-bin="$1"
-src="$2"
-work="$(mktemp -d)"
-trap 'rm -rf "$work"' EXIT
-cd "$work"
-fail() { echo "FAIL: $*"; exit 1; }
+# shellcheck source=tests/cli/lib/preamble.sh
+source "$(dirname "${BASH_SOURCE[0]}")/lib/preamble.sh" "$@"
 
 "$bin" synth --out ds --frames 10 --seed 5 --width 208 --height 64 >/dev/null
 common=(--set data.root="$work/ds" --set data.cache_dir="$work/cache" --set data.height=32

@@ -3,12 +3,8 @@
 # reports; eval, predict and score work on its checkpoint; a second cv run skips finished folds.
 # Usage: train_cycle.sh ROADFUSE_BINARY SOURCE_DIR
 set -euo pipefail
-bin="$1"
-src="$2"
-work="$(mktemp -d)"
-trap 'rm -rf "$work"' EXIT
-cd "$work"
-fail() { echo "FAIL: $*"; exit 1; }
+# shellcheck source=tests/cli/lib/preamble.sh
+source "$(dirname "${BASH_SOURCE[0]}")/lib/preamble.sh" "$@"
 
 "$bin" synth --out ds --frames 12 --seed 3 --width 208 --height 64 >/dev/null
 common=(--set data.root="$work/ds" --set data.cache_dir="$work/cache" --set data.height=32

@@ -10,12 +10,8 @@
 # same code again. ROADFUSE_KILL_ALL=1 kills at every point.
 # Usage: train_kill.sh ROADFUSE_BINARY SOURCE_DIR
 set -euo pipefail
-bin="$1"
-src="$2"
-work="$(mktemp -d)"
-trap 'rm -rf "$work"' EXIT
-cd "$work"
-fail() { echo "FAIL: $*"; exit 1; }
+# shellcheck source=tests/cli/lib/preamble.sh
+source "$(dirname "${BASH_SOURCE[0]}")/lib/preamble.sh" "$@"
 
 "$bin" synth --out ds --frames 12 --seed 5 --width 208 --height 64 >/dev/null
 # Two epochs of one step each: every kind of save happens at least twice (a step log,
