@@ -184,11 +184,13 @@ int main(int argc, char** argv) {
   for (const std::string& id : data::list_frames(kitti, "training")) sources.push_back({kitti, id});
   for (const std::string& id : data::list_frames(synth_dir.string(), "training")) sources.push_back({synth_dir.string(), id});
   std::map<std::string, double> bar_fps;  // per data.lidar.resolution
+  std::vector<std::pair<int, std::string>> runs;
+  for (int threads : thread_counts)
+    for (const std::string& resolution : resolutions) runs.emplace_back(threads, resolution);
   for (const std::string& name : models) {
     fusion::FusionModel model(model_options(name));
     model.eval();
-    for (int threads : thread_counts)
-    for (const std::string& resolution : resolutions) {  // side by side
+    for (const auto& [threads, resolution] : runs) {  // the resolutions side by side
       const data::DataOptions d = data_options(resolution);
       const data::FrameSource normaliser = data::kitti_frame_source(d, kitti, "training");
       const char* res = resolution.c_str();

@@ -198,9 +198,9 @@ const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
     std::vector<double> t_read(frame_count), t_lidar(frame_count), t_network(frame_count), t_write(frame_count);
     // --parallel frames (the default): with several threads, each worker takes whole frames, with
     // its own copy of the models and the network on one core. No stage then waits on another and
-    // no parallel region is shared, which on 2 cores gives 1.2-1.6x the frames/s of running the
-    // network on both (bench/README.md, bench_infer); every frame's bytes are those of
-    // --threads 1. --parallel network runs one frame at a time, the network on every thread: the
+    // no parallel region is shared: on 2 cores that gave 1.6-1.85x the frames/s of running the
+    // network on both (README; bench_infer's frames_in_parallel, bench/README.md, 1.2-1.6x);
+    // every frame's bytes are those of --threads 1. --parallel network runs one frame at a time, the network on every thread: the
     // lower latency per frame.
     const int threads = nn::num_threads();
     const int workers = a->parallel == "frames" ? static_cast<int>(std::min<std::size_t>(threads, frame_count)) : 1;
