@@ -207,6 +207,8 @@ void build_cache(const DataOptions& options, const FrameSource& source, const st
     // depend on thread timing.
     std::vector<std::string> errors(sources.size());
     const int n_frames = static_cast<int>(sources.size());
+    const LidarImageOptions grid = lidar_image_options(options);  // 0 x 0 unless "network"
+    const cv::Size lidar_grid(grid.grid_width, grid.grid_height);
 #pragma omp parallel for schedule(dynamic, 1) num_threads(nn::num_threads())
     for (int f = 0; f < n_frames; ++f) {
       try {
@@ -218,8 +220,7 @@ void build_cache(const DataOptions& options, const FrameSource& source, const st
         for (const auto& m : inputs)
           if (m != "rgb") {
             if (!full.lidar.count(m)) throw std::runtime_error("frame " + full.id + ": no lidar map \"" + m + "\"");
-            require_plane(full, full.lidar.at(m), CV_32F, "lidar map " + m,
-                          options.lidar.resolution == "network" ? cv::Size(width, height) : cv::Size());
+            require_plane(full, full.lidar.at(m), CV_32F, "lidar map " + m, lidar_grid);
           }
         const Frame small = resized(full, height, width);
         std::vector<char> record;

@@ -7,6 +7,12 @@
 
 namespace {
 
+// "WIDTHxHEIGHT" with positive sizes and nothing after them.
+bool parse_grid(const std::string& text, int& width, int& height) {
+  char tail = 0;
+  return std::sscanf(text.c_str(), "%dx%d%c", &width, &height, &tail) == 2 && width > 0 && height > 0;
+}
+
 struct LidarImagesArgs {
   std::string kitti, frame, out, split = "training", grid;
   roadfuse::data::LidarImageOptions options;
@@ -43,10 +49,8 @@ const roadfuse::cli::Registrar reg{"lidar-images", 20, [](CLI::App& app) {
                   "data.width x data.height (e.g. 416x128); default: the image's pixels")
       ->check([](const std::string& g) {
         int w = 0, h = 0;
-        char tail = 0;
-        return std::sscanf(g.c_str(), "%dx%d%c", &w, &h, &tail) == 2 && w > 0 && h > 0
-                   ? std::string()
-                   : "expected WIDTHxHEIGHT with positive sizes, e.g. 416x128, got " + g;
+        return parse_grid(g, w, h) ? std::string()
+                                   : "expected WIDTHxHEIGHT with positive sizes, e.g. 416x128, got " + g;
       });
   cmd->add_flag("--strict", args->strict,
                 "Refuse a frame without LiDAR coverage (0 points, or fewer than 3 in the image); "
@@ -54,7 +58,7 @@ const roadfuse::cli::Registrar reg{"lidar-images", 20, [](CLI::App& app) {
   cmd->callback([args] {
     if (!args->grid.empty()) {
       args->options.resolution = "network";
-      std::sscanf(args->grid.c_str(), "%dx%d", &args->options.grid_width, &args->options.grid_height);
+      parse_grid(args->grid, args->options.grid_width, args->options.grid_height);  // checked above
     }
     const auto result = roadfuse::data::export_lidar_images(args->kitti, args->split, args->frame,
                                                             args->out, args->options, args->strict);

@@ -56,6 +56,8 @@ struct Member {
   roadfuse::train::RunConfig config;
   std::unique_ptr<roadfuse::fusion::FusionModel> model;
   roadfuse::data::FrameSource source;
+  roadfuse::data::LidarImageOptions lidar;  // data::lidar_image_options of the config
+  std::string lidar_key;                    // data::lidar_images_key of `lidar`
   double val_maxf = -1;
 };
 
@@ -139,6 +141,8 @@ const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
         m.val_maxf = loaded.state.best_val_maxf;
         m.model->eval();
         m.source = data::kitti_frame_source(m.config.data, a->kitti, a->split);
+        m.lidar = data::lidar_image_options(m.config.data);
+        m.lidar_key = data::lidar_images_key(m.lidar);
         loaded_members.push_back(std::move(m));
       }
       return loaded_members;
@@ -217,15 +221,14 @@ const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
       std::map<std::string, data::Frame> frames;
       for (Member& m : crew) {
         const data::DataOptions& dc = m.config.data;
-        const data::LidarImageOptions lidar_options = data::lidar_image_options(dc);
-        const std::string key = data::lidar_images_key(lidar_options);
+        const std::string& key = m.lidar_key;
         if (!frames.count(key)) {
           data::LoadTiming timing;
           data::LoadOptions load;
           load.ground_truth = false;  // predictions need none
           load.maps = data::LidarMaps::for_inputs(lidar_inputs);
           load.timing = &timing;
-          data::Frame f = data::load_frame(a->kitti, a->split, ids[i], lidar_options, load);
+          data::Frame f = data::load_frame(a->kitti, a->split, ids[i], m.lidar, load);
           if (dc.strict && data::uses_lidar(dc.inputs) && !f.lidar_warning.empty())
             throw std::runtime_error(f.lidar_warning + " (an error with --strict)");
           read += timing.read;
