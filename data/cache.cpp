@@ -295,6 +295,7 @@ nlohmann::json cache_key(const DataOptions& options) {
                   {"alt_clip_percentile", options.lidar.alt_clip_percentile}};
   // Only when set, so the caches of every config without the key keep their hash.
   if (options.lidar.resolution != "image") key["lidar"]["resolution"] = options.lidar.resolution;
+  if (options.lidar.adi_scale != "linear") key["lidar"]["adi_scale"] = options.lidar.adi_scale;
   // Numbers as doubles, as they were when the key was read from the JSON config (34 and 34.0
   // give the same key); the format stays an integer.
   key = canonical_numbers(key);

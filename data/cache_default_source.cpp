@@ -27,8 +27,8 @@ FrameSource kitti_frame_source(const DataOptions& options, const std::string& ro
       throw std::runtime_error(frame.lidar_warning + " (an error with --strict)");
     return frame;
   };
-  source.normalize = [](const std::string& modality, const cv::Mat& raw) {
-    return normalize_modality(modality, raw);
+  source.normalize = [lidar](const std::string& modality, const cv::Mat& raw) {
+    return normalize_modality(modality, raw, lidar);
   };
   source.fingerprint = [root, split] {
     const KittiLayout layout(root, split);

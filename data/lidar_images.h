@@ -45,6 +45,14 @@ struct LidarImageOptions {
   // image-size maps for a model that was trained on network-size ones by forgetting it.
   std::string resolution = "image";
   int grid_width = 0, grid_height = 0;
+  // How the ADI enters the network (data.lidar.adi_scale; normalize_modality). It does not change
+  // the maps make_lidar_images makes, only their normalisation, so lidar_images_key leaves it out.
+  // - "linear" (the default): min(adi / 0.2 m, 1).
+  // - "log": min(ln(1 + adi / 2 mm) / ln(1 + 100), 1), the same 0.2 m saturation. On the road
+  //   the ADI is a few millimetres per pixel and beside it a few centimetres; "linear" puts both
+  //   below 0.05, 10-50x under the RGB channels' contrasts, and "log" spreads them over about
+  //   0.06-0.7 (docs/SYNTH.md, "ADI on a log scale").
+  std::string adi_scale = "linear";
 };
 
 // A string that is equal for two option sets exactly when they make the same maps of a frame
@@ -107,13 +115,15 @@ cv::Mat altitude_difference_image_reference(const cv::Mat& alt, const cv::Mat& v
 
 // Maps a raw modality to the network's input range, CV_32F (raw values stay raw in Frame):
 //   "alt":       (z + 3) / 6            velodyne z in [-3, 3] m -> [0, 1] (road ~ 0.21)
-//   "adi":       min(adi / 0.2, 1)      0.2 m per pixel and more saturate at 1
+//   "adi":       min(adi / 0.2, 1)      0.2 m per pixel and more saturate at 1; with
+//                options.adi_scale "log": min(ln(1 + adi / 0.002) / ln(101), 1)
 //   "depth":     depth / 80             0..80 m -> [0, 1]
 //   "intensity": unchanged              KITTI reflectance is already in [0, 1]
 //   "rgb":       CV_8UC3 BGR -> CV_32FC3 RGB / 255
 // (the rows of data/modality.h). Unknown modalities and wrong input types are errors naming the
-// modality.
-cv::Mat normalize_modality(const std::string& modality, const cv::Mat& raw);
+// modality. Only "adi" reads `options` (adi_scale).
+cv::Mat normalize_modality(const std::string& modality, const cv::Mat& raw,
+                           const LidarImageOptions& options = {});
 
 // Reads ROOT/<split>/ frame `id`: rgb, road/valid when gt_image_2 has it (size must match the
 // image), calib, point cloud (.bin or .pcd) and the lidar maps "alt", "adi", "depth",

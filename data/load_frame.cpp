@@ -10,8 +10,8 @@
 
 namespace roadfuse::data {
 
-cv::Mat normalize_modality(const std::string& name, const cv::Mat& raw) {
-  if (const Modality* m = find_modality(name)) return m->normalize(raw);
+cv::Mat normalize_modality(const std::string& name, const cv::Mat& raw, const LidarImageOptions& options) {
+  if (const Modality* m = find_modality(name)) return m->normalize(raw, options);
   std::string names;
   for (const auto& known : modality_names()) names += (names.empty() ? "" : ", ") + known;
   throw std::runtime_error("normalize_modality: unknown modality '" + name + "': expected one of " + names);

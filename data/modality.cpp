@@ -2,6 +2,7 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include <cmath>
 #include <set>
 #include <stdexcept>
 
@@ -18,7 +19,7 @@ cv::Mat require_single_float(std::string_view modality, const cv::Mat& raw) {
   return raw;
 }
 
-cv::Mat normalize_rgb(const cv::Mat& raw) {
+cv::Mat normalize_rgb(const cv::Mat& raw, const LidarImageOptions&) {
   if (raw.type() != CV_8UC3)
     throw std::runtime_error("normalize_modality 'rgb': expected CV_8UC3 BGR, got OpenCV type " +
                              std::to_string(raw.type()));
@@ -28,26 +29,38 @@ cv::Mat normalize_rgb(const cv::Mat& raw) {
   return out;
 }
 
-cv::Mat normalize_alt(const cv::Mat& raw) {
+cv::Mat normalize_alt(const cv::Mat& raw, const LidarImageOptions&) {
   cv::Mat out;
   require_single_float("alt", raw).convertTo(out, CV_32F, 1.0 / 6.0, 3.0 / 6.0);
   return out;
 }
 
-cv::Mat normalize_adi(const cv::Mat& raw) {
+cv::Mat normalize_adi(const cv::Mat& raw, const LidarImageOptions& options) {
   cv::Mat out;
-  require_single_float("adi", raw).convertTo(out, CV_32F, 1.0 / 0.2);
+  if (options.adi_scale == "log") {
+    // ln(1 + adi / 2 mm) / ln(1 + 0.2 m / 2 mm): 0 at 0, 1 at 0.2 m per pixel as "linear".
+    cv::Mat scaled;
+    require_single_float("adi", raw).convertTo(scaled, CV_32F, 1.0 / 0.002);
+    cv::max(scaled, 0.0, scaled);  // the ADI is >= 0; a negative value would give a NaN
+    cv::log(scaled + 1.0, out);
+    out /= std::log1p(0.2 / 0.002);
+  } else if (options.adi_scale == "linear") {
+    require_single_float("adi", raw).convertTo(out, CV_32F, 1.0 / 0.2);
+  } else {
+    throw std::logic_error("normalize_modality 'adi': unknown adi_scale \"" + options.adi_scale +
+                           "\" (expected \"linear\" or \"log\")");
+  }
   cv::min(out, 1.0, out);
   return out;
 }
 
-cv::Mat normalize_depth(const cv::Mat& raw) {
+cv::Mat normalize_depth(const cv::Mat& raw, const LidarImageOptions&) {
   cv::Mat out;
   require_single_float("depth", raw).convertTo(out, CV_32F, 1.0 / 80.0);
   return out;
 }
 
-cv::Mat normalize_intensity(const cv::Mat& raw) { return require_single_float("intensity", raw).clone(); }
+cv::Mat normalize_intensity(const cv::Mat& raw, const LidarImageOptions&) { return require_single_float("intensity", raw).clone(); }
 
 std::string quoted_names() {
   std::string out;
@@ -62,7 +75,7 @@ const std::vector<Modality>& modalities() {
       {"rgb", 3, Sensor::Camera, "camera image, RGB / 255", nullptr, normalize_rgb},
       {"alt", 1, Sensor::Lidar, "altitude: velodyne z interpolated, (z + 3) / 6", &LidarImages::alt,
        normalize_alt},
-      {"adi", 1, Sensor::Lidar, "altitude difference (thesis eq. 3.4), min(adi / 0.2, 1)",
+      {"adi", 1, Sensor::Lidar, "altitude difference (thesis eq. 3.4), min(adi / 0.2, 1) or, data.lidar.adi_scale \"log\", min(ln(1 + adi / 0.002) / ln(101), 1)",
        &LidarImages::adi, normalize_adi},
       {"depth", 1, Sensor::Lidar, "camera z interpolated, depth / 80", &LidarImages::depth,
        normalize_depth},

@@ -12,6 +12,7 @@
 namespace roadfuse::data {
 
 struct LidarImages;
+struct LidarImageOptions;
 
 enum class Sensor { Camera, Lidar };
 
@@ -22,8 +23,9 @@ struct Modality {
   std::string_view description;  // one line, for docs and --help
   // The dense map of make_lidar_images() this modality is (nullptr for the camera image).
   cv::Mat LidarImages::*lidar_map;
-  // Raw values -> the network's input range, CV_32F (see normalize_modality).
-  cv::Mat (*normalize)(const cv::Mat& raw);
+  // Raw values -> the network's input range, CV_32F (see normalize_modality; only "adi" reads
+  // the options, for adi_scale).
+  cv::Mat (*normalize)(const cv::Mat& raw, const LidarImageOptions& options);
 };
 
 // Every modality, in documented order: rgb, alt, adi, depth, intensity.

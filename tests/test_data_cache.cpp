@@ -6,6 +6,7 @@
 #include <atomic>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <filesystem>
 #include <set>
 
@@ -423,9 +424,8 @@ TEST_CASE("data: cache errors name the frame or the key", "[data][cache]") {
   REQUIRE_THROWS_WITH(prepare(cfg, no_gt), Catch::Contains("road ground truth"));
 }
 
-TEST_CASE("data: a cache with data.lidar.resolution \"network\" holds the maps made on the network's grid", "[data][cache]") {
-  TempDir tmp("roadfuse_test_cache_lidar_grid");
-  const fs::path root = tmp.path / "kitti";
+// A KITTI root under `root` whose tiny_ids() frames are all copies of the real um_000000.
+void copy_real_frame_as_tiny_ids(const fs::path& root) {
   const fs::path kitti = fs::path(ROADFUSE_TEST_DATA) / "kitti" / "training";
   for (const char* sub : {"image_2", "calib", "velodyne", "gt_image_2"}) fs::create_directories(root / "training" / sub);
   for (const std::string& id : tiny_ids()) {
@@ -436,6 +436,13 @@ TEST_CASE("data: a cache with data.lidar.resolution \"network\" holds the maps m
     fs::copy_file(kitti / "gt_image_2" / "um_road_000000.png",
                   root / "training" / "gt_image_2" / (cat + "_road_" + num + ".png"));
   }
+}
+
+TEST_CASE("data: a cache with data.lidar.resolution \"network\" holds the maps made on the network's grid", "[data][cache]") {
+  TempDir tmp("roadfuse_test_cache_lidar_grid");
+  const fs::path root = tmp.path / "kitti";
+  const fs::path kitti = fs::path(ROADFUSE_TEST_DATA) / "kitti" / "training";
+  copy_real_frame_as_tiny_ids(root);
   DataOptions cfg = tiny_config(tmp.path / "cache");
   cfg.root = root.string();
   cfg.inputs = {"rgb", "adi"};
@@ -469,4 +476,48 @@ TEST_CASE("data: a cache with data.lidar.resolution \"network\" holds the maps m
     REQUIRE(cv::norm(stored, shrunk, cv::NORM_INF) > 0.1);  // not the image-resolution maps
   }
   CHECK(originals == 9);
+}
+
+TEST_CASE("data: a cache with data.lidar.adi_scale \"log\" holds the log-scaled ADI of the same samples", "[data][cache]") {
+  TempDir tmp("roadfuse_test_cache_adi_scale");
+  const fs::path root = tmp.path / "kitti";
+  copy_real_frame_as_tiny_ids(root);
+  DataOptions linear = tiny_config(tmp.path / "cache");
+  linear.root = root.string();
+  linear.inputs = {"rgb", "adi"};
+  linear.height = 64;
+  linear.width = 208;
+  DataOptions log = linear;
+  log.lidar.adi_scale = "log";
+  CHECK(cache_hash(log) != cache_hash(linear));
+  // The key is written only when set: caches of configs without it keep their hash.
+  CHECK(cache_key(linear).at("lidar").count("adi_scale") == 0);
+  CHECK(cache_key(log).at("lidar").at("adi_scale") == "log");
+
+  // The same frames, augmentation plans (mirror, elastic) and resizing: only the ADI plane's
+  // scale differs, so each stored log value is ln(1 + 100 x linear) / ln(101) below saturation.
+  const CacheView a = prepare(linear), b = prepare(log);
+  REQUIRE(a.size() == b.size());
+  REQUIRE(a.size() > 9);
+  const std::size_t plane = 64 * 208;
+  double largest_gap = 0;
+  int compared = 0, spread = 0;
+  for (int i = 0; i < a.size(); ++i) {
+    REQUIRE(std::memcmp(a.input(i), b.input(i), 3 * plane * sizeof(float)) == 0);  // RGB
+    const float* lin = a.input(i) + 3 * plane;
+    const float* lg = b.input(i) + 3 * plane;
+    for (std::size_t p = 0; p < plane; ++p) {
+      if (lin[p] >= 1.0f) {
+        REQUIRE(lg[p] == 1.0f);
+        continue;
+      }
+      const double want = std::log1p(100.0 * lin[p]) / std::log(101.0);
+      largest_gap = std::max(largest_gap, std::abs(lg[p] - want));
+      ++compared;
+      if (lin[p] > 0.001f && lin[p] < 0.05f && lg[p] > 5 * lin[p]) ++spread;
+    }
+  }
+  CHECK(largest_gap < 2e-5);
+  CHECK(compared > 100000);
+  CHECK(spread > 10000);  // many road-level pixels, spread out by the log scale
 }

@@ -453,6 +453,35 @@ TEST_CASE("data: normalize_modality maps raw units to the documented ranges", "[
   REQUIRE_THROWS_WITH(normalize_modality("rgb", raw), Catch::Contains("rgb"));
 }
 
+TEST_CASE("data: adi_scale \"log\" maps the ADI by ln(1 + adi / 2 mm) / ln(101), saturating at 0.2 m/px", "[data][normalize]") {
+  LidarImageOptions log;
+  log.adi_scale = "log";
+  // 0, 1.2 mm (road), 7.2 mm (beside the road), 0.2 m (the saturation of both scales), 0.5 m.
+  const cv::Mat raw = (cv::Mat_<float>(1, 5) << 0.0f, 0.0012f, 0.0072f, 0.2f, 0.5f);
+  const cv::Mat adi = normalize_modality("adi", raw, log);
+  REQUIRE(adi.type() == CV_32F);
+  CHECK(adi.at<float>(0, 0) == 0.0f);
+  CHECK(adi.at<float>(0, 1) == Approx(std::log(1.6) / std::log(101.0)).epsilon(1e-5));
+  CHECK(adi.at<float>(0, 2) == Approx(std::log(4.6) / std::log(101.0)).epsilon(1e-5));
+  CHECK(adi.at<float>(0, 3) == Approx(1.0).epsilon(1e-6));
+  CHECK(adi.at<float>(0, 4) == 1.0f);
+  // What it is for: road (1.2 mm) and beside the road (7.2 mm) are 0.03 apart on "linear" and
+  // 0.23 apart on "log", the scale of the RGB channels' contrasts.
+  const cv::Mat linear = normalize_modality("adi", raw);
+  CHECK(linear.at<float>(0, 2) - linear.at<float>(0, 1) == Approx(0.03).epsilon(1e-4));
+  CHECK(adi.at<float>(0, 2) - adi.at<float>(0, 1) > 0.2);
+  // Monotonic, so no ADI order changes.
+  const cv::Mat ramp = (cv::Mat_<float>(1, 6) << 0.0f, 1e-4f, 1e-3f, 1e-2f, 0.1f, 0.19f);
+  const cv::Mat ramp_log = normalize_modality("adi", ramp, log);
+  for (int i = 1; i < ramp.cols; ++i) CHECK(ramp_log.at<float>(0, i) > ramp_log.at<float>(0, i - 1));
+  // Only the ADI reads the option.
+  const cv::Mat alt = (cv::Mat_<float>(1, 2) << -1.0f, 0.5f);
+  CHECK(cv::norm(normalize_modality("alt", alt, log), normalize_modality("alt", alt), cv::NORM_INF) == 0);
+  LidarImageOptions bad;
+  bad.adi_scale = "sqrt";
+  REQUIRE_THROWS_WITH(normalize_modality("adi", raw, bad), Catch::Contains("sqrt"));
+}
+
 TEST_CASE("data: npy files round-trip and have NumPy's v1.0 header", "[data][npy]") {
   const fs::path dir = fs::temp_directory_path() / "roadfuse_test_data_npy";
   fs::remove_all(dir);

@@ -389,7 +389,8 @@ TEST_CASE("config: every key reaches its typed option", "[train][config]") {
              "max_frames": 40,
              "augment": {"mode": "online", "copies": 3, "mirror": false, "elastic_alpha": 5,
                          "elastic_sigma": 1.5, "brightness": 0.1, "contrast": 0.3},
-             "lidar": {"adi_radius": 2, "alt_clip_percentile": 1.5, "resolution": "network"}},
+             "lidar": {"adi_radius": 2, "alt_clip_percentile": 1.5, "resolution": "network",
+                       "adi_scale": "log"}},
     "model": {"topology": "cross", "depth": 3, "base": 8, "batch_norm": true, "dropout": 0.25,
               "padding": "reflect", "skip_routing": [1, 0]},
     "train": {"epochs": 9, "batch": 2, "optimizer": "sgd", "lr": 0.02, "weight_decay": 0.001,
@@ -418,6 +419,7 @@ TEST_CASE("config: every key reaches its typed option", "[train][config]") {
   CHECK(c.data.lidar.adi_radius == 2);
   CHECK(c.data.lidar.alt_clip_percentile == 1.5);
   CHECK(c.data.lidar.resolution == "network");
+  CHECK(c.data.lidar.adi_scale == "log");
   CHECK(c.model.topology == "cross");
   CHECK(c.model.inputs == c.data.inputs);
   CHECK(c.model.depth == 3);
@@ -478,6 +480,7 @@ TEST_CASE("config: the layers' options are checked where the JSON is read", "[tr
   CHECK(err(R"({"train": {"step_size": 2.5}})") == "train.step_size: expected an integer, got number 2.5");
   CHECK(err(R"({"data": {"augment": {"mode": "sometimes"}}})").rfind("data.augment.mode: unknown value", 0) == 0);
   CHECK(err(R"({"data": {"lidar": {"resolution": "half"}}})").rfind("data.lidar.resolution: unknown value \"half\"", 0) == 0);
+  CHECK(err(R"({"data": {"lidar": {"adi_scale": "sqrt"}}})").rfind("data.lidar.adi_scale: unknown value \"sqrt\"", 0) == 0);
   CHECK(err(R"({"data": {"augment": {"copies": "ten"}}})").rfind("data.augment.copies: expected an integer", 0) == 0);
   CHECK(err(R"({"data": {"augment": {"elastic_sigma": 0}}})").rfind("data.augment.elastic_sigma: must be > 0", 0) == 0);
   CHECK(err(R"({"data": {"inputs": ["rgb", "rgb"]}})").rfind("data.inputs[1]: \"rgb\" is listed twice", 0) == 0);

@@ -176,6 +176,7 @@ const Field& schema() {
                       {"alt_clip_percentile",
                        number_field(AT(data.lidar.alt_clip_percentile), 0.0, 100.0, false, true)},
                       {"resolution", string_field(AT(data.lidar.resolution), {"image", "network"})},
+                      {"adi_scale", string_field(AT(data.lidar.adi_scale), {"linear", "log"})},
                   })},
     });
     Field model = object({

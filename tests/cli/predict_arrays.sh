@@ -2,7 +2,7 @@
 # roadfuse predict --save-arrays on the real KITTI frame in tests/data: the network input and the
 # probability at the model's size land as .npy with the right shapes, beside the PNG; two
 # checkpoints are refused (one model's arrays); a model with data.lidar.resolution "network" gets
-# its own ADI. The models are untrained `roadfuse init` ones.
+# its own ADI, and one with data.lidar.adi_scale "linear" its linear ADI. The models are untrained `roadfuse init` ones.
 # Usage: predict_arrays.sh ROADFUSE_BINARY SOURCE_DIR
 set -euo pipefail
 # shellcheck source=tests/cli/lib/preamble.sh
@@ -37,6 +37,24 @@ cmp -s <(tail -c +$((header + 1)) "$a" | head -c $rgb) <(tail -c +$((header + 1)
   fail "the RGB planes differ between resolutions"
 ! cmp -s <(tail -c +$((header + rgb + 1)) "$a") <(tail -c +$((header + rgb + 1)) "$b") ||
   fail "the ADI plane is the same at both resolutions"
+
+# The demo configs scale the ADI by log (data.lidar.adi_scale); a model made with "linear" gets
+# the linear ADI from its checkpoint's config: the same RGB planes, and each of its ADI values v
+# below saturation is ln(1 + 100 v) / ln(101) in the "log" model's input.
+grep -q '"adi_scale": "log"' "$src/configs/demo/base.json" || fail "the demo configs no longer use the log ADI"
+"$bin" init "$src/configs/demo/cross_rgb_adi.json" --set model.base=2 --set model.depth=2 \
+  --set data.height=40 --set data.width=130 --set data.lidar.adi_scale=linear --out l.safetensors > /dev/null 2>&1 || fail "init (linear)"
+"$bin" --threads 1 predict l.safetensors --kitti "$src/tests/data/kitti" --split training --out l \
+  --save-arrays > l.log 2>&1 || { cat l.log; fail "predict --save-arrays (linear)"; }
+c=l/arrays/um_000000_input.npy
+cmp -s <(tail -c +$((header + 1)) "$a" | head -c $rgb) <(tail -c +$((header + 1)) "$c" | head -c $rgb) ||
+  fail "the RGB planes differ between ADI scales"
+planes() { tail -c +$((header + rgb + 1)) "$1" | od -An -v -tf4 | tr -s ' ' '\n' | grep -v '^$'; }
+paste <(planes "$c") <(planes "$a") | awk '
+  { n++; if ($1 < 1) { d = $2 - log(1 + 100 * $1) / log(101); if (d < 0) d = -d; if (d > worst) worst = d;
+                        if ($1 > 0.001 && $1 < 0.05) low++ } }
+  END { printf "compared %d values, %d at road level, largest difference %g\n", n, low, worst;
+        exit !(n == 40 * 130 && low > 500 && worst < 2e-5) }' > scale.log || { cat scale.log; fail "the log ADI is not ln(1 + 100 linear) / ln(101)"; }
 
 set +e
 "$bin" --threads 1 predict m.safetensors m.safetensors --kitti "$src/tests/data/kitti" --split training \
