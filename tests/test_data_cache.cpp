@@ -438,16 +438,23 @@ void copy_real_frame_as_tiny_ids(const fs::path& root) {
   }
 }
 
+// tiny_config on RGB + ADI at height x width, over `dir`/kitti (copy_real_frame_as_tiny_ids),
+// caching in `dir`/cache.
+DataOptions real_frame_rgb_adi_config(const fs::path& dir, int height, int width) {
+  copy_real_frame_as_tiny_ids(dir / "kitti");
+  DataOptions cfg = tiny_config(dir / "cache");
+  cfg.root = (dir / "kitti").string();
+  cfg.inputs = {"rgb", "adi"};
+  cfg.height = height;
+  cfg.width = width;
+  return cfg;
+}
+
 TEST_CASE("data: a cache with data.lidar.resolution \"network\" holds the maps made on the network's grid", "[data][cache]") {
   TempDir tmp("roadfuse_test_cache_lidar_grid");
   const fs::path root = tmp.path / "kitti";
   const fs::path kitti = fs::path(ROADFUSE_TEST_DATA) / "kitti" / "training";
-  copy_real_frame_as_tiny_ids(root);
-  DataOptions cfg = tiny_config(tmp.path / "cache");
-  cfg.root = root.string();
-  cfg.inputs = {"rgb", "adi"};
-  cfg.height = 125;
-  cfg.width = 414;
+  DataOptions cfg = real_frame_rgb_adi_config(tmp.path, 125, 414);
   DataOptions image = cfg;
   cfg.lidar.resolution = "network";
   const LidarImageOptions grid = lidar_image_options(cfg);
@@ -480,13 +487,7 @@ TEST_CASE("data: a cache with data.lidar.resolution \"network\" holds the maps m
 
 TEST_CASE("data: a cache with data.lidar.adi_scale \"log\" holds the log-scaled ADI of the same samples", "[data][cache]") {
   TempDir tmp("roadfuse_test_cache_adi_scale");
-  const fs::path root = tmp.path / "kitti";
-  copy_real_frame_as_tiny_ids(root);
-  DataOptions linear = tiny_config(tmp.path / "cache");
-  linear.root = root.string();
-  linear.inputs = {"rgb", "adi"};
-  linear.height = 64;
-  linear.width = 208;
+  const DataOptions linear = real_frame_rgb_adi_config(tmp.path, 64, 208);
   DataOptions log = linear;
   log.lidar.adi_scale = "log";
   CHECK(cache_hash(log) != cache_hash(linear));
