@@ -36,6 +36,42 @@ void write_json(const std::string& path, const nlohmann::json& j) {
   nn::write_file_atomic(path, j.dump(2) + "\n");
 }
 
+// The first key where two data sections differ, as "data.a.b: X there, Y now", or "". Arrays are
+// compared whole; data.root and data.cache_dir are left out (a dataset or cache may move).
+void first_data_difference(const nlohmann::json& there, const nlohmann::json& now, const std::string& path,
+                           std::string& out) {
+  if (!out.empty()) return;
+  if (!there.is_object() || !now.is_object()) {
+    if (there != now) out = path + ": " + there.dump() + " there, " + now.dump() + " now";
+    return;
+  }
+  for (auto it = now.begin(); it != now.end() && out.empty(); ++it) {
+    if (path == "data" && (it.key() == "root" || it.key() == "cache_dir")) continue;
+    const std::string key = path + "." + it.key();
+    if (!there.contains(it.key()))
+      out = key + ": absent there, " + it.value().dump() + " now";
+    else
+      first_data_difference(there.at(it.key()), it.value(), key, out);
+  }
+  for (auto it = there.begin(); it != there.end() && out.empty(); ++it)
+    if (!now.contains(it.key())) out = path + "." + it.key() + ": " + it.value().dump() + " there, absent now";
+}
+
+// A run folder's models carry on only with the data they were trained on. A folder made with
+// another data config (say, before the demo configs' data.lidar.adi_scale became "log") would
+// otherwise be resumed, or re-scored when finished, on inputs its weights never saw: a wrong
+// number and nothing to say so. Both configs are resolved first, so a key that the stored one
+// predates counts at its default.
+void check_same_data(const std::string& checkpoint, const nlohmann::json& config, const std::string& out_dir) {
+  const nlohmann::json stored = validate_config(checkpoint_config(checkpoint), checkpoint + " (stored config)");
+  std::string difference;
+  first_data_difference(stored.at("data"), config.at("data"), "data", difference);
+  if (!difference.empty())
+    throw std::runtime_error(out_dir + ": holds a run trained with another data config (" + difference +
+                             "); continuing it would score its models on inputs they were not "
+                             "trained on: choose another --out, or remove the folder to start again");
+}
+
 // The cache as the trainer's sample set. Training reads (epoch >= 0) get the online
 // augmentation (mode "online") and then the robust-training step (data.augment.corruptions,
 // modality_dropout; data/corruptions.h), both after the cache, so cached samples never change.
@@ -128,6 +164,7 @@ RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fol
   const bool has_last = fs::exists(out_dir + "/last.safetensors");
   if (has_last && !resume)
     throw std::runtime_error(out_dir + ": holds an unfinished run; continue it with --resume or choose another --out");
+  if (has_last) check_same_data(out_dir + "/last.safetensors", config.json, out_dir);
 
   const bool cv = fold >= 0;
   if (cv && fold >= static_cast<int>(dataset.fold_train.size()))

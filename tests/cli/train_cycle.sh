@@ -46,6 +46,25 @@ grep -q "already finished" cv2.log || { cat cv2.log; fail "second cv did not ski
 [ "$before" = "$(sha256sum cv/fold_0/best.safetensors)" ] || fail "second cv rewrote a finished fold"
 echo "ok: a second cv skips finished folds"
 
+# The same folder with another data config (the demo's ADI is "log"; this asks for "linear") is
+# refused, naming the key, before anything is trained, scored or written: its models would be
+# scored on inputs they were not trained on. Changing only data.root still continues.
+reports=$(sha256sum cv/report.md cv/fold_0/metrics.json cv/fold_1/metrics.json cv/fold_0/best.safetensors)
+set +e
+"$bin" cv "$src/configs/demo/early_rgb_adi.json" "${common[@]}" --set data.lidar.adi_scale=linear \
+  --out cv > cv3.log 2>&1
+status=$?
+set -e
+[ $status -ne 0 ] || { cat cv3.log; fail "cv over a folder of another data config was accepted"; }
+grep -q 'cv/fold_0: holds a run trained with another data config (data.lidar.adi_scale: "log" there, "linear" now)' cv3.log ||
+  { cat cv3.log; fail "the refusal does not name the folder and the key"; }
+[ "$reports" = "$(sha256sum cv/report.md cv/fold_0/metrics.json cv/fold_1/metrics.json cv/fold_0/best.safetensors)" ] ||
+  fail "the refused cv changed the folder"
+cp -r ds ds_moved
+"$bin" cv "$src/configs/demo/early_rgb_adi.json" "${common[@]}" --set data.root="$work/ds_moved" \
+  --out cv > cv4.log 2>&1 || { cat cv4.log; fail "cv with the dataset moved was refused"; }
+echo "ok: a cv folder of another data config is refused, a moved dataset is not"
+
 "$bin" eval cv/fold_0/best.safetensors --out ev > ev.log 2>&1 || { cat ev.log; fail "eval failed"; }
 [ -s ev/metrics.json ] || fail "eval wrote no metrics.json"
 grep -q '"all"' ev/metrics.json || fail "eval metrics lack the pooled category"
