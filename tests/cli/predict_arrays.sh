@@ -2,7 +2,8 @@
 # roadfuse predict --save-arrays on the real KITTI frame in tests/data: the network input and the
 # probability at the model's size land as .npy with the right shapes, beside the PNG; two
 # checkpoints are refused (one model's arrays); a model with data.lidar.resolution "network" gets
-# its own ADI, and one with data.lidar.adi_scale "linear" its linear ADI. The models are untrained `roadfuse init` ones.
+# its own ADI, and one with data.lidar.adi_scale "linear" its linear ADI. The models are
+# untrained `roadfuse init` ones.
 # Usage: predict_arrays.sh ROADFUSE_BINARY SOURCE_DIR
 set -euo pipefail
 # shellcheck source=tests/cli/lib/preamble.sh
