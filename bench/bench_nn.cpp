@@ -2,7 +2,7 @@
 //
 //   bench_nn [--threads T] [--reps R] [--layers] [--models early16,early32,...]
 //            [--passes train,infer] [--bases 16,32,64] [--no-gemm] [--kernels]
-//            [--builder fusion|bench] [--batch N (4)]
+//            [--builder fusion|bench] [--batch N (4)] [--precision fp32|bf16]
 //
 // First an Eigen sgemm 2048^2 on T threads gives the machine's GEMM peak for this run; every
 // figure then reports seconds (median of R timed repetitions after one warm-up), images/s,
@@ -17,6 +17,9 @@
 // (--builder fusion, the default: what `roadfuse train` runs), or the same network built here
 // from nn layers and initialised in PyTorch's order (--builder bench: its losses then match
 // bench/torch_unet.py's digit for digit, which checks that both sides run the same network). The last line of a model run carries the process's peak RSS.
+// --precision bf16 runs the convs in bf16 mixed precision (nn/precision.h, train.precision) and
+// measures, after the GEMM peak, the vdpbf16ps peak on T threads: the bf16 rows' peak_share is of
+// that one.
 #include <sys/resource.h>
 
 #include <Eigen/Core>
@@ -32,6 +35,10 @@
 #include <string>
 #include <vector>
 
+#if defined(__AVX512BF16__)
+#include <immintrin.h>
+#endif
+
 #include "fusion/model.h"
 #include "nn/allocator_stats.h"
 #include "nn/autograd.h"
@@ -41,6 +48,7 @@
 #include "nn/layers.h"
 #include "nn/ops.h"
 #include "nn/optim.h"
+#include "nn/precision.h"
 #include "nn/rng.h"
 #include "nn/tensor.h"
 #include "nn/threads.h"
@@ -92,6 +100,7 @@ std::vector<std::string> split(const std::string& s) {
 }
 
 double g_gemm_peak = 0.0;
+nn::Precision g_precision = nn::Precision::fp32;  // --precision fp32 | bf16
 std::string g_builder = "fusion";  // --builder fusion | bench
 bool g_kernels = false;  // --kernels: also time each conv kernel, not only the dispatcher
 
@@ -100,9 +109,10 @@ void emit(const std::string& kind, const std::string& name, const std::string& p
   const double gflops = seconds > 0 ? gflop / seconds : 0.0;
   std::printf(
       "{\"side\":\"ours\",\"kind\":\"%s\",\"name\":\"%s\",\"pass\":\"%s\",\"seconds\":%.6f,"
-      "\"images_per_s\":%.3f,\"gflop\":%.4f,\"gflops\":%.2f,\"peak_share\":%.4f%s}\n",
+      "\"images_per_s\":%.3f,\"gflop\":%.4f,\"gflops\":%.2f,\"peak_share\":%.4f,"
+      "\"precision\":\"%s\"%s}\n",
       kind.c_str(), name.c_str(), pass.c_str(), seconds, g_batch / seconds, gflop, gflops,
-      g_gemm_peak > 0 ? gflops / g_gemm_peak : 0.0, extra.c_str());
+      g_gemm_peak > 0 ? gflops / g_gemm_peak : 0.0, nn::precision_name(g_precision), extra.c_str());
   std::fflush(stdout);
 }
 
@@ -126,6 +136,56 @@ double measure_gemm_peak() {
       best, gflop, gflops, nn::num_threads(), static_cast<double>(c(0, 0)));
   std::fflush(stdout);
   return gflops;
+}
+
+#if defined(__AVX512BF16__)
+// The vdpbf16ps peak on all threads: each thread runs 12 independent accumulator chains (enough
+// to cover the instruction's latency), each vdpbf16ps 16 lanes x 2 products = 64 FLOP.
+__attribute__((noinline)) float dpbf16_chains(int64_t iterations) {
+  __m512 acc[12];
+  for (int i = 0; i < 12; ++i) acc[i] = _mm512_set1_ps(static_cast<float>(i));
+  const __m512bh a = (__m512bh)_mm512_set1_epi32(0x3f803f80);  // (1, 1)
+  __m512bh b = (__m512bh)_mm512_set1_epi32(0x00000000);
+  for (int64_t it = 0; it < iterations; ++it) {
+#pragma GCC unroll 12
+    for (int i = 0; i < 12; ++i) acc[i] = _mm512_dpbf16_ps(acc[i], a, b);
+    __asm__ volatile("" : "+v"(b));  // keeps the loop from being folded
+  }
+  __m512 sum = acc[0];
+  for (int i = 1; i < 12; ++i) sum = _mm512_add_ps(sum, acc[i]);
+  float lanes[16];
+  _mm512_storeu_ps(lanes, sum);
+  float total = 0.0f;
+  for (const float lane : lanes) total += lane;
+  return total;
+}
+#endif
+
+// The bf16 dot-product peak (GFLOP/s) against which --precision bf16 rows report their share;
+// 0 (and no line) without AVX-512 BF16.
+double measure_dpbf16_peak() {
+#if defined(__AVX512BF16__)
+  const int threads = nn::num_threads();
+  const int64_t iterations = 20'000'000;
+  double best = 1e30;
+  float checksum = 0.0f;
+  for (int r = 0; r < 3; ++r) {
+    const double t0 = now_seconds();
+#pragma omp parallel num_threads(threads) reduction(+ : checksum)
+    checksum += dpbf16_chains(iterations);
+    best = std::min(best, now_seconds() - t0);
+  }
+  const double gflop = 64.0 * 12.0 * static_cast<double>(iterations) * threads * 1e-9;
+  const double gflops = gflop / best;
+  std::printf(
+      "{\"side\":\"ours\",\"kind\":\"dpbf16_peak\",\"name\":\"vdpbf16ps\",\"pass\":\"forward\","
+      "\"seconds\":%.6f,\"gflop\":%.4f,\"gflops\":%.2f,\"threads\":%d,\"checksum\":%.1f}\n",
+      best, gflop, gflops, threads, static_cast<double>(checksum));
+  std::fflush(stdout);
+  return gflops;
+#else
+  return 0.0;
+#endif
 }
 
 // --- per layer ---
@@ -405,6 +465,7 @@ fusion::ModelOptions bench_model_options(const std::string& topology, int base) 
   o.base = base;
   o.depth = kDepth;
   o.seed = 0;
+  o.precision = g_precision;
   return o;
 }
 
@@ -435,6 +496,8 @@ void bench_model(const std::string& name, const std::vector<std::string>& passes
   Tensor target = Tensor::empty({g_batch, 1, kHeight, kWidth});
   for (int64_t i = 0; i < x.numel(); ++i) x.data()[i] = rng.uniform(0.0f, 1.0f);
   for (int64_t i = 0; i < target.numel(); ++i) target.data()[i] = rng.uniform() < 0.3f ? 1.0f : 0.0f;
+  // The bench builder calls the ops directly; the fusion builder's model sets its own precision.
+  const nn::PrecisionGuard precision(g_precision);
   for (const std::string& pass : passes) {
     nn::PoolStats before{};
     double seconds = 0.0;
@@ -508,6 +571,7 @@ int main(int argc, char** argv) {
         if (g_builder != "fusion" && g_builder != "bench")
           throw std::invalid_argument("--builder: expected fusion or bench, got '" + g_builder + "'");
       }
+      else if (arg == "--precision") g_precision = nn::precision_from_name(value());
       else if (arg == "--models") models = split(value());
       else if (arg == "--passes") passes = split(value());
       else if (arg == "--bases") {
@@ -516,14 +580,18 @@ int main(int argc, char** argv) {
       } else if (arg == "--help" || arg == "-h") {
         std::printf(
             "usage: bench_nn [--threads T] [--reps R] [--layers] [--models early16,early32,"
-            "early64,late32,cross32] [--passes train,infer] [--bases 16,32,64] [--no-gemm] [--kernels] [--builder fusion|bench] [--batch N]\n");
+            "early64,late32,cross32] [--passes train,infer] [--bases 16,32,64] [--no-gemm] [--kernels] [--builder fusion|bench] [--batch N] [--precision fp32|bf16]\n");
         return 0;
       } else {
         throw std::invalid_argument("unknown argument '" + arg + "' (see --help)");
       }
     }
     nn::set_num_threads(threads);
+    if (g_precision == nn::Precision::bf16 && !nn::bf16_supported())
+      throw std::runtime_error("--precision bf16: " + nn::bf16_unsupported_reason());
     if (gemm) g_gemm_peak = measure_gemm_peak();
+    // bf16 rows report their share of the bf16 dot-product peak, fp32 rows of the GEMM peak.
+    if (gemm && g_precision == nn::Precision::bf16) g_gemm_peak = measure_dpbf16_peak();
     if (layers) bench_layers(bases, reps);
     for (const std::string& m : models) bench_model(m, passes, reps);
     return 0;

@@ -7,7 +7,9 @@
 # Environment: THREADS (default: all cores), ROUNDS (alternations, default 2), REPS (timed
 # repetitions per figure, default 3), LAYERS=1 (also the per-layer figures), MODELS (default
 # early16,early32,late32,cross32,early64), BENCH_NN (a prebuilt bench_nn), OUT (result folder),
-# REPORT_ONLY=1 (only print the tables of the results already in OUT, e.g. of an interrupted run).
+# REPORT_ONLY=1 (only print the tables of the results already in OUT, e.g. of an interrupted run),
+# BF16 (1: also the bf16 rows, our --precision bf16 against PyTorch's bf16 autocast, with the
+# vdpbf16ps peak; default 1 where bench_nn runs bf16, else 0).
 # Each model runs in its own process, ours then PyTorch's, round after round (A B A B), so both
 # see the same machine load; the peak RSS of a model's process is that of its training step.
 # Prints a ratio table (ratio = PyTorch time / our time, > 1 means we are faster) and, as the
@@ -56,6 +58,12 @@ ours_side() { "$BENCH_NN" --threads "$THREADS" "$@"; }
 log "results in $OUT; threads $THREADS, rounds $ROUNDS, reps $REPS"
 ours_side --reps 1 > "$OUT/gemm_ours.jsonl"
 torch_side --reps 1 > "$OUT/gemm_torch.jsonl"
+if [ -z "${BF16:-}" ]; then
+  if "$BENCH_NN" --no-gemm --precision bf16 >/dev/null 2>&1; then BF16=1; else BF16=0; fi
+fi
+if [ "$BF16" = 1 ]; then
+  ours_side --reps 1 --precision bf16 > "$OUT/dpbf16_ours.jsonl"  # the GEMM, then the vdpbf16ps peak
+fi
 for round in $(seq 1 "$ROUNDS"); do
   if [ "$LAYERS" = 1 ]; then
     log "round $round: layers"
@@ -66,6 +74,10 @@ for round in $(seq 1 "$ROUNDS"); do
     log "round $round: $model"
     ours_side --no-gemm --models "$model" --reps "$REPS" >> "$OUT/models_ours.jsonl"
     torch_side --no-gemm --models "$model" --reps "$REPS" >> "$OUT/models_torch.jsonl"
+    if [ "$BF16" = 1 ]; then
+      ours_side --no-gemm --models "$model" --reps "$REPS" --precision bf16 >> "$OUT/models_ours_bf16.jsonl"
+      torch_side --no-gemm --models "$model" --reps "$REPS" --autocast bf16 >> "$OUT/models_torch_bf16.jsonl"
+    fi
   done
 done
 fi
@@ -89,7 +101,7 @@ peak_torch = load("gemm_torch.jsonl")[0]["gflops"]
 # bounded by Eigen's GEMM, so shares of Eigen's rate alone would exceed 1).
 peak = max(peak_ours, peak_torch)
 print(f"GEMM peak (sgemm 2048^2): ours (Eigen) {peak_ours:.1f} GFLOP/s, PyTorch (OpenBLAS) {peak_torch:.1f} GFLOP/s; shares are of the higher, {peak:.1f}")
-def table(kind_rows_ours, kind_rows_torch, title):
+def table(kind_rows_ours, kind_rows_torch, title, peak=peak):
     ours, torch = by_key(kind_rows_ours), by_key(kind_rows_torch)
     print(f"\n{title}")
     print(f"{'name':30s} {'pass':9s} {'ours s':>9s} {'torch s':>9s} {'ratio':>6s} {'ours GF/s':>9s} {'share':>6s} {'torch GF/s':>10s} {'share':>6s}")
@@ -119,6 +131,23 @@ summary = {
     "peak_rss_mb": {"ours_early64": rss(ours, "early64"), "torch_early64": rss(torch, "early64")},
     "gemm_peak_gflops": round(peak, 1),
 }
+bf16_ours = load("models_ours_bf16.jsonl")
+if bf16_ours:
+    dp = [r for r in load("dpbf16_ours.jsonl") if r["kind"] == "dpbf16_peak"]
+    dp_peak = dp[0]["gflops"] if dp else 0.0
+    print(f"\nbf16 dot-product peak (vdpbf16ps, {dp[0]['threads'] if dp else '?'} threads): {dp_peak:.1f} GFLOP/s; the bf16 table's shares are of it")
+    ratios16, ours16, _ = table(bf16_ours, load("models_torch_bf16.jsonl"),
+                               "Whole models in bf16 (ours --precision bf16, PyTorch bf16 autocast)",
+                               peak=dp_peak or peak)
+    summary["train_ratio_bf16"] = {n: round(ratios16[(n, "train")], 3) for n in names if (n, "train") in ratios16}
+    summary["infer_ratio_bf16"] = {n: round(ratios16[(n, "infer")], 3) for n in names if (n, "infer") in ratios16}
+    def med(groups, key):
+        return statistics.median(r["seconds"] for r in groups[key])
+    # Our fp32 time over our bf16 time: > 1 means bf16 is faster.
+    summary["ours_bf16_vs_fp32"] = {p: {n: round(med(ours, (n, p)) / med(ours16, (n, p)), 3)
+                                        for n in names if (n, p) in ours and (n, p) in ours16}
+                                    for p in ("train", "infer")}
+    summary["dpbf16_peak_gflops"] = round(dp_peak, 1)
 print(f"\npeak RSS of the early64 process (its training step): ours {summary['peak_rss_mb']['ours_early64']} MB, PyTorch {summary['peak_rss_mb']['torch_early64']} MB")
 print(json.dumps(summary, separators=(", ", ": ")))
 PY

@@ -3,6 +3,7 @@
 
     python3 bench/torch_unet.py [--threads T] [--reps R] [--layers] [--models early16,...]
                                 [--passes train,infer] [--bases 16,32,64] [--no-gemm]
+                                [--autocast bf16]
 
 Same U-Net as bench/bench_nn.cpp (and fusion/unet.h): enc.0..3 (two 3x3 conv + ReLU, then a
 2x2 max-pool), bottleneck, dec.0..3 (2x2 stride-2 transposed conv, concat with the skip, two
@@ -10,7 +11,11 @@ Same U-Net as bench/bench_nn.cpp (and fusion/unet.h): enc.0..3 (two 3x3 conv + R
 early = one stream over 4 channels; late = RGB and 1-channel streams with their own skips;
 cross = the decoder of stream i takes the skips of stream (i + 1) mod 2. Batch 4, 128x416.
 FLOPs count convolutions only (2 * MACs); a training step counts 3x the forward.
+--autocast bf16 runs the models' forward under torch.autocast("cpu", dtype=torch.bfloat16) (the
+loss on the fp32 logits), PyTorch's bf16 mixed precision, the counterpart of bench_nn --precision
+bf16.
 """
+import contextlib
 import argparse
 import json
 import resource
@@ -24,6 +29,13 @@ import torch.nn.functional as F
 
 BATCH, HEIGHT, WIDTH, DEPTH = 4, 128, 416, 4
 GEMM_PEAK = 0.0
+AUTOCAST = None  # --autocast bf16: torch.bfloat16
+
+
+def autocast():
+    if AUTOCAST is None:
+        return contextlib.nullcontext()
+    return torch.autocast("cpu", dtype=AUTOCAST)
 
 
 def emit(kind, name, pass_, seconds, gflop, **extra):
@@ -31,7 +43,8 @@ def emit(kind, name, pass_, seconds, gflop, **extra):
     record = {"side": "torch", "kind": kind, "name": name, "pass": pass_,
               "seconds": round(seconds, 6), "images_per_s": round(BATCH / seconds, 3),
               "gflop": round(gflop, 4), "gflops": round(gflops, 2),
-              "peak_share": round(gflops / GEMM_PEAK, 4) if GEMM_PEAK > 0 else 0.0}
+              "peak_share": round(gflops / GEMM_PEAK, 4) if GEMM_PEAK > 0 else 0.0,
+              "precision": "bf16" if AUTOCAST is not None else "fp32"}
     record.update(extra)
     print(json.dumps(record, separators=(",", ":")), flush=True)
 
@@ -221,7 +234,9 @@ def bench_model(name, passes, reps):
 
             def step():
                 opt.zero_grad(set_to_none=True)
-                loss = F.binary_cross_entropy_with_logits(model(x), target)
+                with autocast():
+                    logits = model(x)
+                loss = F.binary_cross_entropy_with_logits(logits.float(), target)
                 loss.backward()
                 opt.step()
                 value[0] = loss.item()
@@ -230,7 +245,7 @@ def bench_model(name, passes, reps):
             seconds = time_median(reps, step, warmup=False)
         elif pass_ == "infer":
             def forward():
-                with torch.no_grad():
+                with torch.no_grad(), autocast():
                     value[0] = float(model(x)[0, 0, 0, 0])
             forward()
             seconds = time_median(reps, forward, warmup=False)
@@ -250,7 +265,11 @@ def main():
     ap.add_argument("--models", default="")
     ap.add_argument("--passes", default="train,infer")
     ap.add_argument("--bases", default="16,32,64")
+    ap.add_argument("--autocast", choices=["bf16"], default=None)
     args = ap.parse_args()
+    global AUTOCAST
+    if args.autocast == "bf16":
+        AUTOCAST = torch.bfloat16
     if args.threads > 0:
         torch.set_num_threads(args.threads)
     if not args.no_gemm:

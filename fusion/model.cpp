@@ -125,7 +125,13 @@ FusionPlan plan_from_options(const ModelOptions& options) {
   return plan;
 }
 
+void check_precision_supported(const ModelOptions& options) {
+  if (options.precision == nn::Precision::bf16 && !nn::bf16_supported())
+    throw std::runtime_error("train.precision: \"bf16\": " + nn::bf16_unsupported_reason());
+}
+
 FusionModel::FusionModel(const ModelOptions& options) : options_(options), dropout_rng_(0) {
+  check_precision_supported(options_);
   plan_ = plan_from_options(options_);
   modalities_ = options_.inputs;
   input_channels_ = data::input_channels(modalities_);
@@ -199,6 +205,7 @@ FusionModel::Trace FusionModel::forward_trace(const nn::Tensor& input) {
 }
 
 nn::Tensor FusionModel::run(const nn::Tensor& input, const nn::ForwardScope& scope) {
+  const nn::PrecisionGuard precision(options_.precision);
   if (!input.defined() || input.rank() != 4 || input.size(1) != input_channels_) {
     std::string names;
     for (std::size_t i = 0; i < modalities_.size(); ++i) names += (i ? "+" : "") + modalities_[i];

@@ -25,6 +25,7 @@
 #include "nn/module.h"
 #include "nn/observer.h"
 #include "nn/ops.h"
+#include "nn/precision.h"
 #include "nn/rng.h"
 
 namespace roadfuse::fusion {
@@ -46,6 +47,9 @@ struct ModelOptions {
   std::vector<int> skip_routing;  // cross/cross_add: skip source of each stream; [] = s -> s+1 mod N
   AttentionOptions attention;     // model.attention, for the "attention" topology
   uint64_t seed = 0;              // train.seed: initialises the weights (and the dropout stream)
+  // train.precision: the arithmetic of the convs of every forward (and of their backward),
+  // nn/precision.h. The weights are fp32 either way.
+  nn::Precision precision = nn::Precision::fp32;
 };
 
 // "single", "early", "late", "cross", "cross_add", "attention".
@@ -58,6 +62,11 @@ nn::PadMode padding_mode(const std::string& name);
 // the topology, skip_routing, the bottleneck width. Errors start with the key
 // ("model.topology: \"single\" takes exactly one input, ...").
 void check_model_options(const ModelOptions& options);
+
+// Throws "train.precision: \"bf16\": <why>" when options.precision is bf16 and this build or CPU
+// has no bf16 kernels (nn::bf16_supported). The FusionModel constructor calls it; a config alone
+// stays valid anywhere, so a bf16 checkpoint can still be read, or run with train.precision fp32.
+void check_precision_supported(const ModelOptions& options);
 
 enum class SkipMerge {
   Concat,  // the decoder concatenates the skip of stream skip_source[s] (its own in a plain U-Net)

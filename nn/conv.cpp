@@ -6,6 +6,7 @@
 #include "nn/autograd.h"
 #include "nn/conv_kernels.h"
 #include "nn/ops.h"
+#include "nn/precision.h"
 
 namespace roadfuse::nn {
 
@@ -83,12 +84,15 @@ Tensor conv2d(const Tensor& input, const Tensor& weight, const Tensor& bias,
   const ConvGeometry g = conv2d_geometry("conv2d", input, weight, bias, options);
   if (shapes_only()) return Tensor::zeros({g.N, g.O, g.OH, g.OW});
   Tensor output = Tensor::empty({g.N, g.O, g.OH, g.OW});
-  conv2d_forward(input.data(), weight.data(), bias.defined() ? bias.data() : nullptr, output.data(),
-                 g);
+  const bool bf16 = conv_precision() == Precision::bf16;  // the backward runs in the forward's
+  (bf16 ? conv2d_forward_bf16 : conv2d_forward)(
+      input.data(), weight.data(), bias.defined() ? bias.data() : nullptr, output.data(), g);
   if (autograd::should_record({&input, &weight, &bias})) {
-    autograd::record(output, [input = input, weight = weight, bias = bias, output, g]() mutable {
-      conv2d_backward(input.data(), weight.data(), output.grad(), grad_if_required(input),
-                      grad_if_required(weight), grad_if_required(bias), g);
+    autograd::record(output, [input = input, weight = weight, bias = bias, output, g,
+                              bf16]() mutable {
+      (bf16 ? conv2d_backward_bf16 : conv2d_backward)(
+          input.data(), weight.data(), output.grad(), grad_if_required(input),
+          grad_if_required(weight), grad_if_required(bias), g);
     });
   }
   return output;
@@ -99,18 +103,21 @@ Tensor conv2d_relu(const Tensor& input, const Tensor& weight, const Tensor& bias
   const ConvGeometry g = conv2d_geometry("conv2d_relu", input, weight, bias, options);
   if (shapes_only()) return Tensor::zeros({g.N, g.O, g.OH, g.OW});
   Tensor output = Tensor::empty({g.N, g.O, g.OH, g.OW});
-  conv2d_relu_forward(input.data(), weight.data(), bias.defined() ? bias.data() : nullptr,
-                      output.data(), g);
+  const bool bf16 = conv_precision() == Precision::bf16;
+  (bf16 ? conv2d_relu_forward_bf16 : conv2d_relu_forward)(
+      input.data(), weight.data(), bias.defined() ? bias.data() : nullptr, output.data(), g);
   if (autograd::should_record({&input, &weight, &bias})) {
-    autograd::record(output, [input = input, weight = weight, bias = bias, output, g]() mutable {
+    autograd::record(output, [input = input, weight = weight, bias = bias, output, g,
+                              bf16]() mutable {
       // relu'(pre) = [pre > 0] = [output > 0]. The output's gradient is read by this closure
       // only, so it is masked in place instead of into a second map-sized buffer.
       // The bias gradient is summed in the same pass.
       float* grad = output.grad();
       mask_by_positive(grad, output.data(), grad_if_required(bias), g.N, g.O,
                        int64_t{g.OH} * g.OW);
-      conv2d_backward(input.data(), weight.data(), grad, grad_if_required(input),
-                      grad_if_required(weight), nullptr, g);
+      (bf16 ? conv2d_backward_bf16 : conv2d_backward)(input.data(), weight.data(), grad,
+                                                      grad_if_required(input),
+                                                      grad_if_required(weight), nullptr, g);
     });
   }
   return output;

@@ -7,6 +7,8 @@
 #include <algorithm>
 #include <cstdint>
 #include <cstring>
+#include <stdexcept>
+#include <type_traits>
 #include <vector>
 
 #include "nn/conv_fast.h"
@@ -16,12 +18,26 @@
 #if defined(__AVX512F__)
 #include <immintrin.h>
 #endif
+#if defined(__AVX512F__) && defined(__AVX512BF16__) && defined(__AVX512BW__) && defined(__AVX512VL__)
+#define ROADFUSE_BF16 1
+#endif
 
 namespace roadfuse::nn {
 
 #if defined(__AVX512F__)
 
 namespace {
+
+// The bf16 bits of f as vcvtneps2bf16 makes them: round to nearest even, a NaN stays a (quiet)
+// NaN, a denormal becomes a zero of its sign.
+inline uint16_t bf16_bits(float f) {
+  uint32_t u;
+  std::memcpy(&u, &f, sizeof u);
+  if ((u & 0x7f800000u) == 0) return static_cast<uint16_t>((u >> 16) & 0x8000u);
+  if ((u & 0x7fffffffu) > 0x7f800000u) return static_cast<uint16_t>((u >> 16) | 0x0040u);
+  u += 0x7fffu + ((u >> 16) & 1u);
+  return static_cast<uint16_t>(u >> 16);
+}
 
 constexpr int kMR = 8;            // output channels per micro-tile
 constexpr int kNV = 3;            // 16-lane vectors per micro-tile row
@@ -47,9 +63,11 @@ struct VectorPieces {
 };
 
 // out[i] (+)= A[i] . B over kc reduction steps for kMR channels x kNR pixels, then bias + ReLU
-// when `finish`. A is packed [kc][kMR]; B(k) = b + off[k] + 16 v + lane.
-template <bool kLoad>
-void micro_kernel(int kc, const float* a, const float* b, const int32_t* off, float* const* out,
+// when `finish`. A is packed [kc][kMR]; B(k) = b + off[k] + 16 v + lane. Unit float: one fp32
+// value per step. Unit uint32_t (bf16): each step is a pair of reduction rows, a unit holds the
+// pair's two bf16 values (the first in the low half), and vdpbf16ps adds both products in fp32.
+template <bool kLoad, typename Unit>
+void micro_kernel(int kc, const Unit* a, const Unit* b, const int32_t* off, float* const* out,
                   int rows, const Piece* pieces, const int* begin, const float* bias, bool finish,
                   bool relu) {
   __m512 acc[kMR][kNV];
@@ -61,15 +79,29 @@ void micro_kernel(int kc, const float* a, const float* b, const int32_t* off, fl
         for (int p = begin[v]; p < begin[v + 1]; ++p)
           acc[i][v] = _mm512_mask_loadu_ps(acc[i][v], pieces[p].mask, out[i] + pieces[p].offset);
   for (int k = 0; k < kc; ++k) {
-    const float* bk = b + off[k];
-    __m512 bv[kNV];
+    const Unit* bk = b + off[k];
+    if constexpr (std::is_same_v<Unit, float>) {
+      __m512 bv[kNV];
 #pragma GCC unroll 4
-    for (int v = 0; v < kNV; ++v) bv[v] = _mm512_loadu_ps(bk + 16 * v);
+      for (int v = 0; v < kNV; ++v) bv[v] = _mm512_loadu_ps(bk + 16 * v);
 #pragma GCC unroll 8
-    for (int i = 0; i < kMR; ++i) {
-      const __m512 av = _mm512_set1_ps(a[i]);
+      for (int i = 0; i < kMR; ++i) {
+        const __m512 av = _mm512_set1_ps(a[i]);
 #pragma GCC unroll 4
-      for (int v = 0; v < kNV; ++v) acc[i][v] = _mm512_fmadd_ps(av, bv[v], acc[i][v]);
+        for (int v = 0; v < kNV; ++v) acc[i][v] = _mm512_fmadd_ps(av, bv[v], acc[i][v]);
+      }
+    } else {
+#if defined(ROADFUSE_BF16)
+      __m512bh bv[kNV];
+#pragma GCC unroll 4
+      for (int v = 0; v < kNV; ++v) bv[v] = (__m512bh)_mm512_loadu_si512(bk + 16 * v);
+#pragma GCC unroll 8
+      for (int i = 0; i < kMR; ++i) {
+        const __m512bh av = (__m512bh)_mm512_set1_epi32(static_cast<int>(a[i]));
+#pragma GCC unroll 4
+        for (int v = 0; v < kNV; ++v) acc[i][v] = _mm512_dpbf16_ps(acc[i][v], av, bv[v]);
+      }
+#endif
     }
     a += kMR;
   }
@@ -85,6 +117,38 @@ void micro_kernel(int kc, const float* a, const float* b, const int32_t* off, fl
       for (int p = begin[v]; p < begin[v + 1]; ++p)
         _mm512_mask_storeu_ps(out[i] + pieces[p].offset, pieces[p].mask, acc[i][v]);
 }
+
+#if defined(ROADFUSE_BF16)
+// bf16 bits of 16 floats, rounded to nearest even (vcvtneps2bf16: a NaN stays a NaN, a denormal
+// becomes a zero of its sign), widened to the low half of 16 32-bit lanes.
+inline __m512i bf16_low(__m512 v) {
+  return _mm512_cvtepu16_epi32((__m256i)_mm512_cvtneps_pbh(v));
+}
+
+// dst[i] = the bf16 bits of src[i], i < n.
+void to_bf16(const float* src, uint16_t* dst, int64_t n) {
+  int64_t i = 0;
+  for (; i + 16 <= n; i += 16)
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(dst + i),
+                        (__m256i)_mm512_cvtneps_pbh(_mm512_loadu_ps(src + i)));
+  if (i < n) {
+    const __mmask16 mask = static_cast<__mmask16>((1u << (n - i)) - 1u);
+    _mm256_mask_storeu_epi16(dst + i, mask,
+                             (__m256i)_mm512_cvtneps_pbh(_mm512_maskz_loadu_ps(mask, src + i)));
+  }
+}
+
+// The pair unit of two rows: unit[i] = bf16(lo[i]) | bf16(hi[i]) << 16; hi may be nullptr (zeros).
+void pair_units(const float* lo, const float* hi, uint32_t* dst, int64_t n) {
+  for (int64_t i = 0; i < n; i += 16) {
+    const __mmask16 mask =
+        n - i >= 16 ? __mmask16{0xffff} : static_cast<__mmask16>((1u << (n - i)) - 1u);
+    __m512i u = bf16_low(_mm512_maskz_loadu_ps(mask, lo + i));
+    if (hi) u = _mm512_or_si512(u, _mm512_slli_epi32(bf16_low(_mm512_maskz_loadu_ps(mask, hi + i)), 16));
+    _mm512_mask_storeu_epi32(dst + i, mask, u);
+  }
+}
+#endif
 
 struct Plan {
   int reach = 0;        // d * (K - 1)
@@ -199,42 +263,91 @@ void segment_pieces(int64_t q0, int64_t end, int oh0, const ConvGeometry& g, con
   out.begin[kNV] = static_cast<int>(out.pieces.size());
 }
 
+#if defined(ROADFUSE_BF16)
+// The bf16 slab of one task: fill_slab's rows with channels 2cp and 2cp + 1 in one plane of pair
+// units (nn/precision.h); a missing odd last channel is zero. The trailing slack is zero.
+void fill_slab_pairs(const float* image, uint32_t* slab, const ConvGeometry& g, const Plan& plan,
+                     int oh0, int task_rows) {
+  const int pairs = (g.C + 1) / 2;
+  const int slab_rows = task_rows + plan.reach;
+  const int pad = g.padding;
+  for (int cp = 0; cp < pairs; ++cp) {
+    const float* lo = image + int64_t{2 * cp} * g.H * g.W;
+    const float* hi = 2 * cp + 1 < g.C ? lo + int64_t{g.H} * g.W : nullptr;
+    uint32_t* dst_plane = slab + cp * plan.plane;
+    for (int j = 0; j < slab_rows; ++j) {
+      uint32_t* dst = dst_plane + int64_t{j} * plan.Wp;
+      const int ih = oh0 - pad + j;
+      if (ih < 0 || ih >= g.H) {
+        std::memset(dst, 0, sizeof(uint32_t) * static_cast<std::size_t>(plan.Wp));
+        continue;
+      }
+      std::memset(dst, 0, sizeof(uint32_t) * static_cast<std::size_t>(pad));
+      const int64_t row = int64_t{ih} * g.W;
+      pair_units(lo + row, hi ? hi + row : nullptr, dst + pad, g.W);
+      std::memset(dst + pad + g.W, 0, sizeof(uint32_t) * static_cast<std::size_t>(pad));
+    }
+    const int64_t used = int64_t{slab_rows} * plan.Wp;
+    std::memset(dst_plane + used, 0, sizeof(uint32_t) * static_cast<std::size_t>(plan.plane - used));
+  }
+  std::memset(slab + pairs * plan.plane, 0,
+              sizeof(uint32_t) * static_cast<std::size_t>(plan.slab - pairs * plan.plane));
+}
+#endif
+
 // y (+)= conv2d(x, w) (+ b, ReLU) for a stride-1 geometry. With `flipped`, w is the weight
 // [C, O, K, K] of the conv whose input gradient this is, read as conv_weight[o][c][k] =
 // w[c][o][K*K - 1 - k] (input_grad_as_conv without the copy).
+// Unit float: fp32. Unit uint32_t: bf16 operands (nn/precision.h), the reduction taken over pairs
+// of input channels, so the slab and the packed weight hold one pair unit per (channel pair, ...).
+template <typename Unit>
 void conv2d_direct(const float* x, const float* w, const float* b, float* y, const ConvGeometry& g,
                    bool accumulate, bool relu, bool flipped = false) {
+  constexpr bool kBf16 = !std::is_same_v<Unit, float>;
   if (g.N == 0 || g.O == 0 || g.OH <= 0 || g.OW <= 0) return;
   const int KK = g.K * g.K;
-  const int64_t col_rows = int64_t{g.C} * KK;
-  const int64_t work = int64_t{g.N} * g.O * col_rows * g.OH * g.OW;
+  const int64_t work = int64_t{g.N} * g.O * g.C * KK * g.OH * g.OW;
+  // The slab's geometry: one plane per input channel, or per channel pair in bf16.
+  ConvGeometry gs = g;
+  if (kBf16) gs.C = (g.C + 1) / 2;
+  const int64_t col_rows = int64_t{gs.C} * KK;  // reduction steps
   const int max_threads = threads_for(work, kParallelConvWork);
-  const Plan plan = make_plan(g, max_threads, int64_t{g.O} * g.OW);
+  const Plan plan = make_plan(gs, max_threads, int64_t{g.O} * g.OW);
   const int tasks = g.N * plan.tiles;
   const int threads = std::max(1, std::min(max_threads, tasks));
 
   // The weight in panels of kMR output channels: panel[k][i] = w[o0 + i][k], zero past O.
+  auto weight = [&](int o, int c, int k) {
+    return flipped ? w[(int64_t{c} * g.O + o) * KK + KK - 1 - k] : w[(int64_t{o} * g.C + c) * KK + k];
+  };
   const int panels = (g.O + kMR - 1) / kMR;
-  Buffer packed(static_cast<std::size_t>(panels * col_rows * kMR));
+  Buffer packed_buffer(static_cast<std::size_t>(panels * col_rows * kMR));
+  Unit* packed = reinterpret_cast<Unit*>(packed_buffer.data());
   const int pack_threads = std::max(1, std::min(threads, panels));
 #pragma omp parallel for schedule(static) num_threads(pack_threads) if (pack_threads > 1)
   for (int p = 0; p < panels; ++p) {
-    float* dst = packed.data() + p * col_rows * kMR;
+    Unit* dst = packed + p * col_rows * kMR;
     for (int i = 0; i < kMR; ++i) {
       const int o = p * kMR + i;
       if (o >= g.O) {
-        for (int64_t k = 0; k < col_rows; ++k) dst[k * kMR + i] = 0.0f;
+        for (int64_t k = 0; k < col_rows; ++k) dst[k * kMR + i] = Unit{0};
+      } else if constexpr (kBf16) {
+        for (int cp = 0; cp < gs.C; ++cp)
+          for (int k = 0; k < KK; ++k) {
+            const float lo = weight(o, 2 * cp, k);
+            const float hi = 2 * cp + 1 < g.C ? weight(o, 2 * cp + 1, k) : 0.0f;
+            dst[(int64_t{cp} * KK + k) * kMR + i] =
+                uint32_t{bf16_bits(lo)} | uint32_t{bf16_bits(hi)} << 16;
+          }
       } else if (!flipped) {
         for (int64_t k = 0; k < col_rows; ++k) dst[k * kMR + i] = w[o * col_rows + k];
       } else {
-        for (int c = 0; c < g.C; ++c) {
-          const float* src = w + (int64_t{c} * g.O + o) * KK;
-          for (int k = 0; k < KK; ++k) dst[(int64_t{c} * KK + k) * kMR + i] = src[KK - 1 - k];
-        }
+        for (int c = 0; c < g.C; ++c)
+          for (int k = 0; k < KK; ++k) dst[(int64_t{c} * KK + k) * kMR + i] = weight(o, c, k);
       }
     }
   }
-  const std::vector<int32_t> off = slab_offsets(g, plan);
+  const std::vector<int32_t> off = slab_offsets(gs, plan);
 
   const int64_t out_pixels = int64_t{g.OH} * g.OW;
   const int64_t in_size = int64_t{g.C} * g.H * g.W;
@@ -244,7 +357,7 @@ void conv2d_direct(const float* x, const float* w, const float* b, float* y, con
   Buffer slabs(static_cast<std::size_t>(plan.slab * threads));
 #pragma omp parallel num_threads(threads) if (threads > 1)
   {
-    float* slab = slabs.data() + omp_get_thread_num() * plan.slab;
+    Unit* slab = reinterpret_cast<Unit*>(slabs.data()) + omp_get_thread_num() * plan.slab;
     VectorPieces pieces;
     pieces.pieces.reserve(64);
     float* out_rows[kMR];
@@ -253,7 +366,13 @@ void conv2d_direct(const float* x, const float* w, const float* b, float* y, con
       const int n = task / plan.tiles;
       const int oh0 = (task % plan.tiles) * plan.rows;
       const int task_rows = std::min(g.OH, oh0 + plan.rows) - oh0;
-      fill_slab(x + n * in_size, slab, g, plan, oh0, task_rows, 0, g.C);
+      if constexpr (kBf16) {
+#if defined(ROADFUSE_BF16)
+        fill_slab_pairs(x + n * in_size, slab, g, plan, oh0, task_rows);
+#endif
+      } else {
+        fill_slab(x + n * in_size, slab, g, plan, oh0, task_rows, 0, g.C);
+      }
       const int64_t end = int64_t{task_rows - 1} * plan.Wp + g.OW;
       float* out_image = y + n * out_size;
       for (int blk = 0; blk < blocks; ++blk) {
@@ -265,7 +384,7 @@ void conv2d_direct(const float* x, const float* w, const float* b, float* y, con
           for (int p = 0; p < panels; ++p) {
             const int rows = std::min(kMR, g.O - p * kMR);
             for (int i = 0; i < rows; ++i) out_rows[i] = out_image + (p * kMR + i) * out_pixels;
-            const float* a = packed.data() + (p * col_rows + k0) * kMR;
+            const Unit* a = packed + (p * col_rows + k0) * kMR;
             const float* bias = finish && b ? b + p * kMR : nullptr;
             if (first && !accumulate)
               micro_kernel<false>(kc, a, slab + q0, off.data() + k0, out_rows, rows,
@@ -393,7 +512,66 @@ void grad_kernel_generic(int64_t Q, const float* slab, const int32_t* off, int c
     for (int v = 0; v < NV; ++v) _mm512_storeu_ps(dwT + j * ldw + 16 * v, acc[j][v]);
 }
 
+#if defined(ROADFUSE_BF16)
+// The pair unit at p (two consecutive bf16 values of a slab row) in every lane.
+inline __m512bh broadcast_pair(const uint16_t* p) {
+  uint32_t u;
+  std::memcpy(&u, p, sizeof u);
+  return (__m512bh)_mm512_set1_epi32(static_cast<int>(u));
+}
+
+// grad_kernel_3x3 in bf16: the pixels in pairs. dyT2[qp][lanes] holds the pair units of pixels
+// 2qp and 2qp + 1, and row0 is the channel's plane of the bf16 slab, so one vdpbf16ps adds both
+// pixels' products for 16 output channels.
 template <int NV>
+void grad_kernel_3x3_bf16(int64_t QP, const uint16_t* row0, int64_t Wp, const uint32_t* dyT2,
+                          int64_t ld, float* dwT, int64_t ldw) {
+  __m512 acc[9][NV];
+  for (int j = 0; j < 9; ++j)
+    for (int v = 0; v < NV; ++v) acc[j][v] = _mm512_loadu_ps(dwT + j * ldw + 16 * v);
+  for (int64_t qp = 0; qp < QP; ++qp) {
+    __m512bh d[NV];
+    for (int v = 0; v < NV; ++v) d[v] = (__m512bh)_mm512_loadu_si512(dyT2 + qp * ld + 16 * v);
+    const uint16_t* rows[3] = {row0 + 2 * qp, row0 + Wp + 2 * qp, row0 + 2 * Wp + 2 * qp};
+#pragma GCC unroll 3
+    for (int kh = 0; kh < 3; ++kh)
+#pragma GCC unroll 3
+      for (int kw = 0; kw < 3; ++kw) {
+        const __m512bh s = broadcast_pair(rows[kh] + kw);
+        for (int v = 0; v < NV; ++v)
+          acc[kh * 3 + kw][v] = _mm512_dpbf16_ps(acc[kh * 3 + kw][v], s, d[v]);
+      }
+  }
+  for (int j = 0; j < 9; ++j)
+    for (int v = 0; v < NV; ++v) _mm512_storeu_ps(dwT + j * ldw + 16 * v, acc[j][v]);
+}
+
+// grad_kernel_generic in bf16, the pixels in pairs as above.
+template <int NV>
+void grad_kernel_generic_bf16(int64_t QP, const uint16_t* slab, const int32_t* off, int count,
+                              const uint32_t* dyT2, int64_t ld, float* dwT, int64_t ldw) {
+  constexpr int kRows = 8;
+  __m512 acc[kRows][NV];
+  const uint16_t* src[kRows];
+  for (int j = 0; j < kRows; ++j) {
+    src[j] = slab + off[std::min(j, count - 1)];
+    for (int v = 0; v < NV; ++v)
+      acc[j][v] = j < count ? _mm512_loadu_ps(dwT + j * ldw + 16 * v) : _mm512_setzero_ps();
+  }
+  for (int64_t qp = 0; qp < QP; ++qp) {
+    __m512bh d[NV];
+    for (int v = 0; v < NV; ++v) d[v] = (__m512bh)_mm512_loadu_si512(dyT2 + qp * ld + 16 * v);
+    for (int j = 0; j < kRows; ++j) {
+      const __m512bh s = broadcast_pair(src[j] + 2 * qp);
+      for (int v = 0; v < NV; ++v) acc[j][v] = _mm512_dpbf16_ps(acc[j][v], s, d[v]);
+    }
+  }
+  for (int j = 0; j < count; ++j)
+    for (int v = 0; v < NV; ++v) _mm512_storeu_ps(dwT + j * ldw + 16 * v, acc[j][v]);
+}
+#endif
+
+template <int NV, bool kBf16>
 void weight_grad_direct(const float* x, const float* dy, float* dw, const ConvGeometry& g) {
   constexpr int kPanel = 16 * NV;
   const int KK = g.K * g.K;
@@ -417,6 +595,11 @@ void weight_grad_direct(const float* x, const float* dy, float* dw, const ConvGe
   Buffer dyT(static_cast<std::size_t>(int64_t{plan.rows} * plan.Wp * ld));
   Buffer dwT(static_cast<std::size_t>(col_rows * ld));
   std::memset(dwT.data(), 0, sizeof(float) * static_cast<std::size_t>(col_rows * ld));
+  // bf16: the slab once more in bf16 (one more element: a pair read may start at its last one),
+  // and dyT as pair units of two pixels.
+  std::vector<uint16_t> slab16(kBf16 ? static_cast<std::size_t>(plan.slab + 1) : 0);
+  std::vector<uint32_t> dyT2(
+      kBf16 ? static_cast<std::size_t>((int64_t{plan.rows} * plan.Wp + 1) / 2 * ld) : 0);
 #pragma omp parallel num_threads(threads) if (threads > 1)
   {
     const int thread = omp_get_thread_num(), team = omp_get_num_threads();
@@ -434,10 +617,39 @@ void weight_grad_direct(const float* x, const float* dy, float* dw, const ConvGe
       const int task_rows = std::min(g.OH, oh0 + plan.rows) - oh0;
       fill_slab(x + n * in_size, slab.data(), g, plan, oh0, task_rows, c0, c1);
       fill_grad_transposed(dy + n * out_size, dyT.data(), ld, g, plan, oh0, task_rows, b0, b1);
-#pragma omp barrier
       const int64_t Q = int64_t{task_rows} * plan.Wp;
+      const int64_t QP = (Q + 1) / 2;
+      if constexpr (kBf16) {
+#if defined(ROADFUSE_BF16)
+        // This thread's channels and channel blocks in bf16; an odd last pixel pairs with zeros.
+        const int64_t s0 = int64_t{c0} * plan.plane;
+        const int64_t s1 = c1 == g.C ? plan.slab : int64_t{c1} * plan.plane;
+        to_bf16(slab.data() + s0, slab16.data() + s0, s1 - s0);
+        for (int blk = b0; blk < b1; ++blk)
+          for (int64_t qp = 0; qp < QP; ++qp) {
+            const float* lo = dyT.data() + 2 * qp * ld + blk * 16;
+            pair_units(lo, 2 * qp + 1 < Q ? lo + ld : nullptr, dyT2.data() + qp * ld + blk * 16, 16);
+          }
+#endif
+      }
+#pragma omp barrier
       for (int u = u0; u < u1; ++u)
         for (int p = 0; p < panels; ++p) {
+          if constexpr (kBf16) {
+#if defined(ROADFUSE_BF16)
+            const uint32_t* d2 = dyT2.data() + p * kPanel;
+            if (by_rows3) {
+              grad_kernel_3x3_bf16<NV>(QP, slab16.data() + u * plan.plane, plan.Wp, d2, ld,
+                                       dwT.data() + int64_t{u} * 9 * ld + p * kPanel, ld);
+            } else {
+              const int64_t k0 = int64_t{u} * 8;
+              const int count = static_cast<int>(std::min<int64_t>(8, col_rows - k0));
+              grad_kernel_generic_bf16<NV>(QP, slab16.data(), off.data() + k0, count, d2, ld,
+                                           dwT.data() + k0 * ld + p * kPanel, ld);
+            }
+#endif
+            continue;
+          }
           const float* d = dyT.data() + p * kPanel;
           if (by_rows3) {
             grad_kernel_3x3<NV>(Q, slab.data() + u * plan.plane, plan.Wp, d, ld,
@@ -483,32 +695,71 @@ bool conv2d_direct_supported(const ConvGeometry& g) {
 
 void conv2d_forward_direct(const float* x, const float* w, const float* b, float* y,
                            const ConvGeometry& g) {
-  conv2d_direct(x, w, b, y, g, /*accumulate=*/false, /*relu=*/false);
+  conv2d_direct<float>(x, w, b, y, g, /*accumulate=*/false, /*relu=*/false);
 }
 
 void conv2d_relu_forward_direct(const float* x, const float* w, const float* b, float* y,
                                 const ConvGeometry& g) {
-  conv2d_direct(x, w, b, y, g, /*accumulate=*/false, /*relu=*/true);
+  conv2d_direct<float>(x, w, b, y, g, /*accumulate=*/false, /*relu=*/true);
 }
 
-void conv2d_backward_direct(const float* x, const float* w, const float* dy, float* dx, float* dw,
-                            float* db, const ConvGeometry& g) {
+namespace {
+
+template <typename Unit>
+void conv2d_backward_direct_as(const float* x, const float* w, const float* dy, float* dx,
+                               float* dw, float* db, const ConvGeometry& g) {
+  constexpr bool kBf16 = !std::is_same_v<Unit, float>;
   if (db) add_bias_grad(dy, db, g.N, g.O, int64_t{g.OH} * g.OW);
   // With few reduction rows (a first layer's 1-4 input channels) the tiled GEMM measured faster.
   if (dw && int64_t{g.C} * g.K * g.K < 64)
     conv2d_backward_tiled(x, w, dy, nullptr, dw, nullptr, g);
   else if (dw && g.O <= 16)
-    weight_grad_direct<1>(x, dy, dw, g);
+    weight_grad_direct<1, kBf16>(x, dy, dw, g);
   else if (dw)
-    weight_grad_direct<2>(x, dy, dw, g);
+    weight_grad_direct<2, kBf16>(x, dy, dw, g);
   if (!dx) return;
   if (g.padding > g.dilation * (g.K - 1)) {  // the input gradient is no stride-1 conv
     conv2d_backward_tiled(x, w, dy, dx, nullptr, nullptr, g);
     return;
   }
   const ConvGeometry t = input_grad_geometry(g);  // dx = conv(dy, w flipped, transposed)
-  conv2d_direct(dy, w, nullptr, dx, t, /*accumulate=*/true, /*relu=*/false, /*flipped=*/true);
+  conv2d_direct<Unit>(dy, w, nullptr, dx, t, /*accumulate=*/true, /*relu=*/false, /*flipped=*/true);
 }
+
+}  // namespace
+
+void conv2d_backward_direct(const float* x, const float* w, const float* dy, float* dx, float* dw,
+                            float* db, const ConvGeometry& g) {
+  conv2d_backward_direct_as<float>(x, w, dy, dx, dw, db, g);
+}
+
+#if defined(ROADFUSE_BF16)
+
+void conv2d_forward_direct_bf16(const float* x, const float* w, const float* b, float* y,
+                                const ConvGeometry& g) {
+  conv2d_direct<uint32_t>(x, w, b, y, g, /*accumulate=*/false, /*relu=*/false);
+}
+
+void conv2d_relu_forward_direct_bf16(const float* x, const float* w, const float* b, float* y,
+                                     const ConvGeometry& g) {
+  conv2d_direct<uint32_t>(x, w, b, y, g, /*accumulate=*/false, /*relu=*/true);
+}
+
+void conv2d_backward_direct_bf16(const float* x, const float* w, const float* dy, float* dx,
+                                 float* dw, float* db, const ConvGeometry& g) {
+  conv2d_backward_direct_as<uint32_t>(x, w, dy, dx, dw, db, g);
+}
+
+void round_to_bf16(const float* src, float* dst, int64_t n) {
+  std::vector<uint16_t> bits(static_cast<std::size_t>(n));
+  to_bf16(src, bits.data(), n);
+  for (int64_t i = 0; i < n; ++i) {
+    const uint32_t u = uint32_t{bits[i]} << 16;
+    std::memcpy(dst + i, &u, sizeof u);
+  }
+}
+
+#endif
 
 #else  // no AVX-512: the tiled kernels serve every geometry
 
@@ -529,6 +780,21 @@ void conv2d_backward_direct(const float* x, const float* w, const float* dy, flo
   conv2d_backward_tiled(x, w, dy, dx, dw, db, g);
 }
 
+#endif
+
+#if !defined(ROADFUSE_BF16)
+namespace {
+[[noreturn]] void no_bf16() {
+  throw std::logic_error("bf16 conv kernels called in a build without them (nn/precision.h)");
+}
+}  // namespace
+void conv2d_forward_direct_bf16(const float*, const float*, const float*, float*,
+                                const ConvGeometry&) { no_bf16(); }
+void conv2d_relu_forward_direct_bf16(const float*, const float*, const float*, float*,
+                                     const ConvGeometry&) { no_bf16(); }
+void conv2d_backward_direct_bf16(const float*, const float*, const float*, float*, float*, float*,
+                                 const ConvGeometry&) { no_bf16(); }
+void round_to_bf16(const float*, float*, int64_t) { no_bf16(); }
 #endif
 
 }  // namespace roadfuse::nn

@@ -32,4 +32,19 @@ void conv2d_relu_forward_direct(const float* x, const float* w, const float* b, 
 void conv2d_backward_direct(const float* x, const float* w, const float* dy, float* dx, float* dw,
                             float* db, const ConvGeometry& g);
 
+// bf16 mixed precision (nn/precision.h): the same contracts and geometries, each product of bf16
+// operands (round to nearest even) summed in fp32 by vdpbf16ps; the reduction runs over pairs of
+// input channels (forward, input gradient) or of pixels (weight gradient), in a fixed order.
+// The weight gradient below 64 reduction rows and an input gradient that is no stride-1 conv run
+// in fp32 (the tiled kernels). Only when bf16_supported(); otherwise they throw std::logic_error.
+void conv2d_forward_direct_bf16(const float* x, const float* w, const float* b, float* y,
+                                const ConvGeometry& g);
+void conv2d_relu_forward_direct_bf16(const float* x, const float* w, const float* b, float* y,
+                                     const ConvGeometry& g);
+void conv2d_backward_direct_bf16(const float* x, const float* w, const float* dy, float* dx,
+                                 float* dw, float* db, const ConvGeometry& g);
+// dst[i] = src[i] rounded to bf16 as the kernels round it (vcvtneps2bf16), as a float; the
+// tests' oracle. Only when bf16_supported().
+void round_to_bf16(const float* src, float* dst, int64_t n);
+
 }  // namespace roadfuse::nn

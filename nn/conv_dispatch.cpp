@@ -1,6 +1,6 @@
 // Dispatchers behind conv2d / conv_transpose2d: the fastest kernel that supports a geometry.
 // Stride-1 conv2d runs on the direct AVX-512 kernels (nn/conv_direct.h) when the build has
-// AVX-512; every other conv2d geometry on the row-tiled implicit GEMM (nn/conv_fast.cpp).
+// AVX-512 (the *_bf16 dispatchers: on the bf16 kernels, nn/precision.h); every other conv2d geometry on the row-tiled implicit GEMM (nn/conv_fast.cpp).
 // Transposed convs other than the non-overlapping stride == K case fall back to the reference
 // kernels.
 #include <Eigen/Core>
@@ -53,6 +53,30 @@ void conv2d_backward(const float* x, const float* w, const float* dy, float* dx,
     conv2d_backward_direct(x, w, dy, dx, dw, db, g);
   else
     conv2d_backward_tiled(x, w, dy, dx, dw, db, g);
+}
+
+void conv2d_forward_bf16(const float* x, const float* w, const float* b, float* y,
+                         const ConvGeometry& g) {
+  if (conv2d_direct_supported(g))
+    conv2d_forward_direct_bf16(x, w, b, y, g);
+  else
+    conv2d_forward(x, w, b, y, g);
+}
+
+void conv2d_relu_forward_bf16(const float* x, const float* w, const float* b, float* y,
+                              const ConvGeometry& g) {
+  if (conv2d_direct_supported(g))
+    conv2d_relu_forward_direct_bf16(x, w, b, y, g);
+  else
+    conv2d_relu_forward(x, w, b, y, g);
+}
+
+void conv2d_backward_bf16(const float* x, const float* w, const float* dy, float* dx, float* dw,
+                          float* db, const ConvGeometry& g) {
+  if (conv2d_direct_supported(g))
+    conv2d_backward_direct_bf16(x, w, dy, dx, dw, db, g);
+  else
+    conv2d_backward(x, w, dy, dx, dw, db, g);
 }
 
 void conv_transpose2d_forward(const float* x, const float* w, const float* b, float* y,

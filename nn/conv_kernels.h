@@ -43,6 +43,14 @@ void conv2d_backward(const float* x, const float* w, const float* dy, float* dx,
 // y = max(0, conv2d(x, w) + b), the ReLU applied while the output tile is hot.
 void conv2d_relu_forward(const float* x, const float* w, const float* b, float* y,
                          const ConvGeometry& g);
+// The same in bf16 mixed precision (nn/precision.h): stride-1 geometries on the bf16 kernels
+// (nn/conv_direct.h), the others as the fp32 dispatchers above. Only when bf16_supported().
+void conv2d_forward_bf16(const float* x, const float* w, const float* b, float* y,
+                         const ConvGeometry& g);
+void conv2d_backward_bf16(const float* x, const float* w, const float* dy, float* dx, float* dw,
+                          float* db, const ConvGeometry& g);
+void conv2d_relu_forward_bf16(const float* x, const float* w, const float* b, float* y,
+                              const ConvGeometry& g);
 // The ReLU's backward from its output, on [N, channels, pixels] maps: grad[i] = 0 where
 // y[i] <= 0; with db, also db[c] += the sum of the masked grad over batch and pixels of channel c
 // (the conv's bias gradient, taken in the same pass over the map).

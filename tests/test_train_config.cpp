@@ -396,7 +396,8 @@ TEST_CASE("config: every key reaches its typed option", "[train][config]") {
     "train": {"epochs": 9, "batch": 2, "optimizer": "sgd", "lr": 0.02, "weight_decay": 0.001,
               "momentum": 0.8, "nesterov": true, "betas": [0.7, 0.95], "eps": 1e-6,
               "schedule": "poly", "step_size": 4, "gamma": 0.5, "power": 2.0, "loss": "bce_dice",
-              "pos_weight": 1.5, "early_stopping": 5, "threads": 3, "seed": 11, "log_every": 2},
+              "pos_weight": 1.5, "early_stopping": 5, "threads": 3, "seed": 11, "log_every": 2,
+              "precision": "bf16"},
     "eval": {"bev": false, "pictures": 2}})");
   const RunConfig c = load_run_config(path);
   CHECK(c.data.root == "somewhere");
@@ -429,6 +430,8 @@ TEST_CASE("config: every key reaches its typed option", "[train][config]") {
   CHECK(c.model.padding == roadfuse::nn::PadMode::Reflect);
   CHECK(c.model.skip_routing == std::vector<int>{1, 0});
   CHECK(c.model.seed == 11);
+  CHECK(c.train.precision == "bf16");
+  CHECK(c.model.precision == roadfuse::nn::Precision::bf16);  // the model is built with it
   CHECK(c.train.epochs == 9);
   CHECK(c.train.batch == 2);
   CHECK(c.train.optimizer.kind == "sgd");
@@ -481,6 +484,7 @@ TEST_CASE("config: the layers' options are checked where the JSON is read", "[tr
   CHECK(err(R"({"data": {"augment": {"mode": "sometimes"}}})").rfind("data.augment.mode: unknown value", 0) == 0);
   CHECK(err(R"({"data": {"lidar": {"resolution": "half"}}})").rfind("data.lidar.resolution: unknown value \"half\"", 0) == 0);
   CHECK(err(R"({"data": {"lidar": {"adi_scale": "sqrt"}}})").rfind("data.lidar.adi_scale: unknown value \"sqrt\"", 0) == 0);
+  CHECK(err(R"({"train": {"precision": "fp16"}})").rfind("train.precision: unknown value \"fp16\"", 0) == 0);
   CHECK(err(R"({"data": {"augment": {"copies": "ten"}}})").rfind("data.augment.copies: expected an integer", 0) == 0);
   CHECK(err(R"({"data": {"augment": {"elastic_sigma": 0}}})").rfind("data.augment.elastic_sigma: must be > 0", 0) == 0);
   CHECK(err(R"({"data": {"inputs": ["rgb", "rgb"]}})").rfind("data.inputs[1]: \"rgb\" is listed twice", 0) == 0);

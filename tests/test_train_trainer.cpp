@@ -11,6 +11,7 @@
 #include "nn/atomic_file.h"
 #include "nn/checkpoint.h"
 #include "nn/safetensors.h"
+#include "nn/precision.h"
 #include "nn/rng.h"
 #include "nn/threads.h"
 #include "train/interrupt.h"
@@ -315,4 +316,60 @@ TEST_CASE("train: head_bias prior starts the head at the logit of the road share
   nlohmann::json bad = toy_json(1);
   bad["train"]["head_bias"] = "zero";
   CHECK_THROWS_WITH(toy_config(bad), Catch::Contains("train.head_bias"));
+}
+
+TEST_CASE("train: train.precision bf16 learns the toy road as fp32 does", "[train][trainer][bf16]") {
+  if (!nn::bf16_supported()) {
+    WARN("skipped: " << nn::bf16_unsupported_reason());
+    return;
+  }
+  nn::set_num_threads(2);
+  ToySamples samples(24, 24, 20, 1);
+  auto run = [&](const std::string& precision, std::vector<double>& losses) {
+    nlohmann::json c = toy_json(6);
+    c["train"]["precision"] = precision;
+    train::TrainOptions o;
+    o.config = toy_config(c);
+    o.out_dir = temp_dir("precision_" + precision);
+    const train::TrainResult r = train_model(o, all_of(samples, 0, 16), all_of(samples, 16, 24));
+    REQUIRE(r.finished);
+    losses = step_losses(o.out_dir);
+    const nlohmann::json resolved =
+        nlohmann::json::parse(nn::read_file(o.out_dir + "/config.resolved.json"));
+    CHECK(resolved["train"]["precision"] == precision);
+    fs::remove_all(o.out_dir);
+    return r.best_val_maxf;
+  };
+  std::vector<double> fp32, bf16;
+  const double maxf32 = run("fp32", fp32);
+  const double maxf16 = run("bf16", bf16);
+  REQUIRE(fp32.size() == 24);
+  REQUIRE(bf16.size() == 24);
+  CHECK(fp32 != bf16);  // the bf16 run did round
+  CHECK(fp32.front() == Approx(bf16.front()).epsilon(0.01));  // same weights, same batch
+  // The tolerance: the mean loss of the last epoch within 10 % of fp32's (bf16 rounds each conv
+  // operand by up to 2^-8; over 24 Adam steps the runs drift apart, but must learn alike), and
+  // the best validation MaxF within 0.02.
+  const double last32 = std::accumulate(fp32.end() - 4, fp32.end(), 0.0) / 4;
+  const double last16 = std::accumulate(bf16.end() - 4, bf16.end(), 0.0) / 4;
+  CHECK(std::fabs(last16 - last32) <= 0.10 * last32);
+  CHECK(last16 < 0.95 * std::accumulate(bf16.begin(), bf16.begin() + 4, 0.0) / 4);
+  CHECK(std::fabs(maxf16 - maxf32) <= 0.02);
+}
+
+TEST_CASE("train: train.precision bf16 is refused where bf16 is not supported",
+          "[train][trainer][bf16]") {
+  setenv("ROADFUSE_DISABLE_BF16", "1", 1);
+  ToySamples samples(8, 24, 20, 1);
+  nlohmann::json c = toy_json(1);
+  c["train"]["precision"] = "bf16";
+  train::TrainOptions o;
+  o.config = toy_config(c);  // the config itself is valid anywhere (a checkpoint may hold it)
+  o.out_dir = temp_dir("precision_refused");
+  CHECK_THROWS_WITH(train_model(o, all_of(samples, 0, 4), all_of(samples, 4, 8)),
+                    Catch::StartsWith("train.precision: \"bf16\": ") &&
+                        Catch::Contains("ROADFUSE_DISABLE_BF16"));
+  unsetenv("ROADFUSE_DISABLE_BF16");
+  CHECK_FALSE(fs::exists(o.out_dir + "/last.safetensors"));
+  fs::remove_all(o.out_dir);
 }

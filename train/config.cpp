@@ -215,6 +215,7 @@ const Field& schema() {
         {"seed", int_field(AT(train.seed), 0)},
         {"log_every", int_field(AT(train.log_every), 1)},
         {"head_bias", string_field(AT(train.head_bias), {"prior", "init"})},
+        {"precision", string_field(AT(train.precision), {"fp32", "bf16"})},
     });
     Field eval = object({
         {"bev", bool_field(AT(eval.bev))},
@@ -459,6 +460,7 @@ RunConfig to_run_config(const json& c) {
   // The model is built from two keys of other sections.
   r.model.inputs = r.data.inputs;
   r.model.seed = r.train.seed;
+  r.model.precision = nn::precision_from_name(r.train.precision);
   r.json = c;
   return r;
 }

@@ -47,6 +47,9 @@ struct TrainSettings {
   // (x pos_weight), so the first steps do not push every head weight negative; "init": keep
   // the layer's own initialisation (PyTorch's U(-1/sqrt(fan_in), 1/sqrt(fan_in))).
   std::string head_bias = "prior";
+  // "fp32", or "bf16": mixed precision, the convs on AVX-512 BF16 (nn/precision.h); refused on a
+  // CPU or build without it.
+  std::string precision = "fp32";
 };
 
 // A resolved, validated run config.

@@ -233,6 +233,7 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
   const int log_every = std::max(1, tc.log_every);
   const int patience = tc.early_stopping;
   if (train.size() == 0) throw std::runtime_error("train: the training split has no samples");
+  fusion::check_precision_supported(config.model);  // before anything is written
   // Data parallelism: every rank runs this function; rank 0 alone validates and writes.
   const Communicator& group = options.group ? *options.group : self();
   const bool parallel = group.size() > 1;
