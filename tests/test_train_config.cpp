@@ -1,5 +1,6 @@
 #include <catch2/catch.hpp>
 
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -11,6 +12,7 @@
 #include "fusion/model.h"
 #include "fusion/summary.h"
 #include "nn/atomic_file.h"
+#include "nn/precision.h"
 #include "train/config.h"
 
 using namespace roadfuse::train;
@@ -396,8 +398,7 @@ TEST_CASE("config: every key reaches its typed option", "[train][config]") {
     "train": {"epochs": 9, "batch": 2, "optimizer": "sgd", "lr": 0.02, "weight_decay": 0.001,
               "momentum": 0.8, "nesterov": true, "betas": [0.7, 0.95], "eps": 1e-6,
               "schedule": "poly", "step_size": 4, "gamma": 0.5, "power": 2.0, "loss": "bce_dice",
-              "pos_weight": 1.5, "early_stopping": 5, "threads": 3, "seed": 11, "log_every": 2,
-              "precision": "bf16"},
+              "pos_weight": 1.5, "early_stopping": 5, "threads": 3, "seed": 11, "log_every": 2},
     "eval": {"bev": false, "pictures": 2}})");
   const RunConfig c = load_run_config(path);
   CHECK(c.data.root == "somewhere");
@@ -430,8 +431,6 @@ TEST_CASE("config: every key reaches its typed option", "[train][config]") {
   CHECK(c.model.padding == roadfuse::nn::PadMode::Reflect);
   CHECK(c.model.skip_routing == std::vector<int>{1, 0});
   CHECK(c.model.seed == 11);
-  CHECK(c.train.precision == "bf16");
-  CHECK(c.model.precision == roadfuse::nn::Precision::bf16);  // the model is built with it
   CHECK(c.train.epochs == 9);
   CHECK(c.train.batch == 2);
   CHECK(c.train.optimizer.kind == "sgd");
@@ -520,4 +519,29 @@ TEST_CASE("config: integers that would wrap and non-finite numbers are refused",
   json c = default_config();
   // (JSON cannot spell inf; an overflowing literal is refused one way or another.)
   CHECK(error_of([&] { apply_override(c, "train.lr=1e999"); }).find("train.lr: ") != std::string::npos);
+}
+
+TEST_CASE("config: train.precision reaches the model, and bf16 is refused where it cannot run",
+          "[train][config][bf16]") {
+  TempDir dir;
+  const std::string path = dir.write("bf16.json", R"({"train": {"precision": "bf16"}})");
+  CHECK(load_run_config(path, {"train.precision=fp32"}).model.precision ==
+        roadfuse::nn::Precision::fp32);
+  CHECK(load_run_config(dir.write("plain.json", "{}")).train.precision == "fp32");  // the default
+  if (roadfuse::nn::bf16_supported()) {
+    const RunConfig c = load_run_config(path);
+    CHECK(c.train.precision == "bf16");
+    CHECK(c.model.precision == roadfuse::nn::Precision::bf16);  // the model is built with it
+  }
+  setenv("ROADFUSE_DISABLE_BF16", "1", 1);
+  // A config to run names its file, the key and why.
+  CHECK_THROWS_WITH(load_run_config(path), Catch::StartsWith(path + ": train.precision: \"bf16\": ") &&
+                                               Catch::Contains("ROADFUSE_DISABLE_BF16"));
+  // A checkpoint's config stays readable (run_config); its model is refused when built.
+  const RunConfig stored = run_config(nlohmann::json::parse(R"({"train": {"precision": "bf16"}})"),
+                                      "a checkpoint");
+  CHECK(stored.model.precision == roadfuse::nn::Precision::bf16);
+  CHECK_THROWS_WITH(roadfuse::fusion::FusionModel(stored.model),
+                    Catch::StartsWith("train.precision: \"bf16\": "));
+  unsetenv("ROADFUSE_DISABLE_BF16");
 }

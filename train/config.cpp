@@ -627,7 +627,16 @@ void apply_override(json& config, const std::string& assignment) {
 RunConfig load_run_config(const std::string& path, const std::vector<std::string>& overrides) {
   json merged = load_merged(path);
   for (const auto& o : overrides) apply_override(merged, o);
-  return finish(merged, path);
+  RunConfig config = finish(merged, path);
+  // A config to run here: bf16 on a CPU without it is refused now, before a cache or a run
+  // folder is written (a checkpoint's config, read by run_config, is checked when its model is
+  // built, so it can still be read, or run with --set train.precision=fp32).
+  try {
+    fusion::check_precision_supported(config.model);
+  } catch (const std::exception& e) {
+    throw std::runtime_error(path + ": " + e.what());
+  }
+  return config;
 }
 
 RunConfig run_config(const json& config, const std::string& source_name) {

@@ -63,7 +63,8 @@ struct RunConfig {
   nlohmann::json json;
 };
 
-// The resolved and typed config of `path` with `overrides` ("model.base=32") applied.
+// The resolved and typed config of `path` with `overrides` ("model.base=32") applied. Also
+// refuses train.precision "bf16" where this build or CPU cannot run it (nn/precision.h).
 RunConfig load_run_config(const std::string& path, const std::vector<std::string>& overrides = {});
 
 // Validates a resolved (or partial) config, e.g. one read from checkpoint metadata, fills in

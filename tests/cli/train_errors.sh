@@ -53,6 +53,20 @@ expect_failure "no test frames" "leave no test frames" \
   --set data.test_frames=3 --set train.epochs=1 --out "$work/notest"
 [ -e "$work/notest/last.safetensors" ] && { echo "FAIL: no test frames: trained anyway"; failures=$((failures + 1)); }
 
+# train.precision "bf16" on a CPU without AVX-512 BF16 (ROADFUSE_DISABLE_BF16 stands for one):
+# refused naming the key and why, before the run folder gets anything; an unknown precision too.
+expect_failure "bf16 without AVX-512 BF16 names the key" 'train.precision: "bf16"' \
+  env ROADFUSE_DISABLE_BF16=1 "$bin" train "$config" --set data.root="$work/ds" \
+  --set data.cache_dir="$work/cache" --set data.test_frames=30 --set train.precision=bf16 \
+  --set train.epochs=1 --out "$work/nobf16"
+expect_failure "bf16 without AVX-512 BF16 says why" "ROADFUSE_DISABLE_BF16" \
+  env ROADFUSE_DISABLE_BF16=1 "$bin" train "$config" --set data.root="$work/ds" \
+  --set data.cache_dir="$work/cache" --set data.test_frames=30 --set train.precision=bf16 \
+  --set train.epochs=1 --out "$work/nobf16"
+[ -e "$work/nobf16/last.safetensors" ] && { echo "FAIL: bf16 refused: trained anyway"; failures=$((failures + 1)); }
+expect_failure "unknown precision lists the valid ones" '"fp32", "bf16"' \
+  "$bin" train "$config" --set train.precision=fp16
+
 # The command line itself.
 expect_failure "unknown subcommand is named" "unknown subcommand 'trian'" "$bin" --threads 1 trian "$config"
 expect_failure "unknown subcommand lists the subcommands" "the subcommands are synth" "$bin" trian "$config"
