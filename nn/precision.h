@@ -4,10 +4,13 @@
 // runs them: the stride-1 conv2d's forward, input gradient and weight gradient round their two
 // operands to bf16 (round to nearest even) and accumulate the products in fp32 with AVX-512
 // BF16's vdpbf16ps (nn/conv_direct.cpp). Their outputs, the master weights, the optimizer state,
-// batch norm, the losses and every other op stay fp32. Convs the bf16 kernels do not cover run
-// in fp32 whatever the setting: the 2x2 transposed convs (a GEMM), non-stride-1 convs, and the
-// weight gradient of convs with fewer than 64 reduction rows (C*K*K, a first layer's 3-4 input
-// channels), the same split as the fp32 direct kernels.
+// batch norm, the losses and every other op stay fp32. Unlike autocast, a conv's output stays
+// fp32 (the next conv rounds it as its input; ReLU, max-pool and concat commute with the
+// rounding, so only the bias add and batch norm see the unrounded sums). Convs the bf16 kernels
+// do not cover run in fp32 whatever the setting: the 2x2 transposed convs (a GEMM), non-stride-1
+// convs, the weight gradient of convs with fewer than 64 reduction rows (C*K*K, a first layer's
+// 3-4 input channels) and an input gradient with padding > dilation*(K-1), the same split as the
+// fp32 direct kernels.
 //
 // The setting is per thread and scoped: conv2d and conv2d_relu read it when they run, and their
 // backward uses the precision their forward ran with.
