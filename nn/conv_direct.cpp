@@ -62,6 +62,27 @@ struct VectorPieces {
   int begin[kNV + 1];
 };
 
+// The vector steps shared by the fp32 and the bf16 kernels, overloaded on the element type: fp32
+// values (float), bf16 pair units (uint32_t: two bf16 values, the first in the low half) or a
+// bf16 slab read as a pair at any element (uint16_t). vmadd(acc, a, b) adds a * b lane by lane in
+// fp32, or both products of each lane's pair (vdpbf16ps).
+inline __m512 vload(const float* p) { return _mm512_loadu_ps(p); }
+inline __m512 vbroadcast(float v) { return _mm512_set1_ps(v); }
+inline __m512 vbroadcast_at(const float* p) { return _mm512_set1_ps(*p); }
+inline __m512 vmadd(__m512 acc, __m512 a, __m512 b) { return _mm512_fmadd_ps(a, b, acc); }
+#if defined(ROADFUSE_BF16)
+inline __m512bh vload(const uint32_t* p) { return (__m512bh)_mm512_loadu_si512(p); }
+inline __m512bh vbroadcast(uint32_t v) {
+  return (__m512bh)_mm512_set1_epi32(static_cast<int>(v));
+}
+inline __m512bh vbroadcast_at(const uint16_t* p) {
+  uint32_t u;
+  std::memcpy(&u, p, sizeof u);
+  return vbroadcast(u);
+}
+inline __m512 vmadd(__m512 acc, __m512bh a, __m512bh b) { return _mm512_dpbf16_ps(acc, a, b); }
+#endif
+
 // out[i] (+)= A[i] . B over kc reduction steps for kMR channels x kNR pixels, then bias + ReLU
 // when `finish`. A is packed [kc][kMR]; B(k) = b + off[k] + 16 v + lane. Unit float: one fp32
 // value per step. Unit uint32_t (bf16): each step is a pair of reduction rows, a unit holds the
@@ -80,28 +101,14 @@ void micro_kernel(int kc, const Unit* a, const Unit* b, const int32_t* off, floa
           acc[i][v] = _mm512_mask_loadu_ps(acc[i][v], pieces[p].mask, out[i] + pieces[p].offset);
   for (int k = 0; k < kc; ++k) {
     const Unit* bk = b + off[k];
-    if constexpr (std::is_same_v<Unit, float>) {
-      __m512 bv[kNV];
+    decltype(vload(bk)) bv[kNV];
 #pragma GCC unroll 4
-      for (int v = 0; v < kNV; ++v) bv[v] = _mm512_loadu_ps(bk + 16 * v);
+    for (int v = 0; v < kNV; ++v) bv[v] = vload(bk + 16 * v);
 #pragma GCC unroll 8
-      for (int i = 0; i < kMR; ++i) {
-        const __m512 av = _mm512_set1_ps(a[i]);
+    for (int i = 0; i < kMR; ++i) {
+      const auto av = vbroadcast(a[i]);
 #pragma GCC unroll 4
-        for (int v = 0; v < kNV; ++v) acc[i][v] = _mm512_fmadd_ps(av, bv[v], acc[i][v]);
-      }
-    } else {
-#if defined(ROADFUSE_BF16)
-      __m512bh bv[kNV];
-#pragma GCC unroll 4
-      for (int v = 0; v < kNV; ++v) bv[v] = (__m512bh)_mm512_loadu_si512(bk + 16 * v);
-#pragma GCC unroll 8
-      for (int i = 0; i < kMR; ++i) {
-        const __m512bh av = (__m512bh)_mm512_set1_epi32(static_cast<int>(a[i]));
-#pragma GCC unroll 4
-        for (int v = 0; v < kNV; ++v) acc[i][v] = _mm512_dpbf16_ps(acc[i][v], av, bv[v]);
-      }
-#endif
+      for (int v = 0; v < kNV; ++v) acc[i][v] = vmadd(acc[i][v], av, bv[v]);
     }
     a += kMR;
   }
@@ -214,34 +221,46 @@ std::vector<int32_t> slab_offsets(const ConvGeometry& g, const Plan& plan) {
   return off;
 }
 
-// Rows [oh0 - p, oh0 - p + rows + reach) of every channel of one image, zero outside the image,
-// each padded by p zeros on both sides to Wp.
-// Channels [c0, c1) only; the trailing slack with the last channel.
-void fill_slab(const float* image, float* slab, const ConvGeometry& g, const Plan& plan, int oh0,
+// Rows [oh0 - p, oh0 - p + rows + reach) of planes [c0, c1) of one image's slab, zero outside the
+// image, each padded by p zeros on both sides to Wp; the trailing slack with the last plane.
+// Unit float: a plane per channel. Unit uint32_t (bf16): a plane per channel pair, of the pair
+// units of channels 2c and 2c + 1 (nn/precision.h), a missing odd last channel zero.
+template <typename Unit>
+void fill_slab(const float* image, Unit* slab, const ConvGeometry& g, const Plan& plan, int oh0,
                int task_rows, int c0, int c1) {
+  constexpr bool kBf16 = !std::is_same_v<Unit, float>;
+  const int planes = kBf16 ? (g.C + 1) / 2 : g.C;
+  const int64_t channel = int64_t{g.H} * g.W;
   const int slab_rows = task_rows + plan.reach;
   const int pad = g.padding;
   for (int c = c0; c < c1; ++c) {
-    const float* plane = image + int64_t{c} * g.H * g.W;
-    float* dst_plane = slab + c * plan.plane;
+    Unit* dst_plane = slab + c * plan.plane;
     for (int j = 0; j < slab_rows; ++j) {
-      float* dst = dst_plane + int64_t{j} * plan.Wp;
+      Unit* dst = dst_plane + int64_t{j} * plan.Wp;
       const int ih = oh0 - pad + j;
       if (ih < 0 || ih >= g.H) {
-        std::memset(dst, 0, sizeof(float) * static_cast<std::size_t>(plan.Wp));
+        std::memset(dst, 0, sizeof(Unit) * static_cast<std::size_t>(plan.Wp));
         continue;
       }
-      std::memset(dst, 0, sizeof(float) * static_cast<std::size_t>(pad));
-      std::memcpy(dst + pad, plane + int64_t{ih} * g.W, sizeof(float) * static_cast<std::size_t>(g.W));
-      std::memset(dst + pad + g.W, 0, sizeof(float) * static_cast<std::size_t>(pad));
+      std::memset(dst, 0, sizeof(Unit) * static_cast<std::size_t>(pad));
+      const int64_t row = int64_t{ih} * g.W;
+      if constexpr (kBf16) {
+#if defined(ROADFUSE_BF16)
+        const float* lo = image + 2 * c * channel + row;
+        pair_units(lo, 2 * c + 1 < g.C ? lo + channel : nullptr, dst + pad, g.W);
+#endif
+      } else {
+        std::memcpy(dst + pad, image + c * channel + row, sizeof(float) * static_cast<std::size_t>(g.W));
+      }
+      std::memset(dst + pad + g.W, 0, sizeof(Unit) * static_cast<std::size_t>(pad));
     }
     // Rows of a short last tile: zero, so reads past the task's rows stay finite.
     const int64_t used = int64_t{slab_rows} * plan.Wp;
-    std::memset(dst_plane + used, 0, sizeof(float) * static_cast<std::size_t>(plan.plane - used));
+    std::memset(dst_plane + used, 0, sizeof(Unit) * static_cast<std::size_t>(plan.plane - used));
   }
-  if (c1 == g.C)
-    std::memset(slab + g.C * plan.plane, 0,
-                sizeof(float) * static_cast<std::size_t>(plan.slab - g.C * plan.plane));
+  if (c1 == planes)
+    std::memset(slab + planes * plan.plane, 0,
+                sizeof(Unit) * static_cast<std::size_t>(plan.slab - planes * plan.plane));
 }
 
 // The output addresses of the micro-tile starting at slab pixel q0 of a task whose first output
@@ -262,38 +281,6 @@ void segment_pieces(int64_t q0, int64_t end, int oh0, const ConvGeometry& g, con
   }
   out.begin[kNV] = static_cast<int>(out.pieces.size());
 }
-
-#if defined(ROADFUSE_BF16)
-// The bf16 slab of one task: fill_slab's rows with channels 2cp and 2cp + 1 in one plane of pair
-// units (nn/precision.h); a missing odd last channel is zero. The trailing slack is zero.
-void fill_slab_pairs(const float* image, uint32_t* slab, const ConvGeometry& g, const Plan& plan,
-                     int oh0, int task_rows) {
-  const int pairs = (g.C + 1) / 2;
-  const int slab_rows = task_rows + plan.reach;
-  const int pad = g.padding;
-  for (int cp = 0; cp < pairs; ++cp) {
-    const float* lo = image + int64_t{2 * cp} * g.H * g.W;
-    const float* hi = 2 * cp + 1 < g.C ? lo + int64_t{g.H} * g.W : nullptr;
-    uint32_t* dst_plane = slab + cp * plan.plane;
-    for (int j = 0; j < slab_rows; ++j) {
-      uint32_t* dst = dst_plane + int64_t{j} * plan.Wp;
-      const int ih = oh0 - pad + j;
-      if (ih < 0 || ih >= g.H) {
-        std::memset(dst, 0, sizeof(uint32_t) * static_cast<std::size_t>(plan.Wp));
-        continue;
-      }
-      std::memset(dst, 0, sizeof(uint32_t) * static_cast<std::size_t>(pad));
-      const int64_t row = int64_t{ih} * g.W;
-      pair_units(lo + row, hi ? hi + row : nullptr, dst + pad, g.W);
-      std::memset(dst + pad + g.W, 0, sizeof(uint32_t) * static_cast<std::size_t>(pad));
-    }
-    const int64_t used = int64_t{slab_rows} * plan.Wp;
-    std::memset(dst_plane + used, 0, sizeof(uint32_t) * static_cast<std::size_t>(plan.plane - used));
-  }
-  std::memset(slab + pairs * plan.plane, 0,
-              sizeof(uint32_t) * static_cast<std::size_t>(plan.slab - pairs * plan.plane));
-}
-#endif
 
 // y (+)= conv2d(x, w) (+ b, ReLU) for a stride-1 geometry. With `flipped`, w is the weight
 // [C, O, K, K] of the conv whose input gradient this is, read as conv_weight[o][c][k] =
@@ -366,13 +353,7 @@ void conv2d_direct(const float* x, const float* w, const float* b, float* y, con
       const int n = task / plan.tiles;
       const int oh0 = (task % plan.tiles) * plan.rows;
       const int task_rows = std::min(g.OH, oh0 + plan.rows) - oh0;
-      if constexpr (kBf16) {
-#if defined(ROADFUSE_BF16)
-        fill_slab_pairs(x + n * in_size, slab, g, plan, oh0, task_rows);
-#endif
-      } else {
-        fill_slab(x + n * in_size, slab, g, plan, oh0, task_rows, 0, g.C);
-      }
+      fill_slab(x + n * in_size, slab, g, plan, oh0, task_rows, 0, gs.C);
       const int64_t end = int64_t{task_rows - 1} * plan.Wp + g.OW;
       float* out_image = y + n * out_size;
       for (int blk = 0; blk < blocks; ++blk) {
@@ -462,26 +443,27 @@ void fill_grad_transposed(const float* dy_image, float* dyT, int64_t ld, const C
 
 // dwT[kh*3 + kw][lanes] += sum_q row0[kh*Wp + kw + q] * dyT[q][lanes] for one channel of a 3x3,
 // dilation-1 conv: the nine slab reads are three row pointers with constant displacements.
-template <int NV>
-void grad_kernel_3x3(int64_t Q, const float* row0, int64_t Wp, const float* dyT, int64_t ld,
+// S float: fp32, `steps` pixels. S uint16_t (bf16): the pixels in pairs, `steps` pairs: dyT[qp]
+// holds the pair units of pixels 2qp and 2qp + 1 and row0 is the channel's plane of the bf16 slab,
+// so one vdpbf16ps adds both pixels' products for 16 output channels.
+template <int NV, typename S, typename D>
+void grad_kernel_3x3(int64_t steps, const S* row0, int64_t Wp, const D* dyT, int64_t ld,
                      float* dwT, int64_t ldw) {
+  constexpr int kPixels = std::is_same_v<S, float> ? 1 : 2;  // per step
   __m512 acc[9][NV];
   for (int j = 0; j < 9; ++j)
     for (int v = 0; v < NV; ++v) acc[j][v] = _mm512_loadu_ps(dwT + j * ldw + 16 * v);
-  const float* p0 = row0;
-  const float* p1 = row0 + Wp;
-  const float* p2 = row0 + 2 * Wp;
-  for (int64_t q = 0; q < Q; ++q) {
-    __m512 d[NV];
-    for (int v = 0; v < NV; ++v) d[v] = _mm512_loadu_ps(dyT + q * ld + 16 * v);
-    const float* rows[3] = {p0 + q, p1 + q, p2 + q};
+  for (int64_t q = 0; q < steps; ++q) {
+    decltype(vload(dyT)) d[NV];
+    for (int v = 0; v < NV; ++v) d[v] = vload(dyT + q * ld + 16 * v);
+    const int64_t x = kPixels * q;
+    const S* rows[3] = {row0 + x, row0 + Wp + x, row0 + 2 * Wp + x};
 #pragma GCC unroll 3
     for (int kh = 0; kh < 3; ++kh)
 #pragma GCC unroll 3
       for (int kw = 0; kw < 3; ++kw) {
-        const __m512 s = _mm512_set1_ps(rows[kh][kw]);
-        for (int v = 0; v < NV; ++v)
-          acc[kh * 3 + kw][v] = _mm512_fmadd_ps(s, d[v], acc[kh * 3 + kw][v]);
+        const auto s = vbroadcast_at(rows[kh] + kw);
+        for (int v = 0; v < NV; ++v) acc[kh * 3 + kw][v] = vmadd(acc[kh * 3 + kw][v], s, d[v]);
       }
   }
   for (int j = 0; j < 9; ++j)
@@ -489,87 +471,29 @@ void grad_kernel_3x3(int64_t Q, const float* row0, int64_t Wp, const float* dyT,
 }
 
 // The same for up to 8 arbitrary reduction rows k (slab offsets off[0..count)).
-template <int NV>
-void grad_kernel_generic(int64_t Q, const float* slab, const int32_t* off, int count,
-                         const float* dyT, int64_t ld, float* dwT, int64_t ldw) {
+template <int NV, typename S, typename D>
+void grad_kernel_generic(int64_t steps, const S* slab, const int32_t* off, int count,
+                         const D* dyT, int64_t ld, float* dwT, int64_t ldw) {
+  constexpr int kPixels = std::is_same_v<S, float> ? 1 : 2;
   constexpr int kRows = 8;
   __m512 acc[kRows][NV];
-  const float* src[kRows];
+  const S* src[kRows];
   for (int j = 0; j < kRows; ++j) {
     src[j] = slab + off[std::min(j, count - 1)];
     for (int v = 0; v < NV; ++v)
       acc[j][v] = j < count ? _mm512_loadu_ps(dwT + j * ldw + 16 * v) : _mm512_setzero_ps();
   }
-  for (int64_t q = 0; q < Q; ++q) {
-    __m512 d[NV];
-    for (int v = 0; v < NV; ++v) d[v] = _mm512_loadu_ps(dyT + q * ld + 16 * v);
+  for (int64_t q = 0; q < steps; ++q) {
+    decltype(vload(dyT)) d[NV];
+    for (int v = 0; v < NV; ++v) d[v] = vload(dyT + q * ld + 16 * v);
     for (int j = 0; j < kRows; ++j) {
-      const __m512 s = _mm512_set1_ps(src[j][q]);
-      for (int v = 0; v < NV; ++v) acc[j][v] = _mm512_fmadd_ps(s, d[v], acc[j][v]);
+      const auto s = vbroadcast_at(src[j] + kPixels * q);
+      for (int v = 0; v < NV; ++v) acc[j][v] = vmadd(acc[j][v], s, d[v]);
     }
   }
   for (int j = 0; j < count; ++j)
     for (int v = 0; v < NV; ++v) _mm512_storeu_ps(dwT + j * ldw + 16 * v, acc[j][v]);
 }
-
-#if defined(ROADFUSE_BF16)
-// The pair unit at p (two consecutive bf16 values of a slab row) in every lane.
-inline __m512bh broadcast_pair(const uint16_t* p) {
-  uint32_t u;
-  std::memcpy(&u, p, sizeof u);
-  return (__m512bh)_mm512_set1_epi32(static_cast<int>(u));
-}
-
-// grad_kernel_3x3 in bf16: the pixels in pairs. dyT2[qp][lanes] holds the pair units of pixels
-// 2qp and 2qp + 1, and row0 is the channel's plane of the bf16 slab, so one vdpbf16ps adds both
-// pixels' products for 16 output channels.
-template <int NV>
-void grad_kernel_3x3_bf16(int64_t QP, const uint16_t* row0, int64_t Wp, const uint32_t* dyT2,
-                          int64_t ld, float* dwT, int64_t ldw) {
-  __m512 acc[9][NV];
-  for (int j = 0; j < 9; ++j)
-    for (int v = 0; v < NV; ++v) acc[j][v] = _mm512_loadu_ps(dwT + j * ldw + 16 * v);
-  for (int64_t qp = 0; qp < QP; ++qp) {
-    __m512bh d[NV];
-    for (int v = 0; v < NV; ++v) d[v] = (__m512bh)_mm512_loadu_si512(dyT2 + qp * ld + 16 * v);
-    const uint16_t* rows[3] = {row0 + 2 * qp, row0 + Wp + 2 * qp, row0 + 2 * Wp + 2 * qp};
-#pragma GCC unroll 3
-    for (int kh = 0; kh < 3; ++kh)
-#pragma GCC unroll 3
-      for (int kw = 0; kw < 3; ++kw) {
-        const __m512bh s = broadcast_pair(rows[kh] + kw);
-        for (int v = 0; v < NV; ++v)
-          acc[kh * 3 + kw][v] = _mm512_dpbf16_ps(acc[kh * 3 + kw][v], s, d[v]);
-      }
-  }
-  for (int j = 0; j < 9; ++j)
-    for (int v = 0; v < NV; ++v) _mm512_storeu_ps(dwT + j * ldw + 16 * v, acc[j][v]);
-}
-
-// grad_kernel_generic in bf16, the pixels in pairs as above.
-template <int NV>
-void grad_kernel_generic_bf16(int64_t QP, const uint16_t* slab, const int32_t* off, int count,
-                              const uint32_t* dyT2, int64_t ld, float* dwT, int64_t ldw) {
-  constexpr int kRows = 8;
-  __m512 acc[kRows][NV];
-  const uint16_t* src[kRows];
-  for (int j = 0; j < kRows; ++j) {
-    src[j] = slab + off[std::min(j, count - 1)];
-    for (int v = 0; v < NV; ++v)
-      acc[j][v] = j < count ? _mm512_loadu_ps(dwT + j * ldw + 16 * v) : _mm512_setzero_ps();
-  }
-  for (int64_t qp = 0; qp < QP; ++qp) {
-    __m512bh d[NV];
-    for (int v = 0; v < NV; ++v) d[v] = (__m512bh)_mm512_loadu_si512(dyT2 + qp * ld + 16 * v);
-    for (int j = 0; j < kRows; ++j) {
-      const __m512bh s = broadcast_pair(src[j] + 2 * qp);
-      for (int v = 0; v < NV; ++v) acc[j][v] = _mm512_dpbf16_ps(acc[j][v], s, d[v]);
-    }
-  }
-  for (int j = 0; j < count; ++j)
-    for (int v = 0; v < NV; ++v) _mm512_storeu_ps(dwT + j * ldw + 16 * v, acc[j][v]);
-}
-#endif
 
 template <int NV, bool kBf16>
 void weight_grad_direct(const float* x, const float* dy, float* dw, const ConvGeometry& g) {
@@ -633,34 +557,29 @@ void weight_grad_direct(const float* x, const float* dy, float* dw, const ConvGe
 #endif
       }
 #pragma omp barrier
-      for (int u = u0; u < u1; ++u)
-        for (int p = 0; p < panels; ++p) {
-          if constexpr (kBf16) {
-#if defined(ROADFUSE_BF16)
-            const uint32_t* d2 = dyT2.data() + p * kPanel;
+      // The kernels over this thread's reduction rows: on the fp32 slab and dyT, pixel by pixel,
+      // or on the bf16 ones, pixel pair by pixel pair.
+      auto accumulate = [&](const auto* slab_data, const auto* dyt, int64_t steps) {
+        for (int u = u0; u < u1; ++u)
+          for (int p = 0; p < panels; ++p) {
             if (by_rows3) {
-              grad_kernel_3x3_bf16<NV>(QP, slab16.data() + u * plan.plane, plan.Wp, d2, ld,
-                                       dwT.data() + int64_t{u} * 9 * ld + p * kPanel, ld);
+              grad_kernel_3x3<NV>(steps, slab_data + u * plan.plane, plan.Wp, dyt + p * kPanel, ld,
+                                  dwT.data() + int64_t{u} * 9 * ld + p * kPanel, ld);
             } else {
               const int64_t k0 = int64_t{u} * 8;
               const int count = static_cast<int>(std::min<int64_t>(8, col_rows - k0));
-              grad_kernel_generic_bf16<NV>(QP, slab16.data(), off.data() + k0, count, d2, ld,
-                                           dwT.data() + k0 * ld + p * kPanel, ld);
+              grad_kernel_generic<NV>(steps, slab_data, off.data() + k0, count, dyt + p * kPanel,
+                                      ld, dwT.data() + k0 * ld + p * kPanel, ld);
             }
+          }
+      };
+      if constexpr (kBf16) {
+#if defined(ROADFUSE_BF16)
+        accumulate(slab16.data(), dyT2.data(), QP);
 #endif
-            continue;
-          }
-          const float* d = dyT.data() + p * kPanel;
-          if (by_rows3) {
-            grad_kernel_3x3<NV>(Q, slab.data() + u * plan.plane, plan.Wp, d, ld,
-                                dwT.data() + int64_t{u} * 9 * ld + p * kPanel, ld);
-          } else {
-            const int64_t k0 = int64_t{u} * 8;
-            const int count = static_cast<int>(std::min<int64_t>(8, col_rows - k0));
-            grad_kernel_generic<NV>(Q, slab.data(), off.data() + k0, count, d, ld,
-                                    dwT.data() + k0 * ld + p * kPanel, ld);
-          }
-        }
+      } else {
+        accumulate(slab.data(), dyT.data(), Q);
+      }
 #pragma omp barrier
     }
   }
