@@ -519,11 +519,14 @@ void weight_grad_direct(const float* x, const float* dy, float* dw, const ConvGe
   Buffer dyT(static_cast<std::size_t>(int64_t{plan.rows} * plan.Wp * ld));
   Buffer dwT(static_cast<std::size_t>(col_rows * ld));
   std::memset(dwT.data(), 0, sizeof(float) * static_cast<std::size_t>(col_rows * ld));
-  // bf16: the slab once more in bf16 (one more element: a pair read may start at its last one),
-  // and dyT as pair units of two pixels.
-  std::vector<uint16_t> slab16(kBf16 ? static_cast<std::size_t>(plan.slab + 1) : 0);
-  std::vector<uint32_t> dyT2(
+  // bf16: the slab once more in bf16 (one spare element, zero: a pair read may start at the
+  // last one), and dyT as pair units of two pixels. From the buffer pool, as the fp32 buffers.
+  Buffer slab16_buffer(kBf16 ? static_cast<std::size_t>(plan.slab / 2 + 1) : 0);
+  Buffer dyT2_buffer(
       kBf16 ? static_cast<std::size_t>((int64_t{plan.rows} * plan.Wp + 1) / 2 * ld) : 0);
+  uint16_t* slab16 = reinterpret_cast<uint16_t*>(slab16_buffer.data());
+  uint32_t* dyT2 = reinterpret_cast<uint32_t*>(dyT2_buffer.data());
+  if (kBf16) slab16[plan.slab] = 0;
 #pragma omp parallel num_threads(threads) if (threads > 1)
   {
     const int thread = omp_get_thread_num(), team = omp_get_num_threads();
@@ -548,11 +551,11 @@ void weight_grad_direct(const float* x, const float* dy, float* dw, const ConvGe
         // This thread's channels and channel blocks in bf16; an odd last pixel pairs with zeros.
         const int64_t s0 = int64_t{c0} * plan.plane;
         const int64_t s1 = c1 == g.C ? plan.slab : int64_t{c1} * plan.plane;
-        to_bf16(slab.data() + s0, slab16.data() + s0, s1 - s0);
+        to_bf16(slab.data() + s0, slab16 + s0, s1 - s0);
         for (int blk = b0; blk < b1; ++blk)
           for (int64_t qp = 0; qp < QP; ++qp) {
             const float* lo = dyT.data() + 2 * qp * ld + blk * 16;
-            pair_units(lo, 2 * qp + 1 < Q ? lo + ld : nullptr, dyT2.data() + qp * ld + blk * 16, 16);
+            pair_units(lo, 2 * qp + 1 < Q ? lo + ld : nullptr, dyT2 + qp * ld + blk * 16, 16);
           }
 #endif
       }
@@ -575,7 +578,7 @@ void weight_grad_direct(const float* x, const float* dy, float* dw, const ConvGe
       };
       if constexpr (kBf16) {
 #if defined(ROADFUSE_BF16)
-        accumulate(slab16.data(), dyT2.data(), QP);
+        accumulate(slab16, dyT2, QP);
 #endif
       } else {
         accumulate(slab.data(), dyT.data(), Q);

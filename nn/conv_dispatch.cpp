@@ -1,6 +1,7 @@
 // Dispatchers behind conv2d / conv_transpose2d: the fastest kernel that supports a geometry.
 // Stride-1 conv2d runs on the direct AVX-512 kernels (nn/conv_direct.h) when the build has
-// AVX-512 (the *_bf16 dispatchers: on the bf16 kernels, nn/precision.h); every other conv2d geometry on the row-tiled implicit GEMM (nn/conv_fast.cpp).
+// AVX-512 (the *_bf16 dispatchers: on the bf16 kernels, nn/precision.h); every other conv2d
+// geometry on the row-tiled implicit GEMM (nn/conv_fast.cpp).
 // Transposed convs other than the non-overlapping stride == K case fall back to the reference
 // kernels.
 #include <Eigen/Core>
