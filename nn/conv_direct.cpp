@@ -42,10 +42,17 @@ inline uint16_t bf16_bits(float f) {
 constexpr int kMR = 8;            // output channels per micro-tile
 constexpr int kNV = 3;            // 16-lane vectors per micro-tile row
 constexpr int kNR = 16 * kNV;     // output pixels per micro-tile
-// Reduction steps per pass over the output tile. Measured on the U-Net layers: one pass over
-// all input channels (acc kept in registers throughout, A and B streaming from L2) beats
-// blocking at 256-1024 steps by 5-15 %, so only very deep inputs (> 910 channels at 3x3) split.
-constexpr int kBlockK = 8192;
+// Reduction steps per pass over the output tile. Each pass streams the packed weights of all
+// output channels for its steps once per micro-tile of pixels, so a pass takes as many steps as
+// keep that weight block within kWeightBlockBytes, which stays in a core's L2 (1-2 MiB on AVX-512
+// CPUs) beside the slab and the output tile; the accumulators are stored and loaded between
+// passes, which gives the same sums. Measured on a 2-core Zen 4 (bench_nn --layers, fp32): the
+// U-Net's deep layers, whose weights are 2-38 MiB, run 1.2-2x faster with blocks of 384 KiB than
+// with one pass over all input channels when the host is quiet, and 2-3x when other VMs share its
+// L3; the shallow layers (weights within the block) are unchanged.
+constexpr int64_t kWeightBlockBytes = int64_t{384} << 10;
+constexpr int kMinBlockK = 64;    // fewer steps per pass would spend more on the accumulators
+constexpr int kMaxBlockK = 8192;  // for few output channels
 constexpr int64_t kSlabFloats = int64_t{1} << 18;  // target slab + output tile per task (1 MiB)
 constexpr int64_t kMaxSlabFloats = int64_t{1} << 20;  // ... and how far it may grow for a fuller tile
 
@@ -164,7 +171,6 @@ struct Plan {
   int tiles = 1;        // tasks per image
   int64_t plane = 0;    // slab floats per channel, (rows + reach) * Wp
   int64_t slab = 0;     // slab floats per task, with slack for the last vector's reads
-  int block_channels = 1;
 };
 
 // `out_per_row`: floats of output (or output gradient) a task keeps per output row.
@@ -206,7 +212,6 @@ Plan make_plan(const ConvGeometry& g, int threads, int64_t out_per_row) {
   p.tiles = (g.OH + p.rows - 1) / p.rows;
   p.plane = int64_t{p.rows + p.reach} * p.Wp;
   p.slab = int64_t{g.C} * p.plane + kNR + p.reach + 16;
-  p.block_channels = std::max(1, kBlockK / (g.K * g.K));
   return p;
 }
 
@@ -339,8 +344,12 @@ void conv2d_direct(const float* x, const float* w, const float* b, float* y, con
   const int64_t out_pixels = int64_t{g.OH} * g.OW;
   const int64_t in_size = int64_t{g.C} * g.H * g.W;
   const int64_t out_size = int64_t{g.O} * out_pixels;
-  const int block_k = plan.block_channels * KK;
-  const int blocks = static_cast<int>((col_rows + block_k - 1) / block_k);
+  // Passes of at most max_k steps, as even as they go.
+  const int64_t max_k = std::clamp<int64_t>(
+      kWeightBlockBytes / (int64_t{panels} * kMR * static_cast<int64_t>(sizeof(Unit))), kMinBlockK,
+      kMaxBlockK);
+  const int blocks = static_cast<int>((col_rows + max_k - 1) / max_k);
+  const int block_k = static_cast<int>((col_rows + blocks - 1) / blocks);
   Buffer slabs(static_cast<std::size_t>(plan.slab * threads));
 #pragma omp parallel num_threads(threads) if (threads > 1)
   {

@@ -115,13 +115,15 @@ bool weight_grad_in_bf16(const ConvGeometry& g) { return int64_t{g.C} * g.K * g.
 // Geometries: odd channel counts (a zero pad channel in the last pair), O off the 8- and
 // 16-channel panels, batch > 1, padding 0-2, dilation 2, 1x1, an odd number of slab pixels per
 // task whose last one is a real output pixel (5 x 7 at 1x1: the weight gradient's last pixel
-// pair), a first layer's 3 channels (fp32 weight gradient).
+// pair), a first layer's 3 channels (fp32 weight gradient), and weights larger than the kernels'
+// L2 block (131 -> 200 channels: two uneven passes over each output tile, both ways).
 const std::vector<ConvGeometry>& geometries() {
   static const std::vector<ConvGeometry> all = {
       geometry(2, 9, 13, 11, 20, 3, 1, 1),   geometry(1, 33, 17, 19, 40, 3, 1, 1),
       geometry(1, 8, 10, 10, 16, 3, 2, 2),   geometry(3, 70, 5, 6, 9, 1, 0, 1),
       geometry(1, 16, 6, 7, 8, 3, 0, 1),     geometry(2, 3, 12, 9, 7, 3, 1, 1),
       geometry(1, 64, 9, 7, 33, 3, 1, 1),    geometry(1, 64, 5, 7, 16, 1, 0, 1),
+      geometry(1, 131, 5, 9, 200, 3, 1, 1),
   };
   return all;
 }

@@ -447,6 +447,8 @@ TEST_CASE("nn: direct conv2d matches the reference kernel on many shapes", "[nn]
       conv_geometry(1, 32, 80, 200, 8, 3, 1, 1, 1),    // many row tiles per image
       conv_geometry(3, 16, 3, 200, 5, 3, 1, 1, 1),     // fewer rows than threads want tiles
       conv_geometry(2, 64, 8, 9, 131, 3, 1, 1, 1),     // odd O
+      conv_geometry(1, 131, 5, 9, 200, 3, 1, 1, 1),    // weights over the L2 block: 3 passes,
+                                                       // also in the input gradient
   };
   uint64_t seed = 500;
   for (const int threads : {1, 2})
