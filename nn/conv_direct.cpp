@@ -357,7 +357,9 @@ void conv2d_direct(const float* x, const float* w, const float* b, float* y, con
     VectorPieces pieces;
     pieces.pieces.reserve(64);
     float* out_rows[kMR];
-#pragma omp for schedule(static)
+    // Tasks are handed out as threads come free, so a thread on a busy core takes fewer of them.
+    // A task's outputs are computed the same on any thread: the bits do not change.
+#pragma omp for schedule(dynamic)
     for (int task = 0; task < tasks; ++task) {
       const int n = task / plan.tiles;
       const int oh0 = (task % plan.tiles) * plan.rows;
@@ -536,63 +538,70 @@ void weight_grad_direct(const float* x, const float* dy, float* dw, const ConvGe
   uint16_t* slab16 = reinterpret_cast<uint16_t*>(slab16_buffer.data());
   uint32_t* dyT2 = reinterpret_cast<uint32_t*>(dyT2_buffer.data());
   if (kBf16) slab16[plan.slab] = 0;
+  // Every step below is split into independent pieces that threads take as they come free
+  // (channels, channel blocks, reduction rows), so a thread on a busy core does less of it. Each
+  // dwT entry is summed by whichever thread owns its rows, over the tasks in order and the pixels
+  // in order: the bits depend on neither the thread count nor the schedule.
 #pragma omp parallel num_threads(threads) if (threads > 1)
   {
-    const int thread = omp_get_thread_num(), team = omp_get_num_threads();
-    auto share = [&](int total, int& lo, int& hi) {
-      lo = static_cast<int>(int64_t{total} * thread / team);
-      hi = static_cast<int>(int64_t{total} * (thread + 1) / team);
-    };
-    int c0, c1, b0, b1, u0, u1;
-    share(g.C, c0, c1);
-    share(blocks16, b0, b1);
-    share(units, u0, u1);
     for (int task = 0; task < tasks; ++task) {
       const int n = task / plan.tiles;
       const int oh0 = (task % plan.tiles) * plan.rows;
       const int task_rows = std::min(g.OH, oh0 + plan.rows) - oh0;
-      fill_slab(x + n * in_size, slab.data(), g, plan, oh0, task_rows, c0, c1);
-      fill_grad_transposed(dy + n * out_size, dyT.data(), ld, g, plan, oh0, task_rows, b0, b1);
       const int64_t Q = int64_t{task_rows} * plan.Wp;
       const int64_t QP = (Q + 1) / 2;
-      if constexpr (kBf16) {
+#pragma omp for schedule(dynamic) nowait
+      for (int c = 0; c < g.C; ++c) {
+        fill_slab(x + n * in_size, slab.data(), g, plan, oh0, task_rows, c, c + 1);
+        if constexpr (kBf16) {
 #if defined(ROADFUSE_BF16)
-        // This thread's channels and channel blocks in bf16; an odd last pixel pairs with zeros.
-        const int64_t s0 = int64_t{c0} * plan.plane;
-        const int64_t s1 = c1 == g.C ? plan.slab : int64_t{c1} * plan.plane;
-        to_bf16(slab.data() + s0, slab16 + s0, s1 - s0);
-        for (int blk = b0; blk < b1; ++blk)
+          // The channel in bf16; the last one also takes the slab's slack.
+          const int64_t s0 = int64_t{c} * plan.plane;
+          const int64_t s1 = c + 1 == g.C ? plan.slab : s0 + plan.plane;
+          to_bf16(slab.data() + s0, slab16 + s0, s1 - s0);
+#endif
+        }
+      }
+#pragma omp for schedule(dynamic)
+      for (int blk = 0; blk < blocks16; ++blk) {
+        fill_grad_transposed(dy + n * out_size, dyT.data(), ld, g, plan, oh0, task_rows, blk,
+                             blk + 1);
+        if constexpr (kBf16) {
+#if defined(ROADFUSE_BF16)
+          // The block's pixel pairs; an odd last pixel pairs with zeros.
           for (int64_t qp = 0; qp < QP; ++qp) {
             const float* lo = dyT.data() + 2 * qp * ld + blk * 16;
             pair_units(lo, 2 * qp + 1 < Q ? lo + ld : nullptr, dyT2 + qp * ld + blk * 16, 16);
           }
 #endif
+        }
       }
-#pragma omp barrier
-      // The kernels over this thread's reduction rows: on the fp32 slab and dyT, pixel by pixel,
-      // or on the bf16 ones, pixel pair by pixel pair.
-      auto accumulate = [&](const auto* slab_data, const auto* dyt, int64_t steps) {
-        for (int u = u0; u < u1; ++u)
-          for (int p = 0; p < panels; ++p) {
-            if (by_rows3) {
-              grad_kernel_3x3<NV>(steps, slab_data + u * plan.plane, plan.Wp, dyt + p * kPanel, ld,
-                                  dwT.data() + int64_t{u} * 9 * ld + p * kPanel, ld);
-            } else {
-              const int64_t k0 = int64_t{u} * 8;
-              const int count = static_cast<int>(std::min<int64_t>(8, col_rows - k0));
-              grad_kernel_generic<NV>(steps, slab_data, off.data() + k0, count, dyt + p * kPanel,
-                                      ld, dwT.data() + k0 * ld + p * kPanel, ld);
-            }
+      // The kernels over one unit of reduction rows: on the fp32 slab and dyT, pixel by pixel, or
+      // on the bf16 ones, pixel pair by pixel pair.
+      auto accumulate = [&](int u, const auto* slab_data, const auto* dyt, int64_t steps) {
+        for (int p = 0; p < panels; ++p) {
+          if (by_rows3) {
+            grad_kernel_3x3<NV>(steps, slab_data + u * plan.plane, plan.Wp, dyt + p * kPanel, ld,
+                                dwT.data() + int64_t{u} * 9 * ld + p * kPanel, ld);
+          } else {
+            const int64_t k0 = int64_t{u} * 8;
+            const int count = static_cast<int>(std::min<int64_t>(8, col_rows - k0));
+            grad_kernel_generic<NV>(steps, slab_data, off.data() + k0, count, dyt + p * kPanel,
+                                    ld, dwT.data() + k0 * ld + p * kPanel, ld);
           }
+        }
       };
-      if constexpr (kBf16) {
+      // The barrier at its end keeps the next task's fill from overwriting what a kernel reads.
+#pragma omp for schedule(dynamic)
+      for (int u = 0; u < units; ++u) {
+        if constexpr (kBf16) {
 #if defined(ROADFUSE_BF16)
-        accumulate(slab16, dyT2, QP);
+          accumulate(u, slab16, dyT2, QP);
 #endif
-      } else {
-        accumulate(slab.data(), dyT.data(), Q);
+        } else {
+          accumulate(u, slab.data(), dyT.data(), Q);
+        }
       }
-#pragma omp barrier
     }
   }
   // dw[o][k] += dwT[k][o], in 16x16 blocks.
