@@ -1,7 +1,10 @@
 // The roadfuse command line: subcommands register themselves (train/cli.h).
 #include <CLI/CLI.hpp>
 
+#include <unistd.h>
+
 #include <algorithm>
+#include <cstdlib>
 #include <exception>
 #include <iostream>
 #include <vector>
@@ -52,12 +55,31 @@ void check_runs_under_mpi(const CLI::App& app) {
   }
 }
 
+// OpenMP threads that spin while they wait take a core from whatever else runs on it: beside
+// another fold, an MPI rank or any busy process, a 2-thread training step went slower than one
+// thread (bench/shared_machine.sh). So roadfuse waits passively unless $OMP_WAIT_POLICY says
+// otherwise. libgomp reads the variable once, when it is loaded, so the process sets it and
+// starts itself again; if that fails it runs on with libgomp's default.
+void prefer_passive_waiting(char** argv) {
+  if (std::getenv("OMP_WAIT_POLICY") != nullptr) return;
+  if (setenv("OMP_WAIT_POLICY", "PASSIVE", 1) != 0) return;
+  execv("/proc/self/exe", argv);
+  unsetenv("OMP_WAIT_POLICY");  // not restarted: say so in --version
+}
+
+std::string version_text() {
+  const char* policy = std::getenv("OMP_WAIT_POLICY");
+  return std::string("roadfuse 0.1.0\nOpenMP wait policy: ") +
+         (policy ? policy : "libgomp's default (spin, then sleep)");
+}
+
 }  // namespace
 
 }  // namespace roadfuse::cli
 
 int main(int argc, char** argv) {
   using namespace roadfuse;
+  cli::prefer_passive_waiting(argv);
   nn::keep_freed_memory();  // the data path's frame buffers are reused, not page-faulted anew
   // MPI starts only when a launcher started us (train/distributed.h); a plain run is unchanged.
   train::MpiSession mpi(argc, argv);
@@ -65,7 +87,7 @@ int main(int argc, char** argv) {
       "roadfuse: camera + LiDAR fusion U-Nets for KITTI road segmentation, trained on the CPU.\n"
       "Example: roadfuse synth --out datasets/synth && roadfuse cv configs/demo/early_rgb_adi.json"};
   app.require_subcommand(1);
-  app.set_version_flag("--version", std::string("roadfuse 0.1.0"));
+  app.set_version_flag("--version", cli::version_text());
   app.add_option("--threads", cli::threads_option(),
                  "Worker threads, 1..1024 (default: $ROADFUSE_THREADS, else all cores)")
       ->check(CLI::Range(0, nn::kMaxThreads));
