@@ -46,10 +46,11 @@ constexpr int kNR = 16 * kNV;     // output pixels per micro-tile
 // output channels for its steps once per micro-tile of pixels, so a pass takes as many steps as
 // keep that weight block within kWeightBlockBytes, which stays in a core's L2 (1-2 MiB on AVX-512
 // CPUs) beside the slab and the output tile; the accumulators are stored and loaded between
-// passes, which gives the same sums. Measured on a 2-core Zen 4 (bench_nn --layers, fp32): the
-// U-Net's deep layers, whose weights are 2-38 MiB, run 1.2-2x faster with blocks of 384 KiB than
-// with one pass over all input channels when the host is quiet, and 2-3x when other VMs share its
-// L3; the shallow layers (weights within the block) are unchanged.
+// passes, which gives the same sums. Measured on a 2-core Zen 4 (fp32, bench/README.md): the
+// U-Net's deepest layers, whose weights are 4.5-38 MiB, run up to 1.5x faster with blocks of
+// 384 KiB than with one pass over all input channels when the host is quiet, and 2-3x when other
+// VMs share its L3; 256 -> 256 channels at 32x104 (2.3 MiB, a 1.7 MiB output tile reloaded at each
+// pass) loses up to 20 % when quiet; layers whose weights fit one block are unchanged.
 constexpr int64_t kWeightBlockBytes = int64_t{384} << 10;
 constexpr int kMinBlockK = 64;    // fewer steps per pass would spend more on the accumulators
 constexpr int kMaxBlockK = 8192;  // for few output channels

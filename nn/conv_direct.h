@@ -8,8 +8,10 @@
 // reads input q + kh*d*Wp + kw*d for every (kh, kw), so one 16-lane load serves 16 consecutive
 // pixels even across output rows; the d*(K-1) pad columns of each row are computed and never
 // stored (masked stores put each lane at its dense output address). Bias and ReLU are applied
-// in the micro-kernel's last pass. Each output's sum runs over the input channels in one fixed
-// order, so the result does not depend on the thread count.
+// in the micro-kernel's last pass. The reduction runs in passes whose packed weights fit in L2;
+// each output's sum runs over the input channels in one fixed order across them, and threads take
+// whole tasks as they come free, so the result depends neither on the thread count nor on which
+// thread ran what.
 #include "nn/conv_kernels.h"
 
 namespace roadfuse::nn {
@@ -24,8 +26,8 @@ void conv2d_forward_direct(const float* x, const float* w, const float* b, float
 void conv2d_relu_forward_direct(const float* x, const float* w, const float* b, float* y,
                                 const ConvGeometry& g);
 // db through add_bias_grad (nn/conv_fast.h). dw through the direct weight-gradient kernel of
-// nn/conv_direct.cpp (lanes over output channels; threads split each task's reduction rows, so
-// it does not depend on the thread count either), except below 64 reduction rows (C*K*K < 64: a
+// nn/conv_direct.cpp (lanes over output channels; threads take each task's reduction rows as
+// they come free, each row's sum in task order, so it does not depend on the thread count either), except below 64 reduction rows (C*K*K < 64: a
 // first conv's 1-4 input channels), where the tiled GEMM (conv2d_backward_tiled) measured faster.
 // dx through the direct kernel as a stride-1 conv of dy with the flipped weight, read in place,
 // except when padding > dilation*(K-1) (then dx is no such conv): conv2d_backward_tiled.
