@@ -18,7 +18,9 @@
 // Frames: the real um_000000 of tests/data/kitti and 8 synthetic frames written to a temp
 // folder, cycled for --frames frames (after 3 warm-up frames).
 //   bench_infer [--threads 1,2] [--models early16,...] [--frames N] [--kitti DIR]
-//               [--lidar-resolution image,network]
+//               [--lidar-resolution image,network] [--precision fp32,bf16]
+// --precision: the convs' arithmetic (train.precision, nn/precision.h), default fp32; bf16 needs a
+// CPU and build with AVX-512 BF16.
 // One line per (model, threads, mode); the last line {"bench":"infer_summary",...} holds the
 // bar of bench/README.md: early16 at 2 threads, the faster of the two overlapped modes, frames/s.
 #include <opencv2/imgproc.hpp>
@@ -122,8 +124,9 @@ double quantile(std::vector<double> v, double q) {
   return v[static_cast<std::size_t>(q * static_cast<double>(v.size() - 1) + 0.5)];
 }
 
-fusion::ModelOptions model_options(const std::string& name) {
+fusion::ModelOptions model_options(const std::string& name, nn::Precision precision) {
   fusion::ModelOptions o;
+  o.precision = precision;
   o.inputs = {"rgb", "adi"};
   std::size_t digits = name.find_first_of("0123456789");
   if (digits == std::string::npos) throw std::runtime_error("bench_infer: model name " + name + " (e.g. early16)");
@@ -149,6 +152,7 @@ int main(int argc, char** argv) {
   std::vector<int> thread_counts = {1, 2};
   std::vector<std::string> models = {"early16", "early32", "early64", "late16", "late32", "cross16", "cross32"};
   std::vector<std::string> resolutions = {"image", "network"};
+  std::vector<nn::Precision> precisions = {nn::Precision::fp32};
   int frames = 40;
   std::string kitti = "tests/data/kitti";  // run from the source folder, as bench_lidar_images
   for (int i = 1; i < argc; ++i) {
@@ -168,9 +172,12 @@ int main(int argc, char** argv) {
       kitti = value();
     } else if (arg == "--lidar-resolution") {
       resolutions = split_list(value());
+    } else if (arg == "--precision") {
+      precisions.clear();
+      for (const auto& p : split_list(value())) precisions.push_back(nn::precision_from_name(p));
     } else {
       std::fprintf(stderr, "usage: bench_infer [--threads 1,2] [--models early16,...] [--frames N] [--kitti DIR] "
-                           "[--lidar-resolution image,network]\n");
+                           "[--lidar-resolution image,network] [--precision fp32,bf16]\n");
       return 2;
     }
   }
@@ -183,13 +190,15 @@ int main(int argc, char** argv) {
   std::vector<Source> sources;
   for (const std::string& id : data::list_frames(kitti, "training")) sources.push_back({kitti, id});
   for (const std::string& id : data::list_frames(synth_dir.string(), "training")) sources.push_back({synth_dir.string(), id});
-  std::map<std::string, double> bar_fps;  // per data.lidar.resolution
+  std::map<std::pair<std::string, std::string>, double> bar_fps;  // per resolution and precision
   std::vector<std::pair<int, std::string>> runs;
   for (int threads : thread_counts)
     for (const std::string& resolution : resolutions) runs.emplace_back(threads, resolution);
+  for (const nn::Precision precision : precisions)
   for (const std::string& name : models) {
-    fusion::FusionModel model(model_options(name));
+    fusion::FusionModel model(model_options(name, precision));
     model.eval();
+    const char* prec = nn::precision_name(precision);
     for (const auto& [threads, resolution] : runs) {  // the resolutions side by side
       const data::DataOptions d = data_options(resolution);
       const data::FrameSource normaliser = data::kitti_frame_source(d, kitti, "training");
@@ -213,10 +222,10 @@ int main(int argc, char** argv) {
         threshold.push_back(r.threshold_ms);
       }
       const double seq_fps = frames / (ms_since(seq_start) / 1e3);
-      std::printf("{\"bench\":\"infer\",\"model\":\"%s\",\"lidar_resolution\":\"%s\",\"threads\":%d,"
+      std::printf("{\"bench\":\"infer\",\"model\":\"%s\",\"lidar_resolution\":\"%s\",\"precision\":\"%s\",\"threads\":%d,"
                   "\"mode\":\"sequential\",\"frames\":%d,\"fps\":%.2f,\"ms_median\":%.2f,\"ms_p95\":%.2f,\"read_ms\":%.2f,\"lidar_ms\":%.2f,"
                   "\"input_ms\":%.2f,\"network_ms\":%.2f,\"threshold_ms\":%.2f,\"network_ms_p95\":%.2f}\n",
-                  name.c_str(), res, threads, frames, seq_fps, quantile(total, 0.5), quantile(total, 0.95),
+                  name.c_str(), res, prec, threads, frames, seq_fps, quantile(total, 0.5), quantile(total, 0.95),
                   quantile(read, 0.5), quantile(lidar, 0.5), quantile(input, 0.5), quantile(network, 0.5),
                   quantile(threshold, 0.5), quantile(network, 0.95));
       std::fflush(stdout);
@@ -252,9 +261,9 @@ int main(int argc, char** argv) {
       }
       loader.join();
       const double pipe_fps = frames / (ms_since(pipe_start) / 1e3);
-      std::printf("{\"bench\":\"infer\",\"model\":\"%s\",\"lidar_resolution\":\"%s\",\"threads\":%d,"
+      std::printf("{\"bench\":\"infer\",\"model\":\"%s\",\"lidar_resolution\":\"%s\",\"precision\":\"%s\",\"threads\":%d,"
                   "\"mode\":\"pipelined\",\"frames\":%d,\"fps\":%.2f,\"latency_ms_median\":%.2f,\"latency_ms_p95\":%.2f,\"speedup_vs_sequential\":%.2f}\n",
-                  name.c_str(), res, threads, frames, pipe_fps, quantile(latency, 0.5), quantile(latency, 0.95),
+                  name.c_str(), res, prec, threads, frames, pipe_fps, quantile(latency, 0.5), quantile(latency, 0.95),
                   pipe_fps / seq_fps);
       std::fflush(stdout);
       // Frames in parallel: `threads` workers, each a whole frame at a time on one core (its own
@@ -264,7 +273,7 @@ int main(int argc, char** argv) {
         nn::set_num_threads(1);
         std::vector<std::unique_ptr<fusion::FusionModel>> copies;
         for (int w = 0; w < threads; ++w) {
-          copies.push_back(std::make_unique<fusion::FusionModel>(model_options(name)));
+          copies.push_back(std::make_unique<fusion::FusionModel>(model_options(name, precision)));
           copies.back()->eval();
         }
         std::atomic<int> next{0};
@@ -282,19 +291,19 @@ int main(int argc, char** argv) {
           });
         for (auto& t : workers) t.join();
         frames_fps = frames / (ms_since(par_start) / 1e3);
-        std::printf("{\"bench\":\"infer\",\"model\":\"%s\",\"lidar_resolution\":\"%s\",\"threads\":%d,"
+        std::printf("{\"bench\":\"infer\",\"model\":\"%s\",\"lidar_resolution\":\"%s\",\"precision\":\"%s\",\"threads\":%d,"
                     "\"mode\":\"frames_in_parallel\",\"frames\":%d,\"fps\":%.2f,\"latency_ms_median\":%.2f,\"latency_ms_p95\":%.2f,\"speedup_vs_sequential\":%.2f}\n",
-                    name.c_str(), res, threads, frames, frames_fps, quantile(frame_ms, 0.5), quantile(frame_ms, 0.95),
+                    name.c_str(), res, prec, threads, frames, frames_fps, quantile(frame_ms, 0.5), quantile(frame_ms, 0.95),
                     frames_fps / seq_fps);
         std::fflush(stdout);
       }
-      if (name == "early16" && threads == 2) bar_fps[resolution] = std::max(pipe_fps, frames_fps);
+      if (name == "early16" && threads == 2) bar_fps[{resolution, prec}] = std::max(pipe_fps, frames_fps);
     }
   }
-  for (const auto& [resolution, fps] : bar_fps)
+  for (const auto& [key, fps] : bar_fps)
     std::printf("{\"bench\":\"infer_summary\",\"bar\":\"early16 RGB+ADI 128x416 end to end, 2 threads, the faster of pipelined and frames in parallel\","
-                "\"lidar_resolution\":\"%s\",\"fps\":%.2f,\"goal_fps\":30,\"met\":%s}\n",
-                resolution.c_str(), fps, fps >= 30 ? "true" : "false");
+                "\"lidar_resolution\":\"%s\",\"precision\":\"%s\",\"fps\":%.2f,\"goal_fps\":30,\"met\":%s}\n",
+                key.first.c_str(), key.second.c_str(), fps, fps >= 30 ? "true" : "false");
   std::error_code ignore;
   fs::remove_all(synth_dir, ignore);
   return 0;
