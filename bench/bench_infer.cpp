@@ -194,8 +194,10 @@ int main(int argc, char** argv) {
   std::vector<std::pair<int, std::string>> runs;
   for (int threads : thread_counts)
     for (const std::string& resolution : resolutions) runs.emplace_back(threads, resolution);
+  std::vector<std::pair<nn::Precision, std::string>> benched;  // every model in each precision
   for (const nn::Precision precision : precisions)
-  for (const std::string& name : models) {
+    for (const std::string& name : models) benched.emplace_back(precision, name);
+  for (const auto& [precision, name] : benched) {
     fusion::FusionModel model(model_options(name, precision));
     model.eval();
     const char* prec = nn::precision_name(precision);

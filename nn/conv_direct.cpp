@@ -12,14 +12,12 @@
 #include <vector>
 
 #include "nn/conv_fast.h"
+#include "nn/precision.h"
 #include "nn/tensor.h"
 #include "nn/threads.h"
 
 #if defined(__AVX512F__)
 #include <immintrin.h>
-#endif
-#if defined(__AVX512F__) && defined(__AVX512BF16__) && defined(__AVX512BW__) && defined(__AVX512VL__)
-#define ROADFUSE_BF16 1
 #endif
 
 namespace roadfuse::nn {

@@ -27,8 +27,9 @@ void conv2d_relu_forward_direct(const float* x, const float* w, const float* b, 
                                 const ConvGeometry& g);
 // db through add_bias_grad (nn/conv_fast.h). dw through the direct weight-gradient kernel of
 // nn/conv_direct.cpp (lanes over output channels; threads take each task's reduction rows as
-// they come free, each row's sum in task order, so it does not depend on the thread count either), except below 64 reduction rows (C*K*K < 64: a
-// first conv's 1-4 input channels), where the tiled GEMM (conv2d_backward_tiled) measured faster.
+// they come free, each row's sum in task order, so it does not depend on the thread count
+// either), except below 64 reduction rows (C*K*K < 64: a first conv's 1-4 input channels), where
+// the tiled GEMM (conv2d_backward_tiled) measured faster.
 // dx through the direct kernel as a stride-1 conv of dy with the flipped weight, read in place,
 // except when padding > dilation*(K-1) (then dx is no such conv): conv2d_backward_tiled.
 void conv2d_backward_direct(const float* x, const float* w, const float* dy, float* dx, float* dw,

@@ -24,7 +24,7 @@ std::string bf16_unsupported_reason() {
   if (off && *off && std::string(off) != "0")
     return "the bf16 kernels are switched off by $ROADFUSE_DISABLE_BF16: use train.precision "
            "\"fp32\", or unset it";
-#if defined(__AVX512BF16__) && defined(__AVX512BW__) && defined(__AVX512VL__)
+#if defined(ROADFUSE_BF16)
 #if defined(__GNUC__) && (defined(__x86_64__) || defined(__i386__))
   if (!__builtin_cpu_supports("avx512bf16"))
     return "this CPU has no AVX-512 BF16 (vdpbf16ps), which the bf16 kernels need: use "

@@ -16,6 +16,13 @@
 // backward uses the precision their forward ran with.
 #include <string>
 
+// Defined when this build compiles the bf16 kernels (nn/conv_direct.cpp): it targets AVX-512 F,
+// BF16, BW and VL, as -march=native on a Zen 4/5 or Sapphire Rapids does. The one definition of
+// that condition, for the kernels and for bf16_supported().
+#if defined(__AVX512F__) && defined(__AVX512BF16__) && defined(__AVX512BW__) && defined(__AVX512VL__)
+#define ROADFUSE_BF16 1
+#endif
+
 namespace roadfuse::nn {
 
 enum class Precision { fp32, bf16 };
