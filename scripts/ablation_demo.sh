@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # The ablation demo on the embedded default dataset (what scripts/run.sh synthesises): fold 0 of
 # the demo configs single RGB, single ADI, single ALT, early RGB+ADI and cross RGB+ADI, then
-# their test MaxF as one table. 7 minutes on an idle 2-core AVX2 machine, dataset synthesised
-# already (docs/SYNTH.md).
+# their test MaxF as one table. 6.3 minutes at the demo's 30 epochs on an idle 2-core Zen 4, dataset
+# synthesised already; about twice that on a 2-core AVX2 machine (docs/SYNTH.md).
 #   ROADFUSE_SYNTH_FRAMES (200), ROADFUSE_SYNTH_ARGS (extra `roadfuse synth` arguments, e.g.
 #   "--without parking_bays"; the dataset then goes to datasets/synth_ablation unless
 #   ROADFUSE_DATASET says where), ROADFUSE_RUN_DIR (runs/ablation_demo), ROADFUSE_BUILD_DIR.

@@ -4,7 +4,8 @@
 # attention RGB+ADI, and early RGB+ADI trained with modality dropout 0.25, then `roadfuse
 # robustness` with every corruption at severities 1-5 on their test split, and the table. 25 min 49 s
 # on an idle 2-core AVX2 machine before the scoring was parallelised, 8 min 26 s on a Zen 5
-# (AVX-512) after it (docs/ROBUSTNESS.md).
+# (AVX-512) after it, both when the demo trained 15 epochs; now 30, so the training takes twice as
+# long (docs/ROBUSTNESS.md).
 #   ROADFUSE_SYNTH_FRAMES (200), ROADFUSE_DATASET (datasets/synth), ROADFUSE_RUN_DIR
 #   (runs/robustness_demo), ROADFUSE_BUILD_DIR, ROADFUSE_CORRUPTIONS (all), ROADFUSE_SEVERITIES (1-5).
 set -euo pipefail
