@@ -16,7 +16,8 @@ const roadfuse::cli::Registrar reg{"cv", 41, [](CLI::App& app) {
       "epoch by fold K's frames and scores the held-out test frames. Writes <out>/fold_<K>/ and\n"
       "<out>/report.{md,csv,json} (per fold, then mean, std and CV = std/mean x 100).\n"
       "Re-running skips finished folds and resumes an interrupted one; a folder trained with\n"
-      "another data config (other than data.root, data.cache_dir) is refused.\n"
+      "another data or train config (other than data.root, data.cache_dir, train.threads,\n"
+      "train.log_every) or another architecture is refused, naming the key.\n"
       "Example: roadfuse cv configs/demo/early_rgb_adi.json --out runs/demo_cv");
   roadfuse::cli::add_run_options(cmd, *a, "Config file (JSON, see docs/CONFIG.md)", "data.folds=3",
                                  "Output folder (default runs/<topology>_<inputs>_cv)");

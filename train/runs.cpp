@@ -57,19 +57,51 @@ void first_data_difference(const nlohmann::json& there, const nlohmann::json& no
     if (!now.contains(it.key())) out = path + "." + it.key() + ": " + it.value().dump() + " there, absent now";
 }
 
-// A run folder's models carry on only with the data they were trained on. A folder made with
-// another data config (say, before the demo configs' data.lidar.adi_scale became "log") would
-// otherwise be resumed, or re-scored when finished, on inputs its weights never saw: a wrong
-// number and nothing to say so. Both configs are resolved first, so a key that the stored one
-// predates counts at its default.
-void check_same_data(const std::string& checkpoint, const nlohmann::json& config, const std::string& out_dir) {
-  const nlohmann::json stored = validate_config(checkpoint_config(checkpoint), checkpoint + " (stored config)");
+// The first key where two train sections differ, as first_data_difference has it, leaving out
+// threads and log_every: how a run runs, not what it trains.
+void first_train_difference(const nlohmann::json& there, const nlohmann::json& now, const std::string& path,
+                             std::string& out) {
+  if (!out.empty()) return;
+  if (!there.is_object() || !now.is_object()) {
+    if (there != now) out = path + ": " + there.dump() + " there, " + now.dump() + " now";
+    return;
+  }
+  for (auto it = now.begin(); it != now.end() && out.empty(); ++it) {
+    if (path == "train" && (it.key() == "threads" || it.key() == "log_every")) continue;
+    const std::string key = path + "." + it.key();
+    if (!there.contains(it.key()))
+      out = key + ": absent there, " + it.value().dump() + " now";
+    else
+      first_train_difference(there.at(it.key()), it.value(), key, out);
+  }
+  for (auto it = there.begin(); it != there.end() && out.empty(); ++it)
+    if (!now.contains(it.key())) out = path + "." + it.key() + ": " + it.value().dump() + " there, absent now";
+}
+
+// A run folder's models carry on only with the data and the training they were made with.
+// - Another data config (say, from before the demo configs' data.lidar.adi_scale became "log"):
+//   its models would be resumed, or re-scored when finished, on inputs their weights never saw.
+// - Another train config (say, from before the demo configs' train.epochs became 30): a finished
+//   15-epoch fold would be "resumed" to 30 epochs on a cosine schedule it never had, or a 30-epoch
+//   one re-scored and filed as a 15-epoch run.
+// (Another model section is another architecture, which the checkpoint loader refuses.)
+// Either is a wrong number with nothing to say so. `stored` is the folder's config (a
+// checkpoint's or a finished run's metrics.json); both are resolved first, so a key that the
+// stored one predates counts at its default. The eval section may differ: it only scores.
+void check_same_run(const nlohmann::json& stored_raw, const std::string& stored_name,
+                    const nlohmann::json& config, const std::string& out_dir) {
+  const nlohmann::json stored = validate_config(stored_raw, stored_name);
   std::string difference;
   first_data_difference(stored.at("data"), config.at("data"), "data", difference);
   if (!difference.empty())
     throw std::runtime_error(out_dir + ": holds a run trained with another data config (" + difference +
                              "); continuing it would score its models on inputs they were not "
                              "trained on: choose another --out, or remove the folder to start again");
+  first_train_difference(stored.at("train"), config.at("train"), "train", difference);
+  if (!difference.empty())
+    throw std::runtime_error(out_dir + ": holds a run trained with another train config (" + difference +
+                             "); continuing it would not give the run this config asks for: choose "
+                             "another --out, or remove the folder to start again");
 }
 
 // The cache as the trainer's sample set. Training reads (epoch >= 0) get the online
@@ -160,11 +192,14 @@ RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fol
     }
     if (!resume)
       throw std::runtime_error(out_dir + ": holds a finished run of a different config; choose another --out");
+    check_same_run(done.value("config", nlohmann::json::object()), metrics_path + " (stored config)",
+                   config.json, out_dir);
   }
-  const bool has_last = fs::exists(out_dir + "/last.safetensors");
+  const std::string last_path = out_dir + "/last.safetensors";
+  const bool has_last = fs::exists(last_path);
   if (has_last && !resume)
     throw std::runtime_error(out_dir + ": holds an unfinished run; continue it with --resume or choose another --out");
-  if (has_last) check_same_data(out_dir + "/last.safetensors", config.json, out_dir);
+  if (has_last) check_same_run(checkpoint_config(last_path), last_path + " (stored config)", config.json, out_dir);
 
   const bool cv = fold >= 0;
   if (cv && fold >= static_cast<int>(dataset.fold_train.size()))

@@ -60,10 +60,27 @@ grep -q 'cv/fold_0: holds a run trained with another data config (data.lidar.adi
   { cat cv3.log; fail "the refusal does not name the folder and the key"; }
 [ "$reports" = "$(sha256sum cv/report.md cv/fold_0/metrics.json cv/fold_1/metrics.json cv/fold_0/best.safetensors)" ] ||
   fail "the refused cv changed the folder"
+# Another training recipe is refused too: a finished 2-epoch fold would otherwise be "resumed" to
+# 3 epochs on a schedule it never had (or, asked for 1, re-scored and filed as a 1-epoch run).
+for change in train.epochs=3 train.epochs=1 train.lr=0.01; do
+  set +e
+  "$bin" cv "$src/configs/demo/early_rgb_adi.json" "${common[@]}" --set "$change" --out cv > cv5.log 2>&1
+  status=$?
+  set -e
+  [ $status -ne 0 ] || { cat cv5.log; fail "cv over a folder trained with another $change was accepted"; }
+  grep -q "cv/fold_0: holds a run trained with another train config (${change%%=*}: " cv5.log ||
+    { cat cv5.log; fail "the refusal of $change does not name the folder and the key"; }
+  [ "$reports" = "$(sha256sum cv/report.md cv/fold_0/metrics.json cv/fold_1/metrics.json cv/fold_0/best.safetensors)" ] ||
+    fail "the refused cv ($change) changed the folder"
+done
+# How a run runs (threads, log lines) and how it is scored (eval) may change.
+"$bin" --threads 1 cv "$src/configs/demo/early_rgb_adi.json" "${common[@]}" --set train.threads=1 \
+  --set train.log_every=5 --set eval.pictures=0 --out cv > cv6.log 2>&1 ||
+  { cat cv6.log; fail "cv with other threads, log_every and pictures was refused"; }
 cp -r ds ds_moved
 "$bin" cv "$src/configs/demo/early_rgb_adi.json" "${common[@]}" --set data.root="$work/ds_moved" \
   --out cv > cv4.log 2>&1 || { cat cv4.log; fail "cv with the dataset moved was refused"; }
-echo "ok: a cv folder of another data config is refused, a moved dataset is not"
+echo "ok: a cv folder of another data or training config is refused; a moved dataset, other threads or pictures are not"
 
 "$bin" eval cv/fold_0/best.safetensors --out ev > ev.log 2>&1 || { cat ev.log; fail "eval failed"; }
 [ -s ev/metrics.json ] || fail "eval wrote no metrics.json"
