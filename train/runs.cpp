@@ -5,6 +5,8 @@
 #include <filesystem>
 #include <iostream>
 #include <map>
+#include <string>
+#include <vector>
 
 #include "data/cache.h"
 #include "data/corruptions.h"
@@ -36,46 +38,29 @@ void write_json(const std::string& path, const nlohmann::json& j) {
   nn::write_file_atomic(path, j.dump(2) + "\n");
 }
 
-// The first key where two data sections differ, as "data.a.b: X there, Y now", or "". Arrays are
-// compared whole; data.root and data.cache_dir are left out (a dataset or cache may move).
-void first_data_difference(const nlohmann::json& there, const nlohmann::json& now, const std::string& path,
-                           std::string& out) {
+// The first key where two config sections differ, as "data.a.b: X there, Y now", or "". Arrays are
+// compared whole; the keys in `ignored` (full paths such as "data.root") are left out.
+void first_difference(const nlohmann::json& there, const nlohmann::json& now, const std::string& path,
+                      const std::vector<std::string>& ignored, std::string& out) {
   if (!out.empty()) return;
   if (!there.is_object() || !now.is_object()) {
     if (there != now) out = path + ": " + there.dump() + " there, " + now.dump() + " now";
     return;
   }
+  const auto skip = [&](const std::string& key) {
+    return std::find(ignored.begin(), ignored.end(), key) != ignored.end();
+  };
   for (auto it = now.begin(); it != now.end() && out.empty(); ++it) {
-    if (path == "data" && (it.key() == "root" || it.key() == "cache_dir")) continue;
     const std::string key = path + "." + it.key();
+    if (skip(key)) continue;
     if (!there.contains(it.key()))
       out = key + ": absent there, " + it.value().dump() + " now";
     else
-      first_data_difference(there.at(it.key()), it.value(), key, out);
+      first_difference(there.at(it.key()), it.value(), key, ignored, out);
   }
   for (auto it = there.begin(); it != there.end() && out.empty(); ++it)
-    if (!now.contains(it.key())) out = path + "." + it.key() + ": " + it.value().dump() + " there, absent now";
-}
-
-// The first key where two train sections differ, as first_data_difference has it, leaving out
-// threads and log_every: how a run runs, not what it trains.
-void first_train_difference(const nlohmann::json& there, const nlohmann::json& now, const std::string& path,
-                             std::string& out) {
-  if (!out.empty()) return;
-  if (!there.is_object() || !now.is_object()) {
-    if (there != now) out = path + ": " + there.dump() + " there, " + now.dump() + " now";
-    return;
-  }
-  for (auto it = now.begin(); it != now.end() && out.empty(); ++it) {
-    if (path == "train" && (it.key() == "threads" || it.key() == "log_every")) continue;
-    const std::string key = path + "." + it.key();
-    if (!there.contains(it.key()))
-      out = key + ": absent there, " + it.value().dump() + " now";
-    else
-      first_train_difference(there.at(it.key()), it.value(), key, out);
-  }
-  for (auto it = there.begin(); it != there.end() && out.empty(); ++it)
-    if (!now.contains(it.key())) out = path + "." + it.key() + ": " + it.value().dump() + " there, absent now";
+    if (!now.contains(it.key()) && !skip(path + "." + it.key()))
+      out = path + "." + it.key() + ": " + it.value().dump() + " there, absent now";
 }
 
 // A run folder's models carry on only with the data and the training they were made with.
@@ -84,20 +69,22 @@ void first_train_difference(const nlohmann::json& there, const nlohmann::json& n
 // - Another train config (say, from before the demo configs' train.epochs became 30): a finished
 //   15-epoch fold would be "resumed" to 30 epochs on a cosine schedule it never had, or a 30-epoch
 //   one re-scored and filed as a 15-epoch run.
-// (Another model section is another architecture, which the checkpoint loader refuses.)
 // Either is a wrong number with nothing to say so. `stored` is the folder's config (a
 // checkpoint's or a finished run's metrics.json); both are resolved first, so a key that the
 // stored one predates counts at its default. The eval section may differ: it only scores.
+// Another model section is another architecture, which the checkpoint loader refuses.
 void check_same_run(const nlohmann::json& stored_raw, const std::string& stored_name,
                     const nlohmann::json& config, const std::string& out_dir) {
   const nlohmann::json stored = validate_config(stored_raw, stored_name);
+  // A dataset or cache may move; threads and log lines are how a run runs, not what it trains.
   std::string difference;
-  first_data_difference(stored.at("data"), config.at("data"), "data", difference);
+  first_difference(stored.at("data"), config.at("data"), "data", {"data.root", "data.cache_dir"}, difference);
   if (!difference.empty())
     throw std::runtime_error(out_dir + ": holds a run trained with another data config (" + difference +
                              "); continuing it would score its models on inputs they were not "
                              "trained on: choose another --out, or remove the folder to start again");
-  first_train_difference(stored.at("train"), config.at("train"), "train", difference);
+  first_difference(stored.at("train"), config.at("train"), "train", {"train.threads", "train.log_every"},
+                   difference);
   if (!difference.empty())
     throw std::runtime_error(out_dir + ": holds a run trained with another train config (" + difference +
                              "); continuing it would not give the run this config asks for: choose "

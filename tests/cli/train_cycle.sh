@@ -48,31 +48,24 @@ echo "ok: a second cv skips finished folds"
 
 # The same folder with another data config (the demo's ADI is "log"; this asks for "linear") is
 # refused, naming the key, before anything is trained, scored or written: its models would be
-# scored on inputs they were not trained on. Changing only data.root still continues.
+# scored on inputs they were not trained on. Another training recipe is refused too: a finished
+# 2-epoch fold would otherwise be "resumed" to 3 epochs on a schedule it never had (or, asked for
+# 1, re-scored and filed as a 1-epoch run). Changing only data.root still continues.
 reports=$(sha256sum cv/report.md cv/fold_0/metrics.json cv/fold_1/metrics.json cv/fold_0/best.safetensors)
-set +e
-"$bin" cv "$src/configs/demo/early_rgb_adi.json" "${common[@]}" --set data.lidar.adi_scale=linear \
-  --out cv > cv3.log 2>&1
-status=$?
-set -e
-[ $status -ne 0 ] || { cat cv3.log; fail "cv over a folder of another data config was accepted"; }
-grep -q 'cv/fold_0: holds a run trained with another data config (data.lidar.adi_scale: "log" there, "linear" now)' cv3.log ||
-  { cat cv3.log; fail "the refusal does not name the folder and the key"; }
-[ "$reports" = "$(sha256sum cv/report.md cv/fold_0/metrics.json cv/fold_1/metrics.json cv/fold_0/best.safetensors)" ] ||
-  fail "the refused cv changed the folder"
-# Another training recipe is refused too: a finished 2-epoch fold would otherwise be "resumed" to
-# 3 epochs on a schedule it never had (or, asked for 1, re-scored and filed as a 1-epoch run).
-for change in train.epochs=3 train.epochs=1 train.lr=0.01; do
+for change in data.lidar.adi_scale=linear train.epochs=3 train.epochs=1 train.lr=0.01; do
+  log="refused_${change%%=*}_${change#*=}.log"
   set +e
-  "$bin" cv "$src/configs/demo/early_rgb_adi.json" "${common[@]}" --set "$change" --out cv > cv5.log 2>&1
+  "$bin" cv "$src/configs/demo/early_rgb_adi.json" "${common[@]}" --set "$change" --out cv > "$log" 2>&1
   status=$?
   set -e
-  [ $status -ne 0 ] || { cat cv5.log; fail "cv over a folder trained with another $change was accepted"; }
-  grep -q "cv/fold_0: holds a run trained with another train config (${change%%=*}: " cv5.log ||
-    { cat cv5.log; fail "the refusal of $change does not name the folder and the key"; }
+  [ $status -ne 0 ] || { cat "$log"; fail "cv over a folder trained with another $change was accepted"; }
+  grep -q "cv/fold_0: holds a run trained with another ${change%%.*} config (${change%%=*}: " "$log" ||
+    { cat "$log"; fail "the refusal of $change does not name the folder and the key"; }
   [ "$reports" = "$(sha256sum cv/report.md cv/fold_0/metrics.json cv/fold_1/metrics.json cv/fold_0/best.safetensors)" ] ||
     fail "the refused cv ($change) changed the folder"
 done
+grep -q '(data.lidar.adi_scale: "log" there, "linear" now)' refused_data.lidar.adi_scale_linear.log ||
+  { cat refused_data.lidar.adi_scale_linear.log; fail "the refusal does not say both values"; }
 # How a run runs (threads, log lines) and how it is scored (eval) may change.
 "$bin" --threads 1 cv "$src/configs/demo/early_rgb_adi.json" "${common[@]}" --set train.threads=1 \
   --set train.log_every=5 --set eval.pictures=0 --out cv > cv6.log 2>&1 ||
