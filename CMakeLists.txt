@@ -78,10 +78,10 @@ if(ROADFUSE_NATIVE)
 endif()
 
 # One static library per concern. Sources are globbed, so a new file in a folder needs no edit here.
+# A library's folder may have subfolders (train/core, train/runs, train/apply); train/cli is the binary.
 function(roadfuse_library name dir)
-  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/${dir}/*.cpp)
-  list(FILTER sources EXCLUDE REGEX ".*/cli_[^/]*\\.cpp$")
-  list(FILTER sources EXCLUDE REGEX ".*/main\\.cpp$")
+  file(GLOB_RECURSE sources CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/${dir}/*.cpp)
+  list(FILTER sources EXCLUDE REGEX ".*/train/cli/.*")
   if(NOT sources)
     add_library(${name} INTERFACE)
     target_include_directories(${name} INTERFACE ${CMAKE_SOURCE_DIR})
@@ -101,7 +101,7 @@ roadfuse_library(roadfuse_fusion fusion roadfuse_data)
 roadfuse_library(roadfuse_eval eval roadfuse_data)
 roadfuse_library(roadfuse_train train roadfuse_fusion roadfuse_data roadfuse_eval)
 if(ROADFUSE_MPI)
-  # Only train/distributed.cpp includes <mpi.h>; everything else sees train/distributed.h.
+  # Only train/runs/distributed.cpp includes <mpi.h>; everything else sees train/runs/distributed.h.
   target_link_libraries(roadfuse_train PUBLIC MPI::MPI_CXX)
   target_compile_definitions(roadfuse_train PRIVATE ROADFUSE_WITH_MPI)
 endif()
@@ -112,9 +112,10 @@ if(ROADFUSE_ONNX)
   target_compile_definitions(roadfuse_fusion PRIVATE ROADFUSE_WITH_ONNX)
 endif()
 
-# The CLI: every train/cli_*.cpp registers one subcommand (see train/cli.h).
-file(GLOB cli_sources CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/train/cli_*.cpp)
-add_executable(roadfuse train/main.cpp ${cli_sources})
+# The CLI: train/cli/main.cpp and one train/cli/<name>.cpp per subcommand, each registering
+# itself (see train/cli/cli.h).
+file(GLOB cli_sources CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/train/cli/*.cpp)
+add_executable(roadfuse ${cli_sources})
 target_compile_options(roadfuse PRIVATE ${ROADFUSE_WARNINGS})
 target_link_libraries(roadfuse PRIVATE roadfuse_train CLI11::CLI11)
 

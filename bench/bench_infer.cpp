@@ -41,7 +41,7 @@
 #include <thread>
 #include <vector>
 
-#include "data/cache.h"
+#include "data/network_input.h"
 #include "data/kitti.h"
 #include "data/lidar_images.h"
 #include "data/synth.h"

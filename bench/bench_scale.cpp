@@ -23,8 +23,8 @@
 #include "nn/rng.h"
 #include "nn/tensor.h"
 #include "nn/threads.h"
-#include "train/data_parallel.h"
-#include "train/distributed.h"
+#include "train/runs/data_parallel.h"
+#include "train/runs/distributed.h"
 
 using namespace roadfuse;
 

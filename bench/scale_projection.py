@@ -74,7 +74,7 @@ def main():
     def cell_hours(params, step1, k):
         comm = 2 * (k - 1) / k * 4 * params / (args.gbps * 1e9) + 2 * (k - 1) * args.latency_us * 1e-6
         step = step1 / k + comm
-        # validation runs on rank 0 alone (train/trainer.cpp), at the one-unit speed
+        # validation runs on rank 0 alone (train/core/trainer.cpp), at the one-unit speed
         return (args.epochs * args.steps * (step + args.val_share * step1)) / 3600.0
 
     total = sum(cell_hours(p, s, 1) for _, p, s in cells)

@@ -30,7 +30,7 @@ Frame elastic(const Frame& frame, double alpha, double sigma, nn::Rng& rng);
 // to an 8-bit value), rounded. LiDAR maps and masks are copied unchanged.
 Frame brightness_contrast(const Frame& frame, double alpha, double beta);
 
-// data.augment.* of a run config (checked by the schema in train/config.cpp).
+// data.augment.* of a run config (checked by the schema in train/core/config.cpp).
 struct AugmentOptions {
   std::string mode = "offline";  // "offline", "online" or "none"
   int copies = 10;               // offline: samples per source frame, original and mirror included

@@ -18,6 +18,7 @@
 #include <stdexcept>
 
 #include "data/modality.h"
+#include "data/network_input.h"
 #include "data/hash.h"
 #include "nn/atomic_file.h"
 #include "nn/threads.h"
@@ -85,53 +86,11 @@ void require_plane(const Frame& f, const cv::Mat& m, int type, const std::string
                              (grid.empty() ? std::string() : " and from the network's grid"));
 }
 
-Frame resized(const Frame& f, int height, int width) {
-  const cv::Size size(width, height);
-  Frame out;
-  out.id = f.id;
-  out.category = f.category;
-  auto resize = [&](const cv::Mat& in, int interpolation) {
-    if (in.empty()) return cv::Mat();
-    cv::Mat r;
-    cv::resize(in, r, size, 0, 0, interpolation);
-    return r;
-  };
-  out.rgb = resize(f.rgb, cv::INTER_AREA);
-  // Masks take the pixel nearest each target pixel's centre: plain INTER_NEAREST samples the
-  // top-left of each 6x6 block, which shifts the labels by ~2.5 pixels against the image.
-  out.road = resize(f.road, cv::INTER_NEAREST_EXACT);
-  out.valid = resize(f.valid, cv::INTER_NEAREST_EXACT);
-  out.lidar_valid = resize(f.lidar_valid, cv::INTER_NEAREST_EXACT);
-  // Shrinking LiDAR maps by area averaging keeps thin structures such as the curb lines of the
-  // ADI, which point sampling (INTER_LINEAR at a 6x reduction) would mostly skip.
-  const bool shrinking = width < f.rgb.cols || height < f.rgb.rows;
-  for (const auto& [name, map] : f.lidar)
-    out.lidar[name] = resize(map, shrinking ? cv::INTER_AREA : cv::INTER_LINEAR);
-  return out;
-}
-
 // Normalised planes, road and valid of one (resized, augmented) frame packed into a record.
 void pack_record(const Frame& f, const std::vector<std::string>& inputs, const FrameSource& source,
                  const Layout& layout, std::vector<char>& record) {
   record.assign(layout.record_bytes, 0);
-  const std::size_t plane = static_cast<std::size_t>(layout.height) * layout.width;
-  float* dst = reinterpret_cast<float*>(record.data());
-  for (const auto& modality : inputs) {
-    const cv::Mat& raw = modality == "rgb" ? f.rgb : f.lidar.at(modality);
-    const cv::Mat norm = source.normalize(modality, raw);
-    const int c = data::modality(modality).channels;
-    if (norm.type() != CV_MAKETYPE(CV_32F, c) || norm.rows != layout.height || norm.cols != layout.width)
-      throw std::runtime_error("frame " + f.id + ": normalised " + modality + " is not " +
-                               std::to_string(layout.height) + "x" + std::to_string(layout.width) +
-                               " float32 with " + std::to_string(c) + " channel(s)");
-    std::vector<cv::Mat> planes;
-    cv::split(norm, planes);
-    for (const auto& p : planes) {
-      cv::Mat view(layout.height, layout.width, CV_32F, dst);
-      p.copyTo(view);
-      dst += plane;
-    }
-  }
+  write_input_planes(f, inputs, source, layout.height, layout.width, reinterpret_cast<float*>(record.data()));
   cv::Mat road(layout.height, layout.width, CV_8U, record.data() + layout.road_offset);
   cv::Mat valid(layout.height, layout.width, CV_8U, record.data() + layout.valid_offset);
   f.road.copyTo(road);
@@ -222,7 +181,7 @@ void build_cache(const DataOptions& options, const FrameSource& source, const st
             if (!full.lidar.count(m)) throw std::runtime_error("frame " + full.id + ": no lidar map \"" + m + "\"");
             require_plane(full, full.lidar.at(m), CV_32F, "lidar map " + m, lidar_grid);
           }
-        const Frame small = resized(full, height, width);
+        const Frame small = resize_frame(full, height, width);
         std::vector<char> record;
         const std::size_t end = f + 1 < n_frames ? first_sample[f + 1] : samples.size();
         for (std::size_t i = first_sample[f]; i < end; ++i) {
@@ -521,6 +480,10 @@ class BuildLock {
 
 }  // namespace
 
+CacheView prepare(const DataOptions& options, bool* built) {
+  return prepare(options, kitti_frame_source(options), built);
+}
+
 CacheView prepare(const DataOptions& options, const FrameSource& source, bool* built) {
   const std::string dir = cache_dir_for(options);
   const std::string stamp = source.fingerprint ? source.fingerprint() : std::string();
@@ -552,17 +515,6 @@ CacheView prepare(const DataOptions& options, const FrameSource& source, bool* b
                                " frame(s) of this cache have no LiDAR coverage)");
   }
   return CacheView::open(dir);
-}
-
-std::vector<float> network_input(const Frame& frame, const DataOptions& options,
-                                 const FrameSource& source) {
-  check_inputs(options.inputs);
-  const std::vector<std::string>& inputs = options.inputs;
-  const Layout layout(input_channels(inputs), options.height, options.width);
-  std::vector<char> record;
-  pack_record(resized(frame, layout.height, layout.width), inputs, source, layout, record);
-  const float* planes = reinterpret_cast<const float*>(record.data());
-  return {planes, planes + layout.input_bytes / sizeof(float)};
 }
 
 }  // namespace roadfuse::data

@@ -45,30 +45,11 @@
 
 #include "data/augment.h"
 #include "data/frame.h"
+#include "data/frame_source.h"
 #include "data/options.h"
 #include "data/splits.h"
 
 namespace roadfuse::data {
-
-// Where frames come from. The default (kitti_frame_source) lists and loads ROOT/training with
-// data/kitti.h and data/lidar_images.h; tests pass hand-made frames.
-struct FrameSource {
-  std::function<std::vector<std::string>()> list_ids;
-  std::function<Frame(const std::string& id)> load;  // full resolution, raw units, with road/valid
-  // Raw modality -> network range, CV_32F ("rgb": CV_8UC3 BGR -> CV_32FC3 RGB).
-  std::function<cv::Mat(const std::string& modality, const cv::Mat& raw)> normalize;
-  // Optional: a stamp of the files behind the frames (kitti_frame_source: every frame's file
-  // sizes and modification times, hashed). A cache whose stored stamp differs is rebuilt, so a
-  // dataset regenerated or edited in place never trains from stale samples.
-  std::function<std::string()> fingerprint;
-};
-
-// ROOT/training of data.root, lidar options from data.lidar, normalize_modality.
-FrameSource kitti_frame_source(const DataOptions& options);
-// The same frames read from another KITTI layout folder and split ("training" or "testing"),
-// with the LiDAR options of `options` (for applying a model to new frames).
-FrameSource kitti_frame_source(const DataOptions& options, const std::string& root,
-                               const std::string& split);
 
 // The keys of the data section that change samples, canonical (sorted keys, numbers as doubles,
 // root as an absolute path), plus the cache format version.
@@ -136,11 +117,5 @@ class CacheView {
 // whether it was built now.
 CacheView prepare(const DataOptions& options, const FrameSource& source, bool* built = nullptr);
 CacheView prepare(const DataOptions& options, bool* built = nullptr);  // kitti_frame_source
-
-// The network input of one full-resolution frame exactly as the cache stores an original
-// sample (resized, normalised with source.normalize, no augmentation): C x H x W float32 in
-// data.inputs order. For applying a trained model to new frames (roadfuse predict).
-std::vector<float> network_input(const Frame& frame, const DataOptions& options,
-                                 const FrameSource& source);
 
 }  // namespace roadfuse::data

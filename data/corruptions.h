@@ -18,7 +18,7 @@
 #include <string_view>
 #include <vector>
 
-#include "data/cache.h"
+#include "data/network_input.h"
 #include "data/calib.h"
 #include "data/frame.h"
 #include "data/lidar_images.h"

@@ -1,5 +1,5 @@
 #pragma once
-// The data section of a run config (data.*) as plain values. train/config.h parses and validates
+// The data section of a run config (data.*) as plain values. train/core/config.h parses and validates
 // the JSON once and fills this; the defaults here are the schema's defaults (docs/CONFIG.md).
 #include <string>
 #include <vector>

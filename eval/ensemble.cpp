@@ -44,6 +44,10 @@ void check_merge_options(const MergeOptions& options, std::size_t members) {
       if (!(std::isfinite(options.weights[i]) && options.weights[i] > 0))
         throw std::runtime_error("ensemble: weights[" + std::to_string(i) + "] = " +
                                  std::to_string(options.weights[i]) + ": must be finite and > 0");
+    double sum = 0;
+    for (double w : options.weights) sum += w;
+    if (!std::isfinite(sum))
+      throw std::runtime_error("ensemble: weights: their sum is not finite; give weights of a smaller scale");
   }
   if (merge_uses_thresholds(options.method)) {
     if (options.thresholds.size() != members)

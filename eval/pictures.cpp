@@ -8,6 +8,8 @@
 #include <cstdio>
 #include <stdexcept>
 
+#include "eval/format.h"
+
 #include "nn/atomic_file.h"
 
 namespace roadfuse::eval {
@@ -30,11 +32,6 @@ cv::Vec3b blend(const cv::Vec3b& base, const cv::Vec3b& colour, double alpha) {
   return out;
 }
 
-std::string percent(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.2f", v * 100.0);
-  return buf;
-}
 
 }  // namespace
 
@@ -134,8 +131,8 @@ cv::Mat pr_curve_image(const std::vector<PrSeries>& series, const std::string& t
     // Legend, bottom left of the plot (PR curves of good models hug the top right).
     const int y = top + plot_h - 15 - 22 * static_cast<int>(series.size() - 1 - s);
     cv::line(img, cv::Point(left + 12, y - 5), cv::Point(left + 40, y - 5), colour, 2, cv::LINE_AA);
-    cv::putText(img, one.label + "  MaxF " + percent(one.metrics.maxf) + "  AP " +
-                         percent(one.metrics.ap),
+    cv::putText(img, one.label + "  MaxF " + percent_text(one.metrics.maxf) + "  AP " +
+                         percent_text(one.metrics.ap),
                 cv::Point(left + 48, y), font, 0.5, black, 1, cv::LINE_AA);
   }
   return img;

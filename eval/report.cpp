@@ -6,6 +6,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "eval/format.h"
 #include "nn/atomic_file.h"
 
 namespace roadfuse::eval {
@@ -47,7 +48,6 @@ std::string fixed(double v, int decimals) {
   return buf;
 }
 
-std::string pct(double fraction) { return fixed(fraction * 100.0, 2); }
 
 std::string md_escape(const std::string& s) {
   std::string out;
@@ -98,7 +98,7 @@ void summary_table(std::ostringstream& md, const std::vector<ModelResult>& model
     for (Metric metric : metrics) {
       Statistic s = fold_statistic(models[i], view, category, metric);
       // Compare what the table shows (2 decimals), so equal-looking cells are bold together.
-      s.mean = std::stod(pct(s.mean)) / 100.0;
+      s.mean = std::stod(percent_text(s.mean)) / 100.0;
       if (s.cv) s.cv = std::stod(fixed(*s.cv, 2));
       stats[i][metric] = s;
       if (s.count == 0) continue;
@@ -128,7 +128,7 @@ void summary_table(std::ostringstream& md, const std::vector<ModelResult>& model
         md << " – | – |";
         continue;
       }
-      md << " " << bold_if(pct(s.mean), s.mean == best_mean[metric]) << " |";
+      md << " " << bold_if(percent_text(s.mean), s.mean == best_mean[metric]) << " |";
       md << " " << (s.cv ? bold_if(fixed(*s.cv, 2), *s.cv == best_cv[metric]) : "–") << " |";
     }
     md << " " << folds << " |\n";
@@ -146,16 +146,16 @@ void fold_table(std::ostringstream& md, const ModelResult& model, const std::str
     if (it == by_cat.end()) continue;
     const RoadMetrics& m = it->second;
     md << "| " << f.fold << " | " << m.frames;
-    for (Metric metric : report_metrics()) md << " | " << pct(metric_value(m, metric));
+    for (Metric metric : report_metrics()) md << " | " << percent_text(metric_value(m, metric));
     md << " | " << fixed(m.threshold, 4) << " |\n";
   }
   std::map<Metric, Statistic> stats;
   for (Metric metric : report_metrics()) stats[metric] = fold_statistic(model, view, category, metric);
   md << "| mean | ";
-  for (Metric metric : report_metrics()) md << " | " << pct(stats[metric].mean);
+  for (Metric metric : report_metrics()) md << " | " << percent_text(stats[metric].mean);
   md << " | |\n| std | ";
   for (Metric metric : report_metrics())
-    md << " | " << (stats[metric].std ? pct(*stats[metric].std) : "–");
+    md << " | " << (stats[metric].std ? percent_text(*stats[metric].std) : "–");
   md << " | |\n| CV | ";
   for (Metric metric : report_metrics())
     md << " | " << (stats[metric].cv ? fixed(*stats[metric].cv, 2) : "–");

@@ -13,6 +13,7 @@
 #include "data/calib.h"
 #include "data/kitti.h"
 #include "eval/bev.h"
+#include "eval/frame_truth.h"
 #include "eval/report.h"
 #include "nn/threads.h"
 
@@ -115,32 +116,26 @@ ScoreResult score_directory(const ScoreOptions& options) {
     const int t = omp_get_thread_num();
     const GtFile& f = files[i];
     try {
-      cv::Mat road, valid;
-      data::read_road_gt(gt_dir + "/" + f.name, road, valid);
+      FrameTruth truth;
+      load_frame_truth(truth, layout, f.id, options.pred_in_bev || options.bev, /*require_bev=*/true);
       const std::string pred_path = options.pred_dir + "/" + f.name;
       const cv::Mat prob = read_prediction(pred_path);
-      if (!options.pred_in_bev && prob.size() != road.size())
-        throw std::runtime_error(pred_path + ": prediction is " + std::to_string(prob.cols) + "x" +
-                                 std::to_string(prob.rows) + " but the ground truth is " +
-                                 std::to_string(road.cols) + "x" + std::to_string(road.rows));
       if (options.pred_in_bev) {
-        const std::string calib_path = layout.calib_path(f.id);
-        const BevTransform transform(data::read_calib(calib_path), road.cols, road.rows, calib_path);
-        if (prob.rows != transform.rows() || prob.cols != transform.cols())
+        if (prob.rows != truth.bev->rows() || prob.cols != truth.bev->cols())
           throw std::runtime_error(pred_path + ": BEV prediction is " + std::to_string(prob.cols) + "x" +
                                    std::to_string(prob.rows) + " but the devkit's BEV grid is " +
-                                   std::to_string(transform.cols()) + "x" + std::to_string(transform.rows()));
-        bev[t].add(prob, transform.to_bev(road, pred_path + " (GT road)"),
-                   transform.to_bev(valid, pred_path + " (GT valid)"), f.category, pred_path);
+                                   std::to_string(truth.bev->cols()) + "x" + std::to_string(truth.bev->rows()));
+        bev[t].add(prob, truth.bev_road, truth.bev_valid, f.category, pred_path);
         continue;
       }
-      perspective[t].add(prob, road, valid, f.category, pred_path);
-      if (options.bev) {
-        const std::string calib_path = layout.calib_path(f.id);
-        const BevTransform transform(data::read_calib(calib_path), road.cols, road.rows,
-                                     calib_path);
-        add_in_bev(bev[t], transform, prob, road, valid, f.category, pred_path);
-      }
+      if (prob.size() != truth.road.size())
+        throw std::runtime_error(pred_path + ": prediction is " + std::to_string(prob.cols) + "x" +
+                                 std::to_string(prob.rows) + " but the ground truth is " +
+                                 std::to_string(truth.road.cols) + "x" + std::to_string(truth.road.rows));
+      perspective[t].add(prob, truth.road, truth.valid, f.category, pred_path);
+      if (options.bev)
+        bev[t].add(truth.bev->to_bev(prob, pred_path), truth.bev_road, truth.bev_valid, f.category,
+                   pred_path + " (BEV)");
     } catch (const std::exception& e) {
       errors[i] = e.what();
     }

@@ -31,7 +31,7 @@
 namespace roadfuse::fusion {
 
 // The model section of a run config (model.*), plus the two keys of other sections a model is
-// built from. train/config.h fills it from the JSON; the defaults are the schema's.
+// built from. train/core/config.h fills it from the JSON; the defaults are the schema's.
 struct ModelOptions {
   std::string topology = "early";             // one of topology_names()
   std::vector<std::string> inputs = {"rgb"};  // data.inputs: rows of data/modality.h, channel order

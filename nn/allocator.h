@@ -12,9 +12,8 @@ void free_floats(float* p, std::size_t n) noexcept;
 // For everything else (cv::Mat, std::vector: the frames, LiDAR images and PNGs of the data
 // path): makes glibc keep freed memory for the next allocation instead of returning each large
 // block to the kernel (mmap threshold fixed at 32 MiB, the most it allows; heap trimming off),
-// so a frame's full-resolution buffers do not page-fault in again for every frame. Measured on
-// `roadfuse predict` (synthetic 1242x375 frames, Zen 5): LiDAR images 48 -> 18 ms per frame.
-// Called once at the start of the programs (roadfuse, bench_infer); no-op without glibc.
+// so a frame's full-resolution buffers do not page-fault in again for every frame (bench_infer
+// measures the effect). Called once at the start of the programs (roadfuse, bench_infer); no-op without glibc.
 // ROADFUSE_KEEP_FREED_MEMORY=0 leaves glibc's defaults (for measurements).
 void keep_freed_memory();
 

@@ -1,7 +1,7 @@
 #pragma once
 // Sums across the replicas of data-parallel training, for batch norm's synchronised statistics
 // (model.sync_bn). nn knows nothing of MPI: the trainer installs its communicator's sum for the
-// duration of a data-parallel run (train/trainer.cpp); without one, every process normalises
+// duration of a data-parallel run (train/core/trainer.cpp); without one, every process normalises
 // with its own batch's statistics, exactly as a single process does.
 #include <cstdint>
 #include <functional>

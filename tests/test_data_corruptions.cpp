@@ -10,6 +10,7 @@
 #include <string>
 
 #include "data/cache.h"
+#include "data/network_input.h"
 #include "data/corruptions.h"
 #include "data/kitti.h"
 #include "data/modality.h"

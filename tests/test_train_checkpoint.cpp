@@ -14,8 +14,8 @@
 
 #include "fusion/model.h"
 #include "nn/safetensors.h"
-#include "train/checkpoint_io.h"
-#include "train/config.h"
+#include "train/core/checkpoint_io.h"
+#include "train/core/config.h"
 
 using namespace roadfuse;
 namespace fs = std::filesystem;

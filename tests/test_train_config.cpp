@@ -13,7 +13,7 @@
 #include "fusion/summary.h"
 #include "nn/atomic_file.h"
 #include "nn/precision.h"
-#include "train/config.h"
+#include "train/core/config.h"
 
 using namespace roadfuse::train;
 using roadfuse::fusion::FusionModel;

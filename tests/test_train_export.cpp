@@ -19,8 +19,9 @@
 #include "data/npy.h"
 #include "fusion/onnx_export.h"
 #include "nn/atomic_file.h"
-#include "train/checkpoint_io.h"
-#include "train/config.h"
+#include "train/apply/models.h"
+#include "train/core/checkpoint_io.h"
+#include "train/core/config.h"
 
 #ifdef ROADFUSE_WITH_ONNX
 #include <onnx/checker.h>
@@ -124,7 +125,7 @@ TEST_CASE("export: every topology as an ONNX graph with the model's layers, weig
   if (!c.routing.empty()) overrides.push_back("model.skip_routing=" + c.routing);
   const std::string path = make_checkpoint(dir.path, c.name, overrides);
 
-  train::CheckpointModel loaded = train::load_checkpoint_model(path);
+  train::LoadedModel loaded = train::load_model({"", path});
   const fusion::FusionModel& model = *loaded.model;
   fusion::OnnxExportOptions options;
   options.height = height;
@@ -247,7 +248,7 @@ TEST_CASE("export: the padding mode becomes Pad's mode, and --no-logits drops th
   const auto [padding, mode] = GENERATE(std::pair{"zeros", "constant"}, std::pair{"replicate", "edge"},
                                         std::pair{"reflect", "reflect"});
   const std::string path = make_checkpoint(dir.path, padding, {std::string("model.padding=") + padding});
-  train::CheckpointModel loaded = train::load_checkpoint_model(path);
+  train::LoadedModel loaded = train::load_model({"", path});
   fusion::OnnxExportOptions options;
   options.height = 13;
   options.width = 21;
@@ -304,7 +305,7 @@ TEST_CASE("export: the command writes the model and a sample, and refuses bad in
     bad["model"]["topology"] = "spiral";
     const std::string bad_path = (dir.path / "bad.safetensors").string();
     train::save_run_checkpoint(bad_path, model, nullptr, bad, train::RunState{});
-    CHECK_THROWS_WITH(train::load_checkpoint_model(bad_path),
+    CHECK_THROWS_WITH(train::load_model({"", bad_path}),
                       Catch::Contains(bad_path) && Catch::Contains("model.topology"));
     const Output out = run_roadfuse("export '" + bad_path + "' --onnx '" + onnx_path + ".bad'");
     INFO(out.text);
@@ -353,7 +354,7 @@ TEST_CASE("export: write_npy of a shape writes what NumPy and read_npy read", "[
 TEST_CASE("export: a build without ONNX says so", "[train][export][cli]") {
   TempDir dir("export_without_onnx");
   const std::string path = make_checkpoint(dir.path, "single", {});
-  train::CheckpointModel loaded = train::load_checkpoint_model(path);
+  train::LoadedModel loaded = train::load_model({"", path});
   CHECK_FALSE(fusion::onnx_export_available());
   fusion::OnnxExportOptions options;
   options.height = 13;

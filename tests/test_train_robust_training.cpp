@@ -7,7 +7,7 @@
 #include <string>
 
 #include "data/cache.h"
-#include "train/config.h"
+#include "train/core/config.h"
 
 using namespace roadfuse;
 using nlohmann::json;

@@ -36,8 +36,9 @@
 #include "nn/optim.h"
 #include "nn/safetensors.h"
 #include "nn/threads.h"
-#include "train/checkpoint_io.h"
-#include "train/config.h"
+#include "train/apply/models.h"
+#include "train/core/checkpoint_io.h"
+#include "train/core/config.h"
 
 using namespace roadfuse;
 namespace fs = std::filesystem;
@@ -347,7 +348,7 @@ TEST_CASE("a PyTorch-written checkpoint loads, runs as in PyTorch and resumes", 
     }
   CHECK(int64_buffers == 20);
 
-  train::CheckpointModel m = train::load_checkpoint_model(path);
+  train::LoadedModel m = train::load_model({"", path});
   CHECK(m.state.epoch == 1);
   CHECK(m.state.step == 2);
   const nn::SafetensorsFile expected = nn::load_safetensors(dir + "/expected.safetensors");
@@ -383,7 +384,7 @@ TEST_CASE("a PyTorch-written checkpoint with a bad tensor or config is refused, 
   };
   auto error_of = [](const std::string& path) -> std::string {
     try {
-      train::load_checkpoint_model(path);
+      train::load_model({"", path});
     } catch (const std::exception& e) {
       return e.what();
     }

@@ -7,16 +7,16 @@
 #include <filesystem>
 #include <numeric>
 
-#include "train/config.h"
+#include "train/core/config.h"
 #include "nn/atomic_file.h"
 #include "nn/checkpoint.h"
 #include "nn/safetensors.h"
 #include "nn/precision.h"
 #include "nn/rng.h"
 #include "nn/threads.h"
-#include "train/interrupt.h"
-#include "train/metrics_log.h"
-#include "train/trainer.h"
+#include "train/core/interrupt.h"
+#include "train/core/metrics_log.h"
+#include "train/core/trainer.h"
 
 using namespace roadfuse;
 namespace fs = std::filesystem;

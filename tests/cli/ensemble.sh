@@ -84,6 +84,21 @@ done
 cmp -s cv/ensemble_mean/ensemble.json again/ensemble.json || fail "the same members gave another report"
 echo "ok: --run of a cv folder merges its folds, deterministically"
 
+# A fold the cv config has but the folder lacks (deleted, or never finished) is refused by name;
+# --allow-partial goes on without it and says so. The same checkpoint twice is refused.
+mkdir -p partial
+ln -s "$work/runs/early" partial/fold_0
+echo '{"data": {"split": {"folds": 2}}}' > partial/config.resolved.json
+if "$bin" ensemble --run partial --no-maps > partial.log 2>&1; then fail "a cv run missing fold_1 was merged"; fi
+grep -q "partial/fold_1 (missing" partial.log || { cat partial.log; fail "the missing fold is not named"; }
+"$bin" --threads 2 ensemble --run partial --allow-partial --no-maps > partial_ok.log 2>&1 \
+  || { cat partial_ok.log; fail "--allow-partial"; }
+grep -q "leaving out" partial_ok.log || { cat partial_ok.log; fail "--allow-partial: no warning"; }
+grep -q "^| fold_0 |" partial/ensemble_mean/ensemble.md || fail "--allow-partial: fold_0 is not a member"
+if "$bin" ensemble "$A" "$A" --no-maps --out twice > twice.log 2>&1; then fail "one member given twice was accepted"; fi
+grep -q "given twice" twice.log || { cat twice.log; fail "no clear message for a member given twice"; }
+echo "ok: a missing fold is an error, --allow-partial leaves it out, a member twice is refused"
+
 # --split val: the originals of the members' validation split (the same frames for two plain
 # train runs of one split); a cv run's folds share none, which is said.
 "$bin" --threads 2 ensemble "$A" "$B" --split val --no-maps --out val > val.log 2>&1 || { cat val.log; fail "ensemble --split val"; }

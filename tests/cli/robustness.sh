@@ -81,16 +81,22 @@ rgb_clean=$(awk -F, '$1 == "single_rgb" && $3 == "perspective" && $4 == "clean" 
 [ "$rgb_missing" != "$rgb_clean" ] || fail "camera_missing did not change single_rgb's MaxF"
 echo "ok: clean and severity 0 equal roadfuse eval"
 
-# --run over an ablate-style folder (<model>/fold_0/best.safetensors) finds every model.
+# --run over an ablate-style folder (<model>/fold_0/best.safetensors) with --fold 0 finds every
+# model at that fold; a fold the run does not have is refused.
 mkdir -p grid/single_rgb grid/single_adi
 ln -s "$work/runs/single_rgb" grid/single_rgb/fold_0
 ln -s "$work/runs/single_adi" grid/single_adi/fold_0
-"$bin" --threads 2 robustness --run grid --corruptions night --severities 1 --no-bev \
+if "$bin" robustness --run grid --fold 5 --corruptions night --severities 1 > fold5.log 2>&1; then
+  fail "robustness --fold 5 of a one-fold run was accepted"
+fi
+grep -q -- "--fold 5: the run has folds 0..0" fold5.log || { cat fold5.log; fail "--fold 5: no clear message"; }
+if "$bin" robustness --run grid --fold -1 --corruptions night > fold_neg.log 2>&1; then fail "--fold -1 was accepted"; fi
+"$bin" --threads 2 robustness --run grid --fold 0 --corruptions night --severities 1 --no-bev \
   > rob_run.log 2>&1 || { cat rob_run.log; fail "robustness --run failed"; }
 grep -q "^| single_rgb |" grid/robustness/robustness.md || fail "--run lacks the single_rgb row"
 grep -q "^| single_adi |" grid/robustness/robustness.md || fail "--run lacks the single_adi row"
 # The same seed and thread count give the same report.
-"$bin" --threads 2 robustness --run grid --corruptions night --severities 1 --no-bev --out again \
+"$bin" --threads 2 robustness --run grid --fold 0 --corruptions night --severities 1 --no-bev --out again \
   > again.log 2>&1 || { cat again.log; fail "second robustness --run failed"; }
 cmp -s grid/robustness/robustness.json again/robustness.json || fail "a second run gave another report"
 echo "ok: --run scores every model of a run folder"

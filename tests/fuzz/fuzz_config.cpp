@@ -1,4 +1,4 @@
-// libFuzzer target: the config loader (train/config.h) on a fixed folder layout.
+// libFuzzer target: the config loader (train/core/config.h) on a fixed folder layout.
 //
 // Input: CONFIG [NUL OVERRIDE NUL OVERRIDE ...]. CONFIG is written to <dir>/sub/run.json and
 // loaded with load_run_config (or load_grid when it is a grid file) with the OVERRIDEs as
@@ -12,7 +12,7 @@
 #include <vector>
 
 #include "tests/fuzz/fuzz_common.h"
-#include "train/config.h"
+#include "train/core/config.h"
 
 using namespace roadfuse;
 

@@ -19,13 +19,13 @@
 #include "nn/rng.h"
 #include "nn/tensor.h"
 #include "nn/threads.h"
-#include "train/cells.h"
-#include "train/config.h"
-#include "train/data_parallel.h"
-#include "train/distributed.h"
-#include "train/interrupt.h"
-#include "train/metrics_log.h"
-#include "train/trainer.h"
+#include "train/runs/cells.h"
+#include "train/core/config.h"
+#include "train/runs/data_parallel.h"
+#include "train/runs/distributed.h"
+#include "train/core/interrupt.h"
+#include "train/core/metrics_log.h"
+#include "train/core/trainer.h"
 
 using namespace roadfuse;
 using train::world;

@@ -1,0 +1,19 @@
+// Numbers as the reports print them (eval/format.h).
+#include "eval/format.h"
+
+#include <cstdio>
+
+namespace roadfuse::eval {
+
+std::string percent_text(double fraction) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.2f", 100.0 * fraction);
+  return buf;
+}
+
+std::string percent_text(const nlohmann::json& fraction) {
+  if (fraction.is_null()) return "n/a";
+  return percent_text(fraction.get<double>());
+}
+
+}  // namespace roadfuse::eval

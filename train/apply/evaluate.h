@@ -1,0 +1,45 @@
+#pragma once
+// Scoring a trained model on whole frames, as the KITTI devkit would: the probability at
+// training resolution is resized (bilinear) to the frame's full resolution, quantised to 8 bits
+// as a PNG would be, and compared with the full-resolution ground truth, pooled per category.
+// In bird's-eye view too, when asked and the frame's calib has Tr_cam_to_road.
+#include <nlohmann/json.hpp>
+
+#include <map>
+#include <memory>
+#include <string>
+
+#include "eval/frame_truth.h"
+#include "eval/metrics.h"
+#include "fusion/model.h"
+#include "train/core/samples.h"
+
+namespace roadfuse::train {
+
+using eval::FrameTruth;
+using eval::FrameTruthCache;
+
+struct FrameScoring {
+  std::string dataset_root;     // KITTI layout root holding training/
+  bool bev = false;
+  int pictures = 0;             // overlays to write (the first N frames)
+  std::string pictures_dir;     // where overlays and PR curves go
+  int batch = 4;
+  FrameTruthCache* truth = nullptr;  // optional: reuse ground truth and BEV transforms by frame id
+  std::vector<cv::Mat>* maps = nullptr;  // optional: each sample's full-resolution probability
+                                         // bytes (what the devkit PNG would hold), in subset order
+};
+
+struct FrameScores {
+  eval::RoadEvaluator perspective;
+  eval::RoadEvaluator bev;  // empty when not asked or no calib allowed it
+};
+
+// Scores `model` on the samples of `subset`, one per frame (test samples are originals).
+FrameScores score_frames(fusion::FusionModel& model, const Subset& subset,
+                         const FrameScoring& options);
+
+// {"perspective": {"um": {...}, ..., "all": {...}}, "bev": {...}} with every RoadMetrics field.
+nlohmann::json scores_to_json(const FrameScores& scores);
+
+}  // namespace roadfuse::train

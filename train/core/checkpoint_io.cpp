@@ -1,0 +1,101 @@
+#include "train/core/checkpoint_io.h"
+
+#include <map>
+#include <stdexcept>
+
+#include "nn/checkpoint.h"
+
+namespace roadfuse::train {
+
+namespace {
+
+constexpr char kStateKey[] = "trainer_state";
+
+// The model section without the keys that change how a model trains, not what it is
+// (model.sync_bn; checkpoints from before it existed lack it).
+nlohmann::json architecture_keys(nlohmann::json model) {
+  model.erase("sync_bn");
+  return model;
+}
+
+// Two configs describe the same architecture when their model sections and inputs agree.
+std::string architecture_difference(const nlohmann::json& stored, const nlohmann::json& wanted) {
+  if (architecture_keys(stored.at("model")) != architecture_keys(wanted.at("model")))
+    return "model section " + stored.at("model").dump() + " vs " + wanted.at("model").dump();
+  if (stored.at("data").at("inputs") != wanted.at("data").at("inputs"))
+    return "data.inputs " + stored.at("data").at("inputs").dump() + " vs " +
+           wanted.at("data").at("inputs").dump();
+  return "";
+}
+
+}  // namespace
+
+void save_run_checkpoint(const std::string& path, const fusion::FusionModel& model,
+                         const nn::Optimizer* optimizer, const nlohmann::json& config,
+                         const RunState& state) {
+  const nlohmann::json s = {{"step_in_epoch", state.step_in_epoch},
+                            {"best_val_maxf", state.best_val_maxf},
+                            {"best_epoch", state.best_epoch},
+                            {"stale_epochs", state.stale_epochs},
+                            {"finished", state.finished},
+                            {"fold", state.fold},
+                            {"dropout_rng", model.dropout_rng().state()}};
+  const std::map<std::string, std::string> extra = {{kStateKey, s.dump()}};
+  if (!optimizer) {
+    nn::save_checkpoint(nn::checkpoint_paths_for(path), model, nullptr, config, state.epoch,
+                        state.step, extra);
+    return;
+  }
+  // The pair as one unit (nn/checkpoint.h): the optimizer file under a step-tagged name, then the
+  // model file naming it; until that rename the previous pair is whole. A kill at any point
+  // leaves `path` naming an optimizer file that exists, from the same save.
+  const nn::CheckpointPaths paths = nn::checkpoint_paths_at_step(path, state.step);
+  nn::save_checkpoint(paths, model, optimizer, config, state.epoch, state.step, extra);
+  nn::remove_uncommitted_optimizer_files(paths);
+}
+
+nlohmann::json checkpoint_config(const std::string& path) {
+  return nn::read_checkpoint_info(path).config;
+}
+
+RunState load_run_checkpoint(const std::string& path, fusion::FusionModel& model,
+                             nn::Optimizer* optimizer, const nlohmann::json& config) {
+  const nn::CheckpointInfo stored = nn::read_checkpoint_info(path);
+  const std::string difference = architecture_difference(stored.config, config);
+  if (!difference.empty())
+    throw std::runtime_error(path + ": the checkpoint is of a different architecture than the config (" +
+                             difference + ")");
+  const nn::CheckpointInfo info = nn::load_committed_checkpoint(path, model, optimizer);
+  RunState state;
+  state.epoch = info.epoch;
+  state.step = info.step;
+  const auto it = info.metadata.find(kStateKey);
+  if (it != info.metadata.end()) {
+    nlohmann::json s;
+    try {
+      s = nlohmann::json::parse(it->second);
+      state.step_in_epoch = s.at("step_in_epoch").get<int64_t>();
+      state.best_val_maxf = s.at("best_val_maxf").get<double>();
+      state.best_epoch = s.at("best_epoch").get<int>();
+      state.stale_epochs = s.at("stale_epochs").get<int>();
+      state.finished = s.at("finished").get<bool>();
+      state.fold = s.at("fold").get<int>();
+      // Checkpoints from before the dropout stream was saved resume with a fresh one.
+      if (s.contains("dropout_rng"))
+        model.dropout_rng().set_state(s.at("dropout_rng").get<std::vector<uint32_t>>());
+    } catch (const nlohmann::json::exception& e) {
+      throw std::runtime_error(path + ": metadata '" + kStateKey + "': " + e.what());
+    } catch (const std::invalid_argument& e) {
+      throw std::runtime_error(path + ": metadata '" + kStateKey + "': dropout_rng: " + e.what());
+    }
+  }
+  return state;
+}
+
+std::string inputs_text(const std::vector<std::string>& inputs) {
+  std::string s;
+  for (const auto& m : inputs) s += (s.empty() ? "" : "+") + m;
+  return s;
+}
+
+}  // namespace roadfuse::train

@@ -1,0 +1,54 @@
+#pragma once
+// The runs behind the CLI: one training run, a cross-validation, an ablation grid, and
+// evaluating or applying a checkpoint. Each writes into a run folder and can be resumed.
+#include <nlohmann/json.hpp>
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "train/core/samples.h"
+#include "train/core/trainer.h"
+
+namespace roadfuse::train {
+
+// The samples of a config's data section (from the cache, built if needed) and its splits as
+// sample indices. Training subsets hold every augmented copy; test holds originals only.
+struct Dataset {
+  std::string root;  // the KITTI layout root
+  std::unique_ptr<SampleSet> samples;
+  std::vector<int64_t> test, train, val;
+  std::vector<std::vector<int64_t>> fold_train, fold_val;
+  Subset subset(const std::vector<int64_t>& indices) const { return {samples.get(), indices}; }
+};
+Dataset open_dataset(const data::DataOptions& options);
+
+struct RunOutcome {
+  TrainResult training;
+  nlohmann::json test_scores;  // scores_to_json of the best checkpoint on the test frames
+};
+
+// Trains fold `fold` (or the plain train/val split when fold < 0) into out_dir, then scores the
+// best checkpoint on the test frames into out_dir/metrics.json. A finished run folder is not
+// trained again; an interrupted one continues when `resume` is set.
+// Data parallel over `group` (train/core/trainer.h): every rank trains, rank 0 alone scores and
+// writes; test_scores is empty on the other ranks.
+RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fold,
+                        const std::string& out_dir, bool resume, const std::string& label,
+                        const Communicator& group = self());
+
+// Every fold into out_dir/fold_<k>, then out_dir/report.{md,csv,json}. Finished folds are skipped.
+// Under MPI with more than one rank (world()), the folds are cells spread over the ranks
+// (train/runs/cells.h) and rank 0 writes the same report once all are done; the others return {}.
+nlohmann::json run_cross_validation(const RunConfig& config, const std::string& out_dir,
+                                    const std::string& model_name);
+
+// Every run of a grid file as a cross-validation into out_dir/<run name>/, then the ablation
+// table out_dir/ablation.{md,csv,json}. Finished runs are skipped; a failed run is reported
+// and the others go on. Returns the number of failed runs. Under MPI: every (run, fold) is a
+// cell (train/runs/cells.h); rank 0 writes the table once all are done (the others return 0).
+// `strict` sets data.strict of every run (--strict).
+int run_ablation(const std::string& grid_path, const std::vector<std::string>& overrides,
+                 const std::string& out_dir, bool strict = false);
+
+}  // namespace roadfuse::train
