@@ -2,7 +2,7 @@
 //
 //   bench_nn [--threads T] [--reps R] [--layers] [--models early16,early32,...]
 //            [--passes train,infer] [--bases 16,32,64] [--no-gemm] [--kernels]
-//            [--builder fusion|bench] [--batch N (4)] [--precision fp32|bf16]
+//            [--batch N (4)] [--precision fp32|bf16]
 //
 // First an Eigen sgemm 2048^2 on T threads gives the machine's GEMM peak for this run; every
 // figure then reports seconds (median of R timed repetitions after one warm-up), images/s,
@@ -13,10 +13,10 @@
 // forward and backward (dx + dw + db), through the dispatchers (with --kernels also each
 // kernel alone: reference, tiled, direct; dx and dw separately); the 2x2 stride-2 transposed convs; the max-pools.
 // Whole models (--models): a training step (forward, BCE with logits, backward, nn::Adam) and
-// an inference forward pass. The model is fusion::FusionModel built from its options
-// (--builder fusion, the default: what `roadfuse train` runs), or the same network built here
-// from nn layers and initialised in PyTorch's order (--builder bench: its losses then match
-// bench/torch_unet.py's digit for digit, which checks that both sides run the same network). The last line of a model run carries the process's peak RSS.
+// an inference forward pass of fusion::FusionModel, the network `roadfuse train` runs. It
+// initialises in PyTorch's module order, and the inputs are drawn after the weights from the same
+// seed, so its losses match bench/torch_unet.py's digit for digit, which checks that both sides
+// run the same network. The last line of a model run carries the process's peak RSS.
 // --precision bf16 runs the convs in bf16 mixed precision (nn/precision.h, train.precision) and
 // measures, after the GEMM peak, the vdpbf16ps peak on T threads: the bf16 rows' peak_share is of
 // that one.
@@ -28,8 +28,6 @@
 #include <cstdio>
 #include <cstring>
 #include <functional>
-#include <map>
-#include <memory>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -40,12 +38,12 @@
 #endif
 
 #include "fusion/model.h"
+#include "fusion/summary.h"
 #include "nn/allocator_stats.h"
 #include "nn/autograd.h"
 #include "nn/conv_direct.h"
 #include "nn/conv_fast.h"
 #include "nn/conv_kernels.h"
-#include "nn/layers.h"
 #include "nn/ops.h"
 #include "nn/optim.h"
 #include "nn/precision.h"
@@ -101,7 +99,6 @@ std::vector<std::string> split(const std::string& s) {
 
 double g_gemm_peak = 0.0;
 nn::Precision g_precision = nn::Precision::fp32;  // --precision fp32 | bf16
-std::string g_builder = "fusion";  // --builder fusion | bench
 bool g_kernels = false;  // --kernels: also time each conv kernel, not only the dispatcher
 
 void emit(const std::string& kind, const std::string& name, const std::string& pass,
@@ -320,141 +317,7 @@ void bench_layers(const std::vector<int>& bases, int reps) {
   }
 }
 
-// --- whole models: the thesis U-Net built from nn layers ---
-
-// Sum of conv FLOPs of one forward pass (2 * MACs), accumulated while building.
-struct FlopCounter {
-  double forward = 0.0;
-  void conv(int C, int O, int K, int64_t out_pixels) { forward += 2.0 * C * O * K * K * out_pixels * g_batch; }
-};
-
-struct Block {
-  std::shared_ptr<nn::ConvTranspose2d> up;
-  std::shared_ptr<nn::Conv2d> conv1, conv2;
-  Tensor forward(const Tensor& x) const {
-    return conv2->forward_relu(conv1->forward_relu(x));
-  }
-};
-
-// One U-Net stream: enc.0..3, bottleneck, dec.0..3 (dec.0 deepest), widths base * 2^level.
-struct Stream {
-  std::vector<Block> enc, dec;
-  Block bottleneck;
-
-  Stream(int in_channels, int base, nn::Rng& rng, FlopCounter& flops) {
-    const nn::Conv2dOptions same{1, 1, 1};
-    int channels = in_channels;
-    for (int level = 0; level <= kDepth; ++level) {
-      const int width = base << level;
-      const int64_t pixels = int64_t{kHeight >> level} * (kWidth >> level);
-      Block b;
-      b.conv1 = std::make_shared<nn::Conv2d>(channels, width, 3, rng, same);
-      b.conv2 = std::make_shared<nn::Conv2d>(width, width, 3, rng, same);
-      flops.conv(channels, width, 3, pixels);
-      flops.conv(width, width, 3, pixels);
-      (level < kDepth ? enc.emplace_back(b) : bottleneck) = b;
-      channels = width;
-    }
-    for (int level = kDepth - 1; level >= 0; --level) {
-      const int width = base << level;
-      const int64_t pixels = int64_t{kHeight >> level} * (kWidth >> level);
-      Block b;
-      b.up = std::make_shared<nn::ConvTranspose2d>(2 * width, width, 2, rng,
-                                                   nn::ConvTranspose2dOptions{2, 0, 0, 1});
-      b.conv1 = std::make_shared<nn::Conv2d>(2 * width, width, 3, rng, same);
-      b.conv2 = std::make_shared<nn::Conv2d>(width, width, 3, rng, same);
-      flops.conv(2 * width, width, 2, pixels / 4);
-      flops.conv(2 * width, width, 3, pixels);
-      flops.conv(width, width, 3, pixels);
-      dec.push_back(b);
-    }
-  }
-
-  // The encoder maps (before pooling), deepest last, and the bottleneck output.
-  std::vector<Tensor> encode(const Tensor& x, Tensor& deepest) const {
-    std::vector<Tensor> skips;
-    Tensor h = x;
-    for (const Block& b : enc) {
-      h = b.forward(h);
-      skips.push_back(h);
-      h = nn::max_pool2d(h, 2);
-    }
-    deepest = bottleneck.forward(h);
-    return skips;
-  }
-
-  Tensor decode(Tensor h, const std::vector<Tensor>& skips) const {
-    for (std::size_t i = 0; i < dec.size(); ++i) {
-      const Tensor& skip = skips[skips.size() - 1 - i];
-      h = dec[i].forward(nn::concat({dec[i].up->forward(h), skip}, 1));
-    }
-    return h;
-  }
-
-  void collect(std::vector<Tensor>& params) const {
-    auto add = [&](const Block& b) {
-      if (b.up) params.insert(params.end(), {b.up->weight, b.up->bias});
-      params.insert(params.end(), {b.conv1->weight, b.conv1->bias, b.conv2->weight, b.conv2->bias});
-    };
-    for (const Block& b : enc) add(b);
-    add(bottleneck);
-    for (const Block& b : dec) add(b);
-  }
-};
-
-// early: one stream over all channels. late: a stream per input, decoders use their own skips.
-// cross: the decoder of stream i takes the skips of stream (i + 1) mod 2. Every topology ends
-// with the last decoder maps concatenated and a 1x1 conv head to one logit.
-struct BenchModel {
-  std::string name, topology;
-  std::vector<std::pair<int, int>> stream_channels;  // [begin, end) of the input channels
-  std::vector<std::unique_ptr<Stream>> streams;
-  std::shared_ptr<nn::Conv2d> head;
-  FlopCounter flops;
-  int input_channels = 4;
-
-  BenchModel(const std::string& model_name, nn::Rng& rng) : name(model_name) {
-    topology = model_name.substr(0, model_name.find_first_of("0123456789"));
-    const int base = std::stoi(model_name.substr(topology.size()));
-    if (topology == "early") {
-      stream_channels = {{0, 4}};
-    } else if (topology == "late" || topology == "cross") {
-      stream_channels = {{0, 3}, {3, 4}};  // RGB + one LiDAR image
-    } else {
-      throw std::invalid_argument("--models: unknown model '" + model_name +
-                                  "' (expected early<base>, late<base> or cross<base>)");
-    }
-    for (const auto& [begin, end] : stream_channels)
-      streams.push_back(std::make_unique<Stream>(end - begin, base, rng, flops));
-    const int head_in = base * static_cast<int>(streams.size());
-    head = std::make_shared<nn::Conv2d>(head_in, 1, 1, rng);
-    flops.conv(head_in, 1, 1, int64_t{kHeight} * kWidth);
-  }
-
-  Tensor forward(const Tensor& x) const {
-    const std::size_t S = streams.size();
-    std::vector<Tensor> inputs(S), deepest(S), outputs(S);
-    std::vector<std::vector<Tensor>> skips(S);
-    for (std::size_t s = 0; s < S; ++s) {
-      inputs[s] = S == 1 ? x
-                         : nn::slice_channels(x, stream_channels[s].first,
-                                              stream_channels[s].second);
-      skips[s] = streams[s]->encode(inputs[s], deepest[s]);
-    }
-    for (std::size_t s = 0; s < S; ++s) {
-      const std::size_t source = topology == "cross" ? (s + 1) % S : s;
-      outputs[s] = streams[s]->decode(deepest[s], skips[source]);
-    }
-    return head->forward(S == 1 ? outputs[0] : nn::concat(outputs, 1));
-  }
-
-  std::vector<Tensor> parameters() const {
-    std::vector<Tensor> params;
-    for (const auto& s : streams) s->collect(params);
-    params.insert(params.end(), {head->weight, head->bias});
-    return params;
-  }
-};
+// --- whole models: fusion::FusionModel, the network `roadfuse train` trains ---
 
 // The model of a bench run: early<base> = RGB + ADI in one 4-channel stream,
 // late<base> / cross<base> = an RGB and an ADI stream; 128x416 (no padding needed), seed 0.
@@ -470,33 +333,28 @@ fusion::ModelOptions bench_model_options(const std::string& topology, int base) 
 }
 
 void bench_model(const std::string& name, const std::vector<std::string>& passes, int reps) {
-  nn::Rng rng(0);
-  // Also the FLOP count, shared by both builders.
-  auto reference = std::make_unique<BenchModel>(name, rng);
-  const double gflop = reference->flops.forward * 1e-9;
-  const int input_channels = reference->input_channels;
-  std::unique_ptr<fusion::FusionModel> fusion_model;
-  std::function<Tensor(const Tensor&)> forward;
-  nn::NamedTensors named;
-  if (g_builder == "fusion") {
-    const std::string topology = reference->topology;
-    const int base = std::stoi(name.substr(topology.size()));
-    reference.reset();  // its parameters would otherwise count in the peak RSS
-    fusion_model = std::make_unique<fusion::FusionModel>(bench_model_options(topology, base));
-    forward = [&](const Tensor& x) { return fusion_model->forward(x); };
-    named = fusion_model->named_parameters();
-  } else {
-    forward = [&](const Tensor& x) { return reference->forward(x); };
-    const std::vector<Tensor> params = reference->parameters();
-    for (std::size_t i = 0; i < params.size(); ++i) named.emplace_back("p" + std::to_string(i), params[i]);
-  }
+  const std::string topology = name.substr(0, name.find_first_of("0123456789"));
+  if ((topology != "early" && topology != "late" && topology != "cross") || topology.size() == name.size())
+    throw std::invalid_argument("--models: unknown model '" + name +
+                                "' (expected early<base>, late<base> or cross<base>)");
+  const int base = std::stoi(name.substr(topology.size()));
+  fusion::FusionModel model(bench_model_options(topology, base));
+  // Conv FLOPs of one forward pass: 2 x the summary's multiply-adds per image, x the batch.
+  const double gflop = 2.0 * static_cast<double>(fusion::summarize(model, kHeight, kWidth).total_macs) * g_batch * 1e-9;
+  const nn::NamedTensors named = model.named_parameters();
   int64_t param_count = 0;
   for (const auto& [pname, p] : named) param_count += p.numel();
-  Tensor x = Tensor::empty({g_batch, input_channels, kHeight, kWidth});
+  // bench/torch_unet.py initialises its model from seed 0 in FusionModel's order and then draws
+  // the inputs from the same generator; FusionModel's generator is its own, so skip one draw per
+  // weight here: both sides then see the same weights and inputs and print the same losses.
+  nn::Rng rng(0);
+  for (int64_t i = 0; i < param_count; ++i) rng.next_u32();
+  Tensor x = Tensor::empty({g_batch, model.input_channels(), kHeight, kWidth});
   Tensor target = Tensor::empty({g_batch, 1, kHeight, kWidth});
   for (int64_t i = 0; i < x.numel(); ++i) x.data()[i] = rng.uniform(0.0f, 1.0f);
   for (int64_t i = 0; i < target.numel(); ++i) target.data()[i] = rng.uniform() < 0.3f ? 1.0f : 0.0f;
-  // The bench builder calls the ops directly; the fusion builder's model sets its own precision.
+  auto forward = [&](const Tensor& input) { return model.forward(input); };
+  // The backward runs outside the model's forward: the whole step at --precision.
   const nn::PrecisionGuard precision(g_precision);
   for (const std::string& pass : passes) {
     nn::PoolStats before{};
@@ -533,10 +391,10 @@ void bench_model(const std::string& name, const std::vector<std::string>& passes
     const nn::PoolStats after = nn::pool_stats();
     char extra[480];
     std::snprintf(extra, sizeof extra,
-                  ",\"builder\":\"%s\",\"params\":%lld,\"fresh_allocs_per_step\":%.1f,\"fresh_mb_per_step\":%.1f,"
+                  ",\"params\":%lld,\"fresh_allocs_per_step\":%.1f,\"fresh_mb_per_step\":%.1f,"
                   "\"pool_mb\":%.1f,\"pool_peak_live_mb\":%.1f,\"pool_peak_held_mb\":%.1f,"
                   "\"peak_rss_mb\":%.1f,\"value\":%.6f",
-                  g_builder.c_str(), static_cast<long long>(param_count),
+                  static_cast<long long>(param_count),
                   static_cast<double>(after.fresh_allocations - before.fresh_allocations) / reps,
                   static_cast<double>(after.fresh_bytes - before.fresh_bytes) / reps / 1048576.0,
                   (after.pooled_bytes + after.live_bytes) / 1048576.0,
@@ -566,11 +424,6 @@ int main(int argc, char** argv) {
       else if (arg == "--layers") layers = true;
       else if (arg == "--no-gemm") gemm = false;
       else if (arg == "--kernels") g_kernels = true;
-      else if (arg == "--builder") {
-        g_builder = value();
-        if (g_builder != "fusion" && g_builder != "bench")
-          throw std::invalid_argument("--builder: expected fusion or bench, got '" + g_builder + "'");
-      }
       else if (arg == "--precision") g_precision = nn::precision_from_name(value());
       else if (arg == "--models") models = split(value());
       else if (arg == "--passes") passes = split(value());
@@ -580,7 +433,7 @@ int main(int argc, char** argv) {
       } else if (arg == "--help" || arg == "-h") {
         std::printf(
             "usage: bench_nn [--threads T] [--reps R] [--layers] [--models early16,early32,"
-            "early64,late32,cross32] [--passes train,infer] [--bases 16,32,64] [--no-gemm] [--kernels] [--builder fusion|bench] [--batch N] [--precision fp32|bf16]\n");
+            "early64,late32,cross32] [--passes train,infer] [--bases 16,32,64] [--no-gemm] [--kernels] [--batch N] [--precision fp32|bf16]\n");
         return 0;
       } else {
         throw std::invalid_argument("unknown argument '" + arg + "' (see --help)");
