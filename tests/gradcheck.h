@@ -17,6 +17,7 @@
 #include "nn/autograd.h"
 #include "nn/rng.h"
 #include "nn/tensor.h"
+#include "tests/test_helpers.h"
 
 namespace roadfuse::nn::testing {
 
@@ -38,11 +39,7 @@ struct GradcheckResult {
 };
 
 // Random values in [lo, hi).
-inline Tensor random_tensor(const Shape& shape, Rng& rng, float lo = -1.0f, float hi = 1.0f) {
-  Tensor t = Tensor::empty(shape);
-  for (int64_t i = 0; i < t.numel(); ++i) t.data()[i] = rng.uniform(lo, hi);
-  return t;
-}
+using roadfuse::test::random_tensor;
 
 // Values with lo <= |v| < hi and a random sign: keeps inputs away from the kink of relu at 0.
 inline Tensor random_away_from_zero(const Shape& shape, Rng& rng, float lo = 0.1f,

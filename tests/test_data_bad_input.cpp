@@ -20,28 +20,13 @@
 #include "data/lidar_images.h"
 #include "data/pointcloud.h"
 #include "nn/atomic_file.h"
+#include "tests/test_helpers.h"
 
 using namespace roadfuse::data;
+using namespace roadfuse::test;
 namespace fs = std::filesystem;
 
 namespace {
-
-const std::string kKitti = std::string(ROADFUSE_TEST_DATA) + "/kitti";
-const std::string kRoadCalib = kKitti + "/training/calib/um_000000.txt";
-const std::string kRoadBin = kKitti + "/training/velodyne/um_000000.bin";
-const std::string kRoadImage = kKitti + "/training/image_2/um_000000.png";
-const std::string kRoadGt = kKitti + "/training/gt_image_2/um_road_000000.png";
-
-std::string scratch_dir(const std::string& name) {
-  const fs::path dir = fs::temp_directory_path() / ("roadfuse_test_data_bad_input_" + name);
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir.string();
-}
-
-void write_text(const std::string& path, const std::string& text) {
-  std::ofstream(path, std::ios::binary) << text;
-}
 
 std::string floats_bytes(const std::vector<float>& values) {
   return std::string(reinterpret_cast<const char*>(values.data()), values.size() * sizeof(float));
@@ -64,7 +49,7 @@ struct CerrCapture {
 
 // A copy of the real um_000000 frame under ROOT/training.
 std::string copy_real_frame(const std::string& name) {
-  const std::string root = scratch_dir(name);
+  const std::string root = fresh_dir("data_bad_input_" + name);
   for (const char* sub : {"image_2", "gt_image_2", "calib", "velodyne"})
     fs::create_directories(root + "/training/" + sub);
   fs::copy_file(kRoadImage, root + "/training/image_2/um_000000.png");
@@ -77,7 +62,7 @@ std::string copy_real_frame(const std::string& name) {
 }  // namespace
 
 TEST_CASE("data: a PCD whose POINTS do not fit the file is an error naming POINTS", "[data][pointcloud][pcd][errors]") {
-  const std::string dir = scratch_dir("pcd_points");
+  const std::string dir = fresh_dir("data_bad_input_pcd_points");
   const std::string header = "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n";
   // Huge counts used to overflow the allocation (segfault) or end in a bare std::bad_alloc.
   for (const char* points : {"4611686018427387904", "1000000000000", "2"}) {
@@ -117,7 +102,7 @@ TEST_CASE("data: a PCD whose POINTS do not fit the file is an error naming POINT
 }
 
 TEST_CASE("data: non-finite and absurd points are errors naming the file and the point", "[data][pointcloud][errors]") {
-  const std::string dir = scratch_dir("nonfinite");
+  const std::string dir = fresh_dir("data_bad_input_nonfinite");
   const float nan = std::numeric_limits<float>::quiet_NaN();
   const float inf = std::numeric_limits<float>::infinity();
   struct Case {
@@ -153,7 +138,7 @@ TEST_CASE("data: non-finite and absurd points are errors naming the file and the
 }
 
 TEST_CASE("data: calib with nan/inf values or a duplicated key is an error naming the key", "[data][calib][errors]") {
-  const std::string dir = scratch_dir("calib");
+  const std::string dir = fresh_dir("data_bad_input_calib");
   const std::string text = roadfuse::nn::read_file(kRoadCalib);
   // The road calib with its P2 line replaced.
   auto with_p2 = [&](const std::string& p2) {
@@ -258,7 +243,7 @@ TEST_CASE("data: --strict makes a frame without LiDAR coverage an error, built o
 }
 
 TEST_CASE("data: ground truth must be 3-channel with KITTI's class colours only", "[data][gt][errors]") {
-  const std::string dir = scratch_dir("gt");
+  const std::string dir = fresh_dir("data_bad_input_gt");
   cv::Mat road, valid;
   // A grey GT used to read as white: the whole frame road.
   const std::string grey = dir + "/um_road_000000.png";

@@ -17,9 +17,11 @@
 #include "data/hash.h"
 #include "nn/atomic_file.h"
 #include "nn/threads.h"
+#include "tests/test_helpers.h"
 
 using namespace roadfuse;
 using namespace roadfuse::data;
+using roadfuse::test::ScratchDir;
 namespace fs = std::filesystem;
 
 namespace {
@@ -83,15 +85,6 @@ struct TinySource {
   }
 };
 
-struct TempDir {
-  fs::path path;
-  explicit TempDir(const std::string& name) : path(fs::temp_directory_path() / name) {
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~TempDir() { fs::remove_all(path); }
-};
-
 DataOptions tiny_config(const fs::path& cache_dir) {
   DataOptions o;
   o.root = "datasets/tiny";
@@ -148,7 +141,7 @@ std::set<std::string> sources_of(const CacheView& c, const std::vector<int>& ind
 }  // namespace
 
 TEST_CASE("data: cache read back equals the samples written", "[data][cache]") {
-  TempDir tmp("roadfuse_test_cache_roundtrip");
+  ScratchDir tmp("cache_roundtrip");
   const DataOptions cfg = tiny_config(tmp.path / "cache");
   TinySource tiny;
   bool built = false;
@@ -201,7 +194,7 @@ TEST_CASE("data: cache read back equals the samples written", "[data][cache]") {
 }
 
 TEST_CASE("data: cache index lists keep every copy with its source frame", "[data][cache]") {
-  TempDir tmp("roadfuse_test_cache_grouping");
+  ScratchDir tmp("cache_grouping");
   const CacheView cache = prepare(tiny_config(tmp.path / "cache"), TinySource{}.source());
   const Splits& s = cache.splits();
   const std::set<std::string> test_sources(s.test.begin(), s.test.end());
@@ -264,7 +257,7 @@ TEST_CASE("data: cache key changes with sample-changing keys only", "[data][cach
 }
 
 TEST_CASE("data: a changed config builds a new cache, an unchanged one is reused", "[data][cache]") {
-  TempDir tmp("roadfuse_test_cache_rebuild");
+  ScratchDir tmp("cache_rebuild");
   DataOptions cfg = tiny_config(tmp.path / "cache");
   TinySource tiny;
   bool built = false;
@@ -284,7 +277,7 @@ TEST_CASE("data: a changed config builds a new cache, an unchanged one is reused
 }
 
 TEST_CASE("data: an incomplete cache is never used", "[data][cache]") {
-  TempDir tmp("roadfuse_test_cache_partial");
+  ScratchDir tmp("cache_partial");
   const DataOptions cfg = tiny_config(tmp.path / "cache");
   const std::string dir = cache_dir_for(cfg);
   // A crash mid-build: samples and splits but no index.
@@ -317,7 +310,7 @@ TEST_CASE("data: an incomplete cache is never used", "[data][cache]") {
 }
 
 TEST_CASE("data: a cache from other dataset files is rebuilt", "[data][cache]") {
-  TempDir tmp("roadfuse_test_cache_stamp");
+  ScratchDir tmp("cache_stamp");
   const DataOptions cfg = tiny_config(tmp.path / "cache");
   TinySource tiny;
   auto stamp = std::make_shared<std::string>("files v1");
@@ -343,7 +336,7 @@ TEST_CASE("data: a cache from other dataset files is rebuilt", "[data][cache]") 
 }
 
 TEST_CASE("data: the KITTI source's fingerprint follows the dataset's files", "[data][cache]") {
-  TempDir tmp("roadfuse_test_cache_fingerprint");
+  ScratchDir tmp("cache_fingerprint");
   const fs::path root = tmp.path / "kitti";
   fs::create_directories(root);
   fs::copy(std::string(ROADFUSE_TEST_DATA) + "/kitti/training", root / "training",
@@ -367,7 +360,7 @@ TEST_CASE("data: the KITTI source's fingerprint follows the dataset's files", "[
 }
 
 TEST_CASE("data: cache bytes do not depend on the thread count", "[data][cache]") {
-  TempDir tmp("roadfuse_test_cache_threads");
+  ScratchDir tmp("cache_threads");
   const int saved = nn::num_threads();
   nn::set_num_threads(1);
   const CacheView one = prepare(tiny_config(tmp.path / "one"), TinySource{}.source());
@@ -379,7 +372,7 @@ TEST_CASE("data: cache bytes do not depend on the thread count", "[data][cache]"
 }
 
 TEST_CASE("data: online mode stores originals and augments per epoch", "[data][cache]") {
-  TempDir tmp("roadfuse_test_cache_online");
+  ScratchDir tmp("cache_online");
   DataOptions cfg = tiny_config(tmp.path / "cache");
   cfg.augment.mode = "online";
   const CacheView cache = prepare(cfg, TinySource{}.source());
@@ -403,7 +396,7 @@ TEST_CASE("data: online mode stores originals and augments per epoch", "[data][c
 }
 
 TEST_CASE("data: cache errors name the frame or the key", "[data][cache]") {
-  TempDir tmp("roadfuse_test_cache_errors");
+  ScratchDir tmp("cache_errors");
   DataOptions cfg = tiny_config(tmp.path / "cache");
   cfg.inputs = {"rgb", "depth"};
   REQUIRE_THROWS_WITH(prepare(cfg, TinySource{}.source()), Catch::Contains("depth") && Catch::Contains("um_000000"));
@@ -451,7 +444,7 @@ DataOptions real_frame_rgb_adi_config(const fs::path& dir, int height, int width
 }
 
 TEST_CASE("data: a cache with data.lidar.resolution \"network\" holds the maps made on the network's grid", "[data][cache]") {
-  TempDir tmp("roadfuse_test_cache_lidar_grid");
+  ScratchDir tmp("cache_lidar_grid");
   const fs::path root = tmp.path / "kitti";
   const fs::path kitti = fs::path(ROADFUSE_TEST_DATA) / "kitti" / "training";
   DataOptions cfg = real_frame_rgb_adi_config(tmp.path, 125, 414);
@@ -486,7 +479,7 @@ TEST_CASE("data: a cache with data.lidar.resolution \"network\" holds the maps m
 }
 
 TEST_CASE("data: a cache with data.lidar.adi_scale \"log\" holds the log-scaled ADI of the same samples", "[data][cache]") {
-  TempDir tmp("roadfuse_test_cache_adi_scale");
+  ScratchDir tmp("cache_adi_scale");
   const DataOptions linear = real_frame_rgb_adi_config(tmp.path, 64, 208);
   DataOptions log = linear;
   log.lidar.adi_scale = "log";

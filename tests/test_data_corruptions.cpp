@@ -14,19 +14,19 @@
 #include "data/kitti.h"
 #include "data/modality.h"
 #include "nn/rng.h"
+#include "tests/test_helpers.h"
 
 using namespace roadfuse::data;
+using roadfuse::test::kKitti;
 
 namespace {
-
-const std::string kKitti = std::string(ROADFUSE_TEST_DATA) + "/kitti";
 
 RawInputs real_frame() {
   static const RawInputs raw = [] {
     RawInputs r;
-    r.image = read_image(kKitti + "/training/image_2/um_000000.png");
-    r.cloud = read_point_cloud(kKitti + "/training/velodyne/um_000000.bin");
-    r.calib = read_calib(kKitti + "/training/calib/um_000000.txt");
+    r.image = read_image(roadfuse::test::kRoadImage);
+    r.cloud = read_point_cloud(roadfuse::test::kRoadBin);
+    r.calib = read_calib(roadfuse::test::kRoadCalib);
     return r;
   }();
   RawInputs copy = raw;

@@ -14,32 +14,17 @@
 #include "data/lidar_images.h"
 #include "data/pointcloud.h"
 #include "nn/atomic_file.h"
+#include "tests/test_helpers.h"
 
 using namespace roadfuse::data;
+using namespace roadfuse::test;
 namespace fs = std::filesystem;
 
 namespace {
 
-const std::string kKitti = std::string(ROADFUSE_TEST_DATA) + "/kitti";
-const std::string kRoadCalib = kKitti + "/training/calib/um_000000.txt";
 const std::string kObjectCalib = kKitti + "/object_extra/training/calib/000000.txt";
-const std::string kRoadBin = kKitti + "/training/velodyne/um_000000.bin";
 const std::string kObjectBin = kKitti + "/object_extra/training/velodyne/000000.bin";
 const std::string kRoadPcd = kKitti + "/extras/um_000000.pcd";
-const std::string kRoadImage = kKitti + "/training/image_2/um_000000.png";
-const std::string kRoadGt = kKitti + "/training/gt_image_2/um_road_000000.png";
-
-// A fresh scratch folder per test case.
-std::string scratch_dir(const std::string& name) {
-  const fs::path dir = fs::temp_directory_path() / ("roadfuse_test_data_kitti_" + name);
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir.string();
-}
-
-void write_text(const std::string& path, const std::string& text) {
-  std::ofstream(path, std::ios::binary) << text;
-}
 
 // The road calib with one line replaced (or removed when replacement is empty).
 std::string edited_calib(const std::string& key, const std::string& replacement) {
@@ -86,7 +71,7 @@ TEST_CASE("data: calib parses the road and object calib files", "[data][calib]")
 }
 
 TEST_CASE("data: calib write/read round trip with and without Tr_cam_to_road", "[data][calib]") {
-  const std::string dir = scratch_dir("calib_roundtrip");
+  const std::string dir = fresh_dir("data_kitti_calib_roundtrip");
   for (const std::string& source : {kRoadCalib, kObjectCalib}) {
     const Calib original = read_calib(source);
     const std::string path = dir + "/calib.txt";
@@ -104,7 +89,7 @@ TEST_CASE("data: calib write/read round trip with and without Tr_cam_to_road", "
 }
 
 TEST_CASE("data: calib errors name the file and the key", "[data][calib][errors]") {
-  const std::string dir = scratch_dir("calib_errors");
+  const std::string dir = fresh_dir("data_kitti_calib_errors");
   const std::string missing = dir + "/missing_p2.txt";
   write_text(missing, edited_calib("P2", ""));
   REQUIRE_THROWS_WITH(read_calib(missing), Catch::Contains(missing) && Catch::Contains("missing key 'P2'"));
@@ -144,7 +129,7 @@ TEST_CASE("data: velodyne .bin reads KITTI scans and rejects truncated files", "
   CHECK(max_i <= 0.99f + 1e-6f);
   CHECK(max_i > 0.5f);
 
-  const std::string dir = scratch_dir("bin");
+  const std::string dir = fresh_dir("data_kitti_bin");
   const std::string copy = dir + "/copy.bin";
   write_velodyne_bin(copy, object);
   CHECK(read_point_cloud(copy).xyzi == object.xyzi);
@@ -172,7 +157,7 @@ TEST_CASE("data: binary PCD of um_000000 equals the .bin's xyz", "[data][pointcl
 }
 
 TEST_CASE("data: ASCII and binary PCD with any field order, F8 and skipped fields", "[data][pointcloud][pcd]") {
-  const std::string dir = scratch_dir("pcd");
+  const std::string dir = fresh_dir("data_kitti_pcd");
   const std::string ascii = dir + "/ascii.pcd";
   write_text(ascii,
              "# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\n"
@@ -253,7 +238,7 @@ TEST_CASE("data: images load as 8-bit BGR; corrupt and missing files name the fi
   REQUIRE(image.size() == cv::Size(1242, 375));
   CHECK(read_image(kKitti + "/object_extra/training/image_2/000000.png").size() == cv::Size(1224, 370));
 
-  const std::string dir = scratch_dir("corrupt");
+  const std::string dir = fresh_dir("data_kitti_corrupt");
   const std::string corrupt = dir + "/um_000000.png";
   write_text(corrupt, roadfuse::nn::read_file(kRoadImage).substr(0, 200));  // header, no data
   REQUIRE_THROWS_WITH(read_image(corrupt), Catch::Contains(corrupt));
@@ -283,7 +268,7 @@ TEST_CASE("data: KITTI layout lists road frames and builds their paths", "[data]
   CHECK(frame_category("um_00000").empty());
 
   // A .pcd is used when there is no .bin; non-road names in image_2 are not frames.
-  const std::string root = scratch_dir("layout_pcd");
+  const std::string root = fresh_dir("data_kitti_layout_pcd");
   fs::create_directories(root + "/testing/image_2");
   fs::create_directories(root + "/testing/velodyne");
   for (const char* name : {"uu_000003.png", "um_000001.png", "notes.png", "uu_000002.txt"})
@@ -298,7 +283,7 @@ TEST_CASE("data: KITTI layout lists road frames and builds their paths", "[data]
 }
 
 TEST_CASE("data: a missing dataset says where KITTI comes from and about roadfuse synth", "[data][layout][errors]") {
-  const std::string missing = scratch_dir("missing_root") + "/no_such_dataset";
+  const std::string missing = fresh_dir("data_kitti_missing_root") + "/no_such_dataset";
   // Matchers combined with && keep references to their parts: build them inside each check.
 #define EXPECT_WHERE_KITTI_COMES_FROM(expr)                                                 \
   REQUIRE_THROWS_WITH(expr, Catch::Contains(missing) && Catch::Contains("data_road.zip") && \
@@ -326,7 +311,7 @@ TEST_CASE("data: load_frame reads a real frame; an image/GT size mismatch names 
   CHECK(cv::countNonZero(frame.lidar_valid) > int(frame.rgb.total() / 2));
 
   // Copy the frame with a ground truth one pixel narrower than the image.
-  const std::string root = scratch_dir("mismatch");
+  const std::string root = fresh_dir("data_kitti_mismatch");
   for (const char* sub : {"image_2", "gt_image_2", "calib", "velodyne"})
     fs::create_directories(root + "/training/" + sub);
   fs::copy_file(kRoadImage, root + "/training/image_2/um_000000.png");

@@ -20,16 +20,14 @@
 #include "data/projection.h"
 #include "nn/atomic_file.h"
 #include "nn/rng.h"
+#include "tests/test_helpers.h"
 
 using namespace roadfuse::data;
+using namespace roadfuse::test;
 namespace fs = std::filesystem;
 
 namespace {
 
-const std::string kKitti = std::string(ROADFUSE_TEST_DATA) + "/kitti";
-const std::string kRoadCalib = kKitti + "/training/calib/um_000000.txt";
-const std::string kRoadBin = kKitti + "/training/velodyne/um_000000.bin";
-const std::string kRoadGt = kKitti + "/training/gt_image_2/um_road_000000.png";
 constexpr int kWidth = 1242, kHeight = 375;
 
 double median(std::vector<double> v) {
@@ -483,9 +481,7 @@ TEST_CASE("data: adi_scale \"log\" maps the ADI by ln(1 + adi / 2 mm) / ln(101),
 }
 
 TEST_CASE("data: npy files round-trip and have NumPy's v1.0 header", "[data][npy]") {
-  const fs::path dir = fs::temp_directory_path() / "roadfuse_test_data_npy";
-  fs::remove_all(dir);
-  fs::create_directories(dir);
+  const fs::path dir = fresh_dir("data_npy");
   cv::Mat f(3, 5, CV_32F);
   for (int i = 0; i < 15; ++i) f.ptr<float>(0)[i] = i * 0.5f - 2;
   f.at<float>(1, 1) = NAN;

@@ -8,6 +8,7 @@
 
 #include "data/splits.h"
 #include "nn/atomic_file.h"
+#include "tests/test_helpers.h"
 
 using namespace roadfuse::data;
 
@@ -195,9 +196,7 @@ TEST_CASE("data: bad split inputs are errors naming the key", "[data][splits]") 
 }
 
 TEST_CASE("data: splits round-trip through an atomically written JSON file", "[data][splits]") {
-  const auto dir = std::filesystem::temp_directory_path() / "roadfuse_test_splits";
-  std::filesystem::remove_all(dir);
-  std::filesystem::create_directories(dir);
+  const std::filesystem::path dir = roadfuse::test::fresh_dir("splits");
   const std::string path = (dir / "splits.json").string();
   SplitOptions cfg;
   cfg.seed = 9;

@@ -1,6 +1,5 @@
 #include <catch2/catch.hpp>
 #include <Eigen/Dense>
-#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -19,8 +18,10 @@
 #include "data/synth.h"
 #include "nn/atomic_file.h"
 #include "nn/threads.h"
+#include "tests/test_helpers.h"
 
 using namespace roadfuse::data;
+using roadfuse::test::ScratchDir;
 namespace fs = std::filesystem;
 
 namespace {
@@ -35,15 +36,6 @@ SynthOptions small_options(int frames = 6, uint64_t seed = 7) {
   o.lidar_azimuth_fov_deg = 90.0;
   return o;
 }
-
-struct TempDir {
-  fs::path path;
-  explicit TempDir(const std::string& name)
-      : path(fs::temp_directory_path() / ("roadfuse_test_synth_" + name + "_" + std::to_string(getpid()))) {
-    fs::remove_all(path);
-  }
-  ~TempDir() { fs::remove_all(path); }
-};
 
 std::map<std::string, std::string> read_tree(const fs::path& root) {
   std::map<std::string, std::string> files;
@@ -90,7 +82,7 @@ TEST_CASE("data: synthetic frame ids follow KITTI's um/umm/uu proportions", "[da
 
 TEST_CASE("data: synthetic LiDAR points land on the surface the camera image shows", "[data][synth]") {
   const SynthOptions opt = small_options();
-  TempDir dir("lidar");
+  ScratchDir dir("synth_lidar");
   SynthOptions write_opt = opt;
   write_synthetic_dataset(dir.path.string(), write_opt);
   const KittiLayout layout(dir.path.string());
@@ -145,7 +137,7 @@ TEST_CASE("data: synthetic LiDAR points land on the surface the camera image sho
 
 TEST_CASE("data: synthetic ground truth is the rendered road surface", "[data][synth]") {
   const SynthOptions opt = small_options();
-  TempDir dir("gt");
+  ScratchDir dir("synth_gt");
   write_synthetic_dataset(dir.path.string(), opt);
   const KittiLayout layout(dir.path.string());
   for (int index = 0; index < opt.frames; ++index) {
@@ -214,7 +206,7 @@ TEST_CASE("data: synthetic ground truth is the rendered road surface", "[data][s
 
 TEST_CASE("data: synthetic files parse in the KITTI road format", "[data][synth]") {
   const SynthOptions opt = small_options();
-  TempDir dir("format");
+  ScratchDir dir("synth_format");
   write_synthetic_dataset(dir.path.string(), opt);
   const KittiLayout layout(dir.path.string());
   const auto ids = layout.frame_ids();
@@ -274,7 +266,7 @@ TEST_CASE("data: synthetic files parse in the KITTI road format", "[data][synth]
 
 TEST_CASE("data: synthetic datasets are byte-identical per seed, whatever the threads", "[data][synth]") {
   const int saved_threads = roadfuse::nn::num_threads();
-  TempDir a("seed_a"), b("seed_b"), c("seed_c");
+  ScratchDir a("synth_seed_a"), b("synth_seed_b"), c("synth_seed_c");
   const SynthOptions opt = small_options(3, 11);
   roadfuse::nn::set_num_threads(1);
   write_synthetic_dataset(a.path.string(), opt);

@@ -1,13 +1,12 @@
 // Overlays (TP green, FP blue, FN red) and PR-curve pictures.
 #include <catch2/catch.hpp>
 
-#include <unistd.h>
-
 #include <opencv2/imgcodecs.hpp>
 
 #include <filesystem>
 
 #include "eval/pictures.h"
+#include "tests/test_helpers.h"
 
 using namespace roadfuse::eval;
 namespace fs = std::filesystem;
@@ -63,8 +62,7 @@ TEST_CASE("eval: PR curve picture and atomic PNG writing", "[eval][pictures]") {
   CHECK(ev.metrics("um").maxf > 0.999);
   CHECK_THROWS(pr_curve_image(series, "", 50, 50));
 
-  const fs::path dir = fs::temp_directory_path() / ("roadfuse_test_eval_pictures_" + std::to_string(::getpid()));
-  fs::create_directories(dir);
+  const fs::path dir = roadfuse::test::fresh_dir("eval_pictures");
   const std::string path = (dir / "pr_curve.png").string();
   write_png_atomic(path, img);
   const cv::Mat back = cv::imread(path, cv::IMREAD_COLOR);

@@ -1,14 +1,13 @@
 // Cross-validation and ablation report writers: statistics, bold, and the three formats.
 #include <catch2/catch.hpp>
 
-#include <unistd.h>
-
 #include <cmath>
 #include <filesystem>
 #include <sstream>
 
 #include "eval/report.h"
 #include "nn/atomic_file.h"
+#include "tests/test_helpers.h"
 
 using namespace roadfuse;
 using namespace roadfuse::eval;
@@ -63,13 +62,6 @@ std::vector<std::string> split(const std::string& line, char sep) {
   return out;
 }
 
-std::string temp_dir(const std::string& name) {
-  fs::path p = fs::temp_directory_path() / ("roadfuse_test_eval_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(p);
-  fs::create_directories(p);
-  return p.string();
-}
-
 }  // namespace
 
 TEST_CASE("eval: mean, sample std and CV over folds", "[eval][report]") {
@@ -115,7 +107,7 @@ TEST_CASE("eval: report.md marks the best of each column in bold", "[eval][repor
 }
 
 TEST_CASE("eval: report files are written and parse back", "[eval][report]") {
-  const std::string dir = temp_dir("report");
+  const std::string dir = roadfuse::test::fresh_dir("eval_report");
   auto models = two_models();
   models.push_back(ModelResult{"late_rgb_alt", "late", "rgb+alt", {}, "NaN loss at epoch 3"});
   write_report(dir, models);
@@ -194,7 +186,7 @@ TEST_CASE("eval: report files are written and parse back", "[eval][report]") {
 }
 
 TEST_CASE("eval: ablation table has topology and inputs columns", "[eval][report]") {
-  const std::string dir = temp_dir("ablation");
+  const std::string dir = roadfuse::test::fresh_dir("eval_ablation");
   write_ablation_report(dir, two_models(), "Table 4.1 demo");
   const std::string md = nn::read_file(dir + "/ablation.md");
   CHECK(md.find("# Table 4.1 demo") != std::string::npos);

@@ -1,8 +1,6 @@
 // `roadfuse score` end to end on a tiny KITTI-layout folder written here.
 #include <catch2/catch.hpp>
 
-#include <unistd.h>
-
 #include <opencv2/imgcodecs.hpp>
 
 #include <cstdlib>
@@ -11,6 +9,7 @@
 #include "eval/score.h"
 #include "nn/atomic_file.h"
 #include "nn/threads.h"
+#include "tests/test_helpers.h"
 
 using namespace roadfuse;
 using namespace roadfuse::eval;
@@ -35,8 +34,7 @@ struct TinyKitti {
 
 TinyKitti make_tiny_kitti(const std::string& name) {
   TinyKitti t;
-  fs::path base = fs::temp_directory_path() / ("roadfuse_test_eval_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(base);
+  const fs::path base = roadfuse::test::fresh_path("eval_" + name);
   t.root = (base / "kitti").string();
   t.pred = (base / "pred").string();
   fs::create_directories(t.root + "/training/gt_image_2");

@@ -14,9 +14,12 @@
 #include "nn/rng.h"
 #include "nn/threads.h"
 #include "tests/gradcheck.h"
+#include "tests/test_helpers.h"
 
 using namespace roadfuse;
 using namespace roadfuse::fusion;
+using roadfuse::test::max_abs_diff;
+using roadfuse::test::random_tensor;
 
 namespace {
 
@@ -38,21 +41,6 @@ ModelOptions make_config(const std::string& topology, const std::vector<std::str
   c.batch_norm = batch_norm;
   c.skip_routing = std::move(skip_routing);
   return c;
-}
-
-nn::Tensor random_input(int64_t n, int64_t c, int64_t h, int64_t w, uint64_t seed) {
-  nn::Rng rng(seed);
-  nn::Tensor t = nn::Tensor::empty({n, c, h, w});
-  for (int64_t i = 0; i < t.numel(); ++i) t.data()[i] = rng.uniform(-1.0f, 1.0f);
-  return t;
-}
-
-double max_abs_diff(const nn::Tensor& a, const nn::Tensor& b) {
-  REQUIRE(a.shape() == b.shape());
-  double m = 0;
-  for (int64_t i = 0; i < a.numel(); ++i)
-    m = std::max(m, static_cast<double>(std::fabs(a.data()[i] - b.data()[i])));
-  return m;
 }
 
 // Adds noise to channels [begin, end) of a copy of x.
@@ -93,7 +81,7 @@ TEST_CASE("fusion: every topology maps [N,C,H,W] to [N,1,H,W] at any size", "[fu
     FusionModel model(make_config(topology, inputs));
     for (auto [h, w] : std::vector<std::pair<int, int>>{{125, 414}, {128, 416}, {37, 61}, {16, 16}}) {
       INFO(topology << " " << h << "x" << w);
-      nn::Tensor x = random_input(2, model.input_channels(), h, w, 1);
+      nn::Tensor x = random_tensor({2, model.input_channels(), h, w}, 1);
       nn::Tensor y = model.forward(x);
       CHECK(y.shape() == nn::Shape{2, 1, h, w});
       int64_t finite = 0;
@@ -129,7 +117,7 @@ TEST_CASE("fusion: input channels and stream names follow data.inputs", "[fusion
   CHECK(late.plan().streams[0].skip_source == 0);
   CHECK(late.plan().streams[1].skip_source == 1);
 
-  nn::Tensor wrong = random_input(1, 4, 16, 16, 2);
+  nn::Tensor wrong = random_tensor({1, 4, 16, 16}, 2);
   std::string message;
   try {
     cross.forward(wrong);
@@ -194,7 +182,7 @@ TEST_CASE("fusion: padded inputs are cropped back", "[fusion][model]") {
                                           : nn::PadMode::Replicate;
     c.padding = padding_mode(mode);
     FusionModel model(c);
-    nn::Tensor x = random_input(1, 4, 29, 45, 3);
+    nn::Tensor x = random_tensor({1, 4, 29, 45}, 3);
     nn::Tensor padded = nn::pad2d(x, 0, 3, 0, 3, pad);  // to 32x48
     nn::Tensor full = model.forward(padded);
     nn::Tensor expected = nn::crop2d(full, 0, 0, 29, 45);
@@ -206,7 +194,7 @@ TEST_CASE("fusion: padded inputs are cropped back", "[fusion][model]") {
 TEST_CASE("fusion: cross fusion routes the other stream's skips, late fusion does not",
           "[fusion][model]") {
   nn::NoGradGuard no_grad;
-  nn::Tensor x = random_input(1, 4, 32, 48, 4);
+  nn::Tensor x = random_tensor({1, 4, 32, 48}, 4);
   nn::Tensor x_rgb_changed = perturb_channels(x, 0, 3);  // only stream rgb's input
   for (const std::string topology : {"late", "cross", "cross_add"}) {
     INFO(topology);
@@ -236,7 +224,7 @@ TEST_CASE("fusion: cross fusion routes the other stream's skips, late fusion doe
 TEST_CASE("fusion: three-stream cross fusion follows the skip routing", "[fusion][model]") {
   nn::NoGradGuard no_grad;
   // Inputs rgb(0..3), adi(3), alt(4). Perturb adi (stream 1) only.
-  nn::Tensor x = random_input(1, 5, 16, 32, 5);
+  nn::Tensor x = random_tensor({1, 5, 16, 32}, 5);
   nn::Tensor y = perturb_channels(x, 3, 4);
   auto changed = [&](FusionModel& model, const std::string& stream) {
     auto a = model.forward_trace(x).activations;
@@ -264,7 +252,7 @@ TEST_CASE("fusion: gradients reach every parameter of every stream", "[fusion][m
       c.dropout = 0.2;
       FusionModel model(c);
       model.train();
-      nn::Tensor x = random_input(2, model.input_channels(), 20, 28, 6);
+      nn::Tensor x = random_tensor({2, model.input_channels(), 20, 28}, 6);
       nn::Tensor target = nn::Tensor::zeros({2, 1, 20, 28});
       for (int64_t i = 0; i < target.numel(); i += 3) target.data()[i] = 1.0f;
       nn::Tensor loss = nn::binary_cross_entropy_with_logits(model.forward(x), target);
@@ -315,7 +303,7 @@ TEST_CASE("fusion: an observed forward reports its layers and computes the same 
   nn::NoGradGuard no_grad;
   FusionModel model(make_config("cross_add", {"rgb", "adi"}, 4, 2, true));
   model.eval();
-  nn::Tensor x = random_input(2, 4, 13, 17, 8);
+  nn::Tensor x = random_tensor({2, 4, 13, 17}, 8);
   Recorder recorder;
   nn::Tensor observed = model.forward(x, recorder);
   CHECK(max_abs_diff(observed, model.forward(x)) == 0.0);
@@ -405,7 +393,7 @@ TEST_CASE("fusion: the spatial gate weights are a softmax across the streams and
   nn::NoGradGuard no_grad;
   ModelOptions c = make_config("attention", {"rgb", "adi", "alt"}, 4, 2);
   FusionModel model(c);
-  nn::Tensor x = random_input(2, 5, 16, 24, 3);
+  nn::Tensor x = random_tensor({2, 5, 16, 24}, 3);
   FusionModel::Trace trace = model.forward_trace(x);
   REQUIRE(trace.activations.count("attention.enc.0.weights") == 1);
   const nn::Tensor& w = trace.activations.at("attention.enc.0.weights");
@@ -481,7 +469,7 @@ TEST_CASE("fusion: gradcheck of one attention fusion point (both gates, two and 
     AttentionFusion fusion(names, 4, options, rng);
     std::vector<nn::Tensor> maps;
     for (int s = 0; s < streams; ++s)
-      maps.push_back(nn::testing::random_tensor({2, 4, 3, 5}, rng, 0.0f, 2.0f));  // post-ReLU maps
+      maps.push_back(random_tensor({2, 4, 3, 5}, rng, 0.0f, 2.0f));  // post-ReLU maps
     auto op = [&](const std::vector<nn::Tensor>& in) { return fusion.forward(in).map; };
     const auto result = nn::testing::gradcheck(op, maps);
     INFO(result.message);

@@ -29,16 +29,13 @@
 #include "nn/precision.h"
 #include "nn/rng.h"
 #include "nn/threads.h"
+#include "tests/test_helpers.h"
 
 using namespace roadfuse::nn;
+using roadfuse::test::max_abs_diff;
+using roadfuse::test::random_vector;
 
 namespace {
-
-std::vector<float> random_vector(std::size_t n, Rng& rng) {
-  std::vector<float> v(n);
-  for (float& x : v) x = rng.uniform(-1.0f, 1.0f);
-  return v;
-}
 
 std::vector<float> rounded(const std::vector<float>& v) {
   std::vector<float> out(v.size());
@@ -83,13 +80,6 @@ double worst_ratio(const std::vector<float>& got, const std::vector<float>& want
     worst = std::max(worst, std::fabs(static_cast<double>(got[i]) - want[i]) / bound);
   }
   return worst;
-}
-
-double max_abs_diff(const std::vector<float>& a, const std::vector<float>& b) {
-  double d = 0.0;
-  for (std::size_t i = 0; i < a.size(); ++i)
-    d = std::max(d, std::fabs(static_cast<double>(a[i]) - b[i]));
-  return d;
 }
 
 struct Operands {

@@ -21,8 +21,12 @@
 #include "nn/ops.h"
 #include "nn/rng.h"
 #include "nn/threads.h"
+#include "tests/test_helpers.h"
 
 using namespace roadfuse::nn;
+using roadfuse::test::random_tensor;
+using roadfuse::test::random_vector;
+using roadfuse::test::relative_error;
 
 #if defined(__AVX512F__)
 #define CONV2D_DIRECT_EXPECTED true
@@ -31,22 +35,6 @@ using namespace roadfuse::nn;
 #endif
 
 namespace {
-
-std::vector<float> random_vector(std::size_t n, Rng& rng) {
-  std::vector<float> v(n);
-  for (float& x : v) x = rng.uniform(-1.0f, 1.0f);
-  return v;
-}
-
-// max |a - b| relative to max |b|.
-double relative_error(const std::vector<float>& a, const std::vector<float>& b) {
-  double diff = 0.0, scale = 1e-6;
-  for (std::size_t i = 0; i < a.size(); ++i) {
-    diff = std::max(diff, static_cast<double>(std::fabs(a[i] - b[i])));
-    scale = std::max(scale, static_cast<double>(std::fabs(b[i])));
-  }
-  return diff / scale;
-}
 
 std::string describe(const ConvGeometry& g) {
   std::ostringstream out;  // (string + string chains trip a GCC 12 -Wrestrict false positive)
@@ -342,16 +330,6 @@ TEST_CASE("nn: fused conv2d + ReLU forward kernels match the reference", "[nn][c
 
 namespace {
 
-Tensor tensor_from(const Shape& shape, Rng& rng) {
-  Tensor t = Tensor::empty(shape);
-  for (int64_t i = 0; i < t.numel(); ++i) t.data()[i] = rng.uniform(-1.0f, 1.0f);
-  return t;
-}
-
-double relative_error(const Tensor& a, const Tensor& b) {
-  return relative_error(a.to_vector(), b.to_vector());
-}
-
 }  // namespace
 
 // The op against the composition it replaces: same outputs, same gradients for the input, the
@@ -376,15 +354,15 @@ TEST_CASE("nn: conv2d_relu matches relu(conv2d) forward and backward", "[nn][con
       set_num_threads(threads);
       INFO("threads " << threads << " N" << s.N << " C" << s.C << " " << s.H << "x" << s.W
                       << " O" << s.O << " K" << s.K << " s" << s.o.stride);
-      Tensor x = tensor_from({s.N, s.C, s.H, s.W}, rng).set_requires_grad(true);
-      Tensor w = tensor_from({s.O, s.C, s.K, s.K}, rng).set_requires_grad(true);
-      Tensor b = s.bias ? tensor_from({s.O}, rng).set_requires_grad(true) : Tensor();
+      Tensor x = random_tensor({s.N, s.C, s.H, s.W}, rng).set_requires_grad(true);
+      Tensor w = random_tensor({s.O, s.C, s.K, s.K}, rng).set_requires_grad(true);
+      Tensor b = s.bias ? random_tensor({s.O}, rng).set_requires_grad(true) : Tensor();
       // Two independent copies of the leaves, so each path collects its own gradients.
       Tensor x2 = x.detach().set_requires_grad(true), w2 = w.detach().set_requires_grad(true);
       Tensor b2 = s.bias ? b.detach().set_requires_grad(true) : Tensor();
       // One path at a time: backward runs (and clears) the whole tape.
       const Tensor fused = conv2d_relu(x, w, b, s.o);
-      const Tensor upstream = tensor_from(fused.shape(), rng);
+      const Tensor upstream = random_tensor(fused.shape(), rng);
       sum(mul(fused, upstream)).backward();
       const Tensor composed = relu(conv2d(x2, w2, b2, s.o));
       sum(mul(composed, upstream)).backward();

@@ -4,8 +4,6 @@
 
 #include "tests/run_roadfuse.h"
 
-#include <unistd.h>
-
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -16,6 +14,7 @@
 #include "nn/safetensors.h"
 #include "train/checkpoint_io.h"
 #include "train/config.h"
+#include "tests/test_helpers.h"
 
 using namespace roadfuse;
 namespace fs = std::filesystem;
@@ -29,9 +28,7 @@ using roadfuse::testing::run_roadfuse;
 
 TEST_CASE("train: eval and predict refuse a checkpoint with NaN or infinite weights",
           "[train][checkpoint][cli]") {
-  const fs::path dir = fs::temp_directory_path() / ("roadfuse_test_nan_ckpt_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
+  const fs::path dir = roadfuse::test::fresh_dir("nan_ckpt");
   const train::RunConfig config = train::load_run_config(
       ROADFUSE_SOURCE_DIR "/configs/demo/early_rgb_adi.json", {"model.base=4", "model.depth=2"});
   fusion::FusionModel model(config.model);

@@ -14,6 +14,7 @@
 #include "nn/atomic_file.h"
 #include "nn/precision.h"
 #include "train/config.h"
+#include "tests/test_helpers.h"
 
 using namespace roadfuse::train;
 using roadfuse::fusion::FusionModel;
@@ -23,24 +24,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-// A fresh folder under the temp dir, removed at the end of the test.
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    static int counter = 0;
-    path = fs::temp_directory_path() /
-           ("roadfuse_train_config_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~TempDir() { fs::remove_all(path); }
-  std::string write(const std::string& name, const std::string& text) const {
-    fs::path p = path / name;
-    fs::create_directories(p.parent_path());
-    std::ofstream(p) << text;
-    return p.string();
-  }
-};
+using roadfuse::test::ScratchDir;
 
 // The message of the exception `f` throws ("" when it does not throw).
 template <class F>
@@ -64,7 +48,7 @@ std::vector<std::string> config_files(const std::string& folder) {
 }  // namespace
 
 TEST_CASE("config: config inheritance deep-merges and fills every default", "[train][config]") {
-  TempDir dir;
+  ScratchDir dir("train_config");
   dir.write("base.json", R"({"data": {"inputs": ["rgb", "adi"], "augment": {"copies": 4}},
                             "model": {"topology": "late", "base": 32}})");
   std::string child = dir.write("sub/child.json",
@@ -89,14 +73,14 @@ TEST_CASE("config: config inheritance deep-merges and fills every default", "[tr
 }
 
 TEST_CASE("config: arrays are replaced, not merged, by inheritance", "[train][config]") {
-  TempDir dir;
+  ScratchDir dir("train_config");
   dir.write("base.json", R"({"data": {"inputs": ["rgb", "adi", "alt"]}, "model": {"topology": "early"}})");
   std::string child = dir.write("child.json", R"({"base": "base.json", "data": {"inputs": ["alt"]}})");
   CHECK(load_config(child)["data"]["inputs"] == json::array({"alt"}));
 }
 
 TEST_CASE("config: --set overrides parse JSON and fall back to strings", "[train][config]") {
-  TempDir dir;
+  ScratchDir dir("train_config");
   std::string path = dir.write("c.json", R"({"model": {"topology": "single"}})");
   json c = load_config(path, {"model.base=32", "data.root=/data/kitti", "train.lr=1e-3",
                               "model.batch_norm=true", "data.inputs=[\"alt\"]",
@@ -114,7 +98,7 @@ TEST_CASE("config: --set overrides parse JSON and fall back to strings", "[train
 
 TEST_CASE("config: unknown keys are rejected naming the file, the path and a suggestion",
           "[train][config]") {
-  TempDir dir;
+  ScratchDir dir("train_config");
   std::string path = dir.write("typo.json", R"({"model": {"topologyy": "early"}})");
   CHECK(error_of([&] { load_config(path); }) ==
         path + ": model.topologyy: unknown key (did you mean model.topology?)");
@@ -131,7 +115,7 @@ TEST_CASE("config: unknown keys are rejected naming the file, the path and a sug
 
 TEST_CASE("config: wrong types are rejected with the expected and the actual type",
           "[train][config]") {
-  TempDir dir;
+  ScratchDir dir("train_config");
   std::string lr = dir.write("lr.json", R"({"train": {"lr": "fast"}})");
   CHECK(error_of([&] { load_config(lr); }) ==
         lr + ": train.lr: expected a number, got string \"fast\"");
@@ -158,7 +142,7 @@ TEST_CASE("config: wrong types are rejected with the expected and the actual typ
 }
 
 TEST_CASE("config: impossible combinations are rejected", "[train][config]") {
-  TempDir dir;
+  ScratchDir dir("train_config");
   auto err = [&](const std::string& text) {
     std::string path = dir.write("c.json", text);
     std::string e = error_of([&] { load_config(path); });
@@ -201,7 +185,7 @@ TEST_CASE("config: impossible combinations are rejected", "[train][config]") {
 }
 
 TEST_CASE("config: inheritance problems name the files", "[train][config]") {
-  TempDir dir;
+  ScratchDir dir("train_config");
   std::string a = dir.write("a.json", R"({"base": "b.json"})");
   std::string b = dir.write("b.json", R"({"base": "a.json"})");
   std::string e = error_of([&] { load_config(a); });
@@ -228,7 +212,7 @@ TEST_CASE("config: inheritance problems name the files", "[train][config]") {
 }
 
 TEST_CASE("config: --set on an unknown path is rejected with a suggestion", "[train][config]") {
-  TempDir dir;
+  ScratchDir dir("train_config");
   std::string path = dir.write("c.json", "{}");
   CHECK(error_of([&] { load_config(path, {"model.bsae=32"}); }) ==
         "--set model.bsae=32: model.bsae: unknown key (did you mean model.base?)");
@@ -242,7 +226,7 @@ TEST_CASE("config: --set on an unknown path is rejected with a suggestion", "[tr
 
 TEST_CASE("config: resolved configs round-trip through a file and validate_config",
           "[train][config]") {
-  TempDir dir;
+  ScratchDir dir("train_config");
   std::string path = dir.write("c.json", R"({"data": {"inputs": ["rgb", "alt"]},
                                              "model": {"topology": "cross_add", "base": 4}})");
   json c = load_config(path);
@@ -308,7 +292,7 @@ TEST_CASE("config: the thesis grid expands to exactly the thesis configs", "[tra
 }
 
 TEST_CASE("config: grid files are validated", "[train][config]") {
-  TempDir dir;
+  ScratchDir dir("train_config");
   dir.write("base.json", R"({"model": {"base": 4}})");
   std::string typo = dir.write("g1.json", R"({"base": "base.json", "topologies": ["late"],
                                                "inputz": [["rgb", "alt"]]})");
@@ -384,7 +368,7 @@ TEST_CASE("config: thesis configs carry the thesis hyper-parameters", "[train][c
 }
 
 TEST_CASE("config: every key reaches its typed option", "[train][config]") {
-  TempDir dir;
+  ScratchDir dir("train_config");
   const std::string path = dir.write("all.json", R"({
     "data": {"root": "somewhere", "inputs": ["adi", "rgb"], "height": 64, "width": 200,
              "cache_dir": "c2", "seed": 7, "test_frames": 11, "folds": 3, "val_fraction": 0.25,
@@ -468,7 +452,7 @@ TEST_CASE("config: every key reaches its typed option", "[train][config]") {
 }
 
 TEST_CASE("config: the layers' options are checked where the JSON is read", "[train][config]") {
-  TempDir dir;
+  ScratchDir dir("train_config");
   auto err = [&](const std::string& text) {
     std::string path = dir.write("c.json", text);
     std::string e = error_of([&] { load_run_config(path); });
@@ -492,7 +476,7 @@ TEST_CASE("config: the layers' options are checked where the JSON is read", "[tr
 }
 
 TEST_CASE("config: a number written 6 or 6.0 gives the same cache", "[train][config]") {
-  TempDir dir;
+  ScratchDir dir("train_config");
   const RunConfig a = load_run_config(dir.write("a.json", R"({"data": {"augment": {"elastic_alpha": 6}}})"));
   const RunConfig b = load_run_config(dir.write("b.json", R"({"data": {"augment": {"elastic_alpha": 6.0}}})"));
   const RunConfig c = load_run_config(dir.write("c.json", R"({"data": {"augment": {"elastic_alpha": 6.5}}})"));
@@ -501,7 +485,7 @@ TEST_CASE("config: a number written 6 or 6.0 gives the same cache", "[train][con
 }
 
 TEST_CASE("config: integers that would wrap and non-finite numbers are refused", "[train][config]") {
-  TempDir dir;
+  ScratchDir dir("train_config");
   auto err = [&](const std::string& text) {
     std::string path = dir.write("c.json", text);
     return error_of([&] { load_run_config(path); });
@@ -523,7 +507,7 @@ TEST_CASE("config: integers that would wrap and non-finite numbers are refused",
 
 TEST_CASE("config: train.precision reaches the model, and bf16 is refused where it cannot run",
           "[train][config][bf16]") {
-  TempDir dir;
+  ScratchDir dir("train_config");
   const std::string path = dir.write("bf16.json", R"({"train": {"precision": "bf16"}})");
   CHECK(load_run_config(path, {"train.precision=fp32"}).model.precision ==
         roadfuse::nn::Precision::fp32);

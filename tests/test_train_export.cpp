@@ -7,8 +7,6 @@
 
 #include "tests/run_roadfuse.h"
 
-#include <unistd.h>
-
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -21,6 +19,7 @@
 #include "nn/atomic_file.h"
 #include "train/checkpoint_io.h"
 #include "train/config.h"
+#include "tests/test_helpers.h"
 
 #ifdef ROADFUSE_WITH_ONNX
 #include <onnx/checker.h>
@@ -37,15 +36,7 @@ namespace {
 using roadfuse::testing::Output;
 using roadfuse::testing::run_roadfuse;
 
-struct TempDir {
-  fs::path path;
-  explicit TempDir(const std::string& name)
-      : path(fs::temp_directory_path() / ("roadfuse_test_" + name + "_" + std::to_string(::getpid()))) {
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~TempDir() { fs::remove_all(path); }
-};
+using roadfuse::test::ScratchDir;
 
 // A small model's checkpoint (depth 2, base 2) written by the trainer's own save.
 std::string make_checkpoint(const fs::path& dir, const std::string& name,
@@ -106,7 +97,7 @@ onnx::ModelProto parse_checked(const std::string& bytes) {
 
 TEST_CASE("export: every topology as an ONNX graph with the model's layers, weights and shapes",
           "[train][export]") {
-  TempDir dir("export_topologies");
+  ScratchDir dir("export_topologies");
   const Case c = GENERATE(Case{"single", "single", R"(["rgb"])", ""},
                           Case{"early", "early", R"(["rgb","adi"])", ""},
                           Case{"late", "late", R"(["rgb","adi"])", ""},
@@ -243,7 +234,7 @@ TEST_CASE("export: every topology as an ONNX graph with the model's layers, weig
 
 TEST_CASE("export: the padding mode becomes Pad's mode, and --no-logits drops the output",
           "[train][export]") {
-  TempDir dir("export_padding");
+  ScratchDir dir("export_padding");
   const auto [padding, mode] = GENERATE(std::pair{"zeros", "constant"}, std::pair{"replicate", "edge"},
                                         std::pair{"reflect", "reflect"});
   const std::string path = make_checkpoint(dir.path, padding, {std::string("model.padding=") + padding});
@@ -264,7 +255,7 @@ TEST_CASE("export: the padding mode becomes Pad's mode, and --no-logits drops th
 
 TEST_CASE("export: the command writes the model and a sample, and refuses bad input",
           "[train][export][cli]") {
-  TempDir dir("export_cli");
+  ScratchDir dir("export_cli");
   const std::string path = make_checkpoint(dir.path, "late", {"model.topology=late", R"(data.inputs=["rgb","adi"])",
                                                               "model.batch_norm=true"});
   const std::string onnx_path = (dir.path / "model.onnx").string();
@@ -331,7 +322,7 @@ TEST_CASE("export: the command writes the model and a sample, and refuses bad in
 #endif
 
 TEST_CASE("export: write_npy of a shape writes what NumPy and read_npy read", "[train][export]") {
-  TempDir dir("export_npy");
+  ScratchDir dir("export_npy");
   const std::vector<float> values = {1.5f, -2, 3, 4, 5, 6.25f};
   const std::string matrix = (dir.path / "m.npy").string();
   data::write_npy(matrix, {2, 3}, values.data());
@@ -351,7 +342,7 @@ TEST_CASE("export: write_npy of a shape writes what NumPy and read_npy read", "[
 #ifndef ROADFUSE_WITH_ONNX
 
 TEST_CASE("export: a build without ONNX says so", "[train][export][cli]") {
-  TempDir dir("export_without_onnx");
+  ScratchDir dir("export_without_onnx");
   const std::string path = make_checkpoint(dir.path, "single", {});
   train::CheckpointModel loaded = train::load_checkpoint_model(path);
   CHECK_FALSE(fusion::onnx_export_available());

@@ -18,8 +18,6 @@
 // steps by +-lr on the last float32 digit of a sum), which also pins where eps is added.
 #include <catch2/catch.hpp>
 
-#include <unistd.h>
-
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -38,8 +36,10 @@
 #include "nn/threads.h"
 #include "train/checkpoint_io.h"
 #include "train/config.h"
+#include "tests/test_helpers.h"
 
 using namespace roadfuse;
+using roadfuse::test::relative_error;
 namespace fs = std::filesystem;
 
 namespace {
@@ -61,16 +61,6 @@ struct Mutation {
   std::vector<std::string> overrides;  // config overrides ("model.padding=\"zeros\"")
   float bn_momentum = -1.0f;           // >= 0: every BatchNorm2d's momentum
 };
-
-// Max |a - b| / max |b| of two equally long float ranges; `what` names them on a size mismatch.
-double relative_error(const float* a, const float* b, std::size_t n) {
-  double diff = 0.0, scale = 0.0;
-  for (std::size_t i = 0; i < n; ++i) {
-    diff = std::max(diff, std::abs(double{a[i]} - double{b[i]}));
-    scale = std::max(scale, std::abs(double{b[i]}));
-  }
-  return scale > 0.0 ? diff / scale : diff;
-}
 
 struct Fixture {
   std::string name;
@@ -371,8 +361,7 @@ TEST_CASE("a PyTorch-written checkpoint loads, runs as in PyTorch and resumes", 
 TEST_CASE("a PyTorch-written checkpoint with a bad tensor or config is refused, naming it", "[torch]") {
   const std::string source = kFixtures + "/written/last.safetensors";
   const nn::SafetensorsFile file = nn::load_safetensors(source);
-  const fs::path work = fs::temp_directory_path() / ("roadfuse_torch_bad_" + std::to_string(::getpid()));
-  fs::create_directories(work);
+  const fs::path work = roadfuse::test::fresh_dir("torch_bad");
   auto write = [&](const std::string& name, const std::map<std::string, nn::Tensor>& tensors,
                    const std::map<std::string, std::string>& metadata) {
     std::map<std::string, std::string> meta = metadata;

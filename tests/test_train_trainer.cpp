@@ -17,6 +17,7 @@
 #include "train/interrupt.h"
 #include "train/metrics_log.h"
 #include "train/trainer.h"
+#include "tests/test_helpers.h"
 
 using namespace roadfuse;
 namespace fs = std::filesystem;
@@ -91,12 +92,6 @@ train::Subset all_of(const train::SampleSet& set, int64_t begin, int64_t end) {
   return s;
 }
 
-std::string temp_dir(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("roadfuse_test_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(p);
-  return p.string();
-}
-
 std::vector<double> step_losses(const std::string& dir) {
   std::vector<double> out;
   const train::MetricsLog log(dir);
@@ -113,7 +108,7 @@ TEST_CASE("train: a small U-Net learns the toy road and keeps best and last chec
   ToySamples samples(24, 24, 20, 1);
   train::TrainOptions o;
   o.config = toy_config(6);
-  o.out_dir = temp_dir("learn");
+  o.out_dir = roadfuse::test::fresh_path("learn");
   const train::TrainResult r = train_model(o, all_of(samples, 0, 16), all_of(samples, 16, 24));
   REQUIRE(r.finished);
   REQUIRE(r.epochs_done == 6);
@@ -154,12 +149,12 @@ TEST_CASE("train: an interrupted run resumes to the same numbers as an uninterru
   nlohmann::json with_dropout = toy_json(3);
   with_dropout["model"]["dropout"] = dropout;
   straight.config = toy_config(with_dropout);
-  straight.out_dir = temp_dir("straight");
+  straight.out_dir = roadfuse::test::fresh_path("straight");
   const train::TrainResult a = train_model(straight, train, val);
   REQUIRE(a.finished);
 
   train::TrainOptions broken = straight;
-  broken.out_dir = temp_dir("broken");
+  broken.out_dir = roadfuse::test::fresh_path("broken");
   // A real SIGINT in the middle of epoch 2 (14 samples = 4 steps per epoch; step 6 is mid-epoch).
   broken.after_step = [](int64_t step, fusion::FusionModel&) {
     if (step == 6) std::raise(SIGINT);
@@ -189,7 +184,7 @@ TEST_CASE("train: resume without a checkpoint and a NaN loss are clear errors", 
   ToySamples samples(8, 24, 20, 3);
   train::TrainOptions o;
   o.config = toy_config(1);
-  o.out_dir = temp_dir("errors");
+  o.out_dir = roadfuse::test::fresh_path("errors");
   o.resume = true;
   REQUIRE_THROWS_WITH(train_model(o, all_of(samples, 0, 8), all_of(samples, 0, 0)),
                       Catch::Contains("no checkpoint to resume from"));
@@ -226,7 +221,7 @@ TEST_CASE("train: a non-finite weight or BatchNorm statistic stops the run, nami
   nlohmann::json with_bn = toy_json(3);
   with_bn["model"]["batch_norm"] = true;
   o.config = toy_config(with_bn);
-  o.out_dir = temp_dir("nonfinite");
+  o.out_dir = roadfuse::test::fresh_path("nonfinite");
 
   // A NaN in a running variance in the middle of epoch 2 (the loss stays finite in train mode).
   std::string poked;
@@ -296,7 +291,7 @@ TEST_CASE("train: head_bias prior starts the head at the logit of the road share
   auto first_loss = [&](const std::string& head_bias) {
     nlohmann::json j = toy_json(1);
     j["train"]["head_bias"] = head_bias;
-    const std::string dir = temp_dir("head_bias_" + head_bias);
+    const std::string dir = roadfuse::test::fresh_path("head_bias_" + head_bias);
     train::TrainOptions options;
     options.config = toy_config(j);
     options.out_dir = dir;
@@ -330,7 +325,7 @@ TEST_CASE("train: train.precision bf16 learns the toy road as fp32 does", "[trai
     c["train"]["precision"] = precision;
     train::TrainOptions o;
     o.config = toy_config(c);
-    o.out_dir = temp_dir("precision_" + precision);
+    o.out_dir = roadfuse::test::fresh_path("precision_" + precision);
     const train::TrainResult r = train_model(o, all_of(samples, 0, 16), all_of(samples, 16, 24));
     REQUIRE(r.finished);
     losses = step_losses(o.out_dir);
@@ -365,7 +360,7 @@ TEST_CASE("train: train.precision bf16 is refused where bf16 is not supported",
   c["train"]["precision"] = "bf16";
   train::TrainOptions o;
   o.config = toy_config(c);  // the config itself is valid anywhere (a checkpoint may hold it)
-  o.out_dir = temp_dir("precision_refused");
+  o.out_dir = roadfuse::test::fresh_path("precision_refused");
   CHECK_THROWS_WITH(train_model(o, all_of(samples, 0, 4), all_of(samples, 4, 8)),
                     Catch::StartsWith("train.precision: \"bf16\": ") &&
                         Catch::Contains("ROADFUSE_DISABLE_BF16"));
