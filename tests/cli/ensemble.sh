@@ -8,18 +8,19 @@
 set -euo pipefail
 # shellcheck source=tests/cli/lib/preamble.sh
 source "$(dirname "${BASH_SOURCE[0]}")/lib/preamble.sh" "$@"
+# shellcheck source=tests/cli/lib/tiny_model.sh
+source "$(dirname "${BASH_SOURCE[0]}")/lib/tiny_model.sh"
 
-"$bin" synth --out ds --frames 10 --seed 5 --width 208 --height 64 >/dev/null
-common=(--set data.root="$work/ds" --set data.cache_dir="$work/cache" --set data.augment.mode=none
-        --set model.base=4 --set model.depth=2 --set train.epochs=1 --set eval.pictures=0)
+tiny_dataset 10 5
+common=("${tiny[@]}" --set data.augment.mode=none --set train.epochs=1 --set eval.pictures=0)
 train() {  # name config extra-args...
   local name="$1" config="$2"
   shift 2
   "$bin" --threads 2 train "$src/configs/demo/$config.json" "${common[@]}" "$@" --out "runs/$name" \
     > "train_$name.log" 2>&1 || { cat "train_$name.log"; fail "train $name"; }
 }
-train rgb single_rgb --set data.height=32 --set data.width=96
-train early early_rgb_adi --set data.height=32 --set data.width=96
+train rgb single_rgb
+train early early_rgb_adi
 train early_big early_rgb_adi --set data.height=40 --set data.width=128
 A=runs/rgb/best.safetensors
 B=runs/early/best.safetensors
@@ -89,7 +90,7 @@ echo "ok: --run of a cv folder merges its folds, deterministically"
 "$bin" --threads 2 ensemble "$A" "$B" --split val --no-maps --out val > val.log 2>&1 || { cat val.log; fail "ensemble --split val"; }
 grep -q "validation frames" val/ensemble.md || fail "--split val: the report does not say validation"
 [ "$(grep -c '"split": "val"' val/ensemble.json)" = 1 ] || fail "--split val: not in the json"
-"$bin" --threads 2 cv "$src/configs/demo/single_rgb.json" "${common[@]}" --set data.height=32 --set data.width=96 \
+"$bin" --threads 2 cv "$src/configs/demo/single_rgb.json" "${common[@]}" \
   --set data.folds=2 --out realcv > realcv.log 2>&1 || { cat realcv.log; fail "cv of 2 folds"; }
 "$bin" --threads 2 ensemble --run realcv --no-maps > realcv_ens.log 2>&1 || { cat realcv_ens.log; fail "ensemble of a real cv run"; }
 grep -q "^| fold_1 |" realcv/ensemble_mean/ensemble.md || fail "the real cv run's fold_1 is not a member"

@@ -2,16 +2,14 @@
 # roadfuse lidar-images on the real um_000000 frame: every output exists with the right size,
 # the OUT folder is created, and a missing dataset is a clear error.
 set -euo pipefail
-bin="$1"
-src="$2"
-tmp="$(mktemp -d)"
-trap 'rm -rf "$tmp"' EXIT
-out="$tmp/nested/out"  # does not exist yet: the command creates it
+# shellcheck source=tests/cli/lib/preamble.sh
+source "$(dirname "${BASH_SOURCE[0]}")/lib/preamble.sh" "$@"
+out="$work/nested/out"  # does not exist yet: the command creates it
 
 "$bin" lidar-images --help | grep -q "Example: roadfuse lidar-images"
-"$bin" lidar-images --kitti "$src/tests/data/kitti" --frame um_000000 --out "$out" > "$tmp/log" 2>&1 || {
-  cat "$tmp/log"; exit 1; }
-grep -q "18932 points in the image" "$tmp/log"
+"$bin" lidar-images --kitti "$src/tests/data/kitti" --frame um_000000 --out "$out" > "$work/log" 2>&1 || {
+  cat "$work/log"; exit 1; }
+grep -q "18932 points in the image" "$work/log"
 for name in alt adi depth intensity sparse_alt; do
   f="$out/um_000000_$name.npy"
   test -f "$f"
@@ -26,31 +24,31 @@ for name in alt adi depth intensity overlay; do
 done
 
 # --grid makes the maps on the network's grid (data.lidar.resolution "network"): 416x128 arrays.
-"$bin" lidar-images --kitti "$src/tests/data/kitti" --frame um_000000 --out "$tmp/grid" --grid 416x128 > "$tmp/log" 2>&1 || {
-  cat "$tmp/log"; exit 1; }
-grep -q "um_000000 416x128: 18932 points in the image" "$tmp/log"
-head -c 128 "$tmp/grid/um_000000_adi.npy" | grep -aq "'shape': (128, 416)"
-test -s "$tmp/grid/um_000000_overlay.png"
-if "$bin" lidar-images --kitti "$src/tests/data/kitti" --frame um_000000 --out "$tmp/g2" --grid 416 2> "$tmp/err"; then
+"$bin" lidar-images --kitti "$src/tests/data/kitti" --frame um_000000 --out "$work/grid" --grid 416x128 > "$work/log" 2>&1 || {
+  cat "$work/log"; exit 1; }
+grep -q "um_000000 416x128: 18932 points in the image" "$work/log"
+head -c 128 "$work/grid/um_000000_adi.npy" | grep -aq "'shape': (128, 416)"
+test -s "$work/grid/um_000000_overlay.png"
+if "$bin" lidar-images --kitti "$src/tests/data/kitti" --frame um_000000 --out "$work/g2" --grid 416 2> "$work/err"; then
   echo "expected --grid 416 to fail"; exit 1
 fi
-grep -q "WIDTHxHEIGHT" "$tmp/err"
-if "$bin" lidar-images --kitti "$out/no_such_dataset" --frame um_000000 --out "$out/x" 2> "$tmp/err"; then
+grep -q "WIDTHxHEIGHT" "$work/err"
+if "$bin" lidar-images --kitti "$out/no_such_dataset" --frame um_000000 --out "$out/x" 2> "$work/err"; then
   echo "expected a missing dataset to fail"; exit 1
 fi
-grep -q "data_road_velodyne.zip" "$tmp/err"
-grep -q "roadfuse synth" "$tmp/err"
+grep -q "data_road_velodyne.zip" "$work/err"
+grep -q "roadfuse synth" "$work/err"
 # A frame whose scan is empty: a warning by default, an error with --strict (nothing written).
-kitti="$tmp/kitti"
+kitti="$work/kitti"
 mkdir -p "$kitti/training"
 cp -r "$src/tests/data/kitti/training/image_2" "$src/tests/data/kitti/training/calib" "$kitti/training/"
 mkdir -p "$kitti/training/velodyne"
 : > "$kitti/training/velodyne/um_000000.bin"
-"$bin" lidar-images --kitti "$kitti" --frame um_000000 --out "$tmp/empty" > /dev/null 2> "$tmp/err"
-grep -q "warning: frame um_000000: .*velodyne/um_000000.bin has 0 points" "$tmp/err"
-if "$bin" lidar-images --kitti "$kitti" --frame um_000000 --out "$tmp/strict" --strict 2> "$tmp/err"; then
+"$bin" lidar-images --kitti "$kitti" --frame um_000000 --out "$work/empty" > /dev/null 2> "$work/err"
+grep -q "warning: frame um_000000: .*velodyne/um_000000.bin has 0 points" "$work/err"
+if "$bin" lidar-images --kitti "$kitti" --frame um_000000 --out "$work/strict" --strict 2> "$work/err"; then
   echo "expected --strict to refuse a frame without LiDAR points"; exit 1
 fi
-grep -q "error: frame um_000000: .*0 points.*--strict" "$tmp/err"
-test ! -e "$tmp/strict"
+grep -q "error: frame um_000000: .*0 points.*--strict" "$work/err"
+test ! -e "$work/strict"
 echo "cli lidar_images: ok"

@@ -2,11 +2,8 @@
 # roadfuse prepare on a tiny synthetic dataset: builds the cache once, reuses it, rebuilds on a
 # changed data key. Usage: prepare.sh ROADFUSE_BIN SOURCE_DIR
 set -euo pipefail
-bin=$1
-src=$2
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-cd "$work"
+# shellcheck source=tests/cli/lib/preamble.sh
+source "$(dirname "${BASH_SOURCE[0]}")/lib/preamble.sh" "$@"
 
 # The generator's version (scripts/run.sh regenerates a dataset of another one): a bare integer,
 # printed without --out.

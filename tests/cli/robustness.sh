@@ -7,11 +7,11 @@
 set -euo pipefail
 # shellcheck source=tests/cli/lib/preamble.sh
 source "$(dirname "${BASH_SOURCE[0]}")/lib/preamble.sh" "$@"
+# shellcheck source=tests/cli/lib/tiny_model.sh
+source "$(dirname "${BASH_SOURCE[0]}")/lib/tiny_model.sh"
 
-"$bin" synth --out ds --frames 10 --seed 5 --width 208 --height 64 >/dev/null
-common=(--set data.root="$work/ds" --set data.cache_dir="$work/cache" --set data.height=32
-        --set data.width=96 --set data.augment.mode=none --set model.base=4 --set model.depth=2
-        --set train.epochs=1 --set eval.pictures=0)
+tiny_dataset 10 5
+common=("${tiny[@]}" --set data.augment.mode=none --set train.epochs=1 --set eval.pictures=0)
 for model in single_rgb single_adi early_rgb_adi; do
   "$bin" --threads 2 train "$src/configs/demo/$model.json" "${common[@]}" --out "runs/$model" \
     > "train_$model.log" 2>&1 || { cat "train_$model.log"; fail "train $model"; }

@@ -5,11 +5,12 @@
 set -euo pipefail
 # shellcheck source=tests/cli/lib/preamble.sh
 source "$(dirname "${BASH_SOURCE[0]}")/lib/preamble.sh" "$@"
+# shellcheck source=tests/cli/lib/tiny_model.sh
+source "$(dirname "${BASH_SOURCE[0]}")/lib/tiny_model.sh"
 
-"$bin" synth --out ds --frames 12 --seed 3 --width 208 --height 64 >/dev/null
-common=(--set data.root="$work/ds" --set data.cache_dir="$work/cache" --set data.height=32
-        --set data.width=96 --set data.folds=2 --set data.augment.copies=2 --set model.base=4
-        --set model.depth=2 --set train.epochs=2 --set train.log_every=1 --set eval.pictures=1)
+tiny_dataset 12 3
+common=("${tiny[@]}" --set data.folds=2 --set data.augment.copies=2 --set train.epochs=2
+        --set train.log_every=1 --set eval.pictures=1)
 "$bin" --threads 2 cv "$src/configs/demo/early_rgb_adi.json" "${common[@]}" --out cv > cv.log 2>&1 \
   || { cat cv.log; fail "cv exited non-zero"; }
 

@@ -1,12 +1,9 @@
 #!/usr/bin/env bash
 # Bad input to the training commands: each fails with a clear message and a non-zero status.
 # Usage: train_errors.sh ROADFUSE_BINARY SOURCE_DIR
-set -u
-bin="$1"
-src="$2"
-work="$(mktemp -d)"
-trap 'rm -rf "$work"' EXIT
-cd "$work"
+set -u  # not -e: each check counts its failure and the script goes on
+# shellcheck source=tests/cli/lib/preamble.sh
+source "$(dirname "${BASH_SOURCE[0]}")/lib/preamble.sh" "$@"
 failures=0
 
 # expect_failure "what" "pattern" command...: the command must exit non-zero and print pattern.

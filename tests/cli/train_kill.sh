@@ -12,14 +12,15 @@
 set -euo pipefail
 # shellcheck source=tests/cli/lib/preamble.sh
 source "$(dirname "${BASH_SOURCE[0]}")/lib/preamble.sh" "$@"
+# shellcheck source=tests/cli/lib/tiny_model.sh
+source "$(dirname "${BASH_SOURCE[0]}")/lib/tiny_model.sh"
 
-"$bin" synth --out ds --frames 12 --seed 5 --width 208 --height 64 >/dev/null
+tiny_dataset 12 5
 # Two epochs of one step each: every kind of save happens at least twice (a step log,
 # an epoch log, best, the last pair replacing an older pair), and the test scoring.
-train=("$bin" --threads 1 train "$src/configs/demo/early_rgb_adi.json"
-       --set data.root="$work/ds" --set data.cache_dir="$work/cache" --set data.height=32
-       --set data.width=104 --set data.augment.copies=2 --set model.base=4 --set model.depth=2
-       --set train.epochs=2 --set train.batch=64 --set train.log_every=1 --set eval.pictures=0)
+train=("$bin" --threads 1 train "$src/configs/demo/early_rgb_adi.json" "${tiny[@]}"
+       --set data.width=104 --set data.augment.copies=2 --set train.epochs=2 --set train.batch=64
+       --set train.log_every=1 --set eval.pictures=0)
 # The first run fills the sample cache, so that every later run makes the same writes.
 "${train[@]}" --out warm > warm.log 2>&1 || { cat warm.log; fail "the first run failed"; }
 rm -rf warm

@@ -5,22 +5,15 @@
 # ends with the same report; a failed ablation run is in the table and the others train.
 # Usage: cv_cells.sh ROADFUSE_BINARY SOURCE_DIR MPIEXEC
 set -euo pipefail
-bin="$1"
-src="$2"
-mpiexec="${3:-mpirun}"
-export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
-export OMPI_MCA_rmaps_base_oversubscribe=1 OMPI_MCA_hwloc_base_binding_policy=none
-work="$(mktemp -d)"
-trap 'rm -rf "$work"' EXIT
-cd "$work"
-fail() { echo "FAIL: $*"; exit 1; }
+# shellcheck source=tests/mpi/lib/preamble.sh
+source "$(dirname "${BASH_SOURCE[0]}")/lib/preamble.sh" "$@"
+# shellcheck source=tests/cli/lib/tiny_model.sh
+source "$(dirname "${BASH_SOURCE[0]}")/../cli/lib/tiny_model.sh"
 
-"$bin" synth --out ds --frames 12 --seed 3 --width 208 --height 64 >/dev/null
+tiny_dataset 12 3
 # 3 folds on 2 ranks: one rank trains two folds. One thread per run in both runs.
-cv=(cv "$src/configs/demo/early_rgb_adi.json" --set data.root="$work/ds"
-    --set data.cache_dir="$work/cache" --set data.height=32 --set data.width=96
-    --set data.folds=3 --set data.augment.copies=2 --set model.base=4 --set model.depth=2
-    --set train.epochs=3 --set train.log_every=1 --set eval.pictures=1)
+cv=(cv "$src/configs/demo/early_rgb_adi.json" "${tiny[@]}" --set data.folds=3
+    --set data.augment.copies=2 --set train.epochs=3 --set train.log_every=1 --set eval.pictures=1)
 "$bin" --threads 1 "${cv[@]}" --out one > one.log 2>&1 || { cat one.log; fail "single-process cv failed"; }
 
 same_report() {
@@ -73,9 +66,8 @@ cat > grid.json <<GRID
           {"name": "no_test_frames", "set": {"model": {"topology": "early"}, "data": {"inputs": ["rgb", "adi"], "test_frames": 11}}},
           {"name": "late_rgb_adi", "set": {"model": {"topology": "late"}, "data": {"inputs": ["rgb", "adi"]}}}]}
 GRID
-ablate=(ablate grid.json --set data.root="$work/ds" --set data.cache_dir="$work/cache"
-        --set data.height=32 --set data.width=96 --set data.folds=2 --set data.augment.copies=1
-        --set model.base=4 --set model.depth=2 --set train.epochs=1 --set eval.pictures=0)
+ablate=(ablate grid.json "${tiny[@]}" --set data.folds=2 --set data.augment.copies=1
+        --set train.epochs=1 --set eval.pictures=0)
 status=0
 "$bin" --threads 1 "${ablate[@]}" --out ab_one > ab_one.log 2>&1 || status=$?
 [ "$status" -eq 1 ] && grep -q "(1 failed run)" ab_one.log \

@@ -5,24 +5,16 @@
 # interrupt are checked in process by tests/mpi/test_distributed.cpp.)
 # Usage: train_dp.sh ROADFUSE_BINARY SOURCE_DIR MPIEXEC
 set -euo pipefail
-bin="$1"
-src="$2"
-mpiexec="${3:-mpirun}"
-export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
-export OMPI_MCA_rmaps_base_oversubscribe=1 OMPI_MCA_hwloc_base_binding_policy=none
-work="$(mktemp -d)"
-trap 'rm -rf "$work"' EXIT
-cd "$work"
-fail() { echo "FAIL: $*"; exit 1; }
+# shellcheck source=tests/mpi/lib/preamble.sh
+source "$(dirname "${BASH_SOURCE[0]}")/lib/preamble.sh" "$@"
+# shellcheck source=tests/cli/lib/tiny_model.sh
+source "$(dirname "${BASH_SOURCE[0]}")/../cli/lib/tiny_model.sh"
 
-"$bin" synth --out ds --frames 12 --seed 4 --width 208 --height 64 >/dev/null
-train=(train "$src/configs/demo/early_rgb_adi.json" --set data.root="$work/ds"
-       --set data.cache_dir="$work/cache" --set data.height=32 --set data.width=96
-       --set data.augment.copies=2 --set model.base=4 --set model.depth=2 --set model.sync_bn=true
-       --set train.epochs=2 --set train.batch=4 --set train.log_every=1 --set eval.pictures=0)
-"$bin" --threads 1 prepare "$src/configs/demo/early_rgb_adi.json" --set data.root="$work/ds" \
-  --set data.cache_dir="$work/cache" --set data.height=32 --set data.width=96 \
-  --set data.augment.copies=2 >/dev/null
+tiny_dataset 12 4
+train=(train "$src/configs/demo/early_rgb_adi.json" "${tiny[@]}" --set data.augment.copies=2
+       --set model.sync_bn=true --set train.epochs=2 --set train.batch=4 --set train.log_every=1
+       --set eval.pictures=0)
+"$bin" --threads 1 prepare "$src/configs/demo/early_rgb_adi.json" "${tiny[@]}" --set data.augment.copies=2 >/dev/null
 for run in a b; do
   "$mpiexec" -np 2 "$bin" --threads 1 "${train[@]}" --out "$run" > "$run.log" 2>&1 \
     || { cat "$run.log"; fail "mpirun train ($run) failed"; }
