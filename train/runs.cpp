@@ -38,8 +38,8 @@ void write_json(const std::string& path, const nlohmann::json& j) {
   nn::write_file_atomic(path, j.dump(2) + "\n");
 }
 
-// The first key where two config sections differ, as "data.a.b: X there, Y now", or "". Arrays are
-// compared whole; the keys in `ignored` (full paths such as "data.root") are left out.
+}  // namespace
+
 void first_difference(const nlohmann::json& there, const nlohmann::json& now, const std::string& path,
                       const std::vector<std::string>& ignored, std::string& out) {
   if (!out.empty()) return;
@@ -90,6 +90,8 @@ void check_same_run(const nlohmann::json& stored_raw, const std::string& stored_
                              "); continuing it would not give the run this config asks for: choose "
                              "another --out, or remove the folder to start again");
 }
+
+namespace {
 
 // The cache as the trainer's sample set. Training reads (epoch >= 0) get the online
 // augmentation (mode "online") and then the robust-training step (data.augment.corruptions,
