@@ -6,6 +6,8 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "eval/comparison.h"
+#include "eval/degenerate.h"
 #include "nn/atomic_file.h"
 
 namespace roadfuse::eval {
@@ -79,33 +81,60 @@ std::string row_label_header(const ReportOptions& options) {
   return options.ablation ? "| Topology | Inputs |" : "| Model |";
 }
 
-std::string row_label(const ModelResult& m, const ReportOptions& options) {
+std::string row_label(const ModelResult& m, const ReportOptions& options, bool degenerate) {
+  const std::string mark = degenerate ? " (degenerate)" : "";
   if (options.ablation)
     return "| " + md_escape(m.topology.empty() ? m.name : m.topology) + " | " +
-           md_escape(m.inputs) + " |";
-  return "| " + md_escape(m.name) + " |";
+           md_escape(m.inputs) + mark + " |";
+  return "| " + md_escape(m.name) + mark + " |";
 }
 
-// The Table 4.1 shape: one row per model, per metric the mean and the CV.
-void summary_table(std::ostringstream& md, const std::vector<ModelResult>& models,
-                   const std::string& view, const std::string& category,
-                   const ReportOptions& options) {
-  const auto& metrics = report_metrics();
-  // Best per column: highest mean, lowest CV, over the rows that have a value.
-  std::map<Metric, double> best_mean, best_cv;
-  std::vector<std::map<Metric, Statistic>> stats(models.size());
-  for (size_t i = 0; i < models.size(); ++i) {
-    for (Metric metric : metrics) {
-      Statistic s = fold_statistic(models[i], view, category, metric);
-      // Compare what the table shows (2 decimals), so equal-looking cells are bold together.
-      s.mean = std::stod(pct(s.mean)) / 100.0;
-      if (s.cv) s.cv = std::stod(fixed(*s.cv, 2));
-      stats[i][metric] = s;
+// Per metric, the rows to bold: the highest mean as shown (2 decimals; ties all bold) among the
+// rows with scores that are not degenerate; none when fewer than two rows have scores.
+std::map<Metric, std::set<size_t>> best_rows(const std::vector<std::map<Metric, Statistic>>& stats,
+                                            const std::vector<ModelDegeneracy>& degenerate) {
+  std::map<Metric, std::set<size_t>> bold;
+  for (Metric metric : report_metrics()) {
+    bold[metric];
+    int compared = 0;
+    std::optional<double> best;
+    for (size_t i = 0; i < stats.size(); ++i) {
+      const Statistic& s = stats[i].at(metric);
       if (s.count == 0) continue;
-      if (!best_mean.count(metric) || s.mean > best_mean[metric]) best_mean[metric] = s.mean;
-      if (s.cv && (!best_cv.count(metric) || *s.cv < best_cv[metric])) best_cv[metric] = *s.cv;
+      ++compared;
+      const double shown = std::stod(pct(s.mean));
+      if (!degenerate[i].degenerate && (!best || shown > *best)) best = shown;
+    }
+    if (compared < 2 || !best) continue;
+    for (size_t i = 0; i < stats.size(); ++i) {
+      const Statistic& s = stats[i].at(metric);
+      if (s.count > 0 && !degenerate[i].degenerate && std::stod(pct(s.mean)) == *best) bold[metric].insert(i);
     }
   }
+  return bold;
+}
+
+std::vector<ModelDegeneracy> degeneracy_of(const std::vector<ModelResult>& models,
+                                           const std::string& category) {
+  std::vector<ModelDegeneracy> out;
+  for (const auto& m : models) out.push_back(check_degenerate(m, category));
+  return out;
+}
+
+std::string model_label(const ModelResult& m, const ReportOptions& options) {
+  return options.ablation && !m.topology.empty() ? m.topology + " / " + m.inputs : m.name;
+}
+
+// The Table 4.1 shape: one row per model, per metric the mean and the CV. Bold: the highest
+// mean of each metric among the models that are not degenerate, when two or more are compared.
+void summary_table(std::ostringstream& md, const std::vector<ModelResult>& models,
+                   const std::string& view, const std::string& category,
+                   const ReportOptions& options, const std::vector<ModelDegeneracy>& degenerate) {
+  const auto& metrics = report_metrics();
+  std::vector<std::map<Metric, Statistic>> stats(models.size());
+  for (size_t i = 0; i < models.size(); ++i)
+    for (Metric metric : metrics) stats[i][metric] = fold_statistic(models[i], view, category, metric);
+  const std::map<Metric, std::set<size_t>> bold = best_rows(stats, degenerate);
   md << row_label_header(options);
   for (Metric metric : metrics) md << " " << metric_label(metric) << " | " << metric_label(metric) << " CV |";
   md << " folds |\n|" << (options.ablation ? "---|---|" : "---|");
@@ -113,7 +142,7 @@ void summary_table(std::ostringstream& md, const std::vector<ModelResult>& model
   md << "---:|\n";
   for (size_t i = 0; i < models.size(); ++i) {
     const auto& model = models[i];
-    md << row_label(model, options);
+    md << row_label(model, options, degenerate[i].degenerate);
     if (!model.error.empty()) {
       md << " failed: " << md_escape(model.error) << " |";
       for (size_t k = 1; k < 2 * metrics.size(); ++k) md << " – |";
@@ -128,8 +157,8 @@ void summary_table(std::ostringstream& md, const std::vector<ModelResult>& model
         md << " – | – |";
         continue;
       }
-      md << " " << bold_if(pct(s.mean), s.mean == best_mean[metric]) << " |";
-      md << " " << (s.cv ? bold_if(fixed(*s.cv, 2), *s.cv == best_cv[metric]) : "–") << " |";
+      md << " " << bold_if(pct(s.mean), bold.at(metric).count(i) > 0) << " |";
+      md << " " << (s.cv ? fixed(*s.cv, 2) : "–") << " |";
     }
     md << " " << folds << " |\n";
   }
@@ -250,30 +279,113 @@ Statistic fold_statistic(const ModelResult& model, const std::string& view,
   return summarize(values);
 }
 
-std::string report_markdown(const std::vector<ModelResult>& models, const ReportOptions& options) {
+namespace {
+
+std::vector<PairComparison> report_comparisons(const std::vector<ModelResult>& models,
+                                               const ReportOptions& options) {
+  if (!options.compare) return {};
+  ComparisonOptions c;
+  c.category = options.main_category;
+  c.bootstrap = options.bootstrap_resamples > 0;
+  c.bootstrap_options = options.bootstrap;
+  if (c.bootstrap) c.bootstrap_options.resamples = options.bootstrap_resamples;
+  return compare_models(models, c);
+}
+
+std::string p_value_text(const TestResult& t) {
+  if (!t.p_value) return "–";
+  if (*t.p_value < 0.0001) return "< 0.0001";
+  return fixed(*t.p_value, 4);
+}
+
+std::string points(double fraction) { return fixed(fraction * 100.0, 2); }
+
+std::string interval_text(double low, double high) {
+  char buf[96];
+  std::snprintf(buf, sizeof buf, "[%.2f, %.2f]", low * 100.0, high * 100.0);
+  return buf;
+}
+
+void comparison_section(std::ostringstream& md, const std::vector<ModelResult>& models,
+                        const std::vector<PairComparison>& comparisons, const ReportOptions& options) {
+  if (comparisons.empty()) return;
+  md << "## Which differences are real: test MaxF, " << options.main_category << ", perspective view\n\n";
+  md << "Pairs of models over the folds both have; A is the one with the higher mean, differences "
+        "are A - B in MaxF points. The 95 % interval is Student t over the folds (n - 1 degrees of "
+        "freedom); A is better than B only where it lies above 0 (**yes**). p-values are two-sided "
+        "(paired t-test, Wilcoxon signed-rank). The bootstrap interval resamples the test frames "
+        "(pooled MaxF of the frames' counts summed over the folds, "
+     << options.bootstrap_resamples << " resamples, seed " << options.bootstrap.seed
+     << ") where the folds kept per-frame counts. With 5 folds the smallest Wilcoxon p is 0.0625, and "
+        "with many pairs some intervals exclude 0 by chance (docs/STATISTICS.md).\n\n";
+  md << "| A | B | folds | A - B | 95 % CI | t-test p | Wilcoxon p | bootstrap 95 % CI | A better |\n"
+        "|---|---|---:|---:|---:|---:|---:|---:|:---:|\n";
+  for (const PairComparison& c : comparisons) {
+    const PairedDifference& d = c.difference;
+    md << "| " << md_escape(model_label(models[c.a], options)) << " | "
+       << md_escape(model_label(models[c.b], options)) << " | " << c.folds.size() << " | " << points(d.mean)
+       << " | " << (d.ci_low ? interval_text(*d.ci_low, *d.ci_high) : "–") << " | " << p_value_text(c.t_test)
+       << " | " << p_value_text(c.wilcoxon) << " | "
+       << (c.bootstrap ? interval_text(c.bootstrap->ci_low, c.bootstrap->ci_high) : "–") << " | "
+       << (c.a_better() ? "**yes**" : "no") << " |\n";
+  }
+  md << "\n";
+  // The same verdicts per model, for reading off the ranking.
+  std::map<std::size_t, std::vector<std::size_t>> beats;
+  for (const PairComparison& c : comparisons)
+    if (c.a_better()) beats[c.a].push_back(c.b);
+  md << "Better than (95 % interval above 0):\n\n";
+  if (beats.empty()) md << "- none: no difference is larger than the fold noise\n";
+  for (std::size_t i = 0; i < models.size(); ++i) {
+    auto it = beats.find(i);
+    if (it == beats.end()) continue;
+    md << "- " << md_escape(model_label(models[i], options)) << ": better than ";
+    for (std::size_t k = 0; k < it->second.size(); ++k)
+      md << (k ? ", " : "") << md_escape(model_label(models[it->second[k]], options));
+    md << "\n";
+  }
+  md << "\n";
+}
+
+std::string markdown(const std::vector<ModelResult>& models, const ReportOptions& options,
+                     const std::vector<ModelDegeneracy>& degenerate,
+                     const std::vector<PairComparison>& comparisons) {
   std::ostringstream md;
   md << "# " << options.title << "\n\n";
+  int scored = 0;
+  for (const auto& m : models) scored += m.folds.empty() ? 0 : 1;
   md << "Test-set scores, KITTI devkit metrics (pooled pixels, MaxF threshold), in percent. "
-        "Each metric is the mean over folds, with CV = sample std / mean x 100. "
-        "Best of each column in bold (highest mean, lowest CV).\n\n";
+        "Each metric is the mean over folds, with CV = sample std / mean x 100. ";
+  if (scored < 2)
+    md << "One model, so nothing is compared and nothing is bold.\n\n";
+  else
+    md << "Bold: the highest mean of each column among the models that are not degenerate.\n\n";
+  bool any_degenerate = false;
+  for (const auto& d : degenerate) any_degenerate = any_degenerate || d.degenerate;
+  if (any_degenerate) {
+    md << "Degenerate (a constant answer: never bold):\n\n";
+    for (size_t i = 0; i < models.size(); ++i)
+      if (degenerate[i].degenerate)
+        md << "- " << md_escape(model_label(models[i], options)) << ": " << md_escape(degenerate[i].reason) << "\n";
+    md << "\n";
+  }
   for (const std::string view : kViews) {
     if (!any_has_view(models, view)) continue;
     md << "## " << options.main_category << ", " << view_title(view) << "\n\n";
-    summary_table(md, models, view, options.main_category, options);
+    summary_table(md, models, view, options.main_category, options, degenerate);
   }
+  comparison_section(md, models, comparisons, options);
   for (const std::string view : kViews) {
     if (!any_has_view(models, view)) continue;
     for (const auto& category : categories_of(models, view)) {
       if (category == options.main_category) continue;
       md << "## " << category << ", " << view_title(view) << "\n\n";
-      summary_table(md, models, view, category, options);
+      summary_table(md, models, view, category, options, degenerate);
     }
   }
   md << "## Per fold\n\n";
   for (const auto& model : models) {
-    std::string label = options.ablation && !model.topology.empty()
-                            ? model.topology + " / " + model.inputs
-                            : model.name;
+    const std::string label = model_label(model, options);
     if (!model.error.empty()) {
       md << "### " << md_escape(label) << "\n\nfailed: " << md_escape(model.error) << "\n\n";
       continue;
@@ -287,6 +399,124 @@ std::string report_markdown(const std::vector<ModelResult>& models, const Report
     }
   }
   return md.str();
+}
+
+std::string tex_escape(const std::string& s) {
+  std::string out;
+  for (char c : s) {
+    switch (c) {
+      case '_': case '&': case '%': case '#': case '$': case '{': case '}': out += '\\'; out += c; break;
+      case '~': out += "\\textasciitilde{}"; break;
+      case '^': out += "\\textasciicircum{}"; break;
+      case '\\': out += "\\textbackslash{}"; break;
+      default: out += c;
+    }
+  }
+  return out;
+}
+
+std::string tex(const std::vector<ModelResult>& models, const ReportOptions& options,
+                const std::vector<ModelDegeneracy>& degenerate) {
+  std::ostringstream tex;
+  tex << "% " << options.title << ": test-set scores, mean +- sample std over folds, in percent.\n"
+         "% Needs \\usepackage{booktabs}. Bold: the highest mean among the models that are not\n"
+         "% degenerate (none with one model); \\dag: degenerate (a constant answer).\n";
+  const auto& metrics = report_metrics();
+  bool any_degenerate = false;
+  for (const auto& d : degenerate) any_degenerate = any_degenerate || d.degenerate;
+  for (const std::string view : kViews) {
+    if (!any_has_view(models, view)) continue;
+    std::vector<std::map<Metric, Statistic>> stats(models.size());
+    for (size_t i = 0; i < models.size(); ++i)
+      for (Metric metric : metrics) stats[i][metric] = fold_statistic(models[i], view, options.main_category, metric);
+    const auto bold = best_rows(stats, degenerate);
+    tex << "\\begin{table}[t]\n\\centering\n\\caption{" << tex_escape(options.title) << ": "
+        << tex_escape(options.main_category) << ", " << view_title(view)
+        << ", mean $\\pm$ std over folds (\\%)}\n";
+    tex << "\\begin{tabular}{" << (options.ablation ? "ll" : "l") << std::string(metrics.size(), 'r') << "r}\n";
+    tex << "\\toprule\n" << (options.ablation ? "Topology & Inputs" : "Model");
+    for (Metric metric : metrics) tex << " & " << metric_label(metric);
+    tex << " & Folds \\\\\n\\midrule\n";
+    for (size_t i = 0; i < models.size(); ++i) {
+      const ModelResult& m = models[i];
+      const std::string mark = degenerate[i].degenerate ? "$^\\dag$" : "";
+      if (options.ablation)
+        tex << tex_escape(m.topology.empty() ? m.name : m.topology) << " & " << tex_escape(m.inputs) << mark;
+      else
+        tex << tex_escape(m.name) << mark;
+      if (!m.error.empty()) {
+        tex << " & \\multicolumn{" << metrics.size() << "}{c}{failed} & 0 \\\\\n";
+        continue;
+      }
+      int folds = 0;
+      for (Metric metric : metrics) {
+        const Statistic& s = stats[i][metric];
+        folds = std::max(folds, s.count);
+        if (s.count == 0) {
+          tex << " & --";
+          continue;
+        }
+        const std::string mean = pct(s.mean);
+        tex << " & " << (bold.at(metric).count(i) ? "\\textbf{" + mean + "}" : mean) << " $\\pm$ "
+            << (s.std ? pct(*s.std) : "--");
+      }
+      tex << " & " << folds << " \\\\\n";
+    }
+    tex << "\\bottomrule\n\\end{tabular}\n";
+    if (any_degenerate) tex << "\\par\\smallskip{\\footnotesize $^\\dag$ degenerate: a constant answer, not ranked.}\n";
+    tex << "\\end{table}\n\n";
+  }
+  return tex.str();
+}
+
+nlohmann::json comparisons_json(const std::vector<ModelResult>& models,
+                                const std::vector<PairComparison>& comparisons) {
+  auto opt = [](const std::optional<double>& v) { return v ? nlohmann::json(*v) : nlohmann::json(nullptr); };
+  auto test = [&](const TestResult& t) {
+    nlohmann::json j = {{"statistic", nullptr}, {"p", opt(t.p_value)}, {"exact", t.exact}, {"note", t.note}};
+    if (t.statistic && std::isfinite(*t.statistic)) j["statistic"] = *t.statistic;
+    else if (t.statistic) j["statistic"] = *t.statistic > 0 ? "inf" : "-inf";
+    return j;
+  };
+  nlohmann::json out = nlohmann::json::array();
+  for (const PairComparison& c : comparisons) {
+    nlohmann::json j;
+    j["a"] = models[c.a].name;
+    j["b"] = models[c.b].name;
+    j["folds"] = c.folds;
+    j["mean_difference"] = c.difference.mean;
+    j["sd_difference"] = opt(c.difference.sd);
+    j["ci95"] = c.difference.ci_low ? nlohmann::json::array({*c.difference.ci_low, *c.difference.ci_high})
+                                    : nlohmann::json(nullptr);
+    j["t_test"] = test(c.t_test);
+    j["wilcoxon"] = test(c.wilcoxon);
+    if (c.bootstrap)
+      j["bootstrap"] = {{"observed", c.bootstrap->observed},
+                        {"ci95", {c.bootstrap->ci_low, c.bootstrap->ci_high}},
+                        {"share_at_or_below_zero", c.bootstrap->share_at_or_below_zero},
+                        {"resamples", c.bootstrap->resamples},
+                        {"frames", c.bootstrap->frames}};
+    else
+      j["bootstrap"] = nullptr;
+    j["a_better"] = c.a_better();
+    out.push_back(std::move(j));
+  }
+  return out;
+}
+
+nlohmann::json json_report(const std::vector<ModelResult>& models, const ReportOptions& options,
+                           const std::vector<ModelDegeneracy>& degenerate,
+                           const std::vector<PairComparison>& comparisons);
+
+}  // namespace
+
+std::string report_markdown(const std::vector<ModelResult>& models, const ReportOptions& options) {
+  return markdown(models, options, degeneracy_of(models, options.main_category),
+                  report_comparisons(models, options));
+}
+
+std::string report_tex(const std::vector<ModelResult>& models, const ReportOptions& options) {
+  return tex(models, options, degeneracy_of(models, options.main_category));
 }
 
 std::string report_csv(const std::vector<ModelResult>& models) {
@@ -339,13 +569,18 @@ std::string report_csv(const std::vector<ModelResult>& models) {
   return csv.str();
 }
 
-nlohmann::json report_json(const std::vector<ModelResult>& models, const ReportOptions& options) {
+namespace {
+
+nlohmann::json json_report(const std::vector<ModelResult>& models, const ReportOptions& options,
+                           const std::vector<ModelDegeneracy>& degenerate,
+                           const std::vector<PairComparison>& comparisons) {
   nlohmann::json root;
   root["title"] = options.title;
   root["main_category"] = options.main_category;
   root["units"] = "fractions; cv in percent";
   root["models"] = nlohmann::json::array();
-  for (const auto& model : models) {
+  for (size_t i = 0; i < models.size(); ++i) {
+    const ModelResult& model = models[i];
     nlohmann::json jm;
     jm["name"] = model.name;
     jm["topology"] = model.topology;
@@ -368,17 +603,31 @@ nlohmann::json report_json(const std::vector<ModelResult>& models, const ReportO
               statistic_json(fold_statistic(model, view, category, metric));
     }
     jm["summary"] = summary;
+    jm["degenerate"] = {{"flag", degenerate[i].degenerate},
+                        {"folds", degenerate[i].folds},
+                        {"reason", degenerate[i].reason}};
     root["models"].push_back(jm);
   }
+  root["comparisons"] = comparisons_json(models, comparisons);
   return root;
+}
+
+}  // namespace
+
+nlohmann::json report_json(const std::vector<ModelResult>& models, const ReportOptions& options) {
+  return json_report(models, options, degeneracy_of(models, options.main_category),
+                     report_comparisons(models, options));
 }
 
 void write_report(const std::string& dir, const std::vector<ModelResult>& models,
                   const ReportOptions& options, const std::string& stem) {
   const std::string base = dir + "/" + stem;
-  nn::write_file_atomic(base + ".md", report_markdown(models, options));
+  const std::vector<ModelDegeneracy> degenerate = degeneracy_of(models, options.main_category);
+  const std::vector<PairComparison> comparisons = report_comparisons(models, options);
+  nn::write_file_atomic(base + ".md", markdown(models, options, degenerate, comparisons));
   nn::write_file_atomic(base + ".csv", report_csv(models));
-  nn::write_file_atomic(base + ".json", report_json(models, options).dump(2) + "\n");
+  nn::write_file_atomic(base + ".json", json_report(models, options, degenerate, comparisons).dump(2) + "\n");
+  nn::write_file_atomic(base + ".tex", tex(models, options, degenerate));
 }
 
 void write_ablation_report(const std::string& dir, const std::vector<ModelResult>& models,

@@ -1,13 +1,23 @@
 #pragma once
 // Cross-validation and ablation reports: report.md (tables shaped like the thesis' Table 4.1),
-// report.csv and report.json, all written atomically.
+// report.csv, report.json and report.tex (the headline table for a paper), all written
+// atomically.
 //
 // Numbers in the Markdown and CSV are percent like the thesis (MaxF 97.02); the JSON keeps the
 // raw fractions. Across folds: mean, sample standard deviation (n - 1) and
 // CV = s / mean x 100. With fewer than two folds std and CV are undefined: "–" in Markdown,
 // empty in CSV, null in JSON; likewise CV when the mean is 0.
-// Bold marks the best row of each column group of a summary table: the highest mean and the
-// lowest CV, compared as shown (2 decimals; ties all bold).
+// Bold marks, per metric column of a summary table, the highest mean among the models that are
+// not degenerate (eval/degenerate.h), compared as shown (2 decimals; ties all bold); nothing is
+// bold when fewer than two models have scores (the text says so). CV is never bold: a model
+// that collapsed to a constant has CV 0.
+// Degenerate models are marked "(degenerate)" in every table, listed with the reason, and
+// flagged in the JSON ("degenerate": {"flag", "folds", "reason"}); the CSV is unchanged.
+// With two or more models, the Markdown has a section "Which differences are real" and the JSON
+// a "comparisons" array: every pair's test MaxF difference over the folds (eval/comparison.h),
+// "better than" only where the 95 % interval lies above 0.
+// report.tex: per view, the main category's table with booktabs rules, mean $\pm$ std per
+// metric, the best mean in bold by the same rule, degenerate rows marked \dag.
 #include <nlohmann/json.hpp>
 
 #include <map>
@@ -16,6 +26,7 @@
 #include <vector>
 
 #include "eval/metrics.h"
+#include "eval/statistics.h"
 
 namespace roadfuse::eval {
 
@@ -24,6 +35,9 @@ struct FoldResult {
   int fold = 0;
   std::map<std::string, RoadMetrics> perspective;
   std::map<std::string, RoadMetrics> bev;  // empty when BEV was not scored
+  // The test frames' counts in perspective view (eval/per_frame.h), for the paired bootstrap;
+  // empty when the fold folder has none (runs scored before they were written).
+  std::vector<FrameHistogram> frames;
 };
 
 // One row of a table: a model (one config) over its folds. A failed run has no folds and an
@@ -59,13 +73,17 @@ struct ReportOptions {
   std::string title = "Cross-validation report";
   std::string main_category = "all";  // the category of the headline table
   bool ablation = false;              // rows labelled Topology | Inputs instead of Model
+  bool compare = true;                // the pairwise comparisons (two or more models)
+  int bootstrap_resamples = 10000;    // 0: no bootstrap over test frames
+  BootstrapOptions bootstrap;         // its seed and confidence (resamples from the line above)
 };
 
 std::string report_markdown(const std::vector<ModelResult>& models, const ReportOptions& options);
 std::string report_csv(const std::vector<ModelResult>& models);
 nlohmann::json report_json(const std::vector<ModelResult>& models, const ReportOptions& options);
+std::string report_tex(const std::vector<ModelResult>& models, const ReportOptions& options);
 
-// Writes <dir>/<stem>.md, .csv and .json (the folder must exist). Cross-validation of one or
+// Writes <dir>/<stem>.md, .csv, .json and .tex (the folder must exist). Cross-validation of one or
 // more models: stem "report". Ablation: stem "ablation", rows topology x inputs.
 void write_report(const std::string& dir, const std::vector<ModelResult>& models,
                   const ReportOptions& options = {}, const std::string& stem = "report");

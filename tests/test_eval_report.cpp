@@ -92,7 +92,7 @@ TEST_CASE("eval: mean, sample std and CV over folds", "[eval][report]") {
   CHECK(summarize({}).count == 0);
 }
 
-TEST_CASE("eval: report.md marks the best of each column in bold", "[eval][report]") {
+TEST_CASE("eval: report.md bolds the highest mean of each metric, not CV", "[eval][report]") {
   const auto models = two_models();
   ReportOptions options;
   options.title = "CV test";
@@ -101,10 +101,10 @@ TEST_CASE("eval: report.md marks the best of each column in bold", "[eval][repor
   CHECK(md.find("# CV test") != std::string::npos);
   CHECK(md.find("| Model | PRE | PRE CV | REC | REC CV | MaxF | MaxF CV | AP | AP CV | IoU | IoU CV |") !=
         std::string::npos);
-  // Headline rows: A wins PRE (99.00), B wins MaxF (95.00) and MaxF CV (0.00).
-  CHECK(md.find("| early_rgb_adi | **99.00** | **0.00** | 85.00 | **0.00** | 92.00 | 2.17 |") !=
+  // Headline rows: A wins PRE (99.00), B wins REC and MaxF; no CV is bold (B's 0.00 neither).
+  CHECK(md.find("| early_rgb_adi | **99.00** | 0.00 | 85.00 | 0.00 | 92.00 | 2.17 |") !=
         std::string::npos);
-  CHECK(md.find("| cross_rgb_adi | 96.00 | **0.00** | **94.00** | **0.00** | **95.00** | **0.00** |") !=
+  CHECK(md.find("| cross_rgb_adi | 96.00 | 0.00 | **94.00** | 0.00 | **95.00** | 0.00 |") !=
         std::string::npos);
   // Per-category and BEV sections, and per-fold tables with the thresholds.
   CHECK(md.find("## um, perspective view") != std::string::npos);
@@ -119,13 +119,14 @@ TEST_CASE("eval: report files are written and parse back", "[eval][report]") {
   auto models = two_models();
   models.push_back(ModelResult{"late_rgb_alt", "late", "rgb+alt", {}, "NaN loss at epoch 3"});
   write_report(dir, models);
-  for (const char* name : {"report.md", "report.csv", "report.json"}) CHECK(fs::is_regular_file(dir + "/" + name));
+  for (const char* name : {"report.md", "report.csv", "report.json", "report.tex"})
+    CHECK(fs::is_regular_file(dir + "/" + name));
   int files = 0;
   for (const auto& e : fs::directory_iterator(dir)) {
     (void)e;
     ++files;
   }
-  CHECK(files == 3);  // no temp files left behind
+  CHECK(files == 4);  // no temp files left behind
 
   // JSON: fractions, summaries, null std for undefined values, metrics round-trip.
   const auto j = nlohmann::json::parse(nn::read_file(dir + "/report.json"));
