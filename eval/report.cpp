@@ -316,8 +316,9 @@ void comparison_section(std::ostringstream& md, const std::vector<ModelResult>& 
         "(paired t-test, Wilcoxon signed-rank). The bootstrap interval resamples the test frames "
         "(pooled MaxF of the frames' counts summed over the folds, "
      << options.bootstrap_resamples << " resamples, seed " << options.bootstrap.seed
-     << ") where the folds kept per-frame counts. With 5 folds the smallest Wilcoxon p is 0.0625, and "
-        "with many pairs some intervals exclude 0 by chance (docs/STATISTICS.md).\n\n";
+     << ") where the folds kept per-frame counts. With n folds the smallest two-sided Wilcoxon p is "
+        "2 / 2^n (0.0625 for 5), and among many pairs some intervals exclude 0 by chance "
+        "(docs/STATISTICS.md).\n\n";
   md << "| A | B | folds | A - B | 95 % CI | t-test p | Wilcoxon p | bootstrap 95 % CI | A better |\n"
         "|---|---|---:|---:|---:|---:|---:|---:|:---:|\n";
   for (const PairComparison& c : comparisons) {

@@ -61,6 +61,7 @@ FrameScores score_frames(fusion::FusionModel& model, const Subset& subset,
   std::vector<KeptFrame> kept;
   const int threads = nn::num_threads();
   if (options.maps) options.maps->assign(static_cast<std::size_t>(subset.size()), cv::Mat());
+  if (options.frames) options.frames->clear();
   for (int64_t begin = 0; begin < subset.size(); begin += options.batch) {
     const int64_t end = std::min<int64_t>(begin + options.batch, subset.size());
     const std::vector<cv::Mat> probs = predict_subset(model, subset, begin, end);
@@ -119,6 +120,11 @@ FrameScores score_frames(fusion::FusionModel& model, const Subset& subset,
       if (!e.empty()) throw std::runtime_error(e);
     for (std::size_t j = 0; j < n; ++j) {
       if (options.maps) (*options.maps)[static_cast<std::size_t>(begin) + j] = bytes[j];
+      if (options.frames) {
+        eval::FrameCounts counts{ids[j], categories[j], parts[j].perspective.histogram(eval::RoadEvaluator::kAll), {}};
+        if (!parts[j].bev.empty()) counts.bev = parts[j].bev.histogram(eval::RoadEvaluator::kAll);
+        options.frames->push_back(std::move(counts));
+      }
       scores.perspective.merge(parts[j].perspective);
       scores.bev.merge(parts[j].bev);
       if (pictures_left > 0 && !options.pictures_dir.empty()) {

@@ -10,6 +10,7 @@
 #include <string>
 
 #include "eval/metrics.h"
+#include "eval/per_frame.h"
 #include "fusion/model.h"
 #include "train/samples.h"
 
@@ -41,6 +42,8 @@ struct FrameScoring {
   FrameTruthCache* truth = nullptr;  // optional: reuse ground truth and BEV transforms by frame id
   std::vector<cv::Mat>* maps = nullptr;  // optional: each sample's full-resolution probability
                                          // bytes (what the devkit PNG would hold), in subset order
+  std::vector<eval::FrameCounts>* frames = nullptr;  // optional: each sample's counts per byte
+                                                     // (eval/per_frame.h), in subset order
 };
 
 struct FrameScores {

@@ -5,12 +5,14 @@
 #include <filesystem>
 #include <iostream>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "data/cache.h"
 #include "data/corruptions.h"
 #include "data/hash.h"
+#include "eval/per_frame.h"
 #include "eval/report.h"
 #include "fusion/summary.h"
 #include "train/config.h"
@@ -214,8 +216,18 @@ RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fol
   scoring.pictures = config.eval.pictures;
   scoring.pictures_dir = out_dir + "/pictures";
   scoring.batch = config.train.batch;
+  std::vector<eval::FrameCounts> frames;
+  scoring.frames = &frames;
   const FrameScores scores = score_frames(model, dataset.subset(dataset.test), scoring);
   outcome.test_scores = scores_to_json(scores);
+  // Per frame: the scores at this fold's MaxF thresholds, and the counts the bootstrap needs.
+  if (!scores.perspective.empty()) {
+    std::optional<int> bev_threshold;
+    if (!scores.bev.empty()) bev_threshold = scores.bev.metrics(eval::RoadEvaluator::kAll).threshold_byte;
+    eval::write_per_frame_csv(out_dir + "/" + eval::kPerFrameCsv, frames,
+                              scores.perspective.metrics(eval::RoadEvaluator::kAll).threshold_byte, bev_threshold);
+    eval::write_frame_counts(out_dir + "/" + eval::kPerFrameCounts, frames);
+  }
   write_json(metrics_path, {{"config", config.json},
                             {"fold", fold},
                             {"best_epoch", outcome.training.best_epoch},
@@ -235,6 +247,9 @@ eval::FoldResult fold_result(int fold, const nlohmann::json& test_scores, const 
   r.perspective = eval::category_metrics_from_json(test_scores.at("perspective"), what);
   if (test_scores.contains("bev"))
     r.bev = eval::category_metrics_from_json(test_scores.at("bev"), what);
+  // The per-frame counts of the paired bootstrap, where this fold kept them (`what` is its folder).
+  const std::string counts = what + "/" + eval::kPerFrameCounts;
+  if (fs::exists(counts)) r.frames = eval::view_frames(eval::read_frame_counts(counts), "perspective");
   return r;
 }
 
@@ -257,7 +272,7 @@ void prepare_cv_folder(const RunConfig& config, const std::string& out_dir) {
   // The temp files of writes killed here before (each fold's folder cleans its own).
   nn::remove_stale_temp_files(out_dir, [](const std::string& name) {
     return name == "config.resolved.json" || name == "report.md" || name == "report.csv" ||
-           name == "report.json";
+           name == "report.json" || name == "report.tex";
   });
   write_resolved_config(out_dir + "/config.resolved.json", config.json);
 }
@@ -383,7 +398,7 @@ void make_ablation_folder(const std::string& out_dir) {
   if (ec || !fs::is_directory(out_dir))
     throw std::runtime_error(out_dir + ": cannot create the output folder: " + ec.message());
   nn::remove_stale_temp_files(out_dir, [](const std::string& name) {
-    return name == "ablation.md" || name == "ablation.csv" || name == "ablation.json";
+    return name == "ablation.md" || name == "ablation.csv" || name == "ablation.json" || name == "ablation.tex";
   });
 }
 

@@ -79,7 +79,7 @@ void check_compatible(const Subset& subset, const fusion::FusionModel& model, co
 // to remove (pictures/ holds PNGs).
 bool run_folder_file(const std::string& name) {
   static const char* const kFiles[] = {"metrics.jsonl", "metrics.csv", "metrics.json",
-                                       "config.resolved.json"};
+                                       "config.resolved.json", "per_frame.csv", "per_frame_counts.json"};
   for (const char* f : kFiles)
     if (name == f) return true;
   const std::string ext = ".safetensors";

@@ -27,6 +27,13 @@ grep -q "MaxF" cv/report.md || fail "report.md lacks MaxF"
 # The synthetic calib has Tr_cam_to_road and the demo scores in bird's-eye view too.
 grep -q "bird's-eye view" cv/report.md || fail "report.md lacks the bird's-eye view tables"
 grep -q '"bev"' cv/fold_0/metrics.json || fail "fold 0 metrics lack the bird's-eye view"
+# Per-frame scores in both views, the counts behind them, and the paper table.
+for f in cv/fold_0/per_frame.csv cv/fold_1/per_frame_counts.json cv/report.tex; do [ -s "$f" ] || fail "missing $f"; done
+head -1 cv/fold_0/per_frame.csv | grep -q "^frame,category,view,threshold,tp,fp,fn,positives,f1_pct,precision_pct,recall_pct$" \
+  || fail "per_frame.csv has another header"
+grep -q ",perspective," cv/fold_0/per_frame.csv && grep -q ",bev," cv/fold_0/per_frame.csv \
+  || fail "per_frame.csv lacks a view"
+grep -q '\\toprule' cv/report.tex || fail "report.tex lacks the booktabs rules"
 echo "ok: cv wrote checkpoints, logs, pictures and the report"
 
 # An attention-fusion model draws its spatial gate for each picture frame.
