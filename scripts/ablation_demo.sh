@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The ablation demo on the embedded default dataset (what scripts/run.sh synthesises): fold 0 of
 # the demo configs single RGB, single ADI, single ALT, early RGB+ADI and cross RGB+ADI, then
-# their test MaxF as one table. 6.3 minutes at the demo's 30 epochs on an idle 2-core Zen 4, dataset
-# synthesised already; about twice that on a 2-core AVX2 machine (docs/SYNTH.md).
+# their test MaxF as one table and which differences are real (roadfuse compare). 6.3 minutes at
+# the demo's 30 epochs on an idle 2-core Zen 4, dataset synthesised already; about twice that on a
+# 2-core AVX2 machine (docs/SYNTH.md).
 #   ROADFUSE_SYNTH_FRAMES (200), ROADFUSE_SYNTH_ARGS (extra `roadfuse synth` arguments, e.g.
 #   "--without parking_bays"; the dataset then goes to datasets/synth_ablation unless
 #   ROADFUSE_DATASET says where), ROADFUSE_RUN_DIR (runs/ablation_demo), ROADFUSE_BUILD_DIR.
@@ -41,3 +42,10 @@ for m in "${models[@]}"; do
   rec="$(sed -E 's/.*REC ([0-9.]+) %.*/\1/' <<<"$line")"
   echo "| $m | $maxf | $pre | $rec |"
 done
+# Which differences are larger than noise: one fold each, so the paired bootstrap over the test
+# frames (docs/STATISTICS.md) is what can tell.
+runs=()
+for m in "${models[@]}"; do runs+=("$out/$m"); done
+"$bin" compare "${runs[@]}" --out "$out/compare" >/dev/null
+echo
+awk '/^## Which differences are real/ {on=1} on && /^## / && !/Which differences/ {exit} on' "$out/compare/compare.md"

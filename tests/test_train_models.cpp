@@ -2,7 +2,6 @@
 // folder, --fold, missing and unfinished folds with and without --allow-partial, naming, and the
 // same checkpoint given twice. The folders are laid out by hand: discovery reads no checkpoint.
 #include <catch2/catch.hpp>
-#include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
@@ -10,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "tests/test_helpers.h"
 #include "train/apply/models.h"
 
 namespace fs = std::filesystem;
@@ -17,15 +17,7 @@ using namespace roadfuse;
 
 namespace {
 
-struct Folder {
-  fs::path path;
-  explicit Folder(const std::string& name)
-      : path(fs::temp_directory_path() / (name + "_" + std::to_string(::getpid()))) {
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~Folder() { fs::remove_all(path); }
-};
+using Folder = test::ScratchDir;
 
 void touch(const fs::path& file, const std::string& text = "{}") {
   fs::create_directories(file.parent_path());
@@ -39,7 +31,7 @@ void finished(const fs::path& dir) {
 }
 
 void cv_run(const fs::path& dir, int folds) {
-  touch(dir / "config.resolved.json", R"({"data": {"split": {"folds": )" + std::to_string(folds) + "}}}");
+  touch(dir / "config.resolved.json", R"({"data": {"folds": )" + std::to_string(folds) + "}}");
   for (int k = 0; k < folds; ++k) finished(dir / ("fold_" + std::to_string(k)));
 }
 

@@ -89,7 +89,7 @@ echo "ok: --run of a cv folder merges its folds, deterministically"
 # --allow-partial goes on without it and says so. The same checkpoint twice is refused.
 mkdir -p partial
 ln -s "$work/runs/early" partial/fold_0
-echo '{"data": {"split": {"folds": 2}}}' > partial/config.resolved.json
+echo '{"data": {"folds": 2}}' > partial/config.resolved.json
 if "$bin" ensemble --run partial --no-maps > partial.log 2>&1; then fail "a cv run missing fold_1 was merged"; fi
 grep -q "partial/fold_1 (missing" partial.log || { cat partial.log; fail "the missing fold is not named"; }
 "$bin" --threads 2 ensemble --run partial --allow-partial --no-maps > partial_ok.log 2>&1 \

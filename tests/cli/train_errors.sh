@@ -68,10 +68,10 @@ expect_failure "unknown precision lists the valid ones" '"fp32", "bf16"' \
 expect_failure "unknown subcommand is named" "unknown subcommand 'trian'" "$bin" --threads 1 trian "$config"
 expect_failure "unknown subcommand lists the subcommands" "the subcommands are synth" "$bin" trian "$config"
 expect_failure "no subcommand lists the subcommands" "the subcommands are synth" "$bin"
-expect_failure "negative --threads" "not in range" "$bin" --threads -1 summary "$config"
+expect_failure "negative --threads" "expected a thread count (0: the default): a whole number from 0 to 1024" "$bin" --threads -1 summary "$config"
 out="$("$bin" --threads -1 summary "$config" 2>&1)"
 if [ "${#out}" -gt 300 ]; then echo "FAIL: --threads -1 message is ${#out} characters"; failures=$((failures + 1)); fi
-expect_failure "too many --threads" "not in range" "$bin" --threads 5000 summary "$config"
+expect_failure "too many --threads" "expected a thread count (0: the default): a whole number from 0 to 1024" "$bin" --threads 5000 summary "$config"
 expect_failure "ROADFUSE_THREADS out of range" "1..1024" env ROADFUSE_THREADS=1000000 "$bin" summary "$config"
 
 if [ "$failures" -ne 0 ]; then echo "$failures check(s) failed"; exit 1; fi

@@ -30,16 +30,16 @@ std::vector<int> fold_folders(const fs::path& dir) {
   return folds;
 }
 
-// data.split.folds of a cv folder's resolved config; -1 when it has none to read.
+// data.folds of a cv folder's resolved config; -1 when it has none to read.
 int configured_folds(const fs::path& dir) {
   const fs::path resolved = dir / "config.resolved.json";
   if (!fs::is_regular_file(resolved)) return -1;
   std::ifstream in(resolved);
   try {
     const nlohmann::json j = nlohmann::json::parse(in);
-    return j.at("data").at("split").at("folds").get<int>();
+    return j.at("data").at("folds").get<int>();
   } catch (const nlohmann::json::exception& e) {
-    throw std::runtime_error(resolved.string() + ": cannot read data.split.folds (" + e.what() + ")");
+    throw std::runtime_error(resolved.string() + ": cannot read data.folds (" + e.what() + ")");
   }
 }
 

@@ -4,7 +4,7 @@
 //
 // A run folder (--run DIR) means the same to every command:
 // - a train run (DIR/best.safetensors): its best checkpoint;
-// - a cv run (DIR/fold_<k>/): every fold of its data config (data.split.folds, read from
+// - a cv run (DIR/fold_<k>/): every fold of its data config (data.folds, read from
 //   DIR/config.resolved.json), each finished (fold_<k>/metrics.json beside best.safetensors);
 // - an ablate run (DIR/<model>/, each a cv or a train run): every model's folds as above.
 // `fold` >= 0 picks that fold of a cv run (of every model of an ablate run). A missing or

@@ -240,8 +240,6 @@ RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fol
   return outcome;
 }
 
-namespace {
-
 eval::FoldResult fold_result(int fold, const nlohmann::json& test_scores, const std::string& what) {
   eval::FoldResult r;
   r.fold = fold;
@@ -253,6 +251,9 @@ eval::FoldResult fold_result(int fold, const nlohmann::json& test_scores, const 
   if (fs::exists(counts)) r.frames = eval::view_frames(eval::read_frame_counts(counts), "perspective");
   return r;
 }
+
+namespace {
+
 
 std::string inputs_label(const RunConfig& config) {
   std::string s;

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "eval/report.h"
 #include "train/core/samples.h"
 #include "train/core/trainer.h"
 
@@ -69,5 +70,9 @@ nlohmann::json run_cross_validation(const RunConfig& config, const std::string& 
 // `strict` sets data.strict of every run (--strict).
 int run_ablation(const std::string& grid_path, const std::vector<std::string>& overrides,
                  const std::string& out_dir, bool strict = false);
+
+// One fold's row of a report from its test scores (metrics.json's "test"), with the per-frame
+// counts of the paired bootstrap where the fold folder `what` kept them.
+eval::FoldResult fold_result(int fold, const nlohmann::json& test_scores, const std::string& what);
 
 }  // namespace roadfuse::train
