@@ -71,6 +71,10 @@ void check_model_options(const ModelOptions& o) {
         fail("model.skip_routing[" + std::to_string(i) + "]: stream index must be in [0, " +
              std::to_string(n - 1) + "], got " + std::to_string(routing[i]));
   }
+  if (o.share_weights && !multi_stream(topology))
+    fail("model.share_weights: ties the weights of several streams, but \"" + topology +
+         "\" has one stream; use it with \"late\", \"cross\", \"cross_add\" or \"attention\" "
+         "(or set it false)");
   if (topology == "attention") {
     if (!o.attention.channel && !o.attention.spatial)
       fail("model.attention: \"channel\" and \"spatial\" are both false; the attention topology "
@@ -122,7 +126,19 @@ FusionPlan plan_from_options(const ModelOptions& options) {
     plan.streams.push_back(sp);
   }
   plan.skip_merge = plan.topology == "cross_add" ? SkipMerge::Add : SkipMerge::Concat;
+  plan.shared = options.share_weights;
+  for (const auto& sp : plan.streams)
+    if (sp.channel_end - sp.channel_begin !=
+        plan.streams.front().channel_end - plan.streams.front().channel_begin)
+      plan.stems = plan.shared;
   return plan;
+}
+
+StreamStem::StreamStem(int in_channels, int out_channels, bool batch_norm, nn::Rng& rng) {
+  nn::Conv2dOptions same;
+  same.padding = 1;
+  stem = register_module(
+      "stem", std::make_shared<nn::Conv2d>(in_channels, out_channels, 3, rng, same, !batch_norm));
 }
 
 void check_precision_supported(const ModelOptions& options) {
@@ -143,17 +159,35 @@ FusionModel::FusionModel(const ModelOptions& options) : options_(options), dropo
   dropout_rng_.seed_with(seed ^ 0x9E3779B97F4A7C15ull);
 
   const bool attention = plan_.topology == "attention";
-  stream_dict_ = register_module("streams", std::make_shared<ModuleDict<UNetStream>>());
   StreamOptions stream;
-  for (const auto& sp : plan_.streams) {
-    stream.in_channels = sp.channel_end - sp.channel_begin;
-    stream.depth = depth_;
-    stream.base = options_.base;
-    stream.batch_norm = options_.batch_norm;
-    stream.dropout = static_cast<float>(options_.dropout);
-    stream.decoder = !attention;
-    // Every stream has the same widths, so a routed or added skip has the own skip's channels.
-    streams_.push_back(stream_dict_->add(sp.name, std::make_shared<UNetStream>(stream, init_rng)));
+  stream.depth = depth_;
+  stream.base = options_.base;
+  stream.batch_norm = options_.batch_norm;
+  stream.dropout = static_cast<float>(options_.dropout);
+  stream.decoder = !attention;
+  if (!plan_.shared) {
+    stream_dict_ = register_module("streams", std::make_shared<ModuleDict<UNetStream>>());
+    for (const auto& sp : plan_.streams) {
+      stream.in_channels = sp.channel_end - sp.channel_begin;
+      // Every stream has the same widths, so a routed or added skip has the own skip's channels.
+      streams_.push_back(stream_dict_->add(sp.name, std::make_shared<UNetStream>(stream, init_rng)));
+    }
+  } else {
+    // Initialised in this order: the stems (stream order), then the shared stream.
+    stem_dict_ = register_module("streams", std::make_shared<ModuleDict<StreamStem>>());
+    for (const auto& sp : plan_.streams)
+      if (plan_.stems)
+        stems_.push_back(stem_dict_
+                             ->add(sp.name, std::make_shared<StreamStem>(
+                                                sp.channel_end - sp.channel_begin, options_.base,
+                                                options_.batch_norm, init_rng))
+                             ->stem);
+    const StreamPlan& first = plan_.streams.front();
+    stream.in_channels = first.channel_end - first.channel_begin;
+    stream.first_conv = !plan_.stems;
+    auto shared = register_module("shared", std::make_shared<UNetStream>(stream, init_rng));
+    streams_.assign(plan_.streams.size(), shared);
+    stream.first_conv = true;
   }
   int head_in = static_cast<int>(streams_.size()) * streams_.front()->width(0);
   if (attention) {
@@ -167,6 +201,19 @@ FusionModel::FusionModel(const ModelOptions& options) : options_(options), dropo
     head_in = streams_.front()->width(0);
   }
   head_ = register_module("head", std::make_shared<nn::Conv2d>(head_in, 1, 1, init_rng));
+}
+
+std::string FusionModel::weights_of(const std::string& layer_path) const {
+  if (!plan_.shared) return layer_path;
+  for (const auto& sp : plan_.streams) {
+    const std::string prefix = "streams." + sp.name + ".";
+    if (layer_path.rfind(prefix, 0) != 0) continue;
+    const std::string rest = layer_path.substr(prefix.size());
+    if (rest == "input") return layer_path;  // the channel slice, no weights
+    if (plan_.stems && rest == "enc.0.conv1") return prefix + "stem";
+    return "shared." + rest;
+  }
+  return layer_path;
 }
 
 std::pair<int64_t, int64_t> FusionModel::padded_size(int64_t height, int64_t width) const {
@@ -237,7 +284,7 @@ nn::Tensor FusionModel::run(const nn::Tensor& input, const nn::ForwardScope& sco
     if (at && !all_channels)
       at.op("input", "Slice", stream_input,
             "channels " + std::to_string(sp.channel_begin) + ".." + std::to_string(sp.channel_end));
-    encoded[s] = streams_[s]->encode(stream_input, dropout_rng_, at);
+    encoded[s] = streams_[s]->encode(stream_input, dropout_rng_, at, stem(s));
   }
 
   std::vector<nn::Tensor> last_maps;

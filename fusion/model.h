@@ -12,6 +12,15 @@
 // (fusion/attention.h) has one encoder per input, fuses them by learned gates at every skip
 // level and the bottleneck, and decodes the fused maps with one shared decoder ("dec").
 //
+// Siamese streams (model.share_weights, multi-stream topologies only): every stream runs one
+// U-Net's weights, the module "shared" (its enc, bottleneck and, except for attention, dec), so
+// a shared weight's gradient is the sum over the streams that use it. When the streams' inputs
+// differ in channels (rgb 3, adi 1), each stream keeps its own first conv, "streams.<name>.stem"
+// (in place of enc.0.conv1, to the shared width base), and "shared" has no enc.0.conv1; when they
+// agree (adi, alt), that conv is shared too. Everything else (the gates of attention fusion, its
+// decoder "dec", the head) is as without sharing. The forward still runs and reports each stream
+// under "streams.<name>...", which weights_of() maps to the module holding the weights.
+//
 // Inputs whose H or W is not divisible by 2^depth are padded at the bottom/right (model.padding:
 // zeros, replicate or reflect) before the streams and the logits are cropped back, so a
 // 125x414 frame runs at 128x416 and returns 125x414 logits.
@@ -45,6 +54,9 @@ struct ModelOptions {
   double dropout = 0.0;                       // at the bottleneck
   nn::PadMode padding = nn::PadMode::Replicate;  // of the input up to a multiple of 2^depth
   std::vector<int> skip_routing;  // cross/cross_add: skip source of each stream; [] = s -> s+1 mod N
+  // Siamese streams: one set of stream weights for all streams (late, cross, cross_add,
+  // attention), per-stream stems when the inputs differ in channels; see the comment above.
+  bool share_weights = false;
   AttentionOptions attention;     // model.attention, for the "attention" topology
   uint64_t seed = 0;              // train.seed: initialises the weights (and the dropout stream)
   // train.precision: the arithmetic of the convs of every forward (and of their backward),
@@ -59,7 +71,7 @@ const std::vector<std::string>& padding_names();
 nn::PadMode padding_mode(const std::string& name);
 
 // The rules between keys that the schema's per-key types and ranges cannot express: inputs for
-// the topology, skip_routing, the bottleneck width. Errors start with the key
+// the topology, skip_routing, share_weights, the bottleneck width. Errors start with the key
 // ("model.topology: \"single\" takes exactly one input, ...").
 void check_model_options(const ModelOptions& options);
 
@@ -84,6 +96,16 @@ struct FusionPlan {
   std::string topology;
   std::vector<StreamPlan> streams;
   SkipMerge skip_merge = SkipMerge::Concat;
+  bool shared = false;  // model.share_weights: the streams run the weights of "shared"
+  bool stems = false;   // shared, and the streams' inputs differ in channels: per-stream stems
+};
+
+// The first conv of one weight-shared stream, "streams.<name>.stem" (Conv2d from the stream's
+// input channels to the shared width; no bias with batch norm, as enc.0.conv1).
+class StreamStem : public nn::Module {
+ public:
+  StreamStem(int in_channels, int out_channels, bool batch_norm, nn::Rng& rng);
+  std::shared_ptr<nn::Conv2d> stem;
 };
 
 // The plan of `options` (check_model_options first).
@@ -122,7 +144,14 @@ class FusionModel : public nn::Module {
   // The size the streams run at for an input of height x width (next multiples of 2^depth).
   std::pair<int64_t, int64_t> padded_size(int64_t height, int64_t width) const;
 
+  // One per plan stream; with shared weights every entry is the same UNetStream ("shared").
   const std::vector<std::shared_ptr<UNetStream>>& streams() const { return streams_; }
+  // Stream s's own first conv (shared weights with stems), or null.
+  const nn::Conv2d* stem(std::size_t s) const { return stems_.empty() ? nullptr : stems_[s].get(); }
+  // The module path of the weights a layer reported at `layer_path` runs: the path itself,
+  // except with shared weights, where "streams.<name>.<rest>" is "shared.<rest>" and, with
+  // stems, "streams.<name>.enc.0.conv1" is "streams.<name>.stem".
+  std::string weights_of(const std::string& layer_path) const;
   // The gates and the shared decoder of the attention topology (null otherwise).
   const AttentionGates* attention() const { return attention_.get(); }
   const nn::Conv2d& head() const { return *head_; }
@@ -141,8 +170,10 @@ class FusionModel : public nn::Module {
   int input_channels_ = 0;
   int depth_ = 4;
   nn::PadMode padding_ = nn::PadMode::Replicate;
-  std::shared_ptr<ModuleDict<UNetStream>> stream_dict_;
+  std::shared_ptr<ModuleDict<UNetStream>> stream_dict_;  // unshared streams
+  std::shared_ptr<ModuleDict<StreamStem>> stem_dict_;    // shared weights: the stems (or none)
   std::vector<std::shared_ptr<UNetStream>> streams_;
+  std::vector<std::shared_ptr<nn::Conv2d>> stems_;       // shared weights with stems
   std::shared_ptr<AttentionGates> attention_;         // attention topology only
   std::shared_ptr<ModuleList<ConvBlock>> decoder_;   // attention topology only: the shared "dec"
   std::shared_ptr<nn::Conv2d> head_;

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <map>
 #include <sstream>
 #include <stdexcept>
 #include <string_view>
@@ -61,10 +62,35 @@ Summary summarize(FusionModel& model, int64_t height, int64_t width) {
     SummaryRows rows(summary.rows);
     model.forward(nn::Tensor::zeros({1, model.input_channels(), height, width}), rows);
   }
+  // Shared weights (model.share_weights): each stream's use of a layer is a row, but its
+  // parameters count once, at the first use; the notes say whose weights a row runs.
+  std::map<std::string, std::string> first_use;  // weights' module path -> the row counting them
+  const std::size_t streams = model.plan().streams.size();
+  for (auto& r : summary.rows) {
+    if (r.params == 0) continue;
+    const std::string owner = model.weights_of(r.name);
+    if (owner == r.name) continue;
+    const auto [it, first] = first_use.emplace(owner, r.name);
+    std::string note;
+    if (owner.rfind("shared.", 0) == 0) {
+      if (first) {
+        note = "weights " + owner + ", shared by the " + std::to_string(streams) + " streams";
+        summary.shared_params += r.params;
+      } else {
+        note = "weights " + owner + ", counted at " + it->second;
+        r.params = 0;
+      }
+    } else {
+      note = "weights " + owner + " (this stream's stem)";
+      summary.stem_params += r.params;
+    }
+    r.note = r.note.empty() ? note : r.note + "; " + note;
+  }
   for (const auto& r : summary.rows) {
     summary.total_params += r.params;
     summary.total_macs += r.macs;
   }
+  summary.shared_weights = model.plan().shared;
   return summary;
 }
 
@@ -122,6 +148,13 @@ std::string format_summary(const Summary& s) {
   if (s.padded_height != s.height || s.padded_width != s.width)
     out << " (run at " << s.padded_height << "x" << s.padded_width << ")";
   out << "\n";
+  if (s.shared_weights) {
+    out << "shared weights: " << with_thousands(s.shared_params)
+        << " parameters in \"shared\", run by every stream and counted once";
+    if (s.stem_params) out << "; " << with_thousands(s.stem_params) << " in the per-stream stems";
+    out << "; " << with_thousands(s.total_params - s.shared_params - s.stem_params)
+        << " in the rest (fusion, head)\n";
+  }
   return out.str();
 }
 

@@ -7,7 +7,10 @@
 //   conv2d:           out_elems * C_in * k * k
 //   conv_transpose2d: in_elems * C_out * k * k
 // Bias adds, batch norm, pooling, concat and pad/crop are listed with 0 MACs; ReLUs are not
-// listed.
+// listed. With shared weights (model.share_weights) each stream's use of a shared layer is a row
+// with its MACs, but the layer's parameters are counted at its first use only, and the notes
+// name the weights a row runs ("weights shared.enc.1.conv1, shared by the 2 streams", "counted
+// at streams.rgb.enc.1.conv1", or a stream's own stem).
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -30,8 +33,11 @@ struct Summary {
   std::vector<SummaryRow> rows;
   int64_t height = 0, width = 0;               // the input size asked for
   int64_t padded_height = 0, padded_width = 0; // the size the streams run at
-  int64_t total_params = 0;
+  int64_t total_params = 0;     // every parameter once (shared ones at their first use)
   int64_t total_macs = 0;
+  bool shared_weights = false;  // model.share_weights
+  int64_t shared_params = 0;    // of those, the parameters of "shared" (all streams run them)
+  int64_t stem_params = 0;      // and of the per-stream stems
 };
 
 // The layers of `model` for one [1, C, height, width] input: runs one forward of zeros, in eval

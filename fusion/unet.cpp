@@ -7,7 +7,8 @@
 
 namespace roadfuse::fusion {
 
-ConvBlock::ConvBlock(int in, int out, bool batch_norm, nn::Rng& rng, int upsample_from)
+ConvBlock::ConvBlock(int in, int out, bool batch_norm, nn::Rng& rng, int upsample_from,
+                     bool first_conv)
     : in_channels(in), out_channels(out) {
   nn::Conv2dOptions same;
   same.padding = 1;
@@ -18,7 +19,8 @@ ConvBlock::ConvBlock(int in, int out, bool batch_norm, nn::Rng& rng, int upsampl
                          std::make_shared<nn::ConvTranspose2d>(upsample_from, out, 2, rng, double_size));
   }
   // A bias before batch norm is redundant (BN subtracts the mean), so it is dropped then.
-  conv1 = register_module("conv1", std::make_shared<nn::Conv2d>(in, out, 3, rng, same, !batch_norm));
+  if (first_conv)
+    conv1 = register_module("conv1", std::make_shared<nn::Conv2d>(in, out, 3, rng, same, !batch_norm));
   if (batch_norm) bn1 = register_module("bn1", std::make_shared<nn::BatchNorm2d>(out));
   conv2 = register_module("conv2", std::make_shared<nn::Conv2d>(out, out, 3, rng, same, !batch_norm));
   if (batch_norm) bn2 = register_module("bn2", std::make_shared<nn::BatchNorm2d>(out));
@@ -45,8 +47,11 @@ nn::Tensor conv_bn_relu(const nn::Conv2d& conv, nn::BatchNorm2d* bn, const nn::T
 
 }  // namespace
 
-nn::Tensor ConvBlock::forward(const nn::Tensor& x, const nn::ForwardScope& scope) {
-  nn::Tensor h = conv_bn_relu(*conv1, bn1.get(), x, scope, "conv1", "bn1");
+nn::Tensor ConvBlock::forward(const nn::Tensor& x, const nn::ForwardScope& scope,
+                              const nn::Conv2d* first) {
+  if (!first) first = conv1.get();
+  if (!first) throw std::logic_error("ConvBlock::forward: a block without conv1 needs one given");
+  nn::Tensor h = conv_bn_relu(*first, bn1.get(), x, scope, "conv1", "bn1");
   return conv_bn_relu(*conv2, bn2.get(), h, scope, "conv2", "bn2");
 }
 
@@ -68,7 +73,8 @@ UNetStream::UNetStream(const StreamOptions& options, nn::Rng& rng) : options_(op
   enc_ = register_module("enc", std::make_shared<ModuleList<ConvBlock>>());
   int in = options.in_channels;
   for (int level = 0; level < depth; ++level) {
-    enc_->add(std::make_shared<ConvBlock>(in, width(level), options.batch_norm, rng));
+    enc_->add(std::make_shared<ConvBlock>(in, width(level), options.batch_norm, rng, 0,
+                                          level > 0 || options.first_conv));
     in = width(level);
   }
   bottleneck_ = register_module(
@@ -101,13 +107,14 @@ nn::Tensor decode_block(ConvBlock& block, const nn::Tensor& upsampled, const nn:
 }
 
 UNetStream::Encoded UNetStream::encode(const nn::Tensor& x, nn::Rng& dropout_rng,
-                                       const nn::ForwardScope& scope) {
+                                       const nn::ForwardScope& scope,
+                                       const nn::Conv2d* first_conv) {
   Encoded out;
   nn::Tensor h = x;
   const nn::ForwardScope enc = scope.child("enc");
   for (std::size_t level = 0; level < enc_->size(); ++level) {
     const nn::ForwardScope block = enc.child(static_cast<int64_t>(level));
-    h = (*enc_)[level].forward(h, block);
+    h = (*enc_)[level].forward(h, block, level == 0 ? first_conv : nullptr);
     block.output(h);
     out.skips.push_back(h);
     h = nn::max_pool2d(h, 2);

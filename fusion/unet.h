@@ -53,18 +53,22 @@ class ModuleDict : public nn::Module {
 };
 
 // Two 3x3 conv (+ BN) + ReLU; with `upsample_from` > 0 first a 2x2 stride-2 transposed conv
-// named "up" from that many channels to `out_channels` (a decoder block).
+// named "up" from that many channels to `out_channels` (a decoder block). With `first_conv`
+// false the block has no conv1 of its own: forward() is given it (the per-stream stems of
+// weight-shared streams, fusion/model.h), and in_channels is unused.
 class ConvBlock : public nn::Module {
  public:
   ConvBlock(int in_channels, int out_channels, bool batch_norm, nn::Rng& rng,
-            int upsample_from = 0);
-  // x -> conv1 -> [bn1] -> relu -> conv2 -> [bn2] -> relu; `scope` is the block's.
-  nn::Tensor forward(const nn::Tensor& x, const nn::ForwardScope& scope = {});
+            int upsample_from = 0, bool first_conv = true);
+  // x -> conv1 -> [bn1] -> relu -> conv2 -> [bn2] -> relu; `scope` is the block's. `conv1`
+  // stands in for the block's own conv1, which a block built without one needs.
+  nn::Tensor forward(const nn::Tensor& x, const nn::ForwardScope& scope = {},
+                     const nn::Conv2d* conv1 = nullptr);
   // The "up" layer (decoder blocks only).
   nn::Tensor upsample(const nn::Tensor& x, const nn::ForwardScope& scope = {}) const;
 
   std::shared_ptr<nn::ConvTranspose2d> up;  // null in encoder blocks and the bottleneck
-  std::shared_ptr<nn::Conv2d> conv1, conv2;
+  std::shared_ptr<nn::Conv2d> conv1, conv2;  // conv1 null when built without a first conv
   std::shared_ptr<nn::BatchNorm2d> bn1, bn2;  // null without batch norm
   int in_channels, out_channels;
 };
@@ -81,6 +85,9 @@ struct StreamOptions {
   // false: an encoder only (enc + bottleneck), for a model whose decoder is shared by the
   // streams (attention fusion); upsample() and decode() then throw.
   bool decoder = true;
+  // false: enc.0 has no conv1; encode() is given the first conv (the per-stream stem of
+  // weight-shared streams whose inputs differ in channels), and in_channels is unused.
+  bool first_conv = true;
 };
 
 // The decoder blocks of a stream with `options` (dec.0 deepest), the widths of the class comment.
@@ -100,12 +107,14 @@ class UNetStream : public nn::Module {
 
   // Runs the encoder blocks (their outputs before pooling are the skips, shallowest first)
   // and the bottleneck. `dropout_rng` is used only when training with dropout > 0.
-  // `scope` (here and below) is the stream's ("streams.rgb").
+  // `scope` (here and below) is the stream's ("streams.rgb"). `first_conv` stands in for
+  // enc.0.conv1 (required when the stream was built without it; reported as enc.0.conv1).
   struct Encoded {
     std::vector<nn::Tensor> skips;  // skips[level], level 0 = full resolution
     nn::Tensor bottleneck;
   };
-  Encoded encode(const nn::Tensor& x, nn::Rng& dropout_rng, const nn::ForwardScope& scope = {});
+  Encoded encode(const nn::Tensor& x, nn::Rng& dropout_rng, const nn::ForwardScope& scope = {},
+                 const nn::Conv2d* first_conv = nullptr);
   // Decoder block i in two steps, so that the model can merge the skip in between:
   // upsample() runs the block's "up" layer on `below` (the bottleneck or the block before);
   // decode() concatenates [upsampled, skip] along channels and runs the two convs.
