@@ -144,8 +144,9 @@ class ModelGraph {
   // `path`.conv (Conv2d, bias where the module has one), a kxk kernel with "same" padding.
   std::string conv(const std::string& path, const std::string& x, int64_t kernel,
                    const std::string& output = {}) {
-    std::vector<std::string> inputs = {x, g_.weight(path + ".weight")};
-    if (g_.has(path + ".bias")) inputs.push_back(g_.weight(path + ".bias"));
+    const std::string weights = model_.weights_of(path);
+    std::vector<std::string> inputs = {x, g_.weight(weights + ".weight")};
+    if (g_.has(weights + ".bias")) inputs.push_back(g_.weight(weights + ".bias"));
     onnx::NodeProto& n = g_.node("Conv", path, inputs, output);
     const int64_t pad = kernel / 2;
     set_ints(n, "kernel_shape", {kernel, kernel});
@@ -178,11 +179,11 @@ class ModelGraph {
   // conv -> [bn] -> relu (fusion/unet.cpp conv_bn_relu); `which` is "1" or "2".
   std::string conv_bn_relu(const std::string& block, const std::string& which, const std::string& x) {
     std::string h = conv(block + ".conv" + which, x, 3);
-    const std::string bn = block + ".bn" + which;
-    if (g_.has(bn + ".weight")) {
+    const std::string bn = block + ".bn" + which, w = model_.weights_of(bn);
+    if (g_.has(w + ".weight")) {
       onnx::NodeProto& n = g_.node("BatchNormalization", bn,
-                                   {h, g_.weight(bn + ".weight"), g_.weight(bn + ".bias"),
-                                    g_.weight(bn + ".running_mean"), g_.weight(bn + ".running_var")});
+                                   {h, g_.weight(w + ".weight"), g_.weight(w + ".bias"),
+                                    g_.weight(w + ".running_mean"), g_.weight(w + ".running_var")});
       set_float(n, "epsilon", bn_eps_);
       h = GraphBuilder::out(n);
     }
@@ -194,8 +195,9 @@ class ModelGraph {
   }
   // A decoder block (decode_block after ConvBlock::upsample): up, concat [up, skip], convs.
   std::string decoder_block(const std::string& path, const std::string& below, const std::string& skip) {
+    const std::string w = model_.weights_of(path + ".up");
     onnx::NodeProto& up = g_.node("ConvTranspose", path + ".up",
-                                  {below, g_.weight(path + ".up.weight"), g_.weight(path + ".up.bias")});
+                                  {below, g_.weight(w + ".weight"), g_.weight(w + ".bias")});
     set_ints(up, "kernel_shape", {2, 2});
     set_ints(up, "strides", {2, 2});
     return block(path, concat(path + ".concat", {GraphBuilder::out(up), skip}));

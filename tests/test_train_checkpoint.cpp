@@ -1,5 +1,5 @@
 // roadfuse eval and predict refuse a checkpoint holding NaN or infinite weights, naming the
-// file and the tensor, before they read any data.
+// file and the tensor, before they read any data; Siamese checkpoints round-trip.
 #include <catch2/catch.hpp>
 
 #include "tests/run_roadfuse.h"
@@ -13,6 +13,8 @@
 #include <string>
 
 #include "fusion/model.h"
+#include "nn/autograd.h"
+#include "nn/rng.h"
 #include "nn/safetensors.h"
 #include "train/checkpoint_io.h"
 #include "train/config.h"
@@ -57,5 +59,70 @@ TEST_CASE("train: eval and predict refuse a checkpoint with NaN or infinite weig
   INFO(predict.text);
   CHECK(predict.status != 0);
   CHECK_THAT(predict.text, Catch::Contains(path) && Catch::Contains("'" + tensor + "' holds " + value));
+  fs::remove_all(dir);
+}
+
+// Siamese streams (model.share_weights): the checkpoint holds each shared tensor once, under
+// its one name, and a load rebuilds the same model (same forward). A checkpoint whose stored
+// config predates the key is an unshared model and still loads.
+TEST_CASE("train: a Siamese checkpoint round trip, and checkpoints without share_weights",
+          "[train][checkpoint][siamese]") {
+  const fs::path dir = fs::temp_directory_path() / ("roadfuse_test_siamese_ckpt_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const train::RunConfig config = train::load_run_config(
+      ROADFUSE_SOURCE_DIR "/configs/demo/cross_add_rgb_adi_siamese.json",
+      {"model.base=4", "model.depth=2", "train.seed=3"});
+  REQUIRE(config.model.share_weights);
+  fusion::FusionModel model(config.model);
+  // Weights and running statistics away from their initial values: a few training forwards.
+  nn::Rng rng(8);
+  nn::Tensor x = nn::Tensor::empty({2, 4, 12, 20});
+  for (int64_t i = 0; i < x.numel(); ++i) x.data()[i] = rng.uniform(-1.0f, 1.0f);
+  {
+    nn::NoGradGuard no_grad;
+    model.train();
+    model.forward(x);
+    for (auto& [name, p] : model.named_parameters())
+      for (int64_t i = 0; i < p.numel(); ++i) p.data()[i] += 0.01f * rng.uniform(-1.0f, 1.0f);
+  }
+  const std::string path = (dir / "best.safetensors").string();
+  train::save_run_checkpoint(path, model, nullptr, config.json, train::RunState{});
+
+  const nn::SafetensorsFile file = nn::load_safetensors(path);
+  CHECK(file.tensors.size() == model.state_dict().size());
+  CHECK(file.tensors.count("shared.enc.1.conv1.weight") == 1);
+  CHECK(file.tensors.count("streams.rgb.stem.weight") == 1);
+  CHECK(file.tensors.count("streams.adi.stem.weight") == 1);
+  for (const auto& [name, t] : file.tensors) {
+    INFO(name);
+    CHECK((name.find(".enc.1.") == std::string::npos || name.rfind("shared.", 0) == 0));
+  }
+
+  train::CheckpointModel loaded = train::load_checkpoint_model(path);
+  CHECK(loaded.model->plan().shared);
+  CHECK(loaded.model->parameter_count() == model.parameter_count());
+  model.eval();
+  loaded.model->eval();
+  nn::NoGradGuard no_grad;
+  const nn::Tensor ours = model.forward(x), theirs = loaded.model->forward(x);
+  REQUIRE(ours.shape() == theirs.shape());
+  for (int64_t i = 0; i < ours.numel(); ++i) REQUIRE(ours.data()[i] == theirs.data()[i]);
+
+  // A shared checkpoint is no unshared model, and the other way round: refused, naming the key.
+  const train::RunConfig unshared_config = train::load_run_config(
+      ROADFUSE_SOURCE_DIR "/configs/demo/cross_add_rgb_adi.json", {"model.base=4", "model.depth=2"});
+  fusion::FusionModel unshared(unshared_config.model);
+  CHECK_THROWS_WITH(train::load_run_checkpoint(path, unshared, nullptr, unshared_config.json),
+                    Catch::Contains("different architecture") && Catch::Contains("share_weights"));
+
+  // A stored config without the key (a checkpoint from before it) is the unshared model.
+  nlohmann::json old = unshared_config.json;
+  old["model"].erase("share_weights");
+  const std::string old_path = (dir / "old.safetensors").string();
+  train::save_run_checkpoint(old_path, unshared, nullptr, old, train::RunState{});
+  train::CheckpointModel old_model = train::load_checkpoint_model(old_path);
+  CHECK_FALSE(old_model.model->plan().shared);
+  CHECK(old_model.model->state_dict().count("streams.rgb.enc.0.conv1.weight") == 1);
   fs::remove_all(dir);
 }

@@ -61,6 +61,7 @@ std::string make_checkpoint(const fs::path& dir, const std::string& name,
 
 struct Case {
   std::string name, topology, inputs, routing;
+  bool shared = false;  // model.share_weights
 };
 
 }  // namespace
@@ -113,7 +114,10 @@ TEST_CASE("export: every topology as an ONNX graph with the model's layers, weig
                           Case{"cross", "cross", R"(["rgb","adi"])", ""},
                           Case{"cross_add", "cross_add", R"(["rgb","adi"])", ""},
                           Case{"cross3", "cross", R"(["rgb","adi","alt"])", "[2,0,1]"},
-                          Case{"attention", "attention", R"(["rgb","adi"])", ""});
+                          Case{"attention", "attention", R"(["rgb","adi"])", ""},
+                          Case{"cross_add_siamese", "cross_add", R"(["rgb","adi"])", "", true},
+                          Case{"late_siamese", "late", R"(["adi","alt"])", "", true},
+                          Case{"attention_siamese", "attention", R"(["rgb","adi"])", "", true});
   const bool batch_norm = GENERATE(false, true);
   // 13x21 pads to 16x24 at depth 2; 16x24 needs no padding.
   const bool padded = GENERATE(true, false);
@@ -122,6 +126,7 @@ TEST_CASE("export: every topology as an ONNX graph with the model's layers, weig
   std::vector<std::string> overrides = {"model.topology=" + c.topology, "data.inputs=" + c.inputs,
                                         std::string("model.batch_norm=") + (batch_norm ? "true" : "false")};
   if (!c.routing.empty()) overrides.push_back("model.skip_routing=" + c.routing);
+  if (c.shared) overrides.push_back("model.share_weights=true");
   const std::string path = make_checkpoint(dir.path, c.name, overrides);
 
   train::CheckpointModel loaded = train::load_checkpoint_model(path);
@@ -188,12 +193,48 @@ TEST_CASE("export: every topology as an ONNX graph with the model's layers, weig
   }
   CHECK(op_counts(graph) == expected);
 
-  // Every Conv is one of the model's Conv2d: their weights are the rank-4 tensors but "up".
+  // Every Conv runs one of the model's Conv2d, and every Conv2d runs: the weights Conv nodes
+  // read are the rank-4 tensors but "up". Unshared, each in one node; with shared weights each
+  // shared one in one node per stream ("shared.enc.1.conv1.weight" in streams.rgb.enc.1.conv1
+  // and streams.adi.enc.1.conv1), a stem in its stream's enc.0.conv1.
   const auto state = model.state_dict();
-  int conv_weights = 0;
+  std::map<std::string, int> conv_weights, uses;
   for (const auto& [key, tensor] : state)
-    if (tensor.rank() == 4 && !key.ends_with(".up.weight")) ++conv_weights;
-  CHECK(expected["Conv"] == conv_weights);
+    if (tensor.rank() == 4 && !key.ends_with(".up.weight")) conv_weights[key] = 0;
+  for (const auto& node : graph.node())
+    if (node.op_type() == "Conv") ++uses[node.input(1)];
+  for (auto& [key, n] : conv_weights) n = uses.count(key) ? uses.at(key) : 0;
+  CHECK(uses.size() == conv_weights.size());
+  for (const auto& [key, n] : conv_weights) {
+    INFO(key);
+    CHECK(n == (key.rfind("shared.", 0) == 0 ? streams : 1));
+  }
+  if (c.shared) {
+    CHECK(model.plan().shared);
+    const std::string first = model.plan().streams[0].name, second = model.plan().streams[1].name;
+    for (const std::string layer : {".enc.1.conv2", ".bottleneck.conv1"}) {
+      const onnx::NodeProto* a = find_node(graph, "streams." + first + layer);
+      const onnx::NodeProto* b = find_node(graph, "streams." + second + layer);
+      REQUIRE(a != nullptr);
+      REQUIRE(b != nullptr);
+      CHECK(a->input(1) == "shared" + layer + ".weight");
+      CHECK(b->input(1) == a->input(1));
+    }
+    const onnx::NodeProto* stem = find_node(graph, "streams." + second + ".enc.0.conv1");
+    REQUIRE(stem != nullptr);
+    CHECK(stem->input(1) == (model.plan().stems ? "streams." + second + ".stem.weight"
+                                                : std::string("shared.enc.0.conv1.weight")));
+    if (!attention) {
+      const onnx::NodeProto* up = find_node(graph, "streams." + second + ".dec.0.up");
+      REQUIRE(up != nullptr);
+      CHECK(up->input(1) == "shared.dec.0.up.weight");
+    }
+    if (batch_norm) {
+      const onnx::NodeProto* bn = find_node(graph, "streams." + second + ".enc.0.bn2");
+      REQUIRE(bn != nullptr);
+      CHECK(bn->input(3) == "shared.enc.0.bn2.running_mean");
+    }
+  }
 
   // The initializers are the state_dict under its names, bit for bit (bar num_batches_tracked),
   // plus the int64 constants of Pad and Slice.

@@ -12,9 +12,12 @@ namespace {
 constexpr char kStateKey[] = "trainer_state";
 
 // The model section without the keys that change how a model trains, not what it is
-// (model.sync_bn; checkpoints from before it existed lack it).
+// (model.sync_bn; checkpoints from before it existed lack it), and without model.share_weights
+// when false, which is what a checkpoint from before that key is.
 nlohmann::json architecture_keys(nlohmann::json model) {
   model.erase("sync_bn");
+  const auto shared = model.find("share_weights");
+  if (shared != model.end() && *shared == false) model.erase(shared);
   return model;
 }
 

@@ -188,6 +188,7 @@ const Field& schema() {
         {"dropout", number_field(AT(model.dropout), 0.0, 1.0, false, true)},
         {"padding", padding},
         {"skip_routing", routing},
+        {"share_weights", bool_field(AT(model.share_weights))},
         {"attention", object({
                           {"channel", bool_field(AT(model.attention.channel))},
                           {"spatial", bool_field(AT(model.attention.spatial))},
