@@ -4,7 +4,8 @@
     scripts/make_torch_fixtures.sh            # installs python3-torch, builds roadfuse, runs this
     /usr/bin/python3 scripts/make_torch_fixtures.py --roadfuse build/roadfuse [--out tests/data/torch]
 
-For each case (a topology, with and without batch norm) a tiny model (depth 2, base 2, a batch
+For each case (a topology, with and without batch norm; cross_add_siamese is cross_add with
+model.share_weights) a tiny model (depth 2, base 2, a batch
 of 2 at 14x38, which the model pads to 16x40) is built in PyTorch with roadfuse's parameter names
 (scripts/roadfuse_torch.py) and initialised from roadfuse's own initial checkpoint
 (`roadfuse init`), so both start equal. From those weights, in training mode, PyTorch records:
@@ -61,6 +62,10 @@ CASES = {
     "cross_add": ("cross_add", ["rgb", "adi"], {"padding": "replicate"}),
     "cross3": ("cross", ["rgb", "adi", "alt"], {"padding": "replicate", "skip_routing": [2, 0, 1]}),
     "attention": ("attention", ["rgb", "adi"], {"padding": "replicate"}),
+    # Siamese streams: one shared U-Net, rgb and adi stems (appended: the cases above keep
+    # their seeds).
+    "cross_add_siamese": ("cross_add", ["rgb", "adi"],
+                          {"padding": "replicate", "share_weights": True}),
 }
 
 # roadfuse's train.* names; the torch optimizer each is.

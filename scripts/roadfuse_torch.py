@@ -12,7 +12,10 @@ are roadfuse's ("streams.rgb.enc.0.conv1.weight"), and the same forward (bottom/
 with model.padding, 3x3 convs with zero padding 1, conv -> [BN] -> ReLU, 2x2 max-pools, 2x2
 stride-2 transposed convs, decoder concat [upsampled, skip], cross routing, late concat of the
 last decoder maps in stream order, a 1x1 head giving logits, crop back). The forward returns
-logits; probabilities are sigmoid(logits), as in roadfuse.
+logits; probabilities are sigmoid(logits), as in roadfuse. With model.share_weights (Siamese
+streams) every stream runs the one module `shared` ("shared.enc.1.conv1.weight"), and streams
+whose inputs differ in channels their own first conv, "streams.<name>.stem.weight"; autograd
+sums a shared weight's gradient over the streams, as roadfuse does.
 
 Files are read (scripts/check_safetensors.py's reader) and written with json + struct + numpy;
 no safetensors package is needed.
@@ -109,14 +112,16 @@ def write_safetensors(path, tensors, metadata=None):
 # --- the networks (fusion/unet.h, fusion/model.h, fusion/attention.h) ---
 
 class ConvBlock(nn.Module):
-    """conv1 -> [bn1] -> relu -> conv2 -> [bn2] -> relu; decoder blocks first have `up`."""
+    """conv1 -> [bn1] -> relu -> conv2 -> [bn2] -> relu; decoder blocks first have `up`.
+    Without `first_conv` the block has no conv1; forward is given it (a stem of shared streams)."""
 
-    def __init__(self, cin, cout, batch_norm, upsample_from=0):
+    def __init__(self, cin, cout, batch_norm, upsample_from=0, first_conv=True):
         super().__init__()
         # Registration order = state_dict order, as in fusion/unet.cpp: up, conv1, bn1, conv2, bn2.
         if upsample_from:
             self.up = nn.ConvTranspose2d(upsample_from, cout, 2, stride=2)
-        self.conv1 = nn.Conv2d(cin, cout, 3, padding=1, bias=not batch_norm)
+        if first_conv:
+            self.conv1 = nn.Conv2d(cin, cout, 3, padding=1, bias=not batch_norm)
         if batch_norm:
             self.bn1 = nn.BatchNorm2d(cout, eps=1e-5, momentum=0.1)
         self.conv2 = nn.Conv2d(cout, cout, 3, padding=1, bias=not batch_norm)
@@ -124,8 +129,8 @@ class ConvBlock(nn.Module):
             self.bn2 = nn.BatchNorm2d(cout, eps=1e-5, momentum=0.1)
         self.batch_norm = batch_norm
 
-    def forward(self, x):
-        x = self.conv1(x)
+    def forward(self, x, conv1=None):
+        x = (conv1 if conv1 is not None else self.conv1)(x)
         x = F.relu(self.bn1(x) if self.batch_norm else x)
         x = self.conv2(x)
         return F.relu(self.bn2(x) if self.batch_norm else x)
@@ -143,27 +148,36 @@ def make_decoder(depth, base, batch_norm, skip_widths=None):
 
 
 class UNetStream(nn.Module):
-    def __init__(self, cin, depth, base, batch_norm, dropout, decoder=True):
+    def __init__(self, cin, depth, base, batch_norm, dropout, decoder=True, first_conv=True):
         super().__init__()
         self.enc = nn.ModuleList()
         for level in range(depth):
-            self.enc.append(ConvBlock(cin, base << level, batch_norm))
+            self.enc.append(ConvBlock(cin, base << level, batch_norm,
+                                      first_conv=level > 0 or first_conv))
             cin = base << level
         self.bottleneck = ConvBlock(cin, base << depth, batch_norm)
         if decoder:
             self.dec = make_decoder(depth, base, batch_norm)
         self.dropout = dropout
 
-    def encode(self, x):
+    def encode(self, x, stem=None):
         skips = []
-        for block in self.enc:
-            x = block(x)
+        for level, block in enumerate(self.enc):
+            x = block(x, stem if level == 0 else None)
             skips.append(x)
             x = F.max_pool2d(x, 2)
         x = self.bottleneck(x)
         if self.dropout > 0:
             x = F.dropout(x, self.dropout, self.training)
         return skips, x
+
+
+class StreamStem(nn.Module):
+    """The own first conv of one weight-shared stream: streams.<name>.stem (fusion/model.h)."""
+
+    def __init__(self, cin, cout, batch_norm):
+        super().__init__()
+        self.stem = nn.Conv2d(cin, cout, 3, padding=1, bias=not batch_norm)
 
 
 class ChannelAttention(nn.Module):
@@ -272,10 +286,27 @@ class RoadfuseNet(nn.Module):
             raise CheckpointError(f"config field model.padding: unknown mode '{padding}'")
         self.pad_mode = PADDING[padding]
         attention = self.topology == "attention"
+        dropout = float(m.get("dropout", 0.0))
+        # model.share_weights (absent in checkpoints from before it: false): Siamese streams, one
+        # UNetStream "shared" run by every stream; per-stream stems when the inputs' channels differ.
+        self.shared_weights = bool(m.get("share_weights", False))
+        if self.shared_weights and self.topology not in MULTI_STREAM:
+            raise CheckpointError(f"config field model.share_weights: '{self.topology}' has one "
+                                  "stream, nothing to share")
+        widths = {end - begin for _, begin, end, _ in self.plan}
+        self.stems = self.shared_weights and len(widths) > 1
         self.streams = nn.ModuleDict()
-        for name, begin, end, _ in self.plan:
-            self.streams[name] = UNetStream(end - begin, self.depth, base, bn,
-                                            float(m.get("dropout", 0.0)), decoder=not attention)
+        if not self.shared_weights:
+            for name, begin, end, _ in self.plan:
+                self.streams[name] = UNetStream(end - begin, self.depth, base, bn, dropout,
+                                                decoder=not attention)
+        else:
+            if self.stems:
+                for name, begin, end, _ in self.plan:
+                    self.streams[name] = StreamStem(end - begin, base, bn)
+            _, begin, end, _ = self.plan[0]
+            self.shared = UNetStream(end - begin, self.depth, base, bn, dropout,
+                                     decoder=not attention, first_conv=not self.stems)
         head_in = len(self.plan) * base
         if attention:
             names = [p[0] for p in self.plan]
@@ -284,6 +315,10 @@ class RoadfuseNet(nn.Module):
             self.dec = make_decoder(self.depth, base, bn)
             head_in = base
         self.head = nn.Conv2d(head_in, 1, 1)
+
+    def stream(self, name):
+        """The UNetStream stream `name` runs: its own, or with shared weights the shared one."""
+        return self.shared if self.shared_weights else self.streams[name]
 
     def forward(self, x):
         if x.dim() != 4 or x.shape[1] != self.in_channels:
@@ -296,7 +331,8 @@ class RoadfuseNet(nn.Module):
         encoded = []
         for name, begin, end, _ in self.plan:
             sx = x if (begin == 0 and end == self.in_channels) else x[:, begin:end]
-            encoded.append(self.streams[name].encode(sx))
+            stem = self.streams[name].stem if self.stems else None
+            encoded.append(self.stream(name).encode(sx, stem))
         last = []
         if self.topology == "attention":
             skips = [self.attention.enc[level].fuse([e[0][level] for e in encoded])[0]
@@ -308,7 +344,7 @@ class RoadfuseNet(nn.Module):
             last.append(y)
         else:
             for s, (name, _, _, src) in enumerate(self.plan):
-                stream = self.streams[name]
+                stream = self.stream(name)
                 own, routed = encoded[s][0], encoded[src][0]
                 y = encoded[s][1]
                 for block in range(self.depth):

@@ -1,9 +1,10 @@
 // Whole models against PyTorch: the fixtures in tests/data/torch/ were recorded by
 // scripts/make_torch_fixtures.py (PyTorch 1.13, scripts/roadfuse_torch.py's modules with
-// roadfuse's names, started from roadfuse's own initial weights). For every topology, with and
-// without batch norm, roadfuse must give PyTorch's logits, BCE and Dice losses, every parameter
-// gradient, and the state (parameters and running statistics) after 1 and 3 optimizer steps,
-// and with batch norm the eval-mode logits from the running statistics.
+// roadfuse's names, started from roadfuse's own initial weights). For every topology, and
+// cross_add with Siamese streams (model.share_weights), with and without batch norm, roadfuse
+// must give PyTorch's logits, BCE and Dice losses, every parameter gradient, and the state
+// (parameters and running statistics) after 1 and 3 optimizer steps, and with batch norm the
+// eval-mode logits from the running statistics.
 //
 // Tolerance: both sides compute in float32 but sum in different orders (PyTorch's convolutions
 // vs our GEMM and direct kernels, BN statistics, loss reductions), so values agree to a few
@@ -52,7 +53,7 @@ const std::vector<std::string>& fixture_names() {
   static const std::vector<std::string> names = {
       "single", "single_bn", "early",     "early_bn",     "late",   "late_bn",
       "cross",  "cross_bn",  "cross_add", "cross_add_bn", "cross3", "cross3_bn",
-      "attention", "attention_bn"};
+      "attention", "attention_bn", "cross_add_siamese", "cross_add_siamese_bn"};
   return names;
 }
 
@@ -294,7 +295,7 @@ TEST_CASE("the PyTorch comparison is tight: the worst error over every fixture",
   }
   std::printf("torch golden: %zu quantities compared, worst relative error %.3g (%s), tolerance %.0e\n",
               compared, worst, where.c_str(), kTolerance);
-  CHECK(compared > 14 * 8);
+  CHECK(compared > 16 * 8);
   CHECK(worst <= kTolerance);
 }
 
@@ -323,6 +324,11 @@ TEST_CASE("a deliberate error fails the PyTorch comparison", "[torch]") {
     Mutation m;
     m.bn_momentum = 0.2f;
     CHECK(worst_with("single_bn", m) > 100 * kTolerance);
+  }
+  SECTION("Siamese streams read as untied ones, or the reverse") {
+    // Not loadable either: one set of shared tensors and stems is not two streams' tensors.
+    CHECK_THROWS(worst_with("cross_add_siamese", {{"model.share_weights=false"}}));
+    CHECK_THROWS(worst_with("cross_add", {{"model.share_weights=true"}}));
   }
   SECTION("the attention gates without the channel attention's weights") {
     // Not loadable: the fixture's tensors then differ from the model's, which is an error.
