@@ -5,7 +5,10 @@
 # synthesised already; about twice that on a 2-core AVX2 machine (docs/SYNTH.md).
 #   ROADFUSE_SYNTH_FRAMES (200), ROADFUSE_SYNTH_ARGS (extra `roadfuse synth` arguments, e.g.
 #   "--without parking_bays"; the dataset then goes to datasets/synth_ablation unless
-#   ROADFUSE_DATASET says where), ROADFUSE_RUN_DIR (runs/ablation_demo), ROADFUSE_BUILD_DIR.
+#   ROADFUSE_DATASET says where), ROADFUSE_RUN_DIR (runs/ablation_demo), ROADFUSE_BUILD_DIR,
+#   ROADFUSE_ABLATION_SIAMESE=1: also additive cross fusion RGB+ADI with and without Siamese
+#   (weight-shared) streams, cross_add_rgb_adi and cross_add_rgb_adi_siamese (two two-stream
+#   models more, so off by default to keep the demo's time).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${ROADFUSE_BUILD_DIR:-$root/build}"
@@ -14,6 +17,7 @@ synth_args="${ROADFUSE_SYNTH_ARGS:-}"
 if [ -n "$synth_args" ]; then dataset="${ROADFUSE_DATASET:-datasets/synth_ablation}"; else dataset="${ROADFUSE_DATASET:-datasets/synth}"; fi
 out="${ROADFUSE_RUN_DIR:-runs/ablation_demo}"
 models=(single_rgb single_adi single_alt early_rgb_adi cross_rgb_adi)
+if [ "${ROADFUSE_ABLATION_SIAMESE:-0}" = 1 ]; then models+=(cross_add_rgb_adi cross_add_rgb_adi_siamese); fi
 
 "$root/scripts/setup.sh"
 "$root/scripts/build.sh" roadfuse

@@ -39,3 +39,28 @@ TEST_CASE("fusion: roadfuse summary reports config errors", "[fusion][cli]") {
   CHECK(bad.text.find("roadfuse: error: --set model.topologyy=late: model.topologyy: unknown key "
                       "(did you mean model.topology?)") != std::string::npos);
 }
+
+TEST_CASE("fusion: roadfuse summary of Siamese streams, and share_weights refused for one stream",
+          "[fusion][cli][siamese]") {
+  Output siamese = run_roadfuse("summary '" + kConfigs + "demo/cross_add_rgb_adi_siamese.json'");
+  INFO(siamese.text);
+  CHECK(siamese.status == 0);
+  CHECK(siamese.text.find("weights shared.enc.1.conv1, shared by the 2 streams") != std::string::npos);
+  CHECK(siamese.text.find("weights shared.enc.1.conv1, counted at streams.rgb.enc.1.conv1") !=
+        std::string::npos);
+  CHECK(siamese.text.find("weights streams.adi.stem (this stream's stem)") != std::string::npos);
+  CHECK(siamese.text.find("total: 486,633 parameters") != std::string::npos);
+  CHECK(siamese.text.find("shared weights: 486,328 parameters in \"shared\", run by every stream "
+                          "and counted once; 288 in the per-stream stems; 17 in the rest") !=
+        std::string::npos);
+  Output untied = run_roadfuse("summary '" + kConfigs + "demo/cross_add_rgb_adi.json'");
+  CHECK(untied.status == 0);
+  CHECK(untied.text.find("shared") == std::string::npos);
+
+  Output early = run_roadfuse("summary '" + kConfigs + "demo/early_rgb_adi.json' --set model.share_weights=true");
+  INFO(early.text);
+  CHECK(early.status == 1);
+  CHECK(early.text.find("roadfuse: error: " + kConfigs + "demo/early_rgb_adi.json: model.share_weights: "
+                        "ties the weights of several streams, but \"early\" has one stream") !=
+        std::string::npos);
+}

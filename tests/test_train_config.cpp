@@ -286,7 +286,10 @@ TEST_CASE("config: the thesis grid expands to exactly the thesis configs", "[tra
     }
     std::vector<std::string> names;
     for (const auto& r : runs) names.push_back(r.name);
-    if (folder == "demo") expected_names.push_back("cross_add_rgb_adi");
+    if (folder == "demo") {
+      expected_names.push_back("cross_add_rgb_adi");
+      expected_names.push_back("cross_add_rgb_adi_siamese");  // Siamese streams (issue 34)
+    }
     // Attention fusion (issue 15): extra rows after Table 4.1's, in both grids.
     expected_names.push_back("attention_rgb_adi");
     expected_names.push_back("attention_rgb_adi_alt");
@@ -294,8 +297,7 @@ TEST_CASE("config: the thesis grid expands to exactly the thesis configs", "[tra
     // Each grid run is the same resolved config as the row's own file.
     for (const auto& r : runs) {
       std::string file = root + folder + "/" + r.name + ".json";
-      if (r.name != "cross_add_rgb_adi") REQUIRE(fs::exists(file));  // every row has its file
-      if (!fs::exists(file)) continue;  // the demo's extra cross_add run
+      REQUIRE(fs::exists(file));  // every row has its file
       INFO(file);
       CHECK(r.config.json == load_config(file));
     }
