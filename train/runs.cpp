@@ -285,7 +285,8 @@ bool cross_validate(const RunConfig& config, const std::string& out_dir,
 eval::ModelResult model_row(const RunConfig& config, const std::string& name) {
   eval::ModelResult m;
   m.name = name;
-  m.topology = config.model.topology;
+  // Siamese streams are their own ablation row beside the unshared topology.
+  m.topology = config.model.topology + (config.model.share_weights ? " (shared weights)" : "");
   m.inputs = inputs_label(config);
   return m;
 }
