@@ -1,14 +1,13 @@
 // Cross-validation and ablation report writers: statistics, bold, and the three formats.
 #include <catch2/catch.hpp>
 
-#include <unistd.h>
-
 #include <cmath>
 #include <filesystem>
 #include <sstream>
 
 #include "eval/report.h"
 #include "nn/atomic_file.h"
+#include "tests/test_helpers.h"
 
 using namespace roadfuse;
 using namespace roadfuse::eval;
@@ -63,13 +62,6 @@ std::vector<std::string> split(const std::string& line, char sep) {
   return out;
 }
 
-std::string temp_dir(const std::string& name) {
-  fs::path p = fs::temp_directory_path() / ("roadfuse_test_eval_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(p);
-  fs::create_directories(p);
-  return p.string();
-}
-
 }  // namespace
 
 TEST_CASE("eval: mean, sample std and CV over folds", "[eval][report]") {
@@ -92,7 +84,7 @@ TEST_CASE("eval: mean, sample std and CV over folds", "[eval][report]") {
   CHECK(summarize({}).count == 0);
 }
 
-TEST_CASE("eval: report.md marks the best of each column in bold", "[eval][report]") {
+TEST_CASE("eval: report.md bolds the highest mean of each metric, not CV", "[eval][report]") {
   const auto models = two_models();
   ReportOptions options;
   options.title = "CV test";
@@ -101,10 +93,10 @@ TEST_CASE("eval: report.md marks the best of each column in bold", "[eval][repor
   CHECK(md.find("# CV test") != std::string::npos);
   CHECK(md.find("| Model | PRE | PRE CV | REC | REC CV | MaxF | MaxF CV | AP | AP CV | IoU | IoU CV |") !=
         std::string::npos);
-  // Headline rows: A wins PRE (99.00), B wins MaxF (95.00) and MaxF CV (0.00).
-  CHECK(md.find("| early_rgb_adi | **99.00** | **0.00** | 85.00 | **0.00** | 92.00 | 2.17 |") !=
+  // Headline rows: A wins PRE (99.00), B wins REC and MaxF; no CV is bold (B's 0.00 neither).
+  CHECK(md.find("| early_rgb_adi | **99.00** | 0.00 | 85.00 | 0.00 | 92.00 | 2.17 |") !=
         std::string::npos);
-  CHECK(md.find("| cross_rgb_adi | 96.00 | **0.00** | **94.00** | **0.00** | **95.00** | **0.00** |") !=
+  CHECK(md.find("| cross_rgb_adi | 96.00 | 0.00 | **94.00** | 0.00 | **95.00** | 0.00 |") !=
         std::string::npos);
   // Per-category and BEV sections, and per-fold tables with the thresholds.
   CHECK(md.find("## um, perspective view") != std::string::npos);
@@ -115,17 +107,18 @@ TEST_CASE("eval: report.md marks the best of each column in bold", "[eval][repor
 }
 
 TEST_CASE("eval: report files are written and parse back", "[eval][report]") {
-  const std::string dir = temp_dir("report");
+  const std::string dir = roadfuse::test::fresh_dir("eval_report");
   auto models = two_models();
   models.push_back(ModelResult{"late_rgb_alt", "late", "rgb+alt", {}, "NaN loss at epoch 3"});
   write_report(dir, models);
-  for (const char* name : {"report.md", "report.csv", "report.json"}) CHECK(fs::is_regular_file(dir + "/" + name));
+  for (const char* name : {"report.md", "report.csv", "report.json", "report.tex"})
+    CHECK(fs::is_regular_file(dir + "/" + name));
   int files = 0;
   for (const auto& e : fs::directory_iterator(dir)) {
     (void)e;
     ++files;
   }
-  CHECK(files == 3);  // no temp files left behind
+  CHECK(files == 4);  // no temp files left behind
 
   // JSON: fractions, summaries, null std for undefined values, metrics round-trip.
   const auto j = nlohmann::json::parse(nn::read_file(dir + "/report.json"));
@@ -194,7 +187,7 @@ TEST_CASE("eval: report files are written and parse back", "[eval][report]") {
 }
 
 TEST_CASE("eval: ablation table has topology and inputs columns", "[eval][report]") {
-  const std::string dir = temp_dir("ablation");
+  const std::string dir = roadfuse::test::fresh_dir("eval_ablation");
   write_ablation_report(dir, two_models(), "Table 4.1 demo");
   const std::string md = nn::read_file(dir + "/ablation.md");
   CHECK(md.find("# Table 4.1 demo") != std::string::npos);

@@ -18,6 +18,7 @@
 #include "nn/rng.h"
 #include "nn/threads.h"
 #include "tests/gradcheck.h"
+#include "tests/test_helpers.h"
 
 using namespace roadfuse;
 using namespace roadfuse::fusion;
@@ -42,9 +43,10 @@ ModelOptions options(const std::string& topology, const std::vector<std::string>
   return o;
 }
 
+using roadfuse::test::max_abs_diff;
+
 nn::Tensor random_input(const nn::Shape& shape, uint64_t seed, float scale = 1.0f) {
-  nn::Rng rng(seed);
-  return nn::testing::random_tensor(shape, rng, -scale, scale);
+  return roadfuse::test::random_tensor(shape, seed, -scale, scale);
 }
 
 std::string error_of(const ModelOptions& o) {
@@ -74,14 +76,6 @@ void tie_by_copy(const FusionModel& shared, FusionModel& untied) {
   std::map<std::string, nn::Tensor> state;
   for (const auto& [name, t] : untied.state_dict()) state.emplace(name, from.at(shared_name(shared, name)));
   untied.load_state_dict(state);
-}
-
-double max_abs_diff(const nn::Tensor& a, const nn::Tensor& b) {
-  REQUIRE(a.shape() == b.shape());
-  double m = 0.0;
-  for (int64_t i = 0; i < a.numel(); ++i)
-    m = std::max(m, std::abs(double{a.data()[i]} - double{b.data()[i]}));
-  return m;
 }
 
 }  // namespace

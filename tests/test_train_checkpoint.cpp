@@ -4,8 +4,6 @@
 
 #include "tests/run_roadfuse.h"
 
-#include <unistd.h>
-
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -16,8 +14,9 @@
 #include "nn/autograd.h"
 #include "nn/rng.h"
 #include "nn/safetensors.h"
-#include "train/checkpoint_io.h"
-#include "train/config.h"
+#include "train/core/checkpoint_io.h"
+#include "train/core/config.h"
+#include "tests/test_helpers.h"
 
 using namespace roadfuse;
 namespace fs = std::filesystem;
@@ -31,9 +30,7 @@ using roadfuse::testing::run_roadfuse;
 
 TEST_CASE("train: eval and predict refuse a checkpoint with NaN or infinite weights",
           "[train][checkpoint][cli]") {
-  const fs::path dir = fs::temp_directory_path() / ("roadfuse_test_nan_ckpt_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
+  const fs::path dir = roadfuse::test::fresh_dir("nan_ckpt");
   const train::RunConfig config = train::load_run_config(
       ROADFUSE_SOURCE_DIR "/configs/demo/early_rgb_adi.json", {"model.base=4", "model.depth=2"});
   fusion::FusionModel model(config.model);
@@ -67,9 +64,7 @@ TEST_CASE("train: eval and predict refuse a checkpoint with NaN or infinite weig
 // config predates the key is an unshared model and still loads.
 TEST_CASE("train: a Siamese checkpoint round trip, and checkpoints without share_weights",
           "[train][checkpoint][siamese]") {
-  const fs::path dir = fs::temp_directory_path() / ("roadfuse_test_siamese_ckpt_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
+  const roadfuse::test::ScratchDir dir("siamese_ckpt");
   const train::RunConfig config = train::load_run_config(
       ROADFUSE_SOURCE_DIR "/configs/demo/cross_add_rgb_adi_siamese.json",
       {"model.base=4", "model.depth=2", "train.seed=3"});
@@ -77,8 +72,7 @@ TEST_CASE("train: a Siamese checkpoint round trip, and checkpoints without share
   fusion::FusionModel model(config.model);
   // Weights and running statistics away from their initial values: a few training forwards.
   nn::Rng rng(8);
-  nn::Tensor x = nn::Tensor::empty({2, 4, 12, 20});
-  for (int64_t i = 0; i < x.numel(); ++i) x.data()[i] = rng.uniform(-1.0f, 1.0f);
+  const nn::Tensor x = roadfuse::test::random_tensor({2, 4, 12, 20}, rng);
   {
     nn::NoGradGuard no_grad;
     model.train();
@@ -86,7 +80,7 @@ TEST_CASE("train: a Siamese checkpoint round trip, and checkpoints without share
     for (auto& [name, p] : model.named_parameters())
       for (int64_t i = 0; i < p.numel(); ++i) p.data()[i] += 0.01f * rng.uniform(-1.0f, 1.0f);
   }
-  const std::string path = (dir / "best.safetensors").string();
+  const std::string path = dir / "best.safetensors";
   train::save_run_checkpoint(path, model, nullptr, config.json, train::RunState{});
 
   const nn::SafetensorsFile file = nn::load_safetensors(path);
@@ -105,9 +99,7 @@ TEST_CASE("train: a Siamese checkpoint round trip, and checkpoints without share
   model.eval();
   loaded.model->eval();
   nn::NoGradGuard no_grad;
-  const nn::Tensor ours = model.forward(x), theirs = loaded.model->forward(x);
-  REQUIRE(ours.shape() == theirs.shape());
-  for (int64_t i = 0; i < ours.numel(); ++i) REQUIRE(ours.data()[i] == theirs.data()[i]);
+  CHECK(roadfuse::test::max_abs_diff(model.forward(x), loaded.model->forward(x)) == 0.0);
 
   // A shared checkpoint is no unshared model, and the other way round: refused, naming the key.
   const train::RunConfig unshared_config = train::load_run_config(
@@ -119,10 +111,9 @@ TEST_CASE("train: a Siamese checkpoint round trip, and checkpoints without share
   // A stored config without the key (a checkpoint from before it) is the unshared model.
   nlohmann::json old = unshared_config.json;
   old["model"].erase("share_weights");
-  const std::string old_path = (dir / "old.safetensors").string();
+  const std::string old_path = dir / "old.safetensors";
   train::save_run_checkpoint(old_path, unshared, nullptr, old, train::RunState{});
   train::CheckpointModel old_model = train::load_checkpoint_model(old_path);
   CHECK_FALSE(old_model.model->plan().shared);
   CHECK(old_model.model->state_dict().count("streams.rgb.enc.0.conv1.weight") == 1);
-  fs::remove_all(dir);
 }

@@ -7,8 +7,6 @@
 
 #include "tests/run_roadfuse.h"
 
-#include <unistd.h>
-
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -19,8 +17,10 @@
 #include "data/npy.h"
 #include "fusion/onnx_export.h"
 #include "nn/atomic_file.h"
-#include "train/checkpoint_io.h"
-#include "train/config.h"
+#include "train/apply/models.h"
+#include "train/core/checkpoint_io.h"
+#include "train/core/config.h"
+#include "tests/test_helpers.h"
 
 #ifdef ROADFUSE_WITH_ONNX
 #include <onnx/checker.h>
@@ -37,15 +37,7 @@ namespace {
 using roadfuse::testing::Output;
 using roadfuse::testing::run_roadfuse;
 
-struct TempDir {
-  fs::path path;
-  explicit TempDir(const std::string& name)
-      : path(fs::temp_directory_path() / ("roadfuse_test_" + name + "_" + std::to_string(::getpid()))) {
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~TempDir() { fs::remove_all(path); }
-};
+using roadfuse::test::ScratchDir;
 
 // A small model's checkpoint (depth 2, base 2) written by the trainer's own save.
 std::string make_checkpoint(const fs::path& dir, const std::string& name,
@@ -107,7 +99,7 @@ onnx::ModelProto parse_checked(const std::string& bytes) {
 
 TEST_CASE("export: every topology as an ONNX graph with the model's layers, weights and shapes",
           "[train][export]") {
-  TempDir dir("export_topologies");
+  ScratchDir dir("export_topologies");
   const Case c = GENERATE(Case{"single", "single", R"(["rgb"])", ""},
                           Case{"early", "early", R"(["rgb","adi"])", ""},
                           Case{"late", "late", R"(["rgb","adi"])", ""},
@@ -129,7 +121,7 @@ TEST_CASE("export: every topology as an ONNX graph with the model's layers, weig
   if (c.shared) overrides.push_back("model.share_weights=true");
   const std::string path = make_checkpoint(dir.path, c.name, overrides);
 
-  train::CheckpointModel loaded = train::load_checkpoint_model(path);
+  train::LoadedModel loaded = train::load_model({"", path});
   const fusion::FusionModel& model = *loaded.model;
   fusion::OnnxExportOptions options;
   options.height = height;
@@ -284,11 +276,11 @@ TEST_CASE("export: every topology as an ONNX graph with the model's layers, weig
 
 TEST_CASE("export: the padding mode becomes Pad's mode, and --no-logits drops the output",
           "[train][export]") {
-  TempDir dir("export_padding");
+  ScratchDir dir("export_padding");
   const auto [padding, mode] = GENERATE(std::pair{"zeros", "constant"}, std::pair{"replicate", "edge"},
                                         std::pair{"reflect", "reflect"});
   const std::string path = make_checkpoint(dir.path, padding, {std::string("model.padding=") + padding});
-  train::CheckpointModel loaded = train::load_checkpoint_model(path);
+  train::LoadedModel loaded = train::load_model({"", path});
   fusion::OnnxExportOptions options;
   options.height = 13;
   options.width = 21;
@@ -305,7 +297,7 @@ TEST_CASE("export: the padding mode becomes Pad's mode, and --no-logits drops th
 
 TEST_CASE("export: the command writes the model and a sample, and refuses bad input",
           "[train][export][cli]") {
-  TempDir dir("export_cli");
+  ScratchDir dir("export_cli");
   const std::string path = make_checkpoint(dir.path, "late", {"model.topology=late", R"(data.inputs=["rgb","adi"])",
                                                               "model.batch_norm=true"});
   const std::string onnx_path = (dir.path / "model.onnx").string();
@@ -345,7 +337,7 @@ TEST_CASE("export: the command writes the model and a sample, and refuses bad in
     bad["model"]["topology"] = "spiral";
     const std::string bad_path = (dir.path / "bad.safetensors").string();
     train::save_run_checkpoint(bad_path, model, nullptr, bad, train::RunState{});
-    CHECK_THROWS_WITH(train::load_checkpoint_model(bad_path),
+    CHECK_THROWS_WITH(train::load_model({"", bad_path}),
                       Catch::Contains(bad_path) && Catch::Contains("model.topology"));
     const Output out = run_roadfuse("export '" + bad_path + "' --onnx '" + onnx_path + ".bad'");
     INFO(out.text);
@@ -372,7 +364,7 @@ TEST_CASE("export: the command writes the model and a sample, and refuses bad in
 #endif
 
 TEST_CASE("export: write_npy of a shape writes what NumPy and read_npy read", "[train][export]") {
-  TempDir dir("export_npy");
+  ScratchDir dir("export_npy");
   const std::vector<float> values = {1.5f, -2, 3, 4, 5, 6.25f};
   const std::string matrix = (dir.path / "m.npy").string();
   data::write_npy(matrix, {2, 3}, values.data());
@@ -392,9 +384,9 @@ TEST_CASE("export: write_npy of a shape writes what NumPy and read_npy read", "[
 #ifndef ROADFUSE_WITH_ONNX
 
 TEST_CASE("export: a build without ONNX says so", "[train][export][cli]") {
-  TempDir dir("export_without_onnx");
+  ScratchDir dir("export_without_onnx");
   const std::string path = make_checkpoint(dir.path, "single", {});
-  train::CheckpointModel loaded = train::load_checkpoint_model(path);
+  train::LoadedModel loaded = train::load_model({"", path});
   CHECK_FALSE(fusion::onnx_export_available());
   fusion::OnnxExportOptions options;
   options.height = 13;
