@@ -14,6 +14,7 @@
 #include "nn/autograd.h"
 #include "nn/rng.h"
 #include "nn/safetensors.h"
+#include "train/apply/models.h"
 #include "train/core/checkpoint_io.h"
 #include "train/core/config.h"
 #include "tests/test_helpers.h"
@@ -93,7 +94,7 @@ TEST_CASE("train: a Siamese checkpoint round trip, and checkpoints without share
     CHECK((name.find(".enc.1.") == std::string::npos || name.rfind("shared.", 0) == 0));
   }
 
-  train::CheckpointModel loaded = train::load_checkpoint_model(path);
+  train::LoadedModel loaded = train::load_model({"", path});
   CHECK(loaded.model->plan().shared);
   CHECK(loaded.model->parameter_count() == model.parameter_count());
   model.eval();
@@ -113,7 +114,7 @@ TEST_CASE("train: a Siamese checkpoint round trip, and checkpoints without share
   old["model"].erase("share_weights");
   const std::string old_path = dir / "old.safetensors";
   train::save_run_checkpoint(old_path, unshared, nullptr, old, train::RunState{});
-  train::CheckpointModel old_model = train::load_checkpoint_model(old_path);
+  train::LoadedModel old_model = train::load_model({"", old_path});
   CHECK_FALSE(old_model.model->plan().shared);
   CHECK(old_model.model->state_dict().count("streams.rgb.enc.0.conv1.weight") == 1);
 }
