@@ -16,4 +16,14 @@ std::string percent_text(const nlohmann::json& fraction) {
   return percent_text(fraction.get<double>());
 }
 
+std::string csv_field(const std::string& text) {
+  if (text.find_first_of(",\"\n") == std::string::npos) return text;
+  std::string out = "\"";
+  for (char c : text) {
+    if (c == '"') out += '"';
+    out += c;
+  }
+  return out + "\"";
+}
+
 }  // namespace roadfuse::eval

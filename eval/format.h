@@ -11,4 +11,7 @@ std::string percent_text(double fraction);
 // The same for a JSON number; "n/a" for null (a cell that does not apply).
 std::string percent_text(const nlohmann::json& fraction);
 
+// A CSV field: as it is, or quoted (quotes doubled) when it holds a comma, quote or newline.
+std::string csv_field(const std::string& text);
+
 }  // namespace roadfuse::eval

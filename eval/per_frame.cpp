@@ -5,6 +5,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "eval/format.h"
 #include "nn/atomic_file.h"
 
 namespace roadfuse::eval {
@@ -15,16 +16,6 @@ std::string fixed(double v, int decimals) {
   char buf[64];
   std::snprintf(buf, sizeof buf, "%.*f", decimals, v);
   return buf;
-}
-
-std::string csv_field(const std::string& s) {
-  if (s.find_first_of(",\"\n") == std::string::npos) return s;
-  std::string out = "\"";
-  for (char c : s) {
-    if (c == '"') out += '"';
-    out += c;
-  }
-  return out + "\"";
 }
 
 void check_threshold(int k, const char* what) {

@@ -61,16 +61,6 @@ std::string md_escape(const std::string& s) {
   return out;
 }
 
-std::string csv_field(const std::string& s) {
-  if (s.find_first_of(",\"\n") == std::string::npos) return s;
-  std::string out = "\"";
-  for (char c : s) {
-    if (c == '"') out += '"';
-    out += c;
-  }
-  return out + "\"";
-}
-
 std::string bold_if(const std::string& text, bool bold) { return bold ? "**" + text + "**" : text; }
 
 const char* view_title(const std::string& view) {

@@ -46,11 +46,14 @@ size=$(png_size "one/$(ls one | grep -m1 _road_)")
 [ "$size" = "208x64" ] || fail "merged PNG is $size, not the full 208x64"
 echo "ok: an ensemble of one member is that member, as eval scores it"
 
-# Identical members give the member back (vote at the member's MaxF threshold: its PRE, REC, MaxF).
+# Identical members give the member back (vote at the member's MaxF threshold: its PRE, REC, MaxF):
+# copies of one checkpoint (the same file twice is refused, below).
+B_dir=$(dirname "$B")
+for copy in copy1 copy2; do mkdir -p "$copy" && cp "$B" "$copy/best.safetensors"; done
 for method in mean max logit_mean vote; do
-  "$bin" --threads 2 ensemble "$B" "$B" "$B" --method "$method" --no-maps --out "same_$method" > "same_$method.log" 2>&1 \
+  "$bin" --threads 2 ensemble "$B" copy1/best.safetensors copy2/best.safetensors --method "$method" --no-maps --out "same_$method" > "same_$method.log" 2>&1 \
     || { cat "same_$method.log"; fail "ensemble of identical members, $method"; }
-  m=$(csv_row "same_$method/ensemble.csv" perspective all "$B" | head -1)
+  m=$(csv_row "same_$method/ensemble.csv" perspective all "$(basename "$B_dir")" | head -1)
   e=$(csv_row "same_$method/ensemble.csv" perspective all "ensemble ($method)")
   [ -n "$m" ] || { cat "same_$method/ensemble.csv"; fail "$method: no member row"; }
   if [ "$method" = vote ]; then m=$(echo "$m" | cut -d, -f1-3); e=$(echo "$e" | cut -d, -f1-3); fi

@@ -61,13 +61,15 @@ std::string normal_root(const std::string& root) { return fs::absolute(root).lex
 
 }  // namespace
 
-std::vector<double> validation_weights(const std::vector<std::string>& checkpoints,
-                                       const std::vector<double>& val_maxf) {
-  for (std::size_t k = 0; k < checkpoints.size(); ++k)
-    if (!(val_maxf.at(k) > 0))
-      throw std::runtime_error(checkpoints[k] + ": holds no validation MaxF to weight it by "
+std::vector<double> validation_weights(const std::vector<const LoadedModel*>& models) {
+  std::vector<double> weights;
+  for (const LoadedModel* m : models) {
+    if (!(m->state.best_val_maxf > 0))
+      throw std::runtime_error(m->spec.checkpoint + ": holds no validation MaxF to weight it by "
                                "(give the weights: --weights W1,W2,...)");
-  return val_maxf;
+    weights.push_back(m->state.best_val_maxf);
+  }
+  return weights;
 }
 
 nlohmann::json run_ensemble(const std::vector<ModelSpec>& specs, const EnsembleOptions& options,
@@ -80,13 +82,9 @@ nlohmann::json run_ensemble(const std::vector<ModelSpec>& specs, const EnsembleO
   // Weights: given, or each member's validation MaxF.
   eval::MergeOptions merge = options.merge;
   if (merge.method == eval::MergeMethod::Weighted && merge.weights.empty()) {
-    std::vector<std::string> checkpoints;
-    std::vector<double> val_maxf;
-    for (const Loaded& m : members) {
-      checkpoints.push_back(m.loaded.spec.checkpoint);
-      val_maxf.push_back(m.loaded.state.best_val_maxf);
-    }
-    merge.weights = validation_weights(checkpoints, val_maxf);
+    std::vector<const LoadedModel*> loaded;
+    for (const Loaded& m : members) loaded.push_back(&m.loaded);
+    merge.weights = validation_weights(loaded);
   }
   if (merge.method != eval::MergeMethod::Weighted) merge.weights.clear();
   merge.thresholds.assign(n, 0);  // set below from the members' scores

@@ -32,10 +32,9 @@ struct EnsembleOptions {
   std::string split = "test";          // or "val": the originals of each member's validation split
 };
 
-// The weights of `weighted` when none are given: each member's validation MaxF (best_val_maxf of
-// its checkpoint, in member order). Throws naming the checkpoint that holds none.
-std::vector<double> validation_weights(const std::vector<std::string>& checkpoints,
-                                       const std::vector<double>& val_maxf);
+// The weights of `weighted` when none are given: each model's validation MaxF (best_val_maxf of
+// its checkpoint, in order). Throws naming the checkpoint that holds none.
+std::vector<double> validation_weights(const std::vector<const LoadedModel*>& models);
 
 // Scores and merges; writes out_dir/ensemble.{md,csv,json} (atomically) and, with write_maps,
 // out_dir/<devkit name>.png per frame (and out_dir/bev/ with bev). Returns the json.

@@ -86,13 +86,9 @@ PredictSummary run_predict(const std::vector<ModelSpec>& models, const PredictOp
   eval::MergeOptions bev_merge = merge;
   if (n > 1) {
     if (merge.method == eval::MergeMethod::Weighted && merge.weights.empty()) {
-      std::vector<std::string> checkpoints;
-      std::vector<double> val_maxf;
-      for (const Member& m : members) {
-        checkpoints.push_back(m.loaded.spec.checkpoint);
-        val_maxf.push_back(m.loaded.state.best_val_maxf);
-      }
-      merge.weights = validation_weights(checkpoints, val_maxf);
+      std::vector<const LoadedModel*> loaded;
+      for (const Member& m : members) loaded.push_back(&m.loaded);
+      merge.weights = validation_weights(loaded);
     }
     if (eval::merge_uses_thresholds(merge.method) && merge.thresholds.empty()) {
       for (const Member& m : members) {
