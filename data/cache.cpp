@@ -17,8 +17,9 @@
 #include <set>
 #include <stdexcept>
 
-#include "data/modality.h"
+#include "data/crc32c.h"
 #include "data/hash.h"
+#include "data/modality.h"
 #include "nn/atomic_file.h"
 #include "nn/threads.h"
 
@@ -28,8 +29,10 @@ namespace fs = std::filesystem;
 
 namespace {
 
-constexpr int kFormat = 3;  // 2: LiDAR maps shrunk with INTER_AREA; 3: centred nearest for masks
+// 2: LiDAR maps shrunk with INTER_AREA; 3: centred nearest for masks; 4: a CRC-32C per record
+constexpr int kFormat = 4;
 constexpr std::size_t kRecordAlign = 64;
+constexpr int kMaxSide = 1 << 16;  // a cache index's height or width beyond this is malformed
 const char* kIndexFile = "index.json";
 const char* kSamplesFile = "samples.bin";
 const char* kSplitsFile = "splits.json";
@@ -50,17 +53,31 @@ nlohmann::json canonical_numbers(const nlohmann::json& j) {
   return j;
 }
 
+// A record: the input planes (float32), road and valid (uint8), then the CRC-32C of all those
+// bytes (uint32, little-endian) at crc_offset, zero padding up to a multiple of kRecordAlign.
 struct Layout {
   int channels = 0, height = 0, width = 0;
-  std::size_t input_bytes = 0, road_offset = 0, valid_offset = 0, record_bytes = 0;
+  std::size_t input_bytes = 0, road_offset = 0, valid_offset = 0, crc_offset = 0, record_bytes = 0;
   Layout(int c, int h, int w) : channels(c), height(h), width(w) {
     const std::size_t plane = static_cast<std::size_t>(h) * w;
     input_bytes = static_cast<std::size_t>(c) * plane * sizeof(float);
     road_offset = input_bytes;
     valid_offset = road_offset + plane;
-    record_bytes = (valid_offset + plane + kRecordAlign - 1) / kRecordAlign * kRecordAlign;
+    crc_offset = valid_offset + plane;
+    record_bytes = (crc_offset + 4 + kRecordAlign - 1) / kRecordAlign * kRecordAlign;
   }
 };
+
+void store_crc(char* record, std::size_t crc_offset) {
+  const uint32_t crc = crc32c(record, crc_offset);
+  for (int b = 0; b < 4; ++b) record[crc_offset + b] = static_cast<char>((crc >> (8 * b)) & 0xFFu);
+}
+
+uint32_t stored_crc(const char* record, std::size_t crc_offset) {
+  uint32_t crc = 0;
+  for (int b = 0; b < 4; ++b) crc |= uint32_t(static_cast<unsigned char>(record[crc_offset + b])) << (8 * b);
+  return crc;
+}
 
 std::string sample_id(const std::string& source, int copy) {
   if (copy == 0) return source;
@@ -136,6 +153,7 @@ void pack_record(const Frame& f, const std::vector<std::string>& inputs, const F
   cv::Mat valid(layout.height, layout.width, CV_8U, record.data() + layout.valid_offset);
   f.road.copyTo(road);
   f.valid.copyTo(valid);
+  store_crc(record.data(), layout.crc_offset);
 }
 
 void write_all_at(int fd, const char* data, std::size_t bytes, std::size_t offset,
@@ -256,6 +274,8 @@ void build_cache(const DataOptions& options, const FrameSource& source, const st
   index["record_bytes"] = layout.record_bytes;
   index["road_offset"] = layout.road_offset;
   index["valid_offset"] = layout.valid_offset;
+  index["checksum"] = "crc32c";
+  index["crc_offset"] = layout.crc_offset;
   index["file_bytes"] = total_bytes;
   index["augment"] = augment_json(augment);
   index["dataset"] = dataset_stamp;
@@ -355,6 +375,33 @@ nlohmann::json read_index(const std::string& dir) {
 
 }  // namespace
 
+namespace {
+
+// Every record's CRC-32C against the one stored in it, before any sample is read: a cache with a
+// flipped bit, a torn write or bytes edited in place is refused, naming the first bad record (in
+// record order, whatever the thread count).
+void verify_records(const char* data, std::size_t record_bytes, std::size_t crc_offset,
+                    const std::vector<SampleInfo>& samples, const std::string& dir,
+                    const std::string& samples_path) {
+  const int n = static_cast<int>(samples.size());
+  int first_bad = n;
+#pragma omp parallel for schedule(static) reduction(min : first_bad) num_threads(nn::num_threads())
+  for (int i = 0; i < n; ++i) {
+    const char* record = data + static_cast<std::size_t>(i) * record_bytes;
+    if (crc32c(record, crc_offset) != stored_crc(record, crc_offset)) first_bad = std::min(first_bad, i);
+  }
+  if (first_bad == n) return;
+  char offset[32];
+  std::snprintf(offset, sizeof offset, "%zu", static_cast<std::size_t>(first_bad) * record_bytes);
+  throw std::runtime_error(samples_path + ": record " + std::to_string(first_bad) + " (sample " +
+                           samples[static_cast<std::size_t>(first_bad)].id + ", bytes from " + offset +
+                           ") fails its CRC-32C checksum: the cache is corrupted (a disk or copy "
+                           "error, or the file was edited). Delete the folder " + dir +
+                           " and run `roadfuse prepare CONFIG` (or the training command again) to rebuild it");
+}
+
+}  // namespace
+
 bool CacheView::is_complete(const std::string& dir) {
   try {
     read_index(dir);
@@ -368,6 +415,7 @@ CacheView CacheView::open(const std::string& dir) {
   const nlohmann::json index = read_index(dir);
   const std::string index_path = (fs::path(dir) / kIndexFile).string();
   auto state = std::make_shared<State>();
+  std::size_t crc_offset = 0;
   try {
     state->dir = dir;
     state->inputs = index.at("inputs").get<std::vector<std::string>>();
@@ -378,6 +426,9 @@ CacheView CacheView::open(const std::string& dir) {
     state->road_offset = index.at("road_offset").get<std::size_t>();
     state->valid_offset = index.at("valid_offset").get<std::size_t>();
     state->file_bytes = index.at("file_bytes").get<std::size_t>();
+    if (index.at("checksum").get<std::string>() != "crc32c")
+      throw std::runtime_error(index_path + ": key 'checksum': expected \"crc32c\"");
+    crc_offset = index.at("crc_offset").get<std::size_t>();
     const auto& a = index.at("augment");
     state->augment.mode = a.at("mode").get<std::string>();
     state->augment.copies = a.at("copies").get<int>();
@@ -398,7 +449,20 @@ CacheView CacheView::open(const std::string& dir) {
   } catch (const nlohmann::json::exception& e) {
     throw std::runtime_error(index_path + ": malformed cache index: " + e.what());
   }
-  if (state->samples.size() * state->record_bytes != state->file_bytes)
+  // The layout must be the one these inputs and sizes give, so that no record read leaves the
+  // file and every plane is where the reader looks.
+  if (state->channels != input_channels(state->inputs) || state->height <= 0 || state->width <= 0 ||
+      state->height > kMaxSide || state->width > kMaxSide)
+    throw std::runtime_error(index_path + ": malformed cache index: channels, height or width do not "
+                             "fit its inputs");
+  const Layout layout(state->channels, state->height, state->width);
+  if (state->record_bytes != layout.record_bytes || state->road_offset != layout.road_offset ||
+      state->valid_offset != layout.valid_offset || crc_offset != layout.crc_offset)
+    throw std::runtime_error(index_path + ": malformed cache index: the record layout is not that of " +
+                             std::to_string(state->channels) + " channel(s) of " +
+                             std::to_string(state->height) + "x" + std::to_string(state->width));
+  if (state->file_bytes / state->record_bytes != state->samples.size() ||
+      state->file_bytes % state->record_bytes != 0)
     throw std::runtime_error(index_path + ": sample count and file size disagree");
   state->splits = load_splits((fs::path(dir) / kSplitsFile).string());
 
@@ -413,6 +477,7 @@ CacheView CacheView::open(const std::string& dir) {
     if (p == MAP_FAILED) sys_fail(samples_path, "cannot map into memory");
     state->data = static_cast<const char*>(p);
   }
+  verify_records(state->data, state->record_bytes, crc_offset, state->samples, dir, samples_path);
   CacheView view;
   view.state_ = std::move(state);
   return view;

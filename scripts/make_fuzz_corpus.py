@@ -143,3 +143,52 @@ put("road_gt", "rgb16_2x2.png", png(2, 2, 2, 16, [b"\xff\xff\x00\x00\xff\xff" * 
 put("road_gt", "palette_4x1.png", png(4, 1, 3, 8, [b"\x00\x01\x02\x00"], palette=road + off + dont))
 put("road_gt", "bad_gray_1channel_4x2.png", png(4, 2, 0, 8, [b"\x00\xff\x80\x01", b"\xff\xff\x00\x00"]))  # known
 put("road_gt", "bad_truncated.png", png(8, 4, 2, 8, [road * 8] * 4)[:60])
+
+# --- training cache (INDEX NUL SPLITS NUL SAMPLES, see fuzz_cache.cpp) -------------------------
+def crc32c(data):
+    crc = 0xFFFFFFFF
+    for b in data:
+        crc ^= b
+        for _ in range(8):
+            crc = (crc >> 1) ^ (0x82F63B78 if crc & 1 else 0)
+    return crc ^ 0xFFFFFFFF
+
+assert crc32c(b"123456789") == 0xE3069283
+
+def cache_input(height=2, width=3, inputs=("alt",), channels=1, corrupt=None, index_edits=None):
+    plane = height * width
+    crc_offset = channels * plane * 4 + 2 * plane
+    record_bytes = (crc_offset + 4 + 63) // 64 * 64
+    frames = [("um_000000", True, 1), ("um_000001", False, 2), ("um_000002", False, 2)]
+    samples, records = [], []
+    for source, test, copies in frames:
+        for copy in range(copies):
+            sid = source if copy == 0 else "%s_c%02d" % (source, copy)
+            samples.append({"id": sid, "source": source, "category": "um", "copy": copy, "test": test})
+            n = len(records)
+            body = b"".join(struct.pack("<f", 0.1 * (n + k)) for k in range(channels * plane))
+            body += bytes((n + k) % 2 for k in range(plane)) + bytes([1]) * plane
+            rec = body + struct.pack("<I", crc32c(body))
+            records.append(rec + bytes(record_bytes - len(rec)))
+    blob = bytearray(b"".join(records))
+    if corrupt is not None:
+        blob[corrupt] ^= 0xFF
+    index = {"format": 4, "hash": "0000000000000000", "key": {}, "inputs": list(inputs),
+             "channels": channels, "height": height, "width": width, "record_bytes": record_bytes,
+             "road_offset": channels * plane * 4, "valid_offset": channels * plane * 4 + plane,
+             "checksum": "crc32c", "crc_offset": crc_offset, "file_bytes": len(blob),
+             "augment": {"mode": "offline", "copies": 2, "mirror": True, "elastic_alpha": 0.0,
+                         "elastic_sigma": 4.0, "brightness": 0.0, "contrast": 0.0},
+             "dataset": "", "samples": samples, "frames_without_lidar": []}
+    index.update(index_edits or {})
+    splits = {"seed": 0, "test": ["um_000000"], "trainval": ["um_000001", "um_000002"],
+              "folds": [["um_000001"], ["um_000002"]], "train": ["um_000001"], "val": ["um_000002"]}
+    return json.dumps(index).encode() + b"\0" + json.dumps(splits).encode() + b"\0" + bytes(blob)
+
+put("cache", "alt_2x3.bin", cache_input())
+put("cache", "rgb_adi_3x2.bin", cache_input(height=3, width=2, inputs=("rgb", "adi"), channels=4))
+put("cache", "bad_flipped_byte.bin", cache_input(corrupt=70))
+put("cache", "bad_road_offset.bin", cache_input(index_edits={"road_offset": 20}))
+put("cache", "bad_record_bytes.bin", cache_input(index_edits={"record_bytes": 32}))
+put("cache", "bad_format_3.bin", cache_input(index_edits={"format": 3}))
+put("cache", "bad_channels.bin", cache_input(index_edits={"channels": 2}))

@@ -11,6 +11,7 @@
 #include <set>
 
 #include "data/cache.h"
+#include "data/crc32c.h"
 #include "data/calib.h"
 #include "data/lidar_images.h"
 #include "data/pointcloud.h"
@@ -521,4 +522,105 @@ TEST_CASE("data: a cache with data.lidar.adi_scale \"log\" holds the log-scaled 
   CHECK(largest_gap < 2e-5);
   CHECK(compared > 100000);
   CHECK(spread > 10000);  // many road-level pixels, spread out by the log scale
+}
+
+TEST_CASE("data: CRC-32C gives the known values, by table and by instruction", "[data][cache][crc]") {
+  const std::string digits = "123456789";
+  std::vector<unsigned char> zeros(32, 0), ones(32, 0xFF), up(32), down(32);
+  for (int i = 0; i < 32; ++i) up[i] = static_cast<unsigned char>(i), down[i] = static_cast<unsigned char>(31 - i);
+  // RFC 3720 B.4 and the common check value.
+  for (auto crc : {&crc32c, &crc32c_portable}) {
+    CHECK(crc(digits.data(), digits.size(), 0) == 0xE3069283u);
+    CHECK(crc(zeros.data(), zeros.size(), 0) == 0x8A9136AAu);
+    CHECK(crc(ones.data(), ones.size(), 0) == 0x62A8AB43u);
+    CHECK(crc(up.data(), up.size(), 0) == 0x46DD794Eu);
+    CHECK(crc(down.data(), down.size(), 0) == 0x113FDB5Cu);
+    CHECK(crc(digits.data(), 0, 0) == 0u);
+    // Continuing a value is the checksum of the concatenation.
+    CHECK(crc(digits.data() + 4, 5, crc(digits.data(), 4, 0)) == 0xE3069283u);
+  }
+  // Both paths agree at every length and alignment (the word loop and the byte tail).
+  std::vector<unsigned char> bytes(300);
+  for (std::size_t i = 0; i < bytes.size(); ++i) bytes[i] = static_cast<unsigned char>(fnv1a64(std::to_string(i)));
+  for (std::size_t begin = 0; begin < 9; ++begin)
+    for (std::size_t n = 0; n + begin <= bytes.size(); n += 7)
+      REQUIRE(crc32c(bytes.data() + begin, n) == crc32c_portable(bytes.data() + begin, n));
+  INFO("hardware path: " << crc32c_hardware());
+}
+
+TEST_CASE("data: a corrupted cache record is an error naming the file, the record and the rebuild",
+          "[data][cache][crc]") {
+  TempDir tmp("roadfuse_test_cache_crc");
+  const DataOptions cfg = tiny_config(tmp.path / "cache");
+  TinySource tiny;
+  const CacheView cache = prepare(cfg, tiny.source());
+  const std::string dir = cache.dir();
+  const std::string samples = dir + "/samples.bin";
+  const std::size_t record = cache.record_bytes();
+  // The checksum adds bytes to the record only: inputs, road and valid are where they were.
+  CHECK(record == (15 * 22 * 4 * 4 + 2 * 15 * 22 + 4 + 63) / 64 * 64);
+  const int test_record = cache.test().front();
+  const int train_record = cache.fold_train(0).back();
+  const std::string original = nn::read_file(samples);
+  for (const int k : {test_record, train_record}) {
+    for (const std::size_t at : {std::size_t(40), record - 64}) {  // in the planes; in the masks/CRC
+      std::string bytes = original;
+      std::memset(&bytes[static_cast<std::size_t>(k) * record + at], 0xFF, 40);
+      nn::write_file_atomic(samples, bytes);
+      const std::string record_k = "record " + std::to_string(k) + " (sample " + cache.info(k).id;
+      const std::string remedy = "Delete the folder " + dir;
+#define CORRUPT_RECORD                                                                            \
+  (Catch::Contains(samples) && Catch::Contains(record_k) && Catch::Contains("checksum") && \
+   Catch::Contains("roadfuse prepare") && Catch::Contains(remedy))
+      CHECK_THROWS_WITH(CacheView::open(dir), CORRUPT_RECORD);
+      // A training run opens it through prepare: refused too, never used nor rebuilt silently.
+      CHECK_THROWS_WITH(prepare(cfg, tiny.source()), CORRUPT_RECORD);
+#undef CORRUPT_RECORD
+    }
+  }
+  // One flipped bit is enough.
+  std::string bytes = original;
+  bytes[static_cast<std::size_t>(train_record) * record + 5] ^= 0x10;
+  nn::write_file_atomic(samples, bytes);
+  CHECK_THROWS_WITH(CacheView::open(dir), Catch::Contains("record " + std::to_string(train_record)));
+  // Deleting the cache (what the message says) rebuilds the same bytes.
+  fs::remove_all(dir);
+  bool built = false;
+  prepare(cfg, tiny.source(), &built);
+  CHECK(built);
+  CHECK(nn::read_file(samples) == original);
+}
+
+TEST_CASE("data: a cache index whose layout does not fit its inputs is refused, an old format rebuilt",
+          "[data][cache][crc]") {
+  TempDir tmp("roadfuse_test_cache_layout");
+  const DataOptions cfg = tiny_config(tmp.path / "cache");
+  TinySource tiny;
+  const std::string dir = prepare(cfg, tiny.source()).dir();
+  const std::string index_path = dir + "/index.json";
+  const nlohmann::json index = nlohmann::json::parse(nn::read_file(index_path));
+  CHECK(index.at("checksum") == "crc32c");
+  CHECK(index.at("format") == 4);
+  for (const auto& [key, value] : std::vector<std::pair<std::string, nlohmann::json>>{
+           {"road_offset", index.at("road_offset").get<int>() + 4},
+           {"crc_offset", index.at("crc_offset").get<int>() - 4},
+           {"channels", 3},
+           {"height", 16},
+           {"checksum", "none"}}) {
+    nlohmann::json edited = index;
+    edited[key] = value;
+    nn::write_file_atomic(index_path, edited.dump());
+    INFO(key);
+    CHECK_THROWS_WITH(CacheView::open(dir), Catch::Contains(index_path));
+  }
+  // A cache of the format before the checksums is not read: prepare builds it again.
+  nlohmann::json old = index;
+  old["format"] = 3;
+  old.erase("checksum");
+  old.erase("crc_offset");
+  nn::write_file_atomic(index_path, old.dump());
+  CHECK_FALSE(CacheView::is_complete(dir));
+  bool built = false;
+  prepare(cfg, tiny.source(), &built);
+  CHECK(built);
 }
