@@ -19,10 +19,14 @@ FrameSource kitti_frame_source(const DataOptions& options, const std::string& ro
                                const std::string& split) {
   const LidarImageOptions lidar = lidar_image_options(options);
   const bool strict = options.strict && uses_lidar(options.inputs);
+  // The maps of the inputs only (each map is made on its own, so they are the same), and the
+  // intensity rules only for a model that reads it.
+  LoadOptions load;
+  load.maps = LidarMaps::for_inputs(options.inputs);
   FrameSource source;
   source.list_ids = [root, split] { return list_frames(root, split); };
-  source.load = [root, split, lidar, strict](const std::string& id) {
-    Frame frame = load_frame(root, split, id, lidar);
+  source.load = [root, split, lidar, strict, load](const std::string& id) {
+    Frame frame = load_frame(root, split, id, lidar, load);
     if (strict && !frame.lidar_warning.empty())
       throw std::runtime_error(frame.lidar_warning + " (an error with --strict)");
     return frame;

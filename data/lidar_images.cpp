@@ -277,6 +277,7 @@ LidarMaps LidarMaps::for_inputs(const std::vector<std::string>& modalities) {
   m.alt = has("alt");
   m.depth = has("depth");
   m.intensity = has("intensity");
+  m.model_reads_intensity = m.intensity;
   return m;
 }
 

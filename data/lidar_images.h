@@ -74,6 +74,10 @@ struct LidarImages {
 // is then made too. Inference asks for its model's inputs only (for_inputs).
 struct LidarMaps {
   bool alt = true, adi = true, depth = true, intensity = true;
+  // A model reads the intensity (for_inputs with "intensity"): load_frame then applies the
+  // intensity rules to the point cloud (data/pointcloud.h check_intensity). Making the map alone
+  // (the default, every map) does not.
+  bool model_reads_intensity = false;
   static LidarMaps for_inputs(const std::vector<std::string>& modalities);
 };
 

@@ -39,6 +39,7 @@ Frame load_frame(const std::string& root, const std::string& split, const std::s
   const Calib calib = read_calib(layout.calib_path(id));
   const std::string cloud_path = layout.velodyne_path(id);
   const PointCloud cloud = read_point_cloud(cloud_path);
+  if (load.maps.model_reads_intensity) check_intensity(cloud_path, cloud);
   const auto t1 = clock::now();
   LidarImages images = make_lidar_images(cloud, calib, frame.rgb.cols, frame.rgb.rows, options, load.maps);
   if (load.timing) {

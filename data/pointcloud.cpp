@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <iostream>
 #include <sstream>
 #include <stdexcept>
 
@@ -298,8 +299,34 @@ PointCloud read_pcd(const std::string& path) {
   } else {
     pcd_error(path, "header field 'DATA': expected ascii or binary, got '" + header.data + "'");
   }
+  cloud.has_intensity = slot_field[3] >= 0;
   check_points(path, cloud);
   return cloud;
+}
+
+std::string check_intensity(const std::string& path, const PointCloud& cloud) {
+  if (!cloud.has_intensity)
+    throw std::runtime_error(path + ": has no intensity field, but the model reads the LiDAR "
+                             "intensity (data.inputs has \"intensity\"): use a scan with an "
+                             "intensity field (PCD FIELDS x y z intensity, or a KITTI .bin)");
+  bool all_zero = true;
+  for (std::size_t p = 0; p < cloud.size(); ++p) {
+    const float v = cloud.intensity(p);
+    if (!(v >= 0.0f && v <= 1.0f)) {
+      char value[32];
+      std::snprintf(value, sizeof value, "%.9g", static_cast<double>(v));
+      throw std::runtime_error(path + ": point " + std::to_string(p) + ": intensity " + value +
+                               " is outside [0, 1], the range of KITTI's reflectance that the "
+                               "model's \"intensity\" input expects (a sensor reporting 0..255 "
+                               "needs its values divided by 255 first)");
+    }
+    all_zero = all_zero && v == 0.0f;
+  }
+  if (!all_zero || cloud.size() == 0) return {};
+  const std::string why = path + ": every intensity of its " + std::to_string(cloud.size()) +
+                          " points is 0, so the model's \"intensity\" input is blank for this scan";
+  std::cerr << ("roadfuse: warning: " + why + "\n");
+  return why;
 }
 
 PointCloud read_point_cloud(const std::string& path) {

@@ -8,6 +8,7 @@ namespace roadfuse::data {
 
 struct PointCloud {
   std::vector<float> xyzi;  // N*4: x, y, z (metres, velodyne frame), intensity ([0, 1] in KITTI)
+  bool has_intensity = true;  // false: a PCD without an intensity field (the intensities are 0)
   size_t size() const { return xyzi.size() / 4; }
   float x(size_t i) const { return xyzi[4 * i]; }
   float y(size_t i) const { return xyzi[4 * i + 1]; }
@@ -30,10 +31,17 @@ void write_velodyne_bin(const std::string& path, const PointCloud& cloud);  // a
 
 // PCD v0.7 (and older headers without VERSION): DATA ascii or binary, fields x y z and an
 // optional intensity (any order, other fields skipped), TYPE F with SIZE 4 or 8, COUNT 1 for
-// x/y/z/intensity. Without an intensity field the intensity is 0. binary_compressed and
+// x/y/z/intensity. Without an intensity field the intensity is 0 and has_intensity false. binary_compressed and
 // malformed headers are errors naming the file and the field. POINTS must equal WIDTH x HEIGHT
 // when both are given and must fit the bytes after the header (checked before allocating).
 PointCloud read_pcd(const std::string& path);
+
+// The intensity rule for a model that reads the "intensity" input (load_frame checks it then):
+// the cloud must have an intensity field and every intensity must lie in [0, 1] (KITTI's
+// reflectance); else an error naming the file (and the first point outside, with its value).
+// Every intensity 0 is allowed but warned about on std::cerr, naming the file; the warning's
+// text is returned ("" when there is none).
+std::string check_intensity(const std::string& path, const PointCloud& cloud);
 
 // By extension: ".bin" -> read_velodyne_bin, ".pcd" -> read_pcd, anything else is an error.
 PointCloud read_point_cloud(const std::string& path);

@@ -332,3 +332,60 @@ TEST_CASE("data: a frame with gt, calib or velodyne but no image is an error nam
   write_text(root + "/training/calib/notes.txt", "x");
   CHECK(list_frames(root, "training") == std::vector<std::string>{"um_000000"});
 }
+
+TEST_CASE("data: a model reading the intensity refuses a scan without one or outside [0, 1], warns on all zero",
+          "[data][frame][lidar_images][errors]") {
+  const std::string root = copy_real_frame("intensity");
+  const std::string bin = root + "/training/velodyne/um_000000.bin";
+  LoadOptions reads_intensity;
+  reads_intensity.maps = LidarMaps::for_inputs({"rgb", "intensity"});
+  LoadOptions reads_adi;
+  reads_adi.maps = LidarMaps::for_inputs({"rgb", "adi"});
+  DataOptions options;
+  options.root = root;
+  options.inputs = {"rgb", "intensity"};
+
+  SECTION("a PCD without an intensity field") {
+    fs::remove(bin);
+    const std::string pcd = root + "/training/velodyne/um_000000.pcd";
+    fs::copy_file(kKitti + "/extras/um_000000.pcd", pcd);
+    REQUIRE_THROWS_WITH(load_frame(root, "training", "um_000000", {}, reads_intensity),
+                        Catch::Contains(pcd) && Catch::Contains("no intensity field"));
+    // The cache's loader applies the same rule for such a model ...
+    REQUIRE_THROWS_WITH(kitti_frame_source(options).load("um_000000"), Catch::Contains(pcd));
+    // ... and a model that does not read the intensity takes the scan.
+    CHECK_NOTHROW(load_frame(root, "training", "um_000000", {}, reads_adi));
+    options.inputs = {"rgb", "adi"};
+    CHECK_NOTHROW(kitti_frame_source(options).load("um_000000"));
+  }
+  SECTION("intensities outside [0, 1]: 8-bit reflectance, or negative") {
+    // (The intensities of the test copy of um_000000 are all 0: these are made up, point 0 at 0.)
+    PointCloud cloud = read_velodyne_bin(kRoadBin);
+    const float scale = GENERATE(255.0f, -1.0f);
+    for (std::size_t p = 0; p < cloud.size(); ++p) cloud.xyzi[4 * p + 3] = static_cast<float>(p % 100) / 100.0f * scale;
+    write_velodyne_bin(bin, cloud);
+    REQUIRE_THROWS_WITH(load_frame(root, "training", "um_000000", {}, reads_intensity),
+                        Catch::Contains(bin) && Catch::Contains("point 1: intensity") &&
+                            Catch::Contains("outside [0, 1]"));
+    REQUIRE_THROWS_WITH(kitti_frame_source(options).load("um_000000"), Catch::Contains(bin));
+    CHECK_NOTHROW(load_frame(root, "training", "um_000000", {}, reads_adi));
+  }
+  SECTION("all intensities zero: a warning naming the file") {
+    PointCloud cloud = read_velodyne_bin(kRoadBin);
+    for (std::size_t p = 0; p < cloud.size(); ++p) cloud.xyzi[4 * p + 3] = 0.0f;
+    write_velodyne_bin(bin, cloud);
+    CerrCapture cerr;
+    CHECK_NOTHROW(load_frame(root, "training", "um_000000", {}, reads_intensity));
+    CHECK_THAT(cerr.text.str(), Catch::Contains("warning") && Catch::Contains(bin) &&
+                                    Catch::Contains("every intensity"));
+  }
+  SECTION("intensities in [0, 1] pass without a warning") {
+    PointCloud cloud = read_velodyne_bin(kRoadBin);
+    for (std::size_t p = 0; p < cloud.size(); ++p) cloud.xyzi[4 * p + 3] = static_cast<float>(p % 101) / 100.0f;
+    write_velodyne_bin(bin, cloud);
+    CerrCapture cerr;
+    CHECK_NOTHROW(load_frame(root, "training", "um_000000", {}, reads_intensity));
+    CHECK(cerr.text.str().find("intensity") == std::string::npos);
+  }
+  fs::remove_all(root);
+}
