@@ -30,7 +30,10 @@ Eigen::Matrix4d pad_to_4x4(const Matrix34d& t) {
 using KeyValues = std::map<std::string, std::vector<double>>;
 
 KeyValues parse_key_values(const std::string& path) {
-  std::istringstream in(nn::read_file(path));
+  std::string text = nn::read_file(path);
+  // A UTF-8 byte order mark (an editor's) is no part of the first key.
+  if (text.compare(0, 3, "\xEF\xBB\xBF") == 0) text.erase(0, 3);
+  std::istringstream in(text);
   KeyValues result;
   std::string line;
   int line_number = 0;
@@ -119,8 +122,14 @@ Calib read_calib(const std::string& path) {
   calib.P0 = to_3x4(require_key(kv, path, "P0", 12));
   calib.P1 = to_3x4(require_key(kv, path, "P1", 12));
   calib.P2 = to_3x4(require_key(kv, path, "P2", 12));
+  // The two matrices every LiDAR map goes through: all zero projects every point to one pixel
+  // (or none), which would surface later as a scan without coverage.
+  if (calib.P2.isZero(0.0))
+    throw std::runtime_error(path + ": key 'P2': all 12 values are 0 (expected camera 2's projection matrix)");
   calib.P3 = to_3x4(require_key(kv, path, "P3", 12));
   calib.R0_rect = to_3x3(require_key(kv, path, "R0_rect", 9));
+  if (calib.R0_rect.isZero(0.0))
+    throw std::runtime_error(path + ": key 'R0_rect': all 9 values are 0 (expected the rectifying rotation)");
   calib.Tr_velo_to_cam = to_3x4(require_key(kv, path, "Tr_velo_to_cam", 12));
   calib.Tr_imu_to_velo = to_3x4(require_key(kv, path, "Tr_imu_to_velo", 12));
   if (kv.count("Tr_cam_to_road"))

@@ -1,6 +1,7 @@
 #include "data/kitti.h"
 
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include <algorithm>
 #include <array>
@@ -35,6 +36,7 @@ std::string missing_dataset_message(const std::string& root, const std::string& 
 // files alike, so both are told apart here and named.
 cv::Mat decode_or_throw(const std::string& path, const char* what, int flags) {
   if (!fs::exists(path)) throw std::runtime_error(path + ": " + what + " not found");
+  if (fs::is_directory(path)) throw std::runtime_error(path + ": " + what + ": is a directory, expected a file");
   cv::Mat image;
   try {
     image = cv::imread(path, flags);
@@ -46,12 +48,28 @@ cv::Mat decode_or_throw(const std::string& path, const char* what, int flags) {
   return image;
 }
 
-// Reads an 8-bit colour PNG.
+// Reads a colour image as 8-bit BGR. Decoded unchanged first: IMREAD_COLOR would turn a
+// greyscale file into three equal channels and pass it as colour. Alpha is dropped and 16-bit
+// samples keep their high byte, as IMREAD_COLOR does.
 cv::Mat read_color_or_throw(const std::string& path, const char* what) {
-  const cv::Mat image = decode_or_throw(path, what, cv::IMREAD_COLOR);
-  if (image.type() != CV_8UC3)
-    throw std::runtime_error(path + ": " + what + ": expected 8-bit colour, got OpenCV type " +
-                             std::to_string(image.type()));
+  cv::Mat image = decode_or_throw(path, what, cv::IMREAD_UNCHANGED);
+  if (image.channels() != 3 && image.channels() != 4)
+    throw std::runtime_error(path + ": " + what + ": expected a colour image (3 channels, or 4 with "
+                             "alpha), got " + std::to_string(image.channels()) + " channel(s)" +
+                             (image.channels() <= 2 ? " (greyscale)" : ""));
+  if (image.depth() != CV_8U) {
+    if (image.depth() != CV_16U)
+      throw std::runtime_error(path + ": " + what + ": expected 8- or 16-bit samples, got OpenCV depth " +
+                               std::to_string(image.depth()));
+    cv::Mat eight;
+    image.convertTo(eight, CV_8U, 1.0 / 256.0);
+    image = eight;
+  }
+  if (image.channels() == 4) {
+    cv::Mat bgr;
+    cv::cvtColor(image, bgr, cv::COLOR_BGRA2BGR);
+    image = bgr;
+  }
   return image;
 }
 

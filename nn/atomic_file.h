@@ -22,7 +22,8 @@ namespace roadfuse::nn {
 // the temp file is removed and an existing <path> is left untouched.
 void write_file_atomic(const std::string& path, std::string_view bytes);
 
-// Reads a whole file; throws std::runtime_error naming the path if it cannot.
+// Reads a whole file; throws std::runtime_error naming the path if it cannot (a directory is
+// "<path>: is a directory", not an empty file).
 std::string read_file(const std::string& path);
 
 // Removes a file; a file that is already gone is no error. Throws naming the path otherwise.

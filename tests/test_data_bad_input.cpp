@@ -2,6 +2,7 @@
 // stderr), never a crash or a silently wrong number. Inputs are written to a scratch folder.
 #include <catch2/catch.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include <cmath>
 #include <cstring>
@@ -20,6 +21,7 @@
 #include "data/lidar_images.h"
 #include "data/pointcloud.h"
 #include "nn/atomic_file.h"
+#include "nn/safetensors.h"
 
 using namespace roadfuse::data;
 namespace fs = std::filesystem;
@@ -387,5 +389,89 @@ TEST_CASE("data: a model reading the intensity refuses a scan without one or out
     CHECK_NOTHROW(load_frame(root, "training", "um_000000", {}, reads_intensity));
     CHECK(cerr.text.str().find("intensity") == std::string::npos);
   }
+  fs::remove_all(root);
+}
+
+TEST_CASE("data: a calib with a UTF-8 byte order mark reads as without it", "[data][calib]") {
+  const std::string dir = scratch_dir("calib_bom");
+  const std::string path = dir + "/bom.txt";
+  write_text(path, "\xEF\xBB\xBF" + roadfuse::nn::read_file(kRoadCalib));
+  const Calib with = read_calib(path), without = read_calib(kRoadCalib);
+  CHECK(with.P0 == without.P0);
+  CHECK(with.velo_to_image() == without.velo_to_image());
+  fs::remove_all(dir);
+}
+
+TEST_CASE("data: an all-zero P2 or R0_rect is an error naming the calib file and the key", "[data][calib][errors]") {
+  const std::string root = copy_real_frame("calib_zero");
+  const std::string calib = root + "/training/calib/um_000000.txt";
+  const std::string text = roadfuse::nn::read_file(kRoadCalib);
+  const auto [key, count] = GENERATE(std::make_pair(std::string("P2"), 12), std::make_pair(std::string("R0_rect"), 9));
+  std::istringstream in(text);
+  std::string edited, line;
+  while (std::getline(in, line)) {
+    if (line.rfind(key + ":", 0) == 0) {
+      line = key + ":";
+      for (int i = 0; i < count; ++i) line += " 0.000000000000e+00";
+    }
+    edited += line + "\n";
+  }
+  write_text(calib, edited);
+  const std::string quoted = "'" + key + "'";
+  REQUIRE_THROWS_WITH(read_calib(calib), Catch::Contains(calib) && Catch::Contains(quoted) && Catch::Contains("are 0"));
+  // Loading the frame names the calib, not the scan.
+  REQUIRE_THROWS_WITH(load_frame(root, "training", "um_000000"),
+                      Catch::Contains(calib) && Catch::Contains(quoted) && Catch::Contains("are 0"));
+  fs::remove_all(root);
+}
+
+TEST_CASE("data: a greyscale image_2 PNG is refused as colour, naming the file", "[data][image][errors]") {
+  const std::string root = copy_real_frame("grey_image");
+  const std::string image = root + "/training/image_2/um_000000.png";
+  const cv::Mat colour = cv::imread(kRoadImage, cv::IMREAD_COLOR);
+  cv::Mat grey;
+  cv::cvtColor(colour, grey, cv::COLOR_BGR2GRAY);
+  REQUIRE(cv::imwrite(image, grey));
+  REQUIRE_THROWS_WITH(read_image(image), Catch::Contains(image) && Catch::Contains("greyscale"));
+  REQUIRE_THROWS_WITH(load_frame(root, "training", "um_000000"), Catch::Contains(image));
+  // Colour with alpha, and 16-bit colour, still read as 8-bit BGR (as before).
+  cv::Mat bgra;
+  cv::cvtColor(colour, bgra, cv::COLOR_BGR2BGRA);
+  REQUIRE(cv::imwrite(image, bgra));
+  CHECK(cv::norm(read_image(image), colour, cv::NORM_INF) == 0);
+  cv::Mat wide;
+  colour.convertTo(wide, CV_16U, 256.0);
+  REQUIRE(cv::imwrite(image, wide));
+  CHECK(cv::norm(read_image(image), colour, cv::NORM_INF) == 0);
+  fs::remove_all(root);
+}
+
+TEST_CASE("data: a directory where a file belongs says so, for every reader", "[data][layout][errors]") {
+  const std::string root = copy_real_frame("directories");
+  const std::string training = root + "/training";
+  const auto [file, sub] = GENERATE(std::make_pair(std::string("calib/um_000000.txt"), 0),
+                                    std::make_pair(std::string("velodyne/um_000000.bin"), 1),
+                                    std::make_pair(std::string("image_2/um_000000.png"), 2),
+                                    std::make_pair(std::string("gt_image_2/um_road_000000.png"), 3));
+  const std::string path = training + "/" + file;
+  fs::remove(path);
+  fs::create_directories(path);
+  INFO(path);
+#define IS_A_DIRECTORY (Catch::Contains(path) && Catch::Contains("is a directory"))
+  if (sub == 0) CHECK_THROWS_WITH(read_calib(path), IS_A_DIRECTORY);
+  if (sub == 1) CHECK_THROWS_WITH(read_point_cloud(path), IS_A_DIRECTORY);
+  if (sub == 2) CHECK_THROWS_WITH(read_image(path), IS_A_DIRECTORY);
+  if (sub == 3) {
+    cv::Mat road, valid;
+    CHECK_THROWS_WITH(read_road_gt(path, road, valid), IS_A_DIRECTORY);
+  }
+  CHECK_THROWS_WITH(load_frame(root, "training", "um_000000"), IS_A_DIRECTORY);
+  CHECK_THROWS_WITH(roadfuse::nn::read_file(path), IS_A_DIRECTORY);
+#undef IS_A_DIRECTORY
+  // A checkpoint folder named like the file (the same reader).
+  const std::string checkpoint = root + "/best.safetensors";
+  fs::create_directories(checkpoint);
+  CHECK_THROWS_WITH(roadfuse::nn::load_safetensors(checkpoint),
+                    Catch::Contains(checkpoint) && Catch::Contains("is a directory"));
   fs::remove_all(root);
 }
