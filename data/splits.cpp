@@ -106,6 +106,31 @@ int scaled_test_frames(int test_frames, int n_frames) {
   return static_cast<int>(std::lround(static_cast<double>(test_frames) * n_frames / kReferenceFrames));
 }
 
+int test_frame_count(const SplitOptions& options, int n) {
+  const int n_test = scaled_test_frames(options.test_frames, n);
+  const std::string scaled =
+      n < kReferenceFrames ? " (data.test_frames " + std::to_string(options.test_frames) + " scaled to " +
+                                 std::to_string(n) + " frames: round(" + std::to_string(options.test_frames) +
+                                 " x " + std::to_string(n) + " / " + std::to_string(kReferenceFrames) + ") = " +
+                                 std::to_string(n_test) + ")"
+                           : std::string();
+  if (n_test == 0)
+    throw std::runtime_error(
+        "data.test_frames: " + std::to_string(n_test) + " test frames of " + std::to_string(n) + scaled +
+        "; every run is scored on its test frames, so raise data.test_frames (it counts frames of "
+        "KITTI's " + std::to_string(kReferenceFrames) + "; a smaller dataset keeps that ratio: at least " +
+        std::to_string(static_cast<int>(std::ceil(0.5 * kReferenceFrames / std::max(n, 1)))) +
+        " gives one test frame of " + std::to_string(n) + ") or use more frames");
+  const int min_trainval = std::max(options.folds, 2);
+  if (n - n_test < min_trainval)
+    throw std::runtime_error("data.test_frames: " + std::to_string(n_test) + " test frames of " +
+                             std::to_string(n) + scaled + " leave " + std::to_string(n - n_test) +
+                             " frames for training, fewer than " + std::to_string(min_trainval) +
+                             " (data.folds = " + std::to_string(options.folds) +
+                             "): lower data.test_frames or data.folds, or use more frames");
+  return n_test;
+}
+
 Splits make_splits(const std::vector<std::string>& frame_ids, const SplitOptions& options) {
   if (options.test_frames < 0)
     throw std::runtime_error("data.test_frames: expected >= 0, got " + std::to_string(options.test_frames));
@@ -120,22 +145,7 @@ Splits make_splits(const std::vector<std::string>& frame_ids, const SplitOptions
 
   const std::vector<std::string> ids = select_frames(frame_ids, options.max_frames);
   const int n = static_cast<int>(ids.size());
-  const int n_test = scaled_test_frames(options.test_frames, n);
-  if (n_test == 0)
-    throw std::runtime_error(
-        "data.test_frames: " + std::to_string(options.test_frames) + " test frames" +
-        (n < kReferenceFrames ? " scaled to this dataset's " + std::to_string(n) + " frames (" +
-                                    std::to_string(options.test_frames) + " x " + std::to_string(n) +
-                                    " / " + std::to_string(kReferenceFrames) + ", rounded)"
-                              : std::string()) +
-        " leave no test frames; every run is scored on its test frames, so raise data.test_frames"
-        " (it counts frames of KITTI's " + std::to_string(kReferenceFrames) +
-        "; a smaller dataset keeps that ratio) or use more frames");
-  const int min_trainval = std::max(options.folds, 2);
-  if (n - n_test < min_trainval)
-    throw std::runtime_error("data.test_frames: " + std::to_string(n_test) + " test frames of " +
-                             std::to_string(n) + " leave fewer than " + std::to_string(min_trainval) +
-                             " frames for training (data.folds = " + std::to_string(options.folds) + ")");
+  const int n_test = test_frame_count(options, n);
 
   Splits s;
   s.seed = options.seed;

@@ -53,6 +53,11 @@ std::vector<std::string> select_frames(std::vector<std::string> frame_ids, int m
 
 // The test-set size for a dataset of n frames (the scaling rule above, before the error checks).
 int scaled_test_frames(int test_frames, int n_frames);
+// The test frames of a dataset of n frames (after data.max_frames): scaled_test_frames, checked.
+// The one rule of the test set's size, used by make_splits on the frames it has and by
+// check_data_options on data.max_frames: at least 1 test frame and max(folds, 2) frames left;
+// else an error starting "data.test_frames: " that gives the scaled count and how it was scaled.
+int test_frame_count(const SplitOptions& options, int n_frames);
 
 Splits make_splits(const std::vector<std::string>& frame_ids, const SplitOptions& options);
 

@@ -181,10 +181,13 @@ TEST_CASE("data: bad split inputs are errors naming the key", "[data][splits]") 
   SplitOptions few;
   few.test_frames = 3;
   REQUIRE_THROWS_WITH(make_splits(kitti_like_ids(4, 4, 4), few),
-                      Catch::Contains("data.test_frames: 3 test frames scaled to this dataset's 12 frames") &&
-                          Catch::Contains("leave no test frames"));
+                      Catch::Contains("data.test_frames: 0 test frames of 12 (data.test_frames 3 scaled to "
+                                      "12 frames: round(3 x 12 / 289) = 0)") &&
+                          Catch::Contains("every run is scored on its test frames") &&
+                          Catch::Contains("at least 13 gives one test frame of 12"));
   few.test_frames = 0;
-  REQUIRE_THROWS_WITH(make_splits(kitti_like_ids(), few), Catch::Contains("leave no test frames"));
+  REQUIRE_THROWS_WITH(make_splits(kitti_like_ids(), few), Catch::Contains("data.test_frames: 0 test frames of") &&
+                                                              Catch::Contains("every run is scored on its test frames"));
   few.test_frames = 9;  // 9 x 12 / 289 rounds to 0 too; 13 gives 1
   REQUIRE_THROWS(make_splits(kitti_like_ids(4, 4, 4), few));
   few.test_frames = 13;

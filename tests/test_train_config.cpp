@@ -13,6 +13,7 @@
 #include "fusion/summary.h"
 #include "nn/atomic_file.h"
 #include "nn/precision.h"
+#include "data/splits.h"
 #include "train/config.h"
 
 using namespace roadfuse::train;
@@ -488,7 +489,33 @@ TEST_CASE("config: the layers' options are checked where the JSON is read", "[tr
   CHECK(err(R"({"data": {"augment": {"elastic_sigma": 0}}})").rfind("data.augment.elastic_sigma: must be > 0", 0) == 0);
   CHECK(err(R"({"data": {"inputs": ["rgb", "rgb"]}})").rfind("data.inputs[1]: \"rgb\" is listed twice", 0) == 0);
   CHECK(err(R"({"model": {"topology": "early"}, "data": {"inputs": ["adi"], "test_frames": 4, "max_frames": 8}})")
-            .rfind("data.test_frames: 4 test frames and 5 folds do not fit in data.max_frames = 8", 0) == 0);
+            .rfind("data.test_frames: 0 test frames of 8 (data.test_frames 4 scaled to 8 frames: "
+                   "round(4 x 8 / 289) = 0)", 0) == 0);
+}
+
+TEST_CASE("config: data.test_frames and data.max_frames follow the one scaled rule of the splits",
+          "[train][config]") {
+  TempDir dir;
+  auto load = [&](const std::string& json) { return load_run_config(dir.write("t.json", json)); };
+  // prepare --help's own example: 89 test frames scaled to 20 frames are 6, 14 are left for 5 folds.
+  CHECK_NOTHROW(load(R"({"data": {"test_frames": 89, "max_frames": 20}})"));
+  // 12 frames: 13 scaled is 1 test frame, 11 left (before, no value passed both checks).
+  CHECK_NOTHROW(load(R"({"data": {"test_frames": 13, "max_frames": 12}})"));
+  CHECK_THROWS_WITH(load(R"({"data": {"test_frames": 12, "max_frames": 12}})"),
+                    Catch::Contains("data.test_frames: 0 test frames of 12") &&
+                        Catch::Contains("round(12 x 12 / 289) = 0") && Catch::Contains("at least 13") &&
+                        Catch::Contains("data.max_frames = 12"));
+  CHECK_THROWS_WITH(load(R"({"data": {"test_frames": 250, "max_frames": 8}})"),
+                    Catch::Contains("data.test_frames: 7 test frames of 8") &&
+                        Catch::Contains("leave 1 frames for training, fewer than 5"));
+  // The splits apply the same count to the frames they get.
+  std::vector<std::string> ids;
+  for (int i = 0; i < 12; ++i) ids.push_back("um_0000" + std::to_string(10 + i));
+  roadfuse::data::SplitOptions split;
+  split.test_frames = 13;
+  split.folds = 5;
+  CHECK(roadfuse::data::make_splits(ids, split).test.size() == 1);
+  CHECK(roadfuse::data::test_frame_count(split, 12) == 1);
 }
 
 TEST_CASE("config: a number written 6 or 6.0 gives the same cache", "[train][config]") {
@@ -544,4 +571,29 @@ TEST_CASE("config: train.precision reaches the model, and bf16 is refused where 
   CHECK_THROWS_WITH(roadfuse::fusion::FusionModel(stored.model),
                     Catch::StartsWith("train.precision: \"bf16\": "));
   unsetenv("ROADFUSE_DISABLE_BF16");
+}
+
+TEST_CASE("config: a key given twice in one object is refused, naming the file and the key", "[train][config]") {
+  TempDir dir;
+  const std::string top = dir.write("top.json", R"({"train": {"lr": 0.01}, "train": {"epochs": 3}})");
+  CHECK_THROWS_WITH(load_run_config(top), Catch::Contains(top) && Catch::Contains("key 'train'") &&
+                                              Catch::Contains("twice"));
+  const std::string nested = dir.write("nested.json", R"({"data": {"augment": {"copies": 2, "mirror": true, "copies": 4}}})");
+  CHECK_THROWS_WITH(load_run_config(nested),
+                    Catch::Contains(nested) && Catch::Contains("key 'data.augment.copies'") && Catch::Contains("twice"));
+  // The same name in two objects is no duplicate; nor is a base's key set again by the child.
+  const std::string fine = dir.write("fine.json", R"({"data": {"seed": 1}, "train": {"seed": 1}})");
+  CHECK(load_run_config(fine).data.split.seed == 1);
+  const std::string child = dir.write("child.json", R"({"base": "fine.json", "data": {"seed": 2}})");
+  CHECK(load_run_config(child).data.split.seed == 2);
+  // In a base file too.
+  const std::string bad_base = dir.write("bad_base.json", R"({"model": {"base": 8, "base": 16}})");
+  const std::string inherits = dir.write("inherits.json", R"({"base": "bad_base.json"})");
+  CHECK_THROWS_WITH(load_run_config(inherits), Catch::Contains("bad_base.json") && Catch::Contains("key 'model.base'"));
+}
+
+TEST_CASE("config: a number out of double range names the file", "[train][config]") {
+  TempDir dir;
+  const std::string path = dir.write("huge.json", R"({"train": {"lr": 1e400}})");
+  CHECK_THROWS_WITH(load_run_config(path), Catch::StartsWith(path + ": ") && Catch::Contains("1e400"));
 }

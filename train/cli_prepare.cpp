@@ -42,6 +42,11 @@ const roadfuse::cli::Registrar reg{"prepare", 20, [](CLI::App& app) {
                 " %d folds\n",
                 cache.size(), originals, cache.channels(), cache.height(), cache.width(),
                 cache.test().size(), cache.train().size(), cache.val().size(), cache.num_folds());
+    if (static_cast<int>(originals) < data::kReferenceFrames)
+      std::printf("prepare: %zu test frames of %zu: data.test_frames %d scaled by %zu/%d (docs/CONFIG.md)\n",
+                  cache.splits().test.size(), cache.splits().test.size() + cache.splits().trainval.size(),
+                  resolved.data.split.test_frames, cache.splits().test.size() + cache.splits().trainval.size(),
+                  data::kReferenceFrames);
     std::printf("prepare: test frames listed in %s/splits.json\n", cache.dir().c_str());
   });
 }};

@@ -485,17 +485,55 @@ json parse_file(const std::string& path) {
   if (!fs::is_regular_file(path, ec))
     throw std::runtime_error(path + ": no such config file");
   std::string text = nn::read_file(path);
-  json doc = json::parse(text, nullptr, false, /*ignore_comments=*/true);
+  // JSON allows a key twice in one object and the parser keeps the last: in a config that
+  // silently drops the first value, so the callback refuses it, naming the key's path.
+  struct Level {
+    bool object = false;
+    std::set<std::string> keys;
+    std::string key;  // the object's current key
+  };
+  std::vector<Level> levels;
+  std::string duplicate;
+  const json::parser_callback_t refuse_duplicates = [&](int, json::parse_event_t event, json& parsed) {
+    switch (event) {
+      case json::parse_event_t::object_start: levels.push_back({true, {}, {}}); break;
+      case json::parse_event_t::array_start: levels.push_back({false, {}, {}}); break;
+      case json::parse_event_t::object_end:
+      case json::parse_event_t::array_end:
+        if (!levels.empty()) levels.pop_back();
+        break;
+      case json::parse_event_t::key: {
+        if (levels.empty() || !duplicate.empty()) break;
+        Level& level = levels.back();
+        level.key = parsed.get<std::string>();
+        if (!level.keys.insert(level.key).second)
+          for (const Level& l : levels)
+            if (l.object) duplicate += (duplicate.empty() ? "" : ".") + l.key;
+        break;
+      }
+      case json::parse_event_t::value: break;
+    }
+    return true;
+  };
+  json doc;
+  try {
+    doc = json::parse(text, refuse_duplicates, false, /*ignore_comments=*/true);
+  } catch (const json::exception& e) {
+    throw std::runtime_error(path + ": invalid JSON: " + e.what());
+  }
   if (doc.is_discarded()) {
     // Parse again with exceptions for the position of the error.
     try {
       json again = json::parse(text, nullptr, true, true);
       (void)again;
-    } catch (const json::parse_error& e) {
+    } catch (const json::exception& e) {  // parse_error, and out_of_range for a number like 1e400
       throw std::runtime_error(path + ": invalid JSON: " + e.what());
     }
     throw std::runtime_error(path + ": invalid JSON");
   }
+  if (!duplicate.empty())
+    throw std::runtime_error(path + ": key '" + duplicate + "' appears twice in one object (JSON "
+                             "parsers keep only the last value): keep one");
   if (!doc.is_object())
     throw std::runtime_error(path + ": expected a JSON object, got " + describe_value(doc));
   return doc;
