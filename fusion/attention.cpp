@@ -16,8 +16,15 @@ ChannelAttention::ChannelAttention(int channels, int reduction, nn::Rng& rng) {
 nn::Tensor ChannelAttention::forward(const nn::Tensor& x, const nn::ForwardScope& scope) const {
   nn::Tensor pooled = nn::global_avg_pool2d(x);
   scope.op("pool", "AdaptiveAvgPool2d", pooled);
-  nn::Tensor hidden = fc1->forward_relu(pooled);
-  scope.conv("fc1", *fc1, hidden);
+  nn::Tensor hidden;
+  if (scope.pre_activations()) {
+    hidden = fc1->forward(pooled);
+    scope.conv("fc1", *fc1, hidden);
+    hidden = nn::relu(hidden);
+  } else {
+    hidden = fc1->forward_relu(pooled);
+    scope.conv("fc1", *fc1, hidden);
+  }
   nn::Tensor logits = fc2->forward(hidden);
   scope.conv("fc2", *fc2, logits);
   nn::Tensor weights = nn::sigmoid(logits);

@@ -27,17 +27,18 @@ ConvBlock::ConvBlock(int in, int out, bool batch_norm, nn::Rng& rng, int upsampl
 namespace {
 
 // conv -> [bn] -> relu. Without batch norm the conv + ReLU is one fused op, which keeps no
-// pre-activation map.
+// pre-activation map (unless the observer asks for it: nn::ForwardObserver::wants_pre_activations).
 nn::Tensor conv_bn_relu(const nn::Conv2d& conv, nn::BatchNorm2d* bn, const nn::Tensor& x,
                         const nn::ForwardScope& scope, std::string_view conv_name,
                         std::string_view bn_name) {
-  if (!bn) {
+  if (!bn && !scope.pre_activations()) {
     nn::Tensor y = conv.forward_relu(x);
     scope.conv(conv_name, conv, y);
     return y;
   }
   nn::Tensor c = conv.forward(x);
   scope.conv(conv_name, conv, c);
+  if (!bn) return nn::relu(c);
   nn::Tensor normalized = bn->forward(c);
   scope.batch_norm(bn_name, *bn, normalized);
   return nn::relu(normalized);

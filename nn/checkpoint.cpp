@@ -21,13 +21,18 @@ const char* const kReservedKeys[] = {"format", "config",          "epoch",      
                                      "optimizer", "hyperparameters", "lr", "optimizer_steps",
                                      kOptimizerFileKey};
 
-// Refuses NaN and infinite values, naming the file and the tensor.
+// Refuses NaN and infinite values, and values no training state holds (nn/finite.h
+// first_impossible_value: a negative variance or counter), naming the file and the tensor.
 void check_finite(const std::map<std::string, Tensor>& tensors, const std::string& path,
                   const char* when) {
   const std::string bad = first_non_finite(tensors);
   if (!bad.empty())
     throw std::runtime_error(path + ": " + when + ": tensor " + bad +
                              " (non-finite values: a diverged training run?)");
+  const std::string impossible = first_impossible_value(tensors);
+  if (!impossible.empty())
+    throw std::runtime_error(path + ": " + when + ": tensor " + impossible +
+                             "; no training run writes this: the file was edited or damaged");
 }
 
 bool ends_with(const std::string& s, const std::string& suffix) {

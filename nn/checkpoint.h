@@ -22,7 +22,8 @@
 // Halves of two different saves (epoch/step disagree) are refused rather than resumed.
 //
 // No NaN or infinite value is written or loaded: save_checkpoint and load_checkpoint refuse
-// them, naming the file and the tensor.
+// them, naming the file and the tensor; so are values no training run makes (a negative
+// batch-norm running_var or Adam exp_avg_sq, a negative or fractional num_batches_tracked).
 #include <cstdint>
 #include <map>
 #include <string>

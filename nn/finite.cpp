@@ -4,6 +4,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <string>
 
 namespace roadfuse::nn {
 
@@ -52,6 +54,38 @@ std::string first_non_finite_gradient(const NamedTensors& params) {
 std::string first_non_finite(const std::map<std::string, Tensor>& tensors) {
   for (const auto& [name, t] : tensors)
     if (std::string d = describe(name, t); !d.empty()) return d;
+  return "";
+}
+
+namespace {
+
+bool has_suffix(const std::string& s, const char* suffix) {
+  const std::size_t n = std::char_traits<char>::length(suffix);
+  return s.size() >= n && s.compare(s.size() - n, n, suffix) == 0;
+}
+
+std::string number(float v) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%.9g", static_cast<double>(v));
+  return text;
+}
+
+}  // namespace
+
+std::string first_impossible_value(const std::map<std::string, Tensor>& tensors) {
+  for (const auto& [name, t] : tensors) {
+    if (!t.defined()) continue;
+    const bool variance = has_suffix(name, ".running_var") || has_suffix(name, ".exp_avg_sq");
+    const bool counter = has_suffix(name, ".num_batches_tracked");
+    if (!variance && !counter) continue;
+    const float* data = t.data();
+    for (int64_t i = 0; i < t.numel(); ++i) {
+      const float v = data[i];
+      if (v >= 0.0f && (!counter || v == std::floor(v))) continue;
+      return "'" + name + "' holds " + number(v) + " at index " + std::to_string(i) +
+             (variance ? " (a variance is never negative)" : " (a counter is a whole number >= 0)");
+    }
+  }
   return "";
 }
 

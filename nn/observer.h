@@ -29,6 +29,9 @@ class ForwardObserver {
                      int64_t params, int64_t macs, std::string_view note) {}
   // The output of a composite module (a block of layers, "streams.rgb.enc.0").
   virtual void module_output(const std::string& path, const Tensor& output) {}
+  // True: a conv followed by a ReLU runs as two ops and the conv's report carries its output
+  // before the ReLU (which would hide a NaN). Same values either way; fused by default.
+  virtual bool wants_pre_activations() const { return false; }
 };
 
 class ForwardScope {
@@ -38,6 +41,8 @@ class ForwardScope {
       : observer_(&observer), path_(std::move(path)) {}
 
   explicit operator bool() const { return observer_ != nullptr; }
+  // Whether the observer asks for the convs' outputs before their ReLU (ForwardObserver).
+  bool pre_activations() const { return observer_ && observer_->wants_pre_activations(); }
   const std::string& path() const { return path_; }
 
   // The scope of a child module: "<path>.<name>", or "<path>.<index>" in a list.

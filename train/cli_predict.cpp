@@ -20,6 +20,7 @@
 #include "data/kitti.h"
 #include "data/lidar_images.h"
 #include "data/modality.h"
+#include "fusion/output_check.h"
 #include "data/npy.h"
 #include "eval/bev.h"
 #include "eval/ensemble.h"
@@ -244,7 +245,9 @@ const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
         cv::Mat prob;
         {
           nn::NoGradGuard no_grad;
-          const nn::Tensor p = nn::sigmoid(m.model->forward(x));
+          const nn::Tensor logits = m.model->forward(x);
+          fusion::check_frame_logits(*m.model, x, logits, {ids[i]});
+          const nn::Tensor p = nn::sigmoid(logits);
           if (a->save_arrays) {
             data::write_npy(a->out + "/arrays/" + ids[i] + "_input.npy", x.shape(), x.data());
             data::write_npy(a->out + "/arrays/" + ids[i] + "_probability.npy", {h, w}, p.data());

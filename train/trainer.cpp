@@ -9,6 +9,7 @@
 #include <stdexcept>
 
 #include "data/hash.h"
+#include "fusion/output_check.h"
 #include "nn/atomic_file.h"
 #include "nn/autograd.h"
 #include "nn/checkpoint.h"
@@ -111,7 +112,11 @@ std::vector<cv::Mat> predict_subset(fusion::FusionModel& model, const Subset& su
   model.eval();
   const std::vector<int64_t> order = identity_order(subset.size());
   Batch b = make_batch(subset, order, begin, end);
-  nn::Tensor prob = nn::sigmoid(model.forward(b.input));
+  const nn::Tensor logits = model.forward(b.input);
+  std::vector<std::string> frames;
+  for (int64_t i = begin; i < end; ++i) frames.push_back(subset.set->source_id(subset.indices[static_cast<std::size_t>(i)]));
+  fusion::check_frame_logits(model, b.input, logits, frames);
+  nn::Tensor prob = nn::sigmoid(logits);
   const int h = subset.set->height(), w = subset.set->width();
   std::vector<cv::Mat> out;
   for (int64_t i = 0; i < end - begin; ++i)
