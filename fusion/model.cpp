@@ -175,6 +175,13 @@ std::pair<int64_t, int64_t> FusionModel::padded_size(int64_t height, int64_t wid
   return {up(height), up(width)};
 }
 
+void FusionModel::set_precision(nn::Precision precision) {
+  ModelOptions changed = options_;
+  changed.precision = precision;
+  check_precision_supported(changed);
+  options_.precision = precision;
+}
+
 nn::Tensor FusionModel::forward(const nn::Tensor& input) { return run(input, {}); }
 
 nn::Tensor FusionModel::forward(const nn::Tensor& input, nn::ForwardObserver& observer) {

@@ -128,6 +128,9 @@ class FusionModel : public nn::Module {
   const nn::Conv2d& head() const { return *head_; }
   nn::Conv2d& head() { return *head_; }
   const ModelOptions& options() const { return options_; }
+  // The conv arithmetic of every later forward (options().precision); bf16 where this build or
+  // CPU has no bf16 kernels throws as the constructor does (check_precision_supported).
+  void set_precision(nn::Precision precision);
   // The dropout stream (checkpointed so a resumed run draws the same masks).
   nn::Rng& dropout_rng() { return dropout_rng_; }
   const nn::Rng& dropout_rng() const { return dropout_rng_; }

@@ -18,6 +18,19 @@ std::vector<OnnxInput> onnx_inputs(const FusionModel& model) {
   return inputs;
 }
 
+nn::Tensor onnx_graph_forward(FusionModel& model, const nn::Tensor& input) {
+  const nn::Precision trained = model.options().precision;
+  model.set_precision(nn::Precision::fp32);
+  try {
+    nn::Tensor logits = model.forward(input);
+    model.set_precision(trained);
+    return logits;
+  } catch (...) {
+    model.set_precision(trained);
+    throw;
+  }
+}
+
 #ifndef ROADFUSE_WITH_ONNX
 
 bool onnx_export_available() { return false; }

@@ -49,6 +49,13 @@ struct OnnxInput {
 // The inputs the export of `model` has, in order (also without ONNX support).
 std::vector<OnnxInput> onnx_inputs(const FusionModel& model);
 
+// The logits the exported graph computes for `input`: FusionModel::forward with fp32 convs,
+// whatever the model's train.precision. The graph is fp32 (initializers and operators); a bf16
+// model's own forward rounds the convs' operands to bf16, which moves its logits by about 1e-3
+// (docs/INTEROP.md). What `export --sample` writes, so a runtime's outputs can be compared with it.
+// The model's precision is the same afterwards. Needs no bf16 support and no ONNX support.
+nn::Tensor onnx_graph_forward(FusionModel& model, const nn::Tensor& input);
+
 // Whether this build can export (CMake ROADFUSE_ONNX).
 bool onnx_export_available();
 

@@ -9,6 +9,8 @@
 
 #include <unistd.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -19,6 +21,8 @@
 #include "data/npy.h"
 #include "fusion/onnx_export.h"
 #include "nn/atomic_file.h"
+#include "nn/autograd.h"
+#include "nn/precision.h"
 #include "train/checkpoint_io.h"
 #include "train/config.h"
 
@@ -326,6 +330,55 @@ TEST_CASE("export: the command writes the model and a sample, and refuses bad in
     CHECK_THAT(out.text, Catch::Contains("model.padding") && Catch::Contains("--height"));
     CHECK_FALSE(fs::exists(onnx_path + ".r"));
   }
+}
+
+// The float32 values of a .npy file written by data::write_npy (v1.0 header).
+std::vector<float> npy_values(const std::string& path) {
+  const std::string bytes = nn::read_file(path);
+  REQUIRE(bytes.size() > 10);
+  const std::size_t header = 10 + (static_cast<unsigned char>(bytes[8]) | static_cast<unsigned char>(bytes[9]) << 8);
+  std::vector<float> values((bytes.size() - header) / 4);
+  std::memcpy(values.data(), bytes.data() + header, values.size() * 4);
+  return values;
+}
+
+TEST_CASE("export: the sample of a bf16 checkpoint is the fp32 forward the graph computes",
+          "[train][export][cli][bf16]") {
+  if (!nn::bf16_supported()) {
+    WARN("no bf16 kernels here (" << nn::bf16_unsupported_reason() << "): nothing to compare");
+    return;
+  }
+  TempDir dir("export_bf16");
+  const std::string path = make_checkpoint(dir.path, "bf16", {"train.precision=bf16", "model.base=8"});
+  const std::string sample = (dir.path / "sample").string();
+  const Output out = run_roadfuse("export '" + path + "' --onnx '" + (dir.path / "m.onnx").string() +
+                                  "' --sample '" + sample + "'");
+  INFO(out.text);
+  REQUIRE(out.status == 0);
+  CHECK_THAT(out.text, Catch::Contains("bf16") && Catch::Contains("fp32"));
+  const std::vector<float> input = npy_values(sample + "/input.npy");
+  const std::vector<float> written = npy_values(sample + "/logits.npy");
+  train::CheckpointModel loaded = train::load_checkpoint_model(path);
+  REQUIRE(loaded.model->options().precision == nn::Precision::bf16);
+  loaded.model->eval();
+  const nn::Tensor x = nn::Tensor::from_vector({2, 3, 13, 21}, input);
+  nn::NoGradGuard no_grad;
+  const nn::Tensor bf16 = loaded.model->forward(x);
+  const nn::Tensor fp32 = fusion::onnx_graph_forward(*loaded.model, x);
+  REQUIRE(loaded.model->options().precision == nn::Precision::bf16);  // restored
+  loaded.model->set_precision(nn::Precision::fp32);
+  const nn::Tensor plain = loaded.model->forward(x);
+  REQUIRE(written.size() == static_cast<std::size_t>(fp32.numel()));
+  double to_fp32 = 0, to_bf16 = 0, graph_vs_plain = 0;
+  for (std::size_t i = 0; i < written.size(); ++i) {
+    to_fp32 = std::max(to_fp32, std::abs(double(written[i]) - fp32.data()[i]));
+    to_bf16 = std::max(to_bf16, std::abs(double(written[i]) - bf16.data()[i]));
+    graph_vs_plain = std::max(graph_vs_plain, std::abs(double(plain.data()[i]) - fp32.data()[i]));
+  }
+  INFO("sample - fp32 forward: " << to_fp32 << ", sample - bf16 forward: " << to_bf16);
+  CHECK(graph_vs_plain == 0);
+  CHECK(to_fp32 < 1e-6);
+  CHECK(to_bf16 > 1e-5);  // the two forwards differ, so the comparison above means something
 }
 
 #endif

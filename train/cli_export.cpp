@@ -46,7 +46,7 @@ void write_sample(const std::string& dir, const std::string& onnx_path,
   nn::Tensor logits, probability;
   {
     nn::NoGradGuard no_grad;
-    logits = model.forward(input);
+    logits = fusion::onnx_graph_forward(model, input);  // fp32, as the graph (not a bf16 forward)
     probability = nn::sigmoid(logits);
   }
   // Lists, so that the inputs keep the model's order.
@@ -127,6 +127,9 @@ const roadfuse::cli::Registrar reg{"export", 57, [](CLI::App& app) {
     if (!a->sample.empty()) {
       write_sample(a->sample, a->onnx, model, options.height, options.width);
       std::printf("export: sample input and roadfuse's outputs in %s/sample.json\n", a->sample.c_str());
+      if (model.options().precision != nn::Precision::fp32)
+        std::printf("export: the checkpoint runs its convs in %s; the ONNX graph is fp32, and so are the "
+                    "sample's outputs (docs/INTEROP.md)\n", nn::precision_name(model.options().precision));
     }
   });
 }};
