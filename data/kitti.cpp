@@ -8,6 +8,7 @@
 #include <climits>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <regex>
 #include <stdexcept>
 
@@ -52,6 +53,18 @@ cv::Mat decode_or_throw(const std::string& path, const char* what, int flags) {
 // greyscale file into three equal channels and pass it as colour. Alpha is dropped and 16-bit
 // samples keep their high byte, as IMREAD_COLOR does.
 cv::Mat read_color_or_throw(const std::string& path, const char* what) {
+  // A PNG's size is in its IHDR chunk (bytes 16..23, big-endian): checked before decoding.
+  if (std::ifstream in{path, std::ios::binary}) {
+    unsigned char head[24] = {};
+    if (in.read(reinterpret_cast<char*>(head), sizeof head) && head[0] == 0x89 && head[1] == 'P' &&
+        head[2] == 'N' && head[3] == 'G' && head[12] == 'I' && head[13] == 'H' && head[14] == 'D' && head[15] == 'R') {
+      auto be32 = [&](int at) {
+        return int64_t(head[at]) << 24 | int64_t(head[at + 1]) << 16 | int64_t(head[at + 2]) << 8 | int64_t(head[at + 3]);
+      };
+      // The decoded image, its LiDAR maps and their interpolation: about 40 bytes a pixel.
+      check_image_size(be32(16), be32(20), path + ": " + what, 40);
+    }
+  }
   cv::Mat image = decode_or_throw(path, what, cv::IMREAD_UNCHANGED);
   if (image.channels() != 3 && image.channels() != 4)
     throw std::runtime_error(path + ": " + what + ": expected a colour image (3 channels, or 4 with "
@@ -234,5 +247,19 @@ void read_road_gt(const std::string& path, cv::Mat& road, cv::Mat& valid) {
 }
 
 cv::Mat read_image(const std::string& path) { return read_color_or_throw(path, "image"); }
+
+void check_image_size(int64_t width, int64_t height, const std::string& what, double bytes_per_pixel) {
+  if (width >= 1 && height >= 1 && width <= kMaxImagePixels && height <= kMaxImagePixels &&
+      width * height <= kMaxImagePixels)
+    return;
+  const double pixels = double(width) * double(height);
+  char text[256];
+  std::snprintf(text, sizeof text,
+                ": %lld x %lld is %.0f pixels, which would need about %.1f GB (%.0f bytes per pixel); "
+                "at most %lld pixels (8192 x 8192) are made, KITTI's images are 1242 x 375",
+                static_cast<long long>(width), static_cast<long long>(height), pixels,
+                pixels * bytes_per_pixel / 1e9, bytes_per_pixel, static_cast<long long>(kMaxImagePixels));
+  throw std::runtime_error(what + text);
+}
 
 }  // namespace roadfuse::data

@@ -5,6 +5,7 @@
 // Ground truth: gt_image_2/<cat>_road_<NNNNNN>.png.
 #include <opencv2/core.hpp>
 
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -51,5 +52,13 @@ std::vector<std::string> list_frames(const std::string& root, const std::string&
 void read_road_gt(const std::string& path, cv::Mat& road, cv::Mat& valid);
 // A colour image as CV_8UC3 BGR; unreadable or corrupt files are errors naming the file.
 cv::Mat read_image(const std::string& path);
+
+// The largest image or map roadfuse makes: 2^26 pixels (8192 x 8192; KITTI's images are
+// 1242 x 375). Checked before anything is allocated, so a 20000 x 20000 file or a
+// --grid 100000x100000 is an error naming it, not a bare std::bad_alloc.
+inline constexpr int64_t kMaxImagePixels = int64_t(1) << 26;
+// Throws "<what>: W x H is N pixels, which would need about X GB (B bytes per pixel); at most
+// 67108864 pixels (8192 x 8192) are read" when width x height > kMaxImagePixels (or a side < 1).
+void check_image_size(int64_t width, int64_t height, const std::string& what, double bytes_per_pixel);
 
 }  // namespace roadfuse::data

@@ -1,5 +1,7 @@
 #include "data/lidar_images.h"
 
+#include "data/kitti.h"
+
 #include "data/delaunay.h"
 
 #include <algorithm>
@@ -307,6 +309,12 @@ LidarImages make_lidar_images(const PointCloud& cloud, const Calib& calib, int w
     throw std::runtime_error("lidar images: resolution \"" + options.resolution +
                              "\": expected \"image\" or \"network\"");
   }
+  // The maps, the z-buffer and the interpolation's buffers: about 40 bytes a pixel.
+  check_image_size(width, height,
+                   options.resolution == "network"
+                       ? "lidar images: the grid (data.width x data.height, or lidar-images --grid)"
+                       : "lidar images: the image",
+                   40);
   LidarImages images;
   images.points = project_points(cloud, grid_calib, width, height);
   const ProjectedPoints& points = images.points;

@@ -475,3 +475,26 @@ TEST_CASE("data: a directory where a file belongs says so, for every reader", "[
                     Catch::Contains(checkpoint) && Catch::Contains("is a directory"));
   fs::remove_all(root);
 }
+
+TEST_CASE("data: an image or map beyond 2^26 pixels is refused before allocating, naming it and the memory",
+          "[data][image][errors]") {
+  const std::string root = copy_real_frame("huge_image");
+  const std::string image = root + "/training/image_2/um_000000.png";
+  // A PNG whose header says 20000 x 20000 (the pixels are never reached).
+  std::string png = roadfuse::nn::read_file(kRoadImage);
+  for (int at : {16, 20})
+    for (int b = 0; b < 4; ++b) png[at + b] = static_cast<char>((20000u >> (24 - 8 * b)) & 0xFFu);
+  write_text(image, png);
+  REQUIRE_THROWS_WITH(read_image(image), Catch::Contains(image) && Catch::Contains("20000 x 20000") &&
+                                             Catch::Contains("GB") && Catch::Contains("8192 x 8192"));
+  REQUIRE_THROWS_WITH(load_frame(root, "training", "um_000000"), Catch::Contains(image));
+  // A grid of 100000 x 100000 for the maps (lidar-images --grid, data.lidar.resolution "network").
+  LidarImageOptions grid;
+  grid.resolution = "network";
+  grid.grid_width = grid.grid_height = 100000;
+  REQUIRE_THROWS_WITH(make_lidar_images(read_velodyne_bin(kRoadBin), read_calib(kRoadCalib), 1242, 375, grid),
+                      Catch::Contains("--grid") && Catch::Contains("100000 x 100000") && Catch::Contains("GB"));
+  CHECK_NOTHROW(check_image_size(8192, 8192, "x", 1));
+  CHECK_THROWS(check_image_size(8192, 8193, "x", 1));
+  fs::remove_all(root);
+}

@@ -316,6 +316,17 @@ TEST_CASE("export: the command writes the model and a sample, and refuses bad in
     CHECK_THAT(out.text, Catch::Contains("model.topology") && Catch::Contains("spiral"));
     CHECK_FALSE(fs::exists(onnx_path + ".bad"));
   }
+  SECTION("a sample too large to compute is refused up front, naming the size and the memory") {
+    const Output out = run_roadfuse("export '" + path + "' --onnx '" + onnx_path + ".huge' --sample '" +
+                                    sample + ".huge' --height 20000 --width 20000");
+    INFO(out.text);
+    CHECK(out.status != 0);
+    CHECK_THAT(out.text, Catch::Contains("export --sample") && Catch::Contains("20000 x 20000") &&
+                             Catch::Contains("GB"));
+    CHECK_THAT(out.text, !Catch::Contains("bad_alloc"));
+    CHECK_FALSE(fs::exists(onnx_path + ".huge"));
+    CHECK_FALSE(fs::exists(sample + ".huge"));
+  }
   SECTION("a missing checkpoint is named") {
     const Output out = run_roadfuse("export '" + (dir.path / "none.safetensors").string() + "' --onnx '" +
                                     onnx_path + ".none'");

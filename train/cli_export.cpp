@@ -9,6 +9,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "data/kitti.h"
 #include "data/npy.h"
 #include "fusion/onnx_export.h"
 #include "nn/atomic_file.h"
@@ -108,6 +109,10 @@ const roadfuse::cli::Registrar reg{"export", 57, [](CLI::App& app) {
                         {"roadfuse.topology", model.plan().topology},
                         {"roadfuse.inputs", inputs},
                         {"roadfuse.config", loaded.run.json.dump()}};
+    if (!a->sample.empty())  // before anything is written: the input and the forward's full-size maps
+      data::check_image_size(options.width, options.height, "export --sample at --width x --height",
+                             4.0 * kSampleBatch * (model.input_channels() + 5.0 * model.options().base *
+                                                   static_cast<double>(model.plan().streams.size())));
     const std::string bytes = fusion::export_onnx(model, options);
     const std::filesystem::path folder = std::filesystem::path(a->onnx).parent_path();
     std::error_code error;
