@@ -14,7 +14,7 @@
 #include "nn/atomic_file.h"
 #include "nn/precision.h"
 #include "data/splits.h"
-#include "train/config.h"
+#include "train/core/config.h"
 
 using namespace roadfuse::train;
 using roadfuse::fusion::FusionModel;
