@@ -1,12 +1,14 @@
 #include "data/kitti.h"
 
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include <algorithm>
 #include <array>
 #include <climits>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <regex>
 #include <stdexcept>
 
@@ -35,6 +37,7 @@ std::string missing_dataset_message(const std::string& root, const std::string& 
 // files alike, so both are told apart here and named.
 cv::Mat decode_or_throw(const std::string& path, const char* what, int flags) {
   if (!fs::exists(path)) throw std::runtime_error(path + ": " + what + " not found");
+  if (fs::is_directory(path)) throw std::runtime_error(path + ": " + what + ": is a directory, expected a file");
   cv::Mat image;
   try {
     image = cv::imread(path, flags);
@@ -46,12 +49,40 @@ cv::Mat decode_or_throw(const std::string& path, const char* what, int flags) {
   return image;
 }
 
-// Reads an 8-bit colour PNG.
+// Reads a colour image as 8-bit BGR. Decoded unchanged first: IMREAD_COLOR would turn a
+// greyscale file into three equal channels and pass it as colour. Alpha is dropped and 16-bit
+// samples keep their high byte, as IMREAD_COLOR does.
 cv::Mat read_color_or_throw(const std::string& path, const char* what) {
-  const cv::Mat image = decode_or_throw(path, what, cv::IMREAD_COLOR);
-  if (image.type() != CV_8UC3)
-    throw std::runtime_error(path + ": " + what + ": expected 8-bit colour, got OpenCV type " +
-                             std::to_string(image.type()));
+  // A PNG's size is in its IHDR chunk (bytes 16..23, big-endian): checked before decoding.
+  if (std::ifstream in{path, std::ios::binary}) {
+    unsigned char head[24] = {};
+    if (in.read(reinterpret_cast<char*>(head), sizeof head) && head[0] == 0x89 && head[1] == 'P' &&
+        head[2] == 'N' && head[3] == 'G' && head[12] == 'I' && head[13] == 'H' && head[14] == 'D' && head[15] == 'R') {
+      auto be32 = [&](int at) {
+        return int64_t(head[at]) << 24 | int64_t(head[at + 1]) << 16 | int64_t(head[at + 2]) << 8 | int64_t(head[at + 3]);
+      };
+      // The decoded image, its LiDAR maps and their interpolation: about 40 bytes a pixel.
+      check_image_size(be32(16), be32(20), path + ": " + what, 40);
+    }
+  }
+  cv::Mat image = decode_or_throw(path, what, cv::IMREAD_UNCHANGED);
+  if (image.channels() != 3 && image.channels() != 4)
+    throw std::runtime_error(path + ": " + what + ": expected a colour image (3 channels, or 4 with "
+                             "alpha), got " + std::to_string(image.channels()) + " channel(s)" +
+                             (image.channels() <= 2 ? " (greyscale)" : ""));
+  if (image.depth() != CV_8U) {
+    if (image.depth() != CV_16U)
+      throw std::runtime_error(path + ": " + what + ": expected 8- or 16-bit samples, got OpenCV depth " +
+                               std::to_string(image.depth()));
+    cv::Mat eight;
+    image.convertTo(eight, CV_8U, 1.0 / 256.0);
+    image = eight;
+  }
+  if (image.channels() == 4) {
+    cv::Mat bgr;
+    cv::cvtColor(image, bgr, cv::COLOR_BGRA2BGR);
+    image = bgr;
+  }
   return image;
 }
 
@@ -216,5 +247,19 @@ void read_road_gt(const std::string& path, cv::Mat& road, cv::Mat& valid) {
 }
 
 cv::Mat read_image(const std::string& path) { return read_color_or_throw(path, "image"); }
+
+void check_image_size(int64_t width, int64_t height, const std::string& what, double bytes_per_pixel) {
+  if (width >= 1 && height >= 1 && width <= kMaxImagePixels && height <= kMaxImagePixels &&
+      width * height <= kMaxImagePixels)
+    return;
+  const double pixels = double(width) * double(height);
+  char text[256];
+  std::snprintf(text, sizeof text,
+                ": %lld x %lld is %.0f pixels, which would need about %.1f GB (%.0f bytes per pixel); "
+                "at most %lld pixels (8192 x 8192) are made, KITTI's images are 1242 x 375",
+                static_cast<long long>(width), static_cast<long long>(height), pixels,
+                pixels * bytes_per_pixel / 1e9, bytes_per_pixel, static_cast<long long>(kMaxImagePixels));
+  throw std::runtime_error(what + text);
+}
 
 }  // namespace roadfuse::data

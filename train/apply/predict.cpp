@@ -28,6 +28,7 @@
 #include "eval/frame_truth.h"
 #include "eval/metrics.h"
 #include "eval/pictures.h"
+#include "fusion/output_check.h"
 #include "nn/autograd.h"
 #include "nn/threads.h"
 #include "train/apply/ensemble.h"
@@ -158,7 +159,9 @@ PredictSummary run_predict(const std::vector<ModelSpec>& models, const PredictOp
       const nn::Tensor x = nn::Tensor::from_vector({1, m.loaded.model->input_channels(), h, w}, planes);
       {
         nn::NoGradGuard no_grad;
-        const nn::Tensor p = nn::sigmoid(m.loaded.model->forward(x));
+        const nn::Tensor logits = m.loaded.model->forward(x);
+        fusion::check_frame_logits(*m.loaded.model, x, logits, {ids[i]});
+        const nn::Tensor p = nn::sigmoid(logits);
         if (options.save_arrays) {
           data::write_npy(options.out + "/arrays/" + ids[i] + "_input.npy", x.shape(), x.data());
           data::write_npy(options.out + "/arrays/" + ids[i] + "_probability.npy", {h, w}, p.data());
