@@ -96,6 +96,18 @@ function(roadfuse_library name dir)
 endfunction()
 
 roadfuse_library(roadfuse_nn nn Eigen3::Eigen OpenMP::OpenMP_CXX nlohmann_json::nlohmann_json)
+# Version and git commit for the provenance records (nn/build_info.h): a header generated at every
+# build by cmake/git_commit.cmake, rewritten only when the commit changes (a new HEAD or a tree
+# that became dirty or clean), so that only nn/build_info.cpp recompiles then.
+set(ROADFUSE_GENERATED_DIR ${CMAKE_BINARY_DIR}/generated)
+file(MAKE_DIRECTORY ${ROADFUSE_GENERATED_DIR})  # protoc writes there too, and needs it to exist
+add_custom_target(roadfuse_git_commit
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${CMAKE_SOURCE_DIR} -DVERSION=${PROJECT_VERSION}
+          -DOUTPUT=${ROADFUSE_GENERATED_DIR}/roadfuse_git_commit.h -P ${CMAKE_SOURCE_DIR}/cmake/git_commit.cmake
+  BYPRODUCTS ${ROADFUSE_GENERATED_DIR}/roadfuse_git_commit.h
+  VERBATIM)
+add_dependencies(roadfuse_nn roadfuse_git_commit)
+target_include_directories(roadfuse_nn PRIVATE ${ROADFUSE_GENERATED_DIR})
 roadfuse_library(roadfuse_data data roadfuse_nn opencv_core opencv_imgproc opencv_imgcodecs)
 roadfuse_library(roadfuse_fusion fusion roadfuse_data)
 roadfuse_library(roadfuse_eval eval roadfuse_data)
