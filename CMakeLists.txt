@@ -118,6 +118,32 @@ if(ROADFUSE_MPI)
   target_compile_definitions(roadfuse_train PRIVATE ROADFUSE_WITH_MPI)
 endif()
 
+# TensorBoard event files (eval/tensorboard.h): our subset of TensorBoard's event.proto and
+# summary.proto (eval/proto/), compiled by protoc (Debian: protobuf-compiler) against libprotobuf;
+# on when both are found. Without them the build goes on and training writes no event files (it
+# says so once, where train.tensorboard asks for them).
+set(ROADFUSE_TENSORBOARD_FOUND OFF)
+if(Protobuf_FOUND AND Protobuf_PROTOC_EXECUTABLE AND TARGET protobuf::libprotobuf)
+  set(ROADFUSE_TENSORBOARD_FOUND ON)
+endif()
+option(ROADFUSE_TENSORBOARD "Build the TensorBoard event writer (train.tensorboard)" ${ROADFUSE_TENSORBOARD_FOUND})
+if(ROADFUSE_TENSORBOARD AND NOT ROADFUSE_TENSORBOARD_FOUND)
+  message(FATAL_ERROR "ROADFUSE_TENSORBOARD is ON but protoc or libprotobuf was not found: install protobuf-compiler libprotobuf-dev (scripts/setup.sh) or configure with -DROADFUSE_TENSORBOARD=OFF")
+endif()
+if(ROADFUSE_TENSORBOARD)
+  add_library(roadfuse_tensorboard_proto STATIC)
+  protobuf_generate(TARGET roadfuse_tensorboard_proto LANGUAGE cpp
+                    PROTOS ${CMAKE_SOURCE_DIR}/eval/proto/event.proto ${CMAKE_SOURCE_DIR}/eval/proto/summary.proto
+                    IMPORT_DIRS ${CMAKE_SOURCE_DIR} PROTOC_OUT_DIR ${ROADFUSE_GENERATED_DIR})
+  target_include_directories(roadfuse_tensorboard_proto PUBLIC ${ROADFUSE_GENERATED_DIR})
+  target_link_libraries(roadfuse_tensorboard_proto PUBLIC protobuf::libprotobuf)
+  # Only eval/tensorboard.cpp includes the generated headers; the rest sees eval/tensorboard.h.
+  target_link_libraries(roadfuse_eval PUBLIC roadfuse_tensorboard_proto)
+  target_compile_definitions(roadfuse_eval PRIVATE ROADFUSE_WITH_TENSORBOARD)
+else()
+  message(STATUS "roadfuse: no protoc/libprotobuf: training writes no TensorBoard event files")
+endif()
+
 if(ROADFUSE_ONNX)
   # Only fusion/onnx_export.cpp includes the ONNX headers; the rest sees fusion/onnx_export.h.
   target_link_libraries(roadfuse_fusion PUBLIC onnx_proto)
@@ -152,6 +178,10 @@ if(ROADFUSE_BUILD_TESTS)
         # shape inference on them.
         target_link_libraries(test_${area} PRIVATE onnx)
         target_compile_definitions(test_${area} PRIVATE ROADFUSE_WITH_ONNX)
+      endif()
+      if(ROADFUSE_TENSORBOARD AND (area STREQUAL "eval" OR area STREQUAL "train"))
+        # tests/tfevents.h reads the event files back with the generated classes.
+        target_compile_definitions(test_${area} PRIVATE ROADFUSE_WITH_TENSORBOARD)
       endif()
       # Tests that run the binary find it built: scripts/test.sh builds everything before ctest.
       catch_discover_tests(test_${area} WORKING_DIRECTORY ${CMAKE_BINARY_DIR} PROPERTIES TIMEOUT 600)

@@ -4,7 +4,7 @@
 set -euo pipefail
 
 packages=(g++ cmake make libeigen3-dev libopencv-dev nlohmann-json3-dev catch2 libcli11-dev
-          libopenmpi-dev openmpi-bin libonnx-dev libprotobuf-dev "$@")
+          libopenmpi-dev openmpi-bin libonnx-dev libprotobuf-dev protobuf-compiler "$@")
 
 missing=()
 for p in "${packages[@]}"; do
