@@ -6,6 +6,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "eval/provenance.h"
 #include "nn/atomic_file.h"
 
 namespace roadfuse::eval {
@@ -376,16 +377,23 @@ nlohmann::json report_json(const std::vector<ModelResult>& models, const ReportO
 void write_report(const std::string& dir, const std::vector<ModelResult>& models,
                   const ReportOptions& options, const std::string& stem) {
   const std::string base = dir + "/" + stem;
-  nn::write_file_atomic(base + ".md", report_markdown(models, options));
+  std::string md = report_markdown(models, options);
+  nlohmann::json json = report_json(models, options);
+  if (!options.provenance.is_null()) {
+    md += provenance_markdown(options.provenance);
+    json["provenance"] = options.provenance;
+  }
+  nn::write_file_atomic(base + ".md", md);
   nn::write_file_atomic(base + ".csv", report_csv(models));
-  nn::write_file_atomic(base + ".json", report_json(models, options).dump(2) + "\n");
+  nn::write_file_atomic(base + ".json", json.dump(2) + "\n");
 }
 
 void write_ablation_report(const std::string& dir, const std::vector<ModelResult>& models,
-                           std::string title) {
+                           std::string title, const nlohmann::json& provenance) {
   ReportOptions options;
   options.title = std::move(title);
   options.ablation = true;
+  options.provenance = provenance;
   write_report(dir, models, options, "ablation");
 }
 

@@ -59,6 +59,9 @@ struct ReportOptions {
   std::string title = "Cross-validation report";
   std::string main_category = "all";  // the category of the headline table
   bool ablation = false;              // rows labelled Topology | Inputs instead of Model
+  // eval/provenance.h's record: write_report puts it into the JSON ("provenance") and ends the
+  // Markdown with its block. Null: neither.
+  nlohmann::json provenance;
 };
 
 std::string report_markdown(const std::vector<ModelResult>& models, const ReportOptions& options);
@@ -70,7 +73,8 @@ nlohmann::json report_json(const std::vector<ModelResult>& models, const ReportO
 void write_report(const std::string& dir, const std::vector<ModelResult>& models,
                   const ReportOptions& options = {}, const std::string& stem = "report");
 void write_ablation_report(const std::string& dir, const std::vector<ModelResult>& models,
-                           std::string title = "Ablation: topology x inputs");
+                           std::string title = "Ablation: topology x inputs",
+                           const nlohmann::json& provenance = nullptr);
 
 // RoadMetrics <-> JSON (fractions, counts), e.g. for a run's metrics.json. from_json throws
 // naming `what` and the missing or mistyped field.

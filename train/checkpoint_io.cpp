@@ -32,7 +32,7 @@ std::string architecture_difference(const nlohmann::json& stored, const nlohmann
 
 void save_run_checkpoint(const std::string& path, const fusion::FusionModel& model,
                          const nn::Optimizer* optimizer, const nlohmann::json& config,
-                         const RunState& state) {
+                         const RunState& state, const nlohmann::json& provenance) {
   const nlohmann::json s = {{"step_in_epoch", state.step_in_epoch},
                             {"best_val_maxf", state.best_val_maxf},
                             {"best_epoch", state.best_epoch},
@@ -40,7 +40,8 @@ void save_run_checkpoint(const std::string& path, const fusion::FusionModel& mod
                             {"finished", state.finished},
                             {"fold", state.fold},
                             {"dropout_rng", model.dropout_rng().state()}};
-  const std::map<std::string, std::string> extra = {{kStateKey, s.dump()}};
+  std::map<std::string, std::string> extra = {{kStateKey, s.dump()}};
+  if (!provenance.is_null()) extra["provenance"] = provenance.dump();
   if (!optimizer) {
     nn::save_checkpoint(nn::checkpoint_paths_for(path), model, nullptr, config, state.epoch,
                         state.step, extra);

@@ -29,9 +29,10 @@ struct RunState {
 // state.step) so that a kill at any moment leaves the previous or the new pair whole: the model
 // file, written last, names its optimizer file; older optimizer files are then removed.
 // NaN or infinite values are refused (nothing written, the error names the tensor).
+// `provenance` (eval/provenance.h), when not null, goes into the metadata as "provenance" (JSON).
 void save_run_checkpoint(const std::string& path, const fusion::FusionModel& model,
                          const nn::Optimizer* optimizer, const nlohmann::json& config,
-                         const RunState& state);
+                         const RunState& state, const nlohmann::json& provenance = nullptr);
 
 // Restores the model (and the optimizer, from the file `path` names) from `path`. Throws,
 // naming the file, when the checkpoint's architecture differs from `config`'s model, or when

@@ -216,6 +216,7 @@ const Field& schema() {
         {"log_every", int_field(AT(train.log_every), 1)},
         {"head_bias", string_field(AT(train.head_bias), {"prior", "init"})},
         {"precision", string_field(AT(train.precision), {"fp32", "bf16"})},
+        {"tensorboard", bool_field(AT(train.tensorboard))},
     });
     Field eval = object({
         {"bev", bool_field(AT(eval.bev))},

@@ -50,6 +50,7 @@ struct TrainSettings {
   // "fp32", or "bf16": mixed precision, the convs on AVX-512 BF16 (nn/precision.h); refused on a
   // CPU or build without it.
   std::string precision = "fp32";
+  bool tensorboard = true;  // TensorBoard event files in <run>/tb/ (eval/tensorboard.h)
 };
 
 // A resolved, validated run config.

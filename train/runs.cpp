@@ -10,7 +10,9 @@
 
 #include "data/cache.h"
 #include "data/corruptions.h"
+#include "data/fingerprint.h"
 #include "data/hash.h"
+#include "eval/provenance.h"
 #include "eval/report.h"
 #include "fusion/summary.h"
 #include "train/config.h"
@@ -83,8 +85,8 @@ void check_same_run(const nlohmann::json& stored_raw, const std::string& stored_
     throw std::runtime_error(out_dir + ": holds a run trained with another data config (" + difference +
                              "); continuing it would score its models on inputs they were not "
                              "trained on: choose another --out, or remove the folder to start again");
-  first_difference(stored.at("train"), config.at("train"), "train", {"train.threads", "train.log_every"},
-                   difference);
+  first_difference(stored.at("train"), config.at("train"), "train",
+                   {"train.threads", "train.log_every", "train.tensorboard"}, difference);
   if (!difference.empty())
     throw std::runtime_error(out_dir + ": holds a run trained with another train config (" + difference +
                              "); continuing it would not give the run this config asks for: choose "
@@ -158,6 +160,7 @@ Dataset open_dataset(const data::DataOptions& options) {
     d.fold_train.push_back(widen(cache.fold_train(k)));
     d.fold_val.push_back(widen(cache.fold_val(k)));
   }
+  d.fingerprint = data::dataset_fingerprint(cache.dir());
   d.samples = std::make_unique<CacheSamples>(std::move(cache), options);
   return d;
 }
@@ -166,6 +169,7 @@ RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fol
                         const std::string& out_dir, bool resume, const std::string& label,
                         const Communicator& group) {
   const std::string metrics_path = out_dir + "/metrics.json";
+  const eval::ProvenanceClock clock;
   RunOutcome outcome;
   if (fs::exists(metrics_path)) {
     const nlohmann::json done = read_json(metrics_path);
@@ -202,6 +206,8 @@ RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fol
   options.label = label;
   options.fold = fold;
   options.group = &group;
+  options.dataset_root = dataset.root;
+  options.provenance = [&] { return clock.record(config.json, dataset.fingerprint, group.size()); };
   outcome.training = train_model(options, train, val);
   if (!outcome.training.finished || !group.is_root()) return outcome;
 
@@ -223,7 +229,8 @@ RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fol
                             {"epochs", outcome.training.epochs_done},
                             {"steps", outcome.training.steps},
                             {"test_frames", dataset.test.size()},
-                            {"test", outcome.test_scores}});
+                            {"test", outcome.test_scores},
+                            {"provenance", clock.record(config.json, dataset.fingerprint, group.size())}});
   return outcome;
 }
 
@@ -280,6 +287,32 @@ bool cross_validate(const RunConfig& config, const std::string& out_dir,
     model.folds.push_back(fold_result(k, outcome.test_scores, out_dir + "/fold_" + std::to_string(k)));
   }
   return true;
+}
+
+// The provenance record of a report over `configs` (a cv's one, an ablation's runs in order):
+// the dataset fingerprint of their caches, or, when the runs read several, the FNV-1a 64 of
+// that list ("" for a cache that is missing, as a run that failed before building it).
+nlohmann::json report_provenance(const eval::ProvenanceClock& clock,
+                                 const std::vector<const RunConfig*>& configs, int ranks) {
+  nlohmann::json jsons = nlohmann::json::array();
+  std::vector<std::string> fingerprints;
+  for (const RunConfig* c : configs) {
+    jsons.push_back(c->json);
+    std::string fingerprint;
+    try {
+      fingerprint = data::dataset_fingerprint(c->data);
+    } catch (const std::exception&) {
+    }
+    if (std::find(fingerprints.begin(), fingerprints.end(), fingerprint) == fingerprints.end())
+      fingerprints.push_back(fingerprint);
+  }
+  std::string dataset = fingerprints.size() == 1 ? fingerprints.front() : "";
+  if (fingerprints.size() > 1) {
+    std::string list;
+    for (const std::string& f : fingerprints) list += f + ",";
+    dataset = data::hex64(data::fnv1a64(list));
+  }
+  return clock.record(configs.size() == 1 ? jsons.front() : jsons, dataset, ranks);
 }
 
 eval::ModelResult model_row(const RunConfig& config, const std::string& name) {
@@ -349,6 +382,7 @@ bool any_interrupted(const std::vector<CellOutcome>& outcomes, const std::string
 
 nlohmann::json distributed_cross_validation(const RunConfig& config, const std::string& out_dir,
                                             const std::string& model_name) {
+  const eval::ProvenanceClock clock;
   const Communicator& group = world();
   const int folds = config.data.split.folds;
   if (group.is_root()) prepare_cv_folder(config, out_dir);
@@ -372,6 +406,7 @@ nlohmann::json distributed_cross_validation(const RunConfig& config, const std::
   }
   eval::ReportOptions options;
   options.title = "Cross-validation: " + model_name + " (" + std::to_string(model.folds.size()) + " folds)";
+  options.provenance = report_provenance(clock, {&config}, group.size());
   eval::write_report(out_dir, {model}, options);
   return eval::report_json({model}, options);
 }
@@ -388,6 +423,7 @@ void make_ablation_folder(const std::string& out_dir) {
 }
 
 int distributed_ablation(const std::vector<GridRun>& runs, const std::string& out_dir) {
+  const eval::ProvenanceClock clock;
   const Communicator& group = world();
   std::vector<bool> failed_before(runs.size(), false);
   std::vector<std::string> errors(runs.size());
@@ -437,7 +473,10 @@ int distributed_ablation(const std::vector<GridRun>& runs, const std::string& ou
     }
     rows.push_back(model);
   }
-  eval::write_ablation_report(out_dir, rows);
+  std::vector<const RunConfig*> configs;
+  for (const GridRun& run : runs) configs.push_back(&run.config);
+  eval::write_ablation_report(out_dir, rows, "Ablation: topology x inputs",
+                              report_provenance(clock, configs, group.size()));
   return failed;
 }
 
@@ -446,11 +485,13 @@ int distributed_ablation(const std::vector<GridRun>& runs, const std::string& ou
 nlohmann::json run_cross_validation(const RunConfig& config, const std::string& out_dir,
                                     const std::string& model_name) {
   if (world().size() > 1) return distributed_cross_validation(config, out_dir, model_name);
+  const eval::ProvenanceClock clock;
   eval::ModelResult model = model_row(config, model_name);
   const bool complete = cross_validate(config, out_dir, model);
   eval::ReportOptions options;
   options.title = "Cross-validation: " + model_name + " (" + std::to_string(model.folds.size()) +
                   (complete ? "" : " finished") + " folds)";
+  options.provenance = report_provenance(clock, {&config}, 1);
   if (!model.folds.empty()) eval::write_report(out_dir, {model}, options);
   return eval::report_json({model}, options);
 }
@@ -462,8 +503,10 @@ int run_ablation(const std::string& grid_path, const std::vector<std::string>& o
   std::vector<GridRun> runs = load_grid(grid_path, overrides);
   for (GridRun& run : runs) run.config.data.strict = strict;
   if (world().size() > 1) return distributed_ablation(runs, out_dir);
+  const eval::ProvenanceClock clock;
   make_ablation_folder(out_dir);
   std::vector<eval::ModelResult> rows;
+  std::vector<const RunConfig*> configs;  // of the runs so far
   int failed = 0;
   for (std::size_t i = 0; i < runs.size(); ++i) {
     const GridRun& run = runs[i];
@@ -479,7 +522,9 @@ int run_ablation(const std::string& grid_path, const std::vector<std::string>& o
       std::cerr << "ablate: run " << run.name << " failed: " << e.what() << "\n";
     }
     rows.push_back(model);
-    eval::write_ablation_report(out_dir, rows);  // after every run: the table so far
+    configs.push_back(&run.config);
+    eval::write_ablation_report(out_dir, rows, "Ablation: topology x inputs",
+                                report_provenance(clock, configs, 1));  // after every run: the table so far
     if (!complete) break;  // interrupted: the next ablate call continues from here
   }
   return failed;

@@ -19,6 +19,7 @@ struct Dataset {
   std::unique_ptr<SampleSet> samples;
   std::vector<int64_t> test, train, val;
   std::vector<std::vector<int64_t>> fold_train, fold_val;
+  std::string fingerprint;  // data::dataset_fingerprint of its cache (data/fingerprint.h)
   Subset subset(const std::vector<int64_t>& indices) const { return {samples.get(), indices}; }
 };
 Dataset open_dataset(const data::DataOptions& options);

@@ -23,6 +23,7 @@
 #include "train/interrupt.h"
 #include "train/metrics_log.h"
 #include "train/progress.h"
+#include "train/training_events.h"
 
 namespace roadfuse::train {
 
@@ -308,6 +309,13 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
   install_interrupt_handlers();
   std::optional<Progress> progress;
   if (writer) progress.emplace(options.label);
+  std::optional<TrainingEvents> events;  // rank 0's TensorBoard files (train.tensorboard)
+  if (writer && tc.tensorboard)
+    events.emplace(options.out_dir + "/tb", options.dataset_root,
+                   [&progress](const std::string& line) { progress->message(line); });
+  const auto provenance = [&options] {
+    return options.provenance ? options.provenance() : nlohmann::json();
+  };
   // The same tensors throughout (loading a checkpoint copies values into them).
   const nn::NamedTensors parameters = model.named_parameters();
   const nn::NamedTensors buffers = model.named_buffers();
@@ -337,7 +345,7 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
         state.epoch = epoch;
         state.step_in_epoch = s;
         if (writer) {
-          save_run_checkpoint(result.last_checkpoint, model, optimizer.get(), config.json, state);
+          save_run_checkpoint(result.last_checkpoint, model, optimizer.get(), config.json, state, provenance());
           progress->message("interrupted by signal " + std::to_string(interrupt_signal()) +
                             ": checkpoint written to " + result.last_checkpoint +
                             " (continue with --resume)");
@@ -406,6 +414,7 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
         if (writer)
           log->append({{"kind", "step"}, {"epoch", epoch + 1}, {"step", state.step},
                        {"loss", loss_window / window}, {"lr", optimizer->lr()}});
+        if (events) events->step(state.step, loss_window / window, optimizer->lr());
         loss_window = 0.0;
         window = 0;
       }
@@ -434,6 +443,10 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
         record["val_loss"] = val_loss;
         record["val_maxf"] = m.maxf;
         record["val_ap"] = m.ap;
+        if (events) {
+          events->validation(state.step, val_loss, m);
+          events->overlay(state.step, model, val, m.threshold_byte);
+        }
         improved = m.maxf > state.best_val_maxf;
         if (improved) {
           state.best_val_maxf = m.maxf;
@@ -467,8 +480,8 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
       // The epoch's record first: a kill before the last checkpoint's commit resumes from the
       // previous one, which drops the record (truncate_after) and writes it again.
       log->append(record);
-      if (improved) save_run_checkpoint(result.best_checkpoint, model, nullptr, config.json, state);
-      save_run_checkpoint(result.last_checkpoint, model, optimizer.get(), config.json, state);
+      if (improved) save_run_checkpoint(result.best_checkpoint, model, nullptr, config.json, state, provenance());
+      save_run_checkpoint(result.last_checkpoint, model, optimizer.get(), config.json, state, provenance());
       char line[160];
       std::snprintf(line, sizeof line, "epoch %d/%d done: val MaxF %.4f (best %.4f at epoch %d)",
                     epoch + 1, epochs, record.value("val_maxf", 0.0), state.best_val_maxf,

@@ -35,6 +35,11 @@ struct TrainOptions {
   // Called after every optimizer step with the global step count and the model (tests use it
   // to interrupt, or to corrupt the weights); the non-finite check of the step runs after it.
   std::function<void(int64_t step, fusion::FusionModel& model)> after_step;
+  // The provenance record (eval/provenance.h) each checkpoint's metadata carries, made at each
+  // save; none when empty.
+  std::function<nlohmann::json()> provenance;
+  // The KITTI layout root of the samples: the TensorBoard overlay's camera image (train.tensorboard).
+  std::string dataset_root;
 };
 
 struct TrainResult {

@@ -12,6 +12,8 @@
 set -euo pipefail
 # shellcheck source=tests/cli/lib/preamble.sh
 source "$(dirname "${BASH_SOURCE[0]}")/lib/preamble.sh" "$@"
+# shellcheck source=tests/cli/lib/provenance.sh
+source "$(dirname "${BASH_SOURCE[0]}")/lib/provenance.sh"
 
 "$bin" synth --out ds --frames 12 --seed 5 --width 208 --height 64 >/dev/null
 # Two epochs of one step each: every kind of save happens at least twice (a step log,
@@ -37,11 +39,15 @@ else
                 $NF ~ /safetensors/ || !seen[kind]++ { print $1 }' points)
 fi
 
-# same_as_ref DIR: the run folder holds exactly the reference's files, byte for byte.
+# same_as_ref DIR: the run folder holds exactly the reference's files, byte for byte apart from
+# the provenance records (their times), which every file that has one must have.
 same_as_ref() {
   local f
   for f in "${files[@]}" "$ref_optim"; do
-    cmp -s "ref/$f" "$1/$f" || { ls -la "$1"; fail "$1: $f differs from the uninterrupted run"; }
+    same_apart_from_provenance "ref/$f" "$1/$f" || { ls -la "$1"; fail "$1: $f differs from the uninterrupted run"; }
+  done
+  for f in last.safetensors best.safetensors metrics.json; do
+    grep -q provenance "$1/$f" || fail "$1: $f has no provenance record"
   done
   [ "$(ls "$1" | sort)" = "$(ls ref | sort)" ] || { ls -la "$1"; fail "$1: other files than ref/ (leftovers?)"; }
 }

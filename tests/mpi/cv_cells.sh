@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Distributed cv and ablate (mpirun -np 2): the reports are byte-identical to one process's with
-# the same threads per run; a rank killed mid-run fails the job with a message, and running the
-# same command again resumes (finished folds skipped, half-done ones from their checkpoint) and
-# ends with the same report; a failed ablation run is in the table and the others train.
+# the same threads per run (apart from their provenance records: times, ranks); a rank killed
+# mid-run fails the job with a message, and running the same command again resumes (finished
+# folds skipped, half-done ones from their checkpoint) and ends with the same report; a failed
+# ablation run is in the table and the others train.
 # Usage: cv_cells.sh ROADFUSE_BINARY SOURCE_DIR MPIEXEC
 set -euo pipefail
 bin="$1"
@@ -14,6 +15,8 @@ work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
 cd "$work"
 fail() { echo "FAIL: $*"; exit 1; }
+# shellcheck source=tests/cli/lib/provenance.sh
+source "$src/tests/cli/lib/provenance.sh"
 
 "$bin" synth --out ds --frames 12 --seed 3 --width 208 --height 64 >/dev/null
 # 3 folds on 2 ranks: one rank trains two folds. One thread per run in both runs.
@@ -27,7 +30,7 @@ same_report() {
   local f
   for f in report.md report.csv report.json config.resolved.json fold_0/metrics.json \
            fold_1/metrics.json fold_2/metrics.json fold_2/last.safetensors; do
-    cmp -s "one/$f" "$1/$f" || fail "$1/$f differs from the single-process run"
+    same_apart_from_provenance "one/$f" "$1/$f" || fail "$1/$f differs from the single-process run"
   done
 }
 
@@ -85,7 +88,7 @@ status=0
 [ "$status" -eq 1 ] && [ "$(grep -c "(1 failed run)" ab_two.log)" -eq 1 ] \
   || { cat ab_two.log; fail "mpirun ablate: exit $status, expected 1 with one failed run"; }
 for f in ablation.md ablation.csv ablation.json single_rgb/fold_1/metrics.json late_rgb_adi/fold_0/metrics.json; do
-  cmp -s "ab_one/$f" "ab_two/$f" || fail "ab_two/$f differs from the single-process ablation"
+  same_apart_from_provenance "ab_one/$f" "ab_two/$f" || fail "ab_two/$f differs from the single-process ablation"
 done
 grep -q "no_test_frames\|failed: data.test_frames" ab_two/ablation.md || fail "the failed run is not in the table"
 echo "ok: 2 ranks give the single-process ablation table, failed run included"

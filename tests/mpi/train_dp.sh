@@ -14,6 +14,8 @@ work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
 cd "$work"
 fail() { echo "FAIL: $*"; exit 1; }
+# shellcheck source=tests/cli/lib/provenance.sh
+source "$src/tests/cli/lib/provenance.sh"
 
 "$bin" synth --out ds --frames 12 --seed 4 --width 208 --height 64 >/dev/null
 train=(train "$src/configs/demo/early_rgb_adi.json" --set data.root="$work/ds"
@@ -31,7 +33,7 @@ done
 ! grep -q "^rank 1" a.log || { cat a.log; fail "rank 1 printed progress"; }
 for f in last.safetensors best.safetensors metrics.json metrics.jsonl config.resolved.json; do
   [ -s "a/$f" ] || fail "missing a/$f"
-  cmp -s "a/$f" "b/$f" || fail "a/$f and b/$f differ: data parallelism is not deterministic"
+  same_apart_from_provenance "a/$f" "b/$f" || fail "a/$f and b/$f differ: data parallelism is not deterministic"
 done
 grep -q '"sync_bn": true' a/config.resolved.json || fail "the resolved config lacks model.sync_bn"
 "$mpiexec" -np 2 "$bin" --threads 1 "${train[@]}" --out a --resume > again.log 2>&1 \
