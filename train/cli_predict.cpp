@@ -2,6 +2,7 @@
 // to the frames of a KITTI layout folder and writes devkit-style probability PNGs plus overlays,
 // and with --bev the bird's-eye-view images the KITTI server scores.
 #include <opencv2/imgproc.hpp>
+#include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
@@ -213,6 +214,8 @@ const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
     for (int w = 1; w < workers; ++w) crews.push_back(load_members());
     std::mutex progress_mutex;
     std::size_t done = 0;
+    const bool tty = ::isatty(STDERR_FILENO) == 1;  // as train's progress (train/progress.h)
+    clock::time_point last_line = clock::now();
     auto process = [&](std::size_t i, std::vector<Member>& crew) {
       std::vector<cv::Mat> maps;
       cv::Mat rgb;
@@ -282,7 +285,14 @@ const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
       t_network[i] = network;
       t_write[i] = seconds_since(t_out);
       const std::lock_guard<std::mutex> lock(progress_mutex);
-      std::fprintf(stderr, "\rpredict: %zu/%zu %s", ++done, frame_count, ids[i].c_str());
+      ++done;
+      // A redrawn line on a terminal; in a log, a plain line every few seconds and the last one.
+      if (tty) {
+        std::fprintf(stderr, "\rpredict: %zu/%zu %s", done, frame_count, ids[i].c_str());
+      } else if (done == frame_count || seconds_since(last_line) >= 5.0) {
+        std::fprintf(stderr, "predict: %zu/%zu %s\n", done, frame_count, ids[i].c_str());
+        last_line = clock::now();
+      }
     };
     const auto start = clock::now();
     if (workers == 1) {
@@ -312,12 +322,12 @@ const roadfuse::cli::Registrar reg{"predict", 51, [](CLI::App& app) {
       for (std::thread& t : pool) t.join();
       for (const std::string& e : errors)
         if (!e.empty()) {
-          std::fprintf(stderr, "\n");
+          if (tty) std::fprintf(stderr, "\n");
           throw std::runtime_error(e);
         }
     }
     const double wall = seconds_since(start);
-    std::fprintf(stderr, "\n");
+    if (tty) std::fprintf(stderr, "\n");
     // Per-frame latency by stage (each frame's own, whether frames ran in parallel or not).
     auto quantile = [](std::vector<double> v, double q) {
       std::sort(v.begin(), v.end());

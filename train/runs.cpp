@@ -21,6 +21,7 @@
 #include "train/checkpoint_io.h"
 #include "train/evaluate.h"
 #include "train/interrupt.h"
+#include "train/progress.h"
 
 namespace roadfuse::train {
 
@@ -274,16 +275,21 @@ std::string fold_label(const std::string& name, int fold, int folds) {
 }
 
 // Cross-validates into out_dir; the folds done so far, in `model`. False when interrupted.
+// Fold k is cell first_cell + k of `overall`.
 bool cross_validate(const RunConfig& config, const std::string& out_dir,
-                    eval::ModelResult& model) {
+                    eval::ModelResult& model, OverallProgress& overall, std::size_t first_cell) {
   const int folds = config.data.split.folds;
   prepare_cv_folder(config, out_dir);
   const Dataset dataset = open_dataset(config.data);
   for (int k = 0; k < folds; ++k) {
     const std::string label = fold_label(model.name, k, folds);
-    const RunOutcome outcome = run_training(config, dataset, k, out_dir + "/fold_" + std::to_string(k),
-                                            /*resume=*/true, label);
+    const std::string fold_dir = out_dir + "/fold_" + std::to_string(k);
+    const std::size_t cell = first_cell + static_cast<std::size_t>(k);
+    const bool finished_before = fs::exists(fold_dir + "/metrics.json");
+    overall.start(cell);
+    const RunOutcome outcome = run_training(config, dataset, k, fold_dir, /*resume=*/true, label);
     if (outcome.training.interrupted) return false;
+    overall.finish(cell, !finished_before);
     model.folds.push_back(fold_result(k, outcome.test_scores, out_dir + "/fold_" + std::to_string(k)));
   }
   return true;
@@ -487,7 +493,9 @@ nlohmann::json run_cross_validation(const RunConfig& config, const std::string& 
   if (world().size() > 1) return distributed_cross_validation(config, out_dir, model_name);
   const eval::ProvenanceClock clock;
   eval::ModelResult model = model_row(config, model_name);
-  const bool complete = cross_validate(config, out_dir, model);
+  const std::size_t folds = static_cast<std::size_t>(std::max(0, config.data.split.folds));
+  OverallProgress overall("cv", std::vector<double>(folds, 1.0));  // the folds cost the same
+  const bool complete = cross_validate(config, out_dir, model, overall, 0);
   eval::ReportOptions options;
   options.title = "Cross-validation: " + model_name + " (" + std::to_string(model.folds.size()) +
                   (complete ? "" : " finished") + " folds)";
@@ -507,6 +515,15 @@ int run_ablation(const std::string& grid_path, const std::vector<std::string>& o
   make_ablation_folder(out_dir);
   std::vector<eval::ModelResult> rows;
   std::vector<const RunConfig*> configs;  // of the runs so far
+  // Every (run, fold) a cell of the overall ETA, weighted by its cost.
+  std::vector<double> costs;
+  std::vector<std::size_t> first_cell;
+  for (const GridRun& run : runs) {
+    first_cell.push_back(costs.size());
+    costs.insert(costs.end(), static_cast<std::size_t>(std::max(0, run.config.data.split.folds)),
+                 cell_cost(run.config));
+  }
+  OverallProgress overall("ablate", costs);
   int failed = 0;
   for (std::size_t i = 0; i < runs.size(); ++i) {
     const GridRun& run = runs[i];
@@ -514,8 +531,10 @@ int run_ablation(const std::string& grid_path, const std::vector<std::string>& o
     eval::ModelResult model = model_row(run.config, run.name);
     bool complete = true;
     try {
-      complete = cross_validate(run.config, out_dir + "/" + run.name, model);
+      complete = cross_validate(run.config, out_dir + "/" + run.name, model, overall, first_cell[i]);
     } catch (const std::exception& e) {
+      for (int k = 0; k < run.config.data.split.folds; ++k)
+        overall.drop(first_cell[i] + static_cast<std::size_t>(k));
       model.folds.clear();
       model.error = e.what();
       ++failed;

@@ -2,7 +2,8 @@
 # roadfuse predict runs frames in parallel with several threads (--parallel frames, the default):
 # every PNG it writes is byte-identical to --threads 1's, the latency line says how it ran, and a
 # bad frame among the others is still a clear error naming its file, with a non-zero exit.
-# --parallel network (one frame at a time) and an unknown --parallel value are checked too.
+# --parallel network (one frame at a time) and an unknown --parallel value are checked too; its
+# progress in a log file is plain lines.
 # Usage: predict_parallel.sh ROADFUSE_BINARY SOURCE_DIR
 set -euo pipefail
 # shellcheck source=tests/cli/lib/preamble.sh
@@ -33,6 +34,12 @@ for f in one/*.png one/overlay/*.png; do
   count=$((count + 1))
 done
 [ "$count" -eq 10 ] || fail "expected 5 probability PNGs and 5 overlays, got $count files"
+# Into a file (not a terminal), progress is plain lines, as train's: no carriage return, and the
+# last frame's line is there.
+for log in one.log two.log net.log; do
+  ! grep -q $'\r' "$log" || { cat -A "$log" | head; fail "$log holds carriage returns"; }
+  grep -q "^predict: 5/5 " "$log" || { cat "$log"; fail "$log lacks the last progress line"; }
+done
 differ=0
 for f in one/arrays/*.npy; do
   cmp -s "$f" "two/${f#one/}" || fail "${f#one/} differs between --threads 1 and 2 frames in parallel"
