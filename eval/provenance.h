@@ -28,7 +28,7 @@
 namespace roadfuse::eval {
 
 // The keys a config fingerprint leaves out: where the data lives and how a run runs, not what
-// it computes (the same keys a run folder may change and still continue, train/runs.h).
+// it computes (the same keys a run folder may change and still continue, train/runs/runs.h).
 const std::vector<std::string>& fingerprint_ignored_keys();  // "data.root", "train.threads", ...
 // 16 hex digits of FNV-1a 64 over the resolved config's JSON without those keys; an array of
 // configs (an ablation's runs) hashes them in order.

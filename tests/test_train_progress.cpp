@@ -1,11 +1,11 @@
-// The overall ETA of a cv or an ablation (train/progress.h): the cells left at the measured speed
+// The overall ETA of a cv or an ablation (train/core/progress.h): the cells left at the measured speed
 // of the finished ones.
 #include <catch2/catch.hpp>
 
 #include <cmath>
 #include <thread>
 
-#include "train/progress.h"
+#include "train/core/progress.h"
 
 using namespace roadfuse;
 using train::EtaCell;

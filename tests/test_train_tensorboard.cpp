@@ -1,4 +1,4 @@
-// A tiny training run's TensorBoard file (train/training_events.h), read back with the framing
+// A tiny training run's TensorBoard file (train/core/training_events.h), read back with the framing
 // and CRCs checked and each Event parsed (tests/tfevents.h): the tags, steps and values are those
 // metrics.jsonl logged, the overlay is a PNG of the training size, and the files change nothing
 // else the run writes.
@@ -13,9 +13,9 @@
 #include "nn/atomic_file.h"
 #include "nn/rng.h"
 #include "nn/threads.h"
-#include "train/config.h"
-#include "train/metrics_log.h"
-#include "train/trainer.h"
+#include "train/core/config.h"
+#include "train/core/metrics_log.h"
+#include "train/core/trainer.h"
 
 #if defined(ROADFUSE_WITH_TENSORBOARD)
 #include "tfevents.h"
