@@ -11,6 +11,7 @@
 
 #include "eval/frame_truth.h"
 #include "eval/metrics.h"
+#include "eval/per_frame.h"
 #include "fusion/model.h"
 #include "train/core/samples.h"
 
@@ -28,6 +29,8 @@ struct FrameScoring {
   FrameTruthCache* truth = nullptr;  // optional: reuse ground truth and BEV transforms by frame id
   std::vector<cv::Mat>* maps = nullptr;  // optional: each sample's full-resolution probability
                                          // bytes (what the devkit PNG would hold), in subset order
+  std::vector<eval::FrameCounts>* frames = nullptr;  // optional: each sample's counts per byte
+                                                     // (eval/per_frame.h), in subset order
 };
 
 struct FrameScores {
