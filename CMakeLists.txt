@@ -96,6 +96,18 @@ function(roadfuse_library name dir)
 endfunction()
 
 roadfuse_library(roadfuse_nn nn Eigen3::Eigen OpenMP::OpenMP_CXX nlohmann_json::nlohmann_json)
+# Version and git commit for the provenance records (nn/build_info.h): a header generated at every
+# build by cmake/git_commit.cmake, rewritten only when the commit changes (a new HEAD or a tree
+# that became dirty or clean), so that only nn/build_info.cpp recompiles then.
+set(ROADFUSE_GENERATED_DIR ${CMAKE_BINARY_DIR}/generated)
+file(MAKE_DIRECTORY ${ROADFUSE_GENERATED_DIR})  # protoc writes there too, and needs it to exist
+add_custom_target(roadfuse_git_commit
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${CMAKE_SOURCE_DIR} -DVERSION=${PROJECT_VERSION}
+          -DOUTPUT=${ROADFUSE_GENERATED_DIR}/roadfuse_git_commit.h -P ${CMAKE_SOURCE_DIR}/cmake/git_commit.cmake
+  BYPRODUCTS ${ROADFUSE_GENERATED_DIR}/roadfuse_git_commit.h
+  VERBATIM)
+add_dependencies(roadfuse_nn roadfuse_git_commit)
+target_include_directories(roadfuse_nn PRIVATE ${ROADFUSE_GENERATED_DIR})
 roadfuse_library(roadfuse_data data roadfuse_nn opencv_core opencv_imgproc opencv_imgcodecs)
 roadfuse_library(roadfuse_fusion fusion roadfuse_data)
 roadfuse_library(roadfuse_eval eval roadfuse_data)
@@ -104,6 +116,32 @@ if(ROADFUSE_MPI)
   # Only train/runs/distributed.cpp includes <mpi.h>; everything else sees train/runs/distributed.h.
   target_link_libraries(roadfuse_train PUBLIC MPI::MPI_CXX)
   target_compile_definitions(roadfuse_train PRIVATE ROADFUSE_WITH_MPI)
+endif()
+
+# TensorBoard event files (eval/tensorboard.h): our subset of TensorBoard's event.proto and
+# summary.proto (eval/proto/), compiled by protoc (Debian: protobuf-compiler) against libprotobuf;
+# on when both are found. Without them the build goes on and training writes no event files (it
+# says so once, where train.tensorboard asks for them).
+set(ROADFUSE_TENSORBOARD_FOUND OFF)
+if(Protobuf_FOUND AND Protobuf_PROTOC_EXECUTABLE AND TARGET protobuf::libprotobuf)
+  set(ROADFUSE_TENSORBOARD_FOUND ON)
+endif()
+option(ROADFUSE_TENSORBOARD "Build the TensorBoard event writer (train.tensorboard)" ${ROADFUSE_TENSORBOARD_FOUND})
+if(ROADFUSE_TENSORBOARD AND NOT ROADFUSE_TENSORBOARD_FOUND)
+  message(FATAL_ERROR "ROADFUSE_TENSORBOARD is ON but protoc or libprotobuf was not found: install protobuf-compiler libprotobuf-dev (scripts/setup.sh) or configure with -DROADFUSE_TENSORBOARD=OFF")
+endif()
+if(ROADFUSE_TENSORBOARD)
+  add_library(roadfuse_tensorboard_proto STATIC)
+  protobuf_generate(TARGET roadfuse_tensorboard_proto LANGUAGE cpp
+                    PROTOS ${CMAKE_SOURCE_DIR}/eval/proto/event.proto ${CMAKE_SOURCE_DIR}/eval/proto/summary.proto
+                    IMPORT_DIRS ${CMAKE_SOURCE_DIR} PROTOC_OUT_DIR ${ROADFUSE_GENERATED_DIR})
+  target_include_directories(roadfuse_tensorboard_proto PUBLIC ${ROADFUSE_GENERATED_DIR})
+  target_link_libraries(roadfuse_tensorboard_proto PUBLIC protobuf::libprotobuf)
+  # Only eval/tensorboard.cpp includes the generated headers; the rest sees eval/tensorboard.h.
+  target_link_libraries(roadfuse_eval PUBLIC roadfuse_tensorboard_proto)
+  target_compile_definitions(roadfuse_eval PRIVATE ROADFUSE_WITH_TENSORBOARD)
+else()
+  message(STATUS "roadfuse: no protoc/libprotobuf: training writes no TensorBoard event files")
 endif()
 
 if(ROADFUSE_ONNX)
@@ -141,6 +179,10 @@ if(ROADFUSE_BUILD_TESTS)
         # shape inference on them.
         target_link_libraries(test_${area} PRIVATE onnx)
         target_compile_definitions(test_${area} PRIVATE ROADFUSE_WITH_ONNX)
+      endif()
+      if(ROADFUSE_TENSORBOARD AND (area STREQUAL "eval" OR area STREQUAL "train"))
+        # tests/tfevents.h reads the event files back with the generated classes.
+        target_compile_definitions(test_${area} PRIVATE ROADFUSE_WITH_TENSORBOARD)
       endif()
       # Tests that run the binary find it built: scripts/test.sh builds everything before ctest.
       catch_discover_tests(test_${area} WORKING_DIRECTORY ${CMAKE_BINARY_DIR} PROPERTIES TIMEOUT 600)

@@ -9,6 +9,7 @@
 #include "eval/comparison.h"
 #include "eval/degenerate.h"
 #include "eval/format.h"
+#include "eval/provenance.h"
 #include "nn/atomic_file.h"
 
 namespace roadfuse::eval {
@@ -615,17 +616,24 @@ void write_report(const std::string& dir, const std::vector<ModelResult>& models
   const std::string base = dir + "/" + stem;
   const std::vector<ModelDegeneracy> degenerate = degeneracy_of(models, options.main_category);
   const std::vector<PairComparison> comparisons = report_comparisons(models, options);
-  nn::write_file_atomic(base + ".md", markdown(models, options, degenerate, comparisons));
+  std::string md = markdown(models, options, degenerate, comparisons);
+  nlohmann::json json = json_report(models, options, degenerate, comparisons);
+  if (!options.provenance.is_null()) {
+    md += provenance_markdown(options.provenance);
+    json["provenance"] = options.provenance;
+  }
+  nn::write_file_atomic(base + ".md", md);
   nn::write_file_atomic(base + ".csv", report_csv(models));
-  nn::write_file_atomic(base + ".json", json_report(models, options, degenerate, comparisons).dump(2) + "\n");
+  nn::write_file_atomic(base + ".json", json.dump(2) + "\n");
   nn::write_file_atomic(base + ".tex", tex(models, options, degenerate));
 }
 
 void write_ablation_report(const std::string& dir, const std::vector<ModelResult>& models,
-                           std::string title) {
+                           std::string title, const nlohmann::json& provenance) {
   ReportOptions options;
   options.title = std::move(title);
   options.ablation = true;
+  options.provenance = provenance;
   write_report(dir, models, options, "ablation");
 }
 

@@ -9,6 +9,8 @@ set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/lib/preamble.sh" "$@"
 # shellcheck source=tests/cli/lib/tiny_model.sh
 source "$(dirname "${BASH_SOURCE[0]}")/../cli/lib/tiny_model.sh"
+# shellcheck source=tests/cli/lib/provenance.sh
+source "$(dirname "${BASH_SOURCE[0]}")/../cli/lib/provenance.sh"
 
 tiny_dataset 12 4
 train=(train "$src/configs/demo/early_rgb_adi.json" "${tiny[@]}" --set data.augment.copies=2
@@ -23,7 +25,7 @@ done
 ! grep -q "^rank 1" a.log || { cat a.log; fail "rank 1 printed progress"; }
 for f in last.safetensors best.safetensors metrics.json metrics.jsonl config.resolved.json; do
   [ -s "a/$f" ] || fail "missing a/$f"
-  cmp -s "a/$f" "b/$f" || fail "a/$f and b/$f differ: data parallelism is not deterministic"
+  same_apart_from_provenance "a/$f" "b/$f" || fail "a/$f and b/$f differ: data parallelism is not deterministic"
 done
 grep -q '"sync_bn": true' a/config.resolved.json || fail "the resolved config lacks model.sync_bn"
 "$mpiexec" -np 2 "$bin" --threads 1 "${train[@]}" --out a --resume > again.log 2>&1 \

@@ -11,8 +11,10 @@
 
 #include "data/cache.h"
 #include "data/corruptions.h"
+#include "data/fingerprint.h"
 #include "data/hash.h"
 #include "eval/per_frame.h"
+#include "eval/provenance.h"
 #include "eval/report.h"
 #include "fusion/summary.h"
 #include "train/core/config.h"
@@ -21,6 +23,7 @@
 #include "train/core/checkpoint_io.h"
 #include "train/apply/evaluate.h"
 #include "train/core/interrupt.h"
+#include "train/core/progress.h"
 
 namespace roadfuse::train {
 
@@ -84,8 +87,8 @@ void check_same_run(const nlohmann::json& stored_raw, const std::string& stored_
     throw std::runtime_error(out_dir + ": holds a run trained with another data config (" + difference +
                              "); continuing it would score its models on inputs they were not "
                              "trained on: choose another --out, or remove the folder to start again");
-  first_difference(stored.at("train"), config.at("train"), "train", {"train.threads", "train.log_every"},
-                   difference);
+  first_difference(stored.at("train"), config.at("train"), "train",
+                   {"train.threads", "train.log_every", "train.tensorboard"}, difference);
   if (!difference.empty())
     throw std::runtime_error(out_dir + ": holds a run trained with another train config (" + difference +
                              "); continuing it would not give the run this config asks for: choose "
@@ -161,6 +164,7 @@ Dataset open_dataset(const data::DataOptions& options) {
     d.fold_train.push_back(widen(cache.fold_train(k)));
     d.fold_val.push_back(widen(cache.fold_val(k)));
   }
+  d.fingerprint = data::dataset_fingerprint(cache.dir());
   d.samples = std::make_unique<CacheSamples>(std::move(cache), options);
   return d;
 }
@@ -169,6 +173,7 @@ RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fol
                         const std::string& out_dir, bool resume, const std::string& label,
                         const Communicator& group) {
   const std::string metrics_path = out_dir + "/metrics.json";
+  const eval::ProvenanceClock clock;
   RunOutcome outcome;
   if (fs::exists(metrics_path)) {
     const nlohmann::json done = read_json(metrics_path);
@@ -205,6 +210,8 @@ RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fol
   options.label = label;
   options.fold = fold;
   options.group = &group;
+  options.dataset_root = dataset.root;
+  options.provenance = [&] { return clock.record(config.json, dataset.fingerprint, group.size()); };
   outcome.training = train_model(options, train, val);
   if (!outcome.training.finished || !group.is_root()) return outcome;
 
@@ -236,7 +243,8 @@ RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fol
                             {"epochs", outcome.training.epochs_done},
                             {"steps", outcome.training.steps},
                             {"test_frames", dataset.test.size()},
-                            {"test", outcome.test_scores}});
+                            {"test", outcome.test_scores},
+                            {"provenance", clock.record(config.json, dataset.fingerprint, group.size())}});
   return outcome;
 }
 
@@ -284,19 +292,50 @@ std::string fold_label(const std::string& name, int fold, int folds) {
 }
 
 // Cross-validates into out_dir; the folds done so far, in `model`. False when interrupted.
+// Fold k is cell first_cell + k of `overall`.
 bool cross_validate(const RunConfig& config, const std::string& out_dir,
-                    eval::ModelResult& model) {
+                    eval::ModelResult& model, OverallProgress& overall, std::size_t first_cell) {
   const int folds = config.data.split.folds;
   prepare_cv_folder(config, out_dir);
   const Dataset dataset = open_dataset(config.data);
   for (int k = 0; k < folds; ++k) {
     const std::string label = fold_label(model.name, k, folds);
-    const RunOutcome outcome = run_training(config, dataset, k, out_dir + "/fold_" + std::to_string(k),
-                                            /*resume=*/true, label);
+    const std::string fold_dir = out_dir + "/fold_" + std::to_string(k);
+    const std::size_t cell = first_cell + static_cast<std::size_t>(k);
+    const bool finished_before = fs::exists(fold_dir + "/metrics.json");
+    overall.start(cell);
+    const RunOutcome outcome = run_training(config, dataset, k, fold_dir, /*resume=*/true, label);
     if (outcome.training.interrupted) return false;
+    overall.finish(cell, !finished_before);
     model.folds.push_back(fold_result(k, outcome.test_scores, out_dir + "/fold_" + std::to_string(k)));
   }
   return true;
+}
+
+// The provenance record of a report over `configs` (a cv's one, an ablation's runs in order):
+// the dataset fingerprint of their caches, or, when the runs read several, the FNV-1a 64 of
+// that list ("" for a cache that is missing, as a run that failed before building it).
+nlohmann::json report_provenance(const eval::ProvenanceClock& clock,
+                                 const std::vector<const RunConfig*>& configs, int ranks) {
+  nlohmann::json jsons = nlohmann::json::array();
+  std::vector<std::string> fingerprints;
+  for (const RunConfig* c : configs) {
+    jsons.push_back(c->json);
+    std::string fingerprint;
+    try {
+      fingerprint = data::dataset_fingerprint(c->data);
+    } catch (const std::exception&) {
+    }
+    if (std::find(fingerprints.begin(), fingerprints.end(), fingerprint) == fingerprints.end())
+      fingerprints.push_back(fingerprint);
+  }
+  std::string dataset = fingerprints.size() == 1 ? fingerprints.front() : "";
+  if (fingerprints.size() > 1) {
+    std::string list;
+    for (const std::string& f : fingerprints) list += f + ",";
+    dataset = data::hex64(data::fnv1a64(list));
+  }
+  return clock.record(configs.size() == 1 ? jsons.front() : jsons, dataset, ranks);
 }
 
 eval::ModelResult model_row(const RunConfig& config, const std::string& name) {
@@ -367,6 +406,7 @@ bool any_interrupted(const std::vector<CellOutcome>& outcomes, const std::string
 
 nlohmann::json distributed_cross_validation(const RunConfig& config, const std::string& out_dir,
                                             const std::string& model_name) {
+  const eval::ProvenanceClock clock;
   const Communicator& group = world();
   const int folds = config.data.split.folds;
   if (group.is_root()) prepare_cv_folder(config, out_dir);
@@ -390,6 +430,7 @@ nlohmann::json distributed_cross_validation(const RunConfig& config, const std::
   }
   eval::ReportOptions options;
   options.title = "Cross-validation: " + model_name + " (" + std::to_string(model.folds.size()) + " folds)";
+  options.provenance = report_provenance(clock, {&config}, group.size());
   eval::write_report(out_dir, {model}, options);
   return eval::report_json({model}, options);
 }
@@ -406,6 +447,7 @@ void make_ablation_folder(const std::string& out_dir) {
 }
 
 int distributed_ablation(const std::vector<GridRun>& runs, const std::string& out_dir) {
+  const eval::ProvenanceClock clock;
   const Communicator& group = world();
   std::vector<bool> failed_before(runs.size(), false);
   std::vector<std::string> errors(runs.size());
@@ -455,7 +497,10 @@ int distributed_ablation(const std::vector<GridRun>& runs, const std::string& ou
     }
     rows.push_back(model);
   }
-  eval::write_ablation_report(out_dir, rows);
+  std::vector<const RunConfig*> configs;
+  for (const GridRun& run : runs) configs.push_back(&run.config);
+  eval::write_ablation_report(out_dir, rows, "Ablation: topology x inputs",
+                              report_provenance(clock, configs, group.size()));
   return failed;
 }
 
@@ -464,11 +509,15 @@ int distributed_ablation(const std::vector<GridRun>& runs, const std::string& ou
 nlohmann::json run_cross_validation(const RunConfig& config, const std::string& out_dir,
                                     const std::string& model_name) {
   if (world().size() > 1) return distributed_cross_validation(config, out_dir, model_name);
+  const eval::ProvenanceClock clock;
   eval::ModelResult model = model_row(config, model_name);
-  const bool complete = cross_validate(config, out_dir, model);
+  const std::size_t folds = static_cast<std::size_t>(std::max(0, config.data.split.folds));
+  OverallProgress overall("cv", std::vector<double>(folds, 1.0));  // the folds cost the same
+  const bool complete = cross_validate(config, out_dir, model, overall, 0);
   eval::ReportOptions options;
   options.title = "Cross-validation: " + model_name + " (" + std::to_string(model.folds.size()) +
                   (complete ? "" : " finished") + " folds)";
+  options.provenance = report_provenance(clock, {&config}, 1);
   if (!model.folds.empty()) eval::write_report(out_dir, {model}, options);
   return eval::report_json({model}, options);
 }
@@ -480,8 +529,19 @@ int run_ablation(const std::string& grid_path, const std::vector<std::string>& o
   std::vector<GridRun> runs = load_grid(grid_path, overrides);
   for (GridRun& run : runs) run.config.data.strict = strict;
   if (world().size() > 1) return distributed_ablation(runs, out_dir);
+  const eval::ProvenanceClock clock;
   make_ablation_folder(out_dir);
   std::vector<eval::ModelResult> rows;
+  std::vector<const RunConfig*> configs;  // of the runs so far
+  // Every (run, fold) a cell of the overall ETA, weighted by its cost.
+  std::vector<double> costs;
+  std::vector<std::size_t> first_cell;
+  for (const GridRun& run : runs) {
+    first_cell.push_back(costs.size());
+    costs.insert(costs.end(), static_cast<std::size_t>(std::max(0, run.config.data.split.folds)),
+                 cell_cost(run.config));
+  }
+  OverallProgress overall("ablate", costs);
   int failed = 0;
   for (std::size_t i = 0; i < runs.size(); ++i) {
     const GridRun& run = runs[i];
@@ -489,15 +549,19 @@ int run_ablation(const std::string& grid_path, const std::vector<std::string>& o
     eval::ModelResult model = model_row(run.config, run.name);
     bool complete = true;
     try {
-      complete = cross_validate(run.config, out_dir + "/" + run.name, model);
+      complete = cross_validate(run.config, out_dir + "/" + run.name, model, overall, first_cell[i]);
     } catch (const std::exception& e) {
+      for (int k = 0; k < run.config.data.split.folds; ++k)
+        overall.drop(first_cell[i] + static_cast<std::size_t>(k));
       model.folds.clear();
       model.error = e.what();
       ++failed;
       std::cerr << "ablate: run " << run.name << " failed: " << e.what() << "\n";
     }
     rows.push_back(model);
-    eval::write_ablation_report(out_dir, rows);  // after every run: the table so far
+    configs.push_back(&run.config);
+    eval::write_ablation_report(out_dir, rows, "Ablation: topology x inputs",
+                                report_provenance(clock, configs, 1));  // after every run: the table so far
     if (!complete) break;  // interrupted: the next ablate call continues from here
   }
   return failed;
