@@ -3,8 +3,9 @@
 # Arguments name extra packages to install the same way (scripts/fuzz.sh: clang and its runtimes).
 set -euo pipefail
 
+# chromium: tests/cli/report_html.sh opens report.html in it, headless (skipped without it).
 packages=(g++ cmake make libeigen3-dev libopencv-dev nlohmann-json3-dev catch2 libcli11-dev
-          libopenmpi-dev openmpi-bin libonnx-dev libprotobuf-dev "$@")
+          libopenmpi-dev openmpi-bin libonnx-dev libprotobuf-dev chromium "$@")
 
 missing=()
 for p in "${packages[@]}"; do
