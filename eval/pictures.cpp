@@ -77,13 +77,26 @@ cv::Mat overlay_outcome(const cv::Mat& image, const cv::Mat& probability, const 
   return bgr;
 }
 
+std::vector<int> real_curve_points(const PrCurve& curve) {
+  std::vector<int> out;
+  for (int k = kThresholdCount - 1; k >= 0; --k) {
+    // Above every probability the model gave nothing is predicted: precision 0 at recall 0 is
+    // no operating point, only the devkit's epsilon.
+    if (out.empty() && curve.recall[k] == 0.0 && curve.precision[k] == 0.0) continue;
+    out.push_back(k);
+  }
+  return out;
+}
+
 cv::Mat pr_curve_image(const std::vector<PrSeries>& series, const std::string& title, int width,
                        int height) {
-  if (width < 200 || height < 150)
-    throw std::runtime_error("pr_curve_image: at least 200x150 pixels, got " +
+  if (width < 400 || height < 150)
+    throw std::runtime_error("pr_curve_image: at least 400x150 pixels, got " +
                              std::to_string(width) + "x" + std::to_string(height));
   cv::Mat img(height, width, CV_8UC3, cv::Scalar(255, 255, 255));
-  const int left = 70, right = 20, top = title.empty() ? 20 : 45, bottom = 60;
+  // The legend sits right of the plot, where it hides no curve.
+  const int legend_w = std::min(250, width / 3);
+  const int left = 70, right = 20 + legend_w, top = title.empty() ? 20 : 45, bottom = 60;
   const int plot_w = width - left - right, plot_h = height - top - bottom;
   auto to_px = [&](double recall, double precision) {
     return cv::Point(left + static_cast<int>(std::lround(recall * plot_w)),
@@ -124,21 +137,48 @@ cv::Mat pr_curve_image(const std::vector<PrSeries>& series, const std::string& t
     const cv::Scalar colour = kPalette[s % (sizeof kPalette / sizeof kPalette[0])];
     // Thresholds from high to low trace recall upwards.
     std::vector<cv::Point> points;
-    for (int k = kThresholdCount - 1; k >= 0; --k)
+    for (int k : real_curve_points(one.curve))
       points.push_back(to_px(one.curve.recall[k], one.curve.precision[k]));
-    cv::polylines(img, points, false, colour, 2, cv::LINE_AA);
+    if (!points.empty()) cv::polylines(img, points, false, colour, 2, cv::LINE_AA);
     const int best = one.metrics.threshold_byte;
     cv::Point mark = to_px(one.curve.recall[best], one.curve.precision[best]);
     cv::circle(img, mark, 6, colour, 2, cv::LINE_AA);
     cv::drawMarker(img, mark, colour, cv::MARKER_CROSS, 8, 1, cv::LINE_AA);
-    // Legend, bottom left of the plot (PR curves of good models hug the top right).
-    const int y = top + plot_h - 15 - 22 * static_cast<int>(series.size() - 1 - s);
-    cv::line(img, cv::Point(left + 12, y - 5), cv::Point(left + 40, y - 5), colour, 2, cv::LINE_AA);
-    cv::putText(img, one.label + "  MaxF " + percent(one.metrics.maxf) + "  AP " +
-                         percent(one.metrics.ap),
-                cv::Point(left + 48, y), font, 0.5, black, 1, cv::LINE_AA);
+    // Legend, right of the plot: the label on one line, its scores below.
+    const int x = left + plot_w + 14, y = top + 14 + 40 * static_cast<int>(s);
+    cv::line(img, cv::Point(x, y - 5), cv::Point(x + 24, y - 5), colour, 2, cv::LINE_AA);
+    cv::putText(img, one.label, cv::Point(x + 30, y), font, 0.5, black, 1, cv::LINE_AA);
+    cv::putText(img, "MaxF " + percent(one.metrics.maxf) + "  AP " + percent(one.metrics.ap),
+                cv::Point(x + 30, y + 17), font, 0.45, black, 1, cv::LINE_AA);
   }
   return img;
+}
+
+cv::Mat with_outcome_key(const cv::Mat& overlay) {
+  if (overlay.empty() || overlay.type() != CV_8UC3)
+    throw std::invalid_argument("with_outcome_key: expected a CV_8UC3 overlay");
+  const int strip_h = 26;
+  cv::Mat out(overlay.rows + strip_h, overlay.cols, CV_8UC3, cv::Scalar(255, 255, 255));
+  overlay.copyTo(out(cv::Rect(0, 0, overlay.cols, overlay.rows)));
+  struct Entry {
+    cv::Vec3b colour;
+    const char* text;
+  };
+  const Entry entries[] = {{kGreen, "road found (TP)"}, {kBlue, "false road (FP)"}, {kRed, "road missed (FN)"}};
+  // Small pictures get a smaller font, so the three entries fit the width.
+  const double scale = std::clamp(overlay.cols / 900.0, 0.3, 0.5);
+  int x = 6;
+  const int y = overlay.rows + strip_h / 2;
+  for (const Entry& e : entries) {
+    const cv::Scalar colour(e.colour[0], e.colour[1], e.colour[2]);
+    cv::rectangle(out, cv::Rect(x, y - 6, 12, 12), colour, cv::FILLED);
+    int baseline = 0;
+    const cv::Size size = cv::getTextSize(e.text, cv::FONT_HERSHEY_SIMPLEX, scale, 1, &baseline);
+    cv::putText(out, e.text, cv::Point(x + 16, y + size.height / 2), cv::FONT_HERSHEY_SIMPLEX, scale,
+                cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
+    x += 16 + size.width + 14;
+  }
+  return out;
 }
 
 std::vector<PrSeries> pr_series_by_category(const RoadEvaluator& evaluator) {

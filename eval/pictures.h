@@ -17,6 +17,9 @@ cv::Mat overlay_outcome(const cv::Mat& image, const cv::Mat& probability, const 
                         const cv::Mat& valid, int threshold_byte, double alpha = 0.5,
                         const std::string& what = "image");
 
+// The overlay with its colour key (TP green, FP blue, FN red) in a white strip below it.
+cv::Mat with_outcome_key(const cv::Mat& overlay);
+
 // One curve of a PR plot.
 struct PrSeries {
   std::string label;  // "um", or a model name
@@ -24,10 +27,16 @@ struct PrSeries {
   RoadMetrics metrics;  // its MaxF point is marked
 };
 
-// Precision (y) against recall (x), both on [0, 1], with axes, ticks, labels, a legend
-// ("label  MaxF 97.02") and each curve's MaxF point circled. Returns CV_8UC3 BGR.
+// The thresholds of a curve's real operating points, from the highest threshold down: those
+// above every predicted probability (nothing predicted: precision and recall 0) are left out,
+// so a curve starts at its first real point, not at (0, 0).
+std::vector<int> real_curve_points(const PrCurve& curve);
+
+// Precision (y) against recall (x), both on [0, 1], with axes, ticks, labels, a legend right of
+// the plot (label, "MaxF 97.02  AP 93.10") and each curve's MaxF point circled. At least 400x150
+// pixels. Returns CV_8UC3 BGR.
 cv::Mat pr_curve_image(const std::vector<PrSeries>& series, const std::string& title = "",
-                       int width = 800, int height = 600);
+                       int width = 960, int height = 600);
 
 // One series per category of an evaluator (KITTI order, "all" last).
 std::vector<PrSeries> pr_series_by_category(const RoadEvaluator& evaluator);

@@ -13,6 +13,7 @@
 #include "data/kitti.h"
 #include "eval/bev.h"
 #include "eval/pictures.h"
+#include "eval/report_html.h"
 #include "eval/report.h"
 #include "nn/atomic_file.h"
 #include "nn/threads.h"
@@ -298,6 +299,7 @@ nlohmann::json run_ensemble(const std::vector<EnsembleMember>& specs, const Ense
   nn::write_file_atomic(out_dir + "/ensemble.json", report.dump(2) + "\n");
   nn::write_file_atomic(out_dir + "/ensemble.csv", ensemble_csv(report));
   nn::write_file_atomic(out_dir + "/ensemble.md", ensemble_markdown(report));
+  eval::write_report_html(out_dir, eval::ReportKind::ensemble);
   return report;
 }
 

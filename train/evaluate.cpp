@@ -3,13 +3,16 @@
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
+#include <map>
 
 #include "data/calib.h"
 #include "data/kitti.h"
 #include "eval/bev.h"
 #include "eval/pictures.h"
 #include "eval/report.h"
+#include "nn/atomic_file.h"
 #include "nn/threads.h"
 #include "train/trainer.h"
 
@@ -28,6 +31,52 @@ nlohmann::json scores_to_json(const FrameScores& scores) {
 }
 
 namespace {
+
+// The subset positions of the picture frames: `count` of them, taken in turn from each category
+// (KITTI order), each category's frames in subset order, so every category is shown.
+std::vector<bool> picture_frames(const Subset& subset, int count) {
+  std::map<std::string, std::vector<std::size_t>> by_category;
+  for (std::size_t i = 0; i < subset.indices.size(); ++i)
+    by_category[subset.set->category(subset.indices[i])].push_back(i);
+  std::vector<std::string> names;
+  for (const auto& entry : by_category) names.push_back(entry.first);
+  names = eval::ordered_categories(names);
+  std::vector<bool> chosen(subset.indices.size(), false);
+  for (std::size_t round = 0; count > 0; ++round) {
+    bool any = false;
+    for (const std::string& name : names) {
+      const std::vector<std::size_t>& frames = by_category[name];
+      if (round >= frames.size() || count == 0) continue;
+      chosen[frames[round]] = true;
+      --count;
+      any = true;
+    }
+    if (!any) break;
+  }
+  return chosen;
+}
+
+// Each category's PR curve from its first real point (eval::real_curve_points) and its MaxF
+// point, for the report page (eval/report_html.h).
+nlohmann::json curves_to_json(const eval::RoadEvaluator& evaluator) {
+  auto rounded = [](double v) { return std::round(v * 1e6) / 1e6; };
+  nlohmann::json out = nlohmann::json::object();
+  for (const std::string& c : evaluator.categories()) {
+    const eval::PrCurve curve = evaluator.curve(c);
+    const eval::RoadMetrics m = evaluator.metrics(c);
+    nlohmann::json recall = nlohmann::json::array(), precision = nlohmann::json::array();
+    for (int k : eval::real_curve_points(curve)) {
+      recall.push_back(rounded(curve.recall[static_cast<std::size_t>(k)]));
+      precision.push_back(rounded(curve.precision[static_cast<std::size_t>(k)]));
+    }
+    out[c] = {{"recall", recall},
+              {"precision", precision},
+              {"maxf", rounded(m.maxf)},
+              {"maxf_recall", rounded(curve.recall[static_cast<std::size_t>(m.threshold_byte)])},
+              {"maxf_precision", rounded(curve.precision[static_cast<std::size_t>(m.threshold_byte)])}};
+  }
+  return out;
+}
 
 // Reads a frame's ground truth and, when BEV is asked and its calib allows it, the BEV transform
 // and the ground truth in BEV (both constant per frame, so a cached FrameTruth keeps them).
@@ -52,7 +101,9 @@ FrameScores score_frames(fusion::FusionModel& model, const Subset& subset,
                          const FrameScoring& options) {
   const data::KittiLayout layout(options.dataset_root, "training");
   FrameScores scores;
-  int pictures_left = options.pictures;
+  const std::vector<bool> pictured =
+      options.pictures_dir.empty() ? std::vector<bool>(subset.indices.size(), false)
+                                   : picture_frames(subset, options.pictures);
   struct KeptFrame {
     std::string id;
     cv::Mat bytes, road, valid;
@@ -121,8 +172,7 @@ FrameScores score_frames(fusion::FusionModel& model, const Subset& subset,
       if (options.maps) (*options.maps)[static_cast<std::size_t>(begin) + j] = bytes[j];
       scores.perspective.merge(parts[j].perspective);
       scores.bev.merge(parts[j].bev);
-      if (pictures_left > 0 && !options.pictures_dir.empty()) {
-        --pictures_left;
+      if (pictured[static_cast<std::size_t>(begin) + j]) {
         kept.push_back({ids[j], bytes[j], truths[j]->road, truths[j]->valid,
                         spatial_gates(model, subset, begin + static_cast<int64_t>(j))});
       }
@@ -137,15 +187,24 @@ FrameScores score_frames(fusion::FusionModel& model, const Subset& subset,
     for (const KeptFrame& f : kept) {
       const cv::Mat image = data::read_image(layout.image_path(f.id));
       eval::write_png_atomic(options.pictures_dir + "/" + f.id + "_overlay.png",
-                             eval::overlay_outcome(image, f.bytes, f.road, f.valid,
-                                                   all.threshold_byte, 0.5, f.id));
+                             eval::with_outcome_key(eval::overlay_outcome(
+                                 image, f.bytes, f.road, f.valid, all.threshold_byte, 0.5, f.id)));
       if (!f.gates.empty())
         eval::write_png_atomic(options.pictures_dir + "/" + f.id + "_gates.png",
                                eval::gate_picture(image, f.gates, streams));
     }
+    const std::string named = options.title.empty() ? "test set" : options.title + ", test set";
     eval::write_png_atomic(options.pictures_dir + "/pr_curve.png",
                            eval::pr_curve_image(eval::pr_series_by_category(scores.perspective),
-                                                "test set, perspective view"));
+                                                named + ", perspective view"));
+    nlohmann::json curves = {{"perspective", curves_to_json(scores.perspective)}};
+    if (!scores.bev.empty()) {
+      eval::write_png_atomic(options.pictures_dir + "/pr_curve_bev.png",
+                             eval::pr_curve_image(eval::pr_series_by_category(scores.bev),
+                                                  named + ", bird's-eye view"));
+      curves["bev"] = curves_to_json(scores.bev);
+    }
+    nn::write_file_atomic(options.pictures_dir + "/pr_curves.json", curves.dump() + "\n");
   }
   return scores;
 }

@@ -35,8 +35,9 @@ using FrameTruthCache = std::map<std::string, FrameTruth>;  // by frame id, one 
 struct FrameScoring {
   std::string dataset_root;     // KITTI layout root holding training/
   bool bev = false;
-  int pictures = 0;             // overlays to write (the first N frames)
-  std::string pictures_dir;     // where overlays and PR curves go
+  int pictures = 0;             // overlays to write: N frames taken in turn from each category
+  std::string pictures_dir;     // where overlays, PR curves and pr_curves.json go
+  std::string title;            // what the PR-curve pictures name (the model and fold)
   int batch = 4;
   FrameTruthCache* truth = nullptr;  // optional: reuse ground truth and BEV transforms by frame id
   std::vector<cv::Mat>* maps = nullptr;  // optional: each sample's full-resolution probability

@@ -18,6 +18,7 @@
 #include "data/corruptions.h"
 #include "data/modality.h"
 #include "eval/pictures.h"
+#include "eval/report_html.h"
 #include "nn/atomic_file.h"
 #include "nn/threads.h"
 #include "train/checkpoint_io.h"
@@ -376,6 +377,7 @@ nlohmann::json run_robustness(const std::vector<RobustnessModel>& specs,
                            corruption_contact_sheet(m.run.data.root, m.test_ids.front(), data::lidar_image_options(m.run.data),
                                                     options.corruptions, options.severities, options.seed));
   }
+  eval::write_report_html(out_dir, eval::ReportKind::robustness);
   return report;
 }
 

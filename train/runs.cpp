@@ -12,6 +12,7 @@
 #include "data/corruptions.h"
 #include "data/hash.h"
 #include "eval/report.h"
+#include "eval/report_html.h"
 #include "fusion/summary.h"
 #include "train/config.h"
 #include "nn/atomic_file.h"
@@ -213,6 +214,7 @@ RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fol
   scoring.bev = config.eval.bev;
   scoring.pictures = config.eval.pictures;
   scoring.pictures_dir = out_dir + "/pictures";
+  scoring.title = label;
   scoring.batch = config.train.batch;
   const FrameScores scores = score_frames(model, dataset.subset(dataset.test), scoring);
   outcome.test_scores = scores_to_json(scores);
@@ -257,7 +259,7 @@ void prepare_cv_folder(const RunConfig& config, const std::string& out_dir) {
   // The temp files of writes killed here before (each fold's folder cleans its own).
   nn::remove_stale_temp_files(out_dir, [](const std::string& name) {
     return name == "config.resolved.json" || name == "report.md" || name == "report.csv" ||
-           name == "report.json";
+           name == "report.json" || name == "report.html";
   });
   write_resolved_config(out_dir + "/config.resolved.json", config.json);
 }
@@ -373,6 +375,7 @@ nlohmann::json distributed_cross_validation(const RunConfig& config, const std::
   eval::ReportOptions options;
   options.title = "Cross-validation: " + model_name + " (" + std::to_string(model.folds.size()) + " folds)";
   eval::write_report(out_dir, {model}, options);
+  eval::write_report_html(out_dir, eval::ReportKind::cv);
   return eval::report_json({model}, options);
 }
 
@@ -383,7 +386,8 @@ void make_ablation_folder(const std::string& out_dir) {
   if (ec || !fs::is_directory(out_dir))
     throw std::runtime_error(out_dir + ": cannot create the output folder: " + ec.message());
   nn::remove_stale_temp_files(out_dir, [](const std::string& name) {
-    return name == "ablation.md" || name == "ablation.csv" || name == "ablation.json";
+    return name == "ablation.md" || name == "ablation.csv" || name == "ablation.json" ||
+           name == "report.html";
   });
 }
 
@@ -438,6 +442,7 @@ int distributed_ablation(const std::vector<GridRun>& runs, const std::string& ou
     rows.push_back(model);
   }
   eval::write_ablation_report(out_dir, rows);
+  eval::write_report_html(out_dir, eval::ReportKind::ablation);
   return failed;
 }
 
@@ -451,7 +456,10 @@ nlohmann::json run_cross_validation(const RunConfig& config, const std::string& 
   eval::ReportOptions options;
   options.title = "Cross-validation: " + model_name + " (" + std::to_string(model.folds.size()) +
                   (complete ? "" : " finished") + " folds)";
-  if (!model.folds.empty()) eval::write_report(out_dir, {model}, options);
+  if (!model.folds.empty()) {
+    eval::write_report(out_dir, {model}, options);
+    eval::write_report_html(out_dir, eval::ReportKind::cv);
+  }
   return eval::report_json({model}, options);
 }
 
@@ -480,6 +488,7 @@ int run_ablation(const std::string& grid_path, const std::vector<std::string>& o
     }
     rows.push_back(model);
     eval::write_ablation_report(out_dir, rows);  // after every run: the table so far
+    eval::write_report_html(out_dir, eval::ReportKind::ablation);
     if (!complete) break;  // interrupted: the next ablate call continues from here
   }
   return failed;

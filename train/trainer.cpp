@@ -76,7 +76,7 @@ void check_compatible(const Subset& subset, const fusion::FusionModel& model, co
 }
 
 // The files a run folder holds, whose "<name>.tmp.<pid>" leftovers of a killed write are ours
-// to remove (pictures/ holds PNGs).
+// to remove (pictures/ holds PNGs and pr_curves.json).
 bool run_folder_file(const std::string& name) {
   static const char* const kFiles[] = {"metrics.jsonl", "metrics.csv", "metrics.json",
                                        "config.resolved.json"};
@@ -87,7 +87,7 @@ bool run_folder_file(const std::string& name) {
 }
 
 bool picture_file(const std::string& name) {
-  return name.size() > 4 && name.compare(name.size() - 4, 4, ".png") == 0;
+  return name == "pr_curves.json" || (name.size() > 4 && name.compare(name.size() - 4, 4, ".png") == 0);
 }
 
 }  // namespace
