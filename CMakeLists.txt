@@ -145,12 +145,18 @@ if(ROADFUSE_BUILD_TESTS)
       catch_discover_tests(test_${area} WORKING_DIRECTORY ${CMAKE_BINARY_DIR} PROPERTIES TIMEOUT 600)
     endif()
   endforeach()
-  # Whole-binary checks of the CLI live in tests/cli/*.sh.
+  # What tests/cli/report_html.sh reads a screenshot with: its size and colour spread.
+  add_executable(image_stats tests/tools/image_stats.cpp)
+  target_compile_options(image_stats PRIVATE ${ROADFUSE_WARNINGS})
+  target_link_libraries(image_stats PRIVATE opencv_core opencv_imgcodecs)
+  # Whole-binary checks of the CLI live in tests/cli/*.sh. Exit code 77 is a skip (a script whose
+  # tool, such as chromium, is absent says so and skips).
   file(GLOB cli_tests CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tests/cli/*.sh)
   foreach(script ${cli_tests})
     get_filename_component(stem ${script} NAME_WE)
     add_test(NAME cli.${stem} COMMAND bash ${script} $<TARGET_FILE:roadfuse> ${CMAKE_SOURCE_DIR})
-    set_tests_properties(cli.${stem} PROPERTIES TIMEOUT 600)
+    set_tests_properties(cli.${stem} PROPERTIES TIMEOUT 600 SKIP_RETURN_CODE 77
+                         ENVIRONMENT "ROADFUSE_IMAGE_STATS=$<TARGET_FILE:image_stats>")
   endforeach()
   if(ROADFUSE_MPI)
     # Under `mpirun -np 2` (tests/mpi/): the communicator itself, then whole-CLI checks of

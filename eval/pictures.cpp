@@ -165,8 +165,17 @@ cv::Mat with_outcome_key(const cv::Mat& overlay) {
     const char* text;
   };
   const Entry entries[] = {{kGreen, "road found (TP)"}, {kBlue, "false road (FP)"}, {kRed, "road missed (FN)"}};
-  // Small pictures get a smaller font, so the three entries fit the width.
-  const double scale = std::clamp(overlay.cols / 900.0, 0.3, 0.5);
+  // The font shrinks (down to 0.3) until the three entries fit the width.
+  auto width_at = [&](double s) {
+    int total = 6;
+    for (const Entry& e : entries) {
+      int baseline = 0;
+      total += 16 + cv::getTextSize(e.text, cv::FONT_HERSHEY_SIMPLEX, s, 1, &baseline).width + 14;
+    }
+    return total;
+  };
+  double scale = 0.5;
+  while (scale > 0.3 && width_at(scale) > overlay.cols) scale -= 0.02;
   int x = 6;
   const int y = overlay.rows + strip_h / 2;
   for (const Entry& e : entries) {
