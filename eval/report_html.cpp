@@ -214,6 +214,7 @@ table{border-collapse:collapse;font-size:13px;background:#fff;margin:4px 0 10px}
 th,td{border:1px solid #d8dee6;padding:4px 8px;text-align:right;white-space:nowrap}
 th{background:#eef2f6;font-weight:600}
 th.l,td.l{text-align:left}
+th[colspan]{text-align:center}
 table.sortable th{cursor:pointer;user-select:none}
 table.sortable th:hover{background:#dde5ee}
 table.sortable th[aria-sort=descending]::after{content:" \25BC";font-size:10px}
@@ -1018,9 +1019,11 @@ Section robustness_clean_section(const json& report) {
       views.push_back("bev");
       break;
     }
-  for (const std::string& v : views)
-    out << "<th>clean MaxF (" << (v == "bev" ? "BEV" : "persp.") << ")</th><th>corrupted mean MaxF ("
-        << (v == "bev" ? "BEV" : "persp.") << ")</th><th>relative (" << (v == "bev" ? "BEV" : "persp.") << ")</th>";
+  for (const std::string& v : views) {
+    const char* short_view = v == "bev" ? "BEV" : "persp.";
+    out << "<th>" << short_view << " clean</th><th>" << short_view << " corrupted</th><th>" << short_view
+        << " relative</th>";
+  }
   out << "</tr></thead><tbody>";
   for (const json& m : models) {
     out << "<tr><td class=\"l\">" << escape(model_name(m)) << degenerate_badge(m) << "</td><td class=\"l\">"
@@ -1036,9 +1039,16 @@ Section robustness_clean_section(const json& report) {
     }
     out << "</tr>";
   }
-  out << "</tbody></table><p class=\"note\">Relative: the corrupted MaxF over the clean MaxF, averaged over "
-         "the corruptions that apply to the model.</p>";
+  out << "</tbody></table><p class=\"note\">MaxF in percent: clean, and the mean over the corruptions that "
+         "apply to the model (each the mean over its severities); relative: corrupted over clean.</p>";
   return {"clean", "Clean and corrupted", out.str()};
+}
+
+// A cell's colour position in [-1, 1]: the square root of its distance from clean over the
+// largest distance, so that a drop of a few points shows beside a missing sensor's.
+double heat(double difference, double scale) {
+  const double t = std::sqrt(std::min(1.0, std::abs(difference) / scale));
+  return difference < 0 ? -t : t;
 }
 
 Section robustness_heat_section(const json& report) {
@@ -1089,7 +1099,7 @@ Section robustness_heat_section(const json& report) {
             out << "<td class=\"na\" title=\"" << escape(what) << ": does not apply\">n/a</td>";
             return;
           }
-          const std::string bg = svg::diverging((*v - *clean) / scale);
+          const std::string bg = svg::diverging(heat(*v - *clean, scale));
           out << "<td class=\"heat\" style=\"background:" << bg << ";color:" << svg::readable_on(bg) << "\" title=\""
               << escape(model_name(m) + ", " + what + ": " + pct(*v) + " (" + (*v >= *clean ? "+" : "") +
                         pct(*v - *clean) + " pp from clean)")
@@ -1105,11 +1115,12 @@ Section robustness_heat_section(const json& report) {
     out << "</tbody></table>";
     out << "<p class=\"key\">Colour: MaxF minus the model's clean MaxF"
         << "<span style=\"background:" << svg::diverging(-1) << "\"></span>−" << pct(scale, 1) << " pp"
-        << "<span style=\"background:" << svg::diverging(-0.5) << "\"></span>−" << pct(scale / 2, 1) << " pp"
+        << "<span style=\"background:" << svg::diverging(-0.5) << "\"></span>−" << pct(scale / 4, 1) << " pp"
         << "<span style=\"background:" << svg::diverging(0) << "\"></span>clean"
-        << "<span style=\"background:" << svg::diverging(0.5) << "\"></span>+" << pct(scale / 2, 1) << " pp"
+        << "<span style=\"background:" << svg::diverging(0.5) << "\"></span>+" << pct(scale / 4, 1) << " pp"
         << "<span style=\"background:" << svg::diverging(1) << "\"></span>+" << pct(scale, 1)
-        << " pp; the number in each cell is the absolute MaxF (%).</p>";
+        << " pp (a square-root scale, so that small changes show); the number in each cell is the "
+           "absolute MaxF (%).</p>";
   }
   return {"heatmap", "Corruptions × severities", out.str()};
 }
@@ -1169,8 +1180,9 @@ std::string page_title(const ReportPage& page) {
     case ReportKind::robustness: {
       const json& m = at_or_null(page.report, "models");
       const json& c = at_or_null(page.report, "corruptions");
-      return "Robustness: " + std::to_string(m.is_array() ? m.size() : 0) + " models x " +
-             std::to_string(c.is_array() ? c.size() : 0) + " corruptions";
+      const std::size_t models = m.is_array() ? m.size() : 0, corruptions = c.is_array() ? c.size() : 0;
+      return "Robustness: " + std::to_string(models) + (models == 1 ? " model" : " models") + " x " +
+             std::to_string(corruptions) + (corruptions == 1 ? " corruption" : " corruptions");
     }
     case ReportKind::ensemble:
       return "Ensemble (" + string_at(page.report, "method") + ")";

@@ -4,6 +4,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <unistd.h>
 
+#include <cmath>
 #include <filesystem>
 #include <regex>
 
@@ -285,12 +286,13 @@ TEST_CASE("eval: report.html of a robustness run: a diverging heat map around th
   page.report = report;
   const std::string html = render_report_html(page);
   CHECK(external_references(html).empty());
-  CHECK(html.find("Robustness: 1 models x 2 corruptions") != std::string::npos);
+  CHECK(html.find("Robustness: 1 model x 2 corruptions") != std::string::npos);
   // The absolute MaxF in each cell, coloured by its distance from clean (90.00): 80.00 is the
-  // farthest below (full red), 95.00 above (blue-ish), a corruption that does not apply n/a.
+  // farthest below (full red), 95.00 above (half as far: sqrt(0.5) of full blue), a corruption
+  // that does not apply n/a.
   CHECK(html.find("background:" + svg::diverging(-1) + ";color:#fff\" title=\"rgb, fog severity 2: 80.00 (-10.00 pp from clean)\">80.00") !=
         std::string::npos);
-  CHECK(html.find("background:" + svg::diverging(0.5) + ";") != std::string::npos);
+  CHECK(html.find("background:" + svg::diverging(std::sqrt(0.5)) + ";") != std::string::npos);
   CHECK(html.find(">95.00</td>") != std::string::npos);
   CHECK(html.find("lidar_dropout severity 1: does not apply") != std::string::npos);
   CHECK(html.find("<th colspan=\"3\">fog</th>") != std::string::npos);
