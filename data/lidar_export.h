@@ -20,7 +20,9 @@ struct LidarExportResult {
 //   <id>_alt.npy, <id>_adi.npy, <id>_depth.npy, <id>_intensity.npy   float32 HxW, raw units
 //   <id>_sparse_alt.npy   float32, NaN where no point landed
 //   <id>_valid.npy        uint8, 1 inside the convex hull of the projected points
-//   <id>_{alt,adi,depth,intensity}.png   colour previews of normalize_modality (black outside the hull)
+//   <id>_{alt,adi,depth,intensity}.png   colour previews of normalize_modality with `options`
+//                         (the ADI on options.adi_scale, as the network reads it; black outside
+//                         the hull), a colour bar in raw units below
 //   <id>_overlay.png      the kept points drawn on the image, coloured by depth (near = red)
 // A frame without LiDAR coverage is written with a warning, or refused (nothing written) when
 // `strict`.

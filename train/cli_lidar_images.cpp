@@ -27,7 +27,8 @@ const roadfuse::cli::Registrar reg{"lidar-images", 20, [](CLI::App& app) {
       "missing): ID_alt.npy (velodyne z, m), ID_adi.npy (altitude difference, m/px, r = --adi-radius),\n"
       "ID_depth.npy (camera z, m), ID_intensity.npy, ID_sparse_alt.npy (NaN where no point landed),\n"
       "all float32 HxW in raw units, ID_valid.npy (uint8, 1 inside the points' convex hull),\n"
-      "coloured PNG previews and ID_overlay.png (the points on the image, coloured by depth).\n"
+      "coloured PNG previews with a colour bar in raw units (the ADI on --adi-scale) and\n"
+      "ID_overlay.png (the points on the image, coloured by depth).\n"
       "Needs image_2, calib and velodyne (.bin or .pcd) for the frame; no ground truth.\n"
       "Example: roadfuse lidar-images --kitti /data/kitti_road --frame um_000000 --out out/um0\n"
       "         python3 -c \"import numpy as np; print(np.load('out/um0/um_000000_alt.npy').shape)\"");
@@ -52,6 +53,12 @@ const roadfuse::cli::Registrar reg{"lidar-images", 20, [](CLI::App& app) {
         return parse_grid(g, w, h) ? std::string()
                                    : "expected WIDTHxHEIGHT with positive sizes, e.g. 416x128, got " + g;
       });
+  args->options.adi_scale = "log";
+  cmd->add_option("--adi-scale", args->options.adi_scale,
+                  "The ADI preview's scale, as a model reads it (data.lidar.adi_scale; the demo "
+                  "configs: log)")
+      ->check(CLI::IsMember({"linear", "log"}))
+      ->capture_default_str();
   cmd->add_flag("--strict", args->strict,
                 "Refuse a frame without LiDAR coverage (0 points, or fewer than 3 in the image); "
                 "default: write all-zero maps with a warning");

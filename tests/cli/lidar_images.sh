@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # roadfuse lidar-images on the real um_000000 frame: every output exists with the right size,
-# the OUT folder is created, and a missing dataset is a clear error.
+# the previews carry a colour bar and the ADI's follows --adi-scale, the OUT folder is created,
+# and a missing dataset is a clear error.
 set -euo pipefail
 bin="$1"
 src="$2"
@@ -24,6 +25,19 @@ test "$(stat -c %s "$out/um_000000_valid.npy")" -eq $((128 + 375 * 1242))
 for name in alt adi depth intensity overlay; do
   test -s "$out/um_000000_$name.png"
 done
+# The previews carry a colour bar below the map (44 rows); the ADI's is on the scale the model
+# reads (--adi-scale, log by default), so the linear one differs.
+png_size() { od -An -tu1 -j16 -N8 "$1" | awk '{print ($1*16777216 + $2*65536 + $3*256 + $4) "x" ($5*16777216 + $6*65536 + $7*256 + $8)}'; }
+for name in alt adi depth intensity; do
+  size=$(png_size "$out/um_000000_$name.png")
+  [ "$size" = "1242x419" ] || { echo "$name preview is $size, expected 1242x419 (the map and its colour bar)"; exit 1; }
+done
+"$bin" lidar-images --kitti "$src/tests/data/kitti" --frame um_000000 --out "$tmp/linear" --adi-scale linear > "$tmp/log" 2>&1 || {
+  cat "$tmp/log"; exit 1; }
+if cmp -s "$out/um_000000_adi.png" "$tmp/linear/um_000000_adi.png"; then
+  echo "the log and linear ADI previews are the same"; exit 1
+fi
+cmp -s "$out/um_000000_alt.png" "$tmp/linear/um_000000_alt.png" || { echo "--adi-scale changed the ALT preview"; exit 1; }
 
 # --grid makes the maps on the network's grid (data.lidar.resolution "network"): 416x128 arrays.
 "$bin" lidar-images --kitti "$src/tests/data/kitti" --frame um_000000 --out "$tmp/grid" --grid 416x128 > "$tmp/log" 2>&1 || {
