@@ -236,6 +236,7 @@ figcaption{font-size:12px;color:#555;padding:3px 2px 0}
 .key span{display:inline-block;width:12px;height:12px;vertical-align:-1px;margin:0 5px 0 12px;border:1px solid #999}
 .note{font-size:13px;color:#555;max-width:1000px}
 td.heat{text-align:center;min-width:42px}
+td.heat .pm{color:inherit;opacity:.8}
 td.na{background:#eee;color:#888;text-align:center}
 img.thumb{height:56px;display:block}
 dl.prov{display:grid;grid-template-columns:max-content 1fr;gap:3px 16px;font-size:13px;background:#fff;border:1px solid #d8dee6;padding:8px 12px;max-width:1000px}

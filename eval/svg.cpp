@@ -244,7 +244,8 @@ std::string strip_chart(const std::vector<std::string>& labels,
   Frame f;
   f.left = 58;
   f.top = chart.title.empty() ? 12 : 28;
-  f.width = std::max(60.0, chart.width - f.left - 12.0);
+  // Room right of the plot for the last label, which slants down to the right.
+  f.width = std::max(60.0, chart.width - f.left - 70.0);
   f.height = std::max(40.0, chart.height - f.top - 90.0);
   f.x = {0, static_cast<double>(std::max<std::size_t>(1, labels.size()))};
   f.y = fitted(all, false);
