@@ -795,9 +795,10 @@ std::string pr_chart(const std::vector<svg::Series>& series, const std::string& 
   chart.y_label = "precision";
   chart.x = svg::Range{0, 1};
   chart.y = svg::Range{0, 1};
-  chart.width = 720;
-  chart.height = 420;
-  chart.legend_width = 230;
+  // Two side by side in a 1280-pixel window.
+  chart.width = 600;
+  chart.height = 400;
+  chart.legend_width = 190;
   // A zoom on the top right, where the curves of good models crowd, down to just below their
   // lowest MaxF point.
   double low = 1;
