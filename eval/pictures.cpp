@@ -8,6 +8,8 @@
 #include <cstdio>
 #include <stdexcept>
 
+#include "eval/format.h"
+
 #include "nn/atomic_file.h"
 
 namespace roadfuse::eval {
@@ -30,11 +32,6 @@ cv::Vec3b blend(const cv::Vec3b& base, const cv::Vec3b& colour, double alpha) {
   return out;
 }
 
-std::string percent(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.2f", v * 100.0);
-  return buf;
-}
 
 }  // namespace
 
@@ -148,7 +145,7 @@ cv::Mat pr_curve_image(const std::vector<PrSeries>& series, const std::string& t
     const int x = left + plot_w + 14, y = top + 14 + 40 * static_cast<int>(s);
     cv::line(img, cv::Point(x, y - 5), cv::Point(x + 24, y - 5), colour, 2, cv::LINE_AA);
     cv::putText(img, one.label, cv::Point(x + 30, y), font, 0.5, black, 1, cv::LINE_AA);
-    cv::putText(img, "MaxF " + percent(one.metrics.maxf) + "  AP " + percent(one.metrics.ap),
+    cv::putText(img, "MaxF " + percent_text(one.metrics.maxf) + "  AP " + percent_text(one.metrics.ap),
                 cv::Point(x + 30, y + 17), font, 0.45, black, 1, cv::LINE_AA);
   }
   return img;

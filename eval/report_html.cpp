@@ -120,18 +120,25 @@ std::vector<std::string> split_csv_line(const std::string& line) {
   return out;
 }
 
-std::vector<FrameScore> read_per_frame(const std::string& path) {
+// per_frame.csv: frame, category, view and the frame's F1, precision and recall, in percent
+// (f1_pct, precision_pct, recall_pct, as eval/per_frame.h writes them) or as fractions (f1,
+// precision, recall).
+std::vector<PerFrameRow> read_per_frame(const std::string& path) {
   std::istringstream in(nn::read_file(path));
   std::string line;
   if (!std::getline(in, line)) return {};
   const std::vector<std::string> header = split_csv_line(line);
   std::map<std::string, std::size_t> column;
   for (std::size_t i = 0; i < header.size(); ++i) column[header[i]] = i;
-  for (const char* name : {"frame", "category", "view", "f1", "precision", "recall"})
+  const bool percent = column.count("f1_pct") > 0;
+  const char* const f1 = percent ? "f1_pct" : "f1";
+  const char* const precision = percent ? "precision_pct" : "precision";
+  const char* const recall = percent ? "recall_pct" : "recall";
+  for (const char* name : {"frame", "category", "view", f1, precision, recall})
     if (!column.count(name))
       throw std::runtime_error(path + ": the header has no column '" + name +
-                               "' (expected frame,category,view,f1,precision,recall)");
-  std::vector<FrameScore> out;
+                               "' (expected frame, category, view and f1_pct, precision_pct, recall_pct)");
+  std::vector<PerFrameRow> out;
   int number_of_line = 1;
   while (std::getline(in, line)) {
     ++number_of_line;
@@ -145,13 +152,16 @@ std::vector<FrameScore> read_per_frame(const std::string& path) {
     };
     auto value = [&](const char* name) {
       try {
-        return std::stod(cell(name));
+        std::size_t used = 0;
+        const double v = std::stod(cell(name), &used);
+        if (used != cell(name).size()) throw std::invalid_argument(name);
+        return percent ? v / 100.0 : v;
       } catch (const std::logic_error&) {
         throw std::runtime_error(path + ": line " + std::to_string(number_of_line) + ": field '" + name +
                                  "' is not a number: '" + cell(name) + "'");
       }
     };
-    out.push_back({cell("frame"), cell("category"), cell("view"), value("f1"), value("precision"), value("recall")});
+    out.push_back({cell("frame"), cell("category"), cell("view"), value(f1), value(precision), value(recall)});
   }
   return out;
 }
@@ -523,29 +533,74 @@ Section fold_spread_section(const ReportPage& page) {
 // ---------------------------------------------------------------------------------------------
 // Ablation: topology x inputs
 
-// The comparison of two models in `comparisons`, either order; null when there is none.
-const json* find_comparison(const json& comparisons, const std::string& a, const std::string& b) {
-  if (!comparisons.is_array()) return nullptr;
-  for (const json& c : comparisons) {
-    const std::string view = string_at(c, "view");
-    if (!view.empty() && view != "perspective") continue;
-    const std::string ca = string_at(c, "a"), cb = string_at(c, "b");
-    if ((ca == a && cb == b) || (ca == b && cb == a)) return &c;
+// One pairwise comparison of ablation.json's "comparisons" (eval/comparison.h): a against b, A - B
+// of the fold-wise test MaxF with its 95 % interval, the paired t and Wilcoxon p-values, and the
+// paired bootstrap of the pooled MaxF over test frames. Read from the report's layout
+// ("mean_difference", "ci95": [lo, hi], "t_test": {"p"}, "wilcoxon": {"p"}, "bootstrap",
+// "a_better") or a flat one ("mean_diff", "ci_low", "ci_high", "p_t", "p_wilcoxon", "significant").
+struct Comparison {
+  std::string a, b, view;
+  std::optional<double> difference, low, high, p_t, p_wilcoxon;
+  std::optional<double> bootstrap, bootstrap_low, bootstrap_high;
+  bool significant = false;
+};
+
+std::optional<double> element(const json& array, std::size_t i) {
+  if (!array.is_array() || array.size() <= i || !array[i].is_number()) return std::nullopt;
+  return array[i].get<double>();
+}
+
+std::vector<Comparison> read_comparisons(const json& comparisons) {
+  std::vector<Comparison> out;
+  if (!comparisons.is_array()) return out;
+  for (const json& j : comparisons) {
+    if (!j.is_object()) continue;
+    Comparison c;
+    c.a = string_at(j, "a");
+    c.b = string_at(j, "b");
+    c.view = string_at(j, "view");
+    c.difference = j.contains("mean_difference") ? number_at(j, "mean_difference") : number_at(j, "mean_diff");
+    c.low = j.contains("ci95") ? element(j.at("ci95"), 0) : number_at(j, "ci_low");
+    c.high = j.contains("ci95") ? element(j.at("ci95"), 1) : number_at(j, "ci_high");
+    c.p_t = j.contains("t_test") ? number_at(j.at("t_test"), "p") : number_at(j, "p_t");
+    c.p_wilcoxon = j.contains("wilcoxon") ? number_at(j.at("wilcoxon"), "p") : number_at(j, "p_wilcoxon");
+    const json& boot = at_or_null(j, "bootstrap");
+    c.bootstrap = number_at(boot, "observed");
+    c.bootstrap_low = element(at_or_null(boot, "ci95"), 0);
+    c.bootstrap_high = element(at_or_null(boot, "ci95"), 1);
+    const json& flag = j.contains("a_better") ? j.at("a_better") : at_or_null(j, "significant");
+    c.significant = flag.is_boolean() && flag.get<bool>();
+    out.push_back(std::move(c));
+  }
+  return out;
+}
+
+// The comparison of two models, either order; null when there is none.
+const Comparison* find_comparison(const std::vector<Comparison>& comparisons, const std::string& a,
+                                  const std::string& b) {
+  for (const Comparison& c : comparisons) {
+    if (!c.view.empty() && c.view != "perspective") continue;
+    if ((c.a == a && c.b == b) || (c.a == b && c.b == a)) return &c;
   }
   return nullptr;
 }
 
-std::string p_value(const json& c, const char* key) {
-  const std::optional<double> p = number_at(c, key);
+std::string p_text(const std::optional<double>& p) {
   if (!p) return "–";
   char buf[32];
   std::snprintf(buf, sizeof buf, *p < 0.001 ? "%.1e" : "%.3f", *p);
   return buf;
 }
 
+std::string interval_text(const std::optional<double>& low, const std::optional<double>& high) {
+  return low && high ? "[" + pct(*low) + ", " + pct(*high) + "]" : "–";
+}
+
+std::string sort_value(const std::optional<double>& v) { return v ? number(*v, 8) : ""; }
+
 Section ablation_section(const ReportPage& page) {
   const json& models = at_or_null(page.report, "models");
-  const json& comparisons = at_or_null(page.report, "comparisons");
+  const std::vector<Comparison> comparisons = read_comparisons(at_or_null(page.report, "comparisons"));
   const std::string main_category = page.report.value("main_category", std::string("all"));
   std::vector<std::string> topologies, inputs;
   for (const json& m : models) {
@@ -598,9 +653,9 @@ Section ablation_section(const ReportPage& page) {
         const std::string bg = svg::sequential(hi > lo ? 0.15 + 0.7 * (*v - lo) / (hi - lo) : 0.5);
         std::string mark;
         if (model_name(*cell) != best_name && view == "perspective")
-          if (const json* c = find_comparison(comparisons, best_name, model_name(*cell))) {
+          if (const Comparison* c = find_comparison(comparisons, best_name, model_name(*cell))) {
             any_mark = true;
-            const bool significant = c->value("significant", false);
+            const bool significant = c->significant;
             mark = significant ? " <span class=\"sig\" title=\"below the best by more than fold noise\">▼</span>"
                                : " <span title=\"not distinguishable from the best\">≈</span>";
           }
@@ -618,30 +673,34 @@ Section ablation_section(const ReportPage& page) {
              "excludes 0); ≈: not distinguishable from the best.";
     out << "</p>";
   }
-  if (comparisons.is_array() && !comparisons.empty()) {
+  if (!comparisons.empty()) {
+    const bool has_view = std::any_of(comparisons.begin(), comparisons.end(),
+                                      [](const Comparison& c) { return !c.view.empty(); });
+    const bool has_bootstrap = std::any_of(comparisons.begin(), comparisons.end(),
+                                           [](const Comparison& c) { return c.bootstrap.has_value(); });
     out << "<h3>Paired comparisons across folds (test MaxF)</h3>"
            "<table class=\"sortable comparisons\"><thead><tr><th class=\"l\">A</th><th class=\"l\">B</th>";
-    const bool has_view = std::any_of(comparisons.begin(), comparisons.end(),
-                                      [](const json& c) { return c.is_object() && c.contains("view"); });
     if (has_view) out << "<th class=\"l\">view</th>";
-    out << "<th>A − B (pp)</th><th>95 % CI (pp)</th><th>p (paired t)</th><th>p (Wilcoxon)</th>"
-           "<th class=\"l\">significant</th></tr></thead><tbody>";
-    for (const json& c : comparisons) {
-      const bool significant = c.value("significant", false);
-      const std::optional<double> diff = number_at(c, "mean_diff"), low = number_at(c, "ci_low"),
-                                  high = number_at(c, "ci_high");
-      out << "<tr><td class=\"l\">" << escape(string_at(c, "a")) << "</td><td class=\"l\">"
-          << escape(string_at(c, "b")) << "</td>";
-      if (has_view) out << "<td class=\"l\">" << escape(string_at(c, "view")) << "</td>";
-      out << "<td data-v=\"" << (diff ? number(*diff, 8) : "") << "\">" << (diff ? pct(*diff) : "–") << "</td>";
-      out << "<td data-v=\"" << (low ? number(*low, 8) : "") << "\">"
-          << (low && high ? "[" + pct(*low) + ", " + pct(*high) + "]" : "–") << "</td>";
-      out << "<td data-v=\"" << number(number_at(c, "p_t").value_or(NAN), 8) << "\">" << p_value(c, "p_t") << "</td>";
-      out << "<td data-v=\"" << number(number_at(c, "p_wilcoxon").value_or(NAN), 8) << "\">"
-          << p_value(c, "p_wilcoxon") << "</td>";
-      out << "<td class=\"l\">" << (significant ? "<span class=\"sig\">yes</span>" : "no") << "</td></tr>";
+    out << "<th>A − B (pp)</th><th>95 % CI (pp)</th><th>p (paired t)</th><th>p (Wilcoxon)</th>";
+    if (has_bootstrap) out << "<th>pooled A − B (pp)</th><th>bootstrap 95 % CI (pp)</th>";
+    out << "<th class=\"l\">A better</th></tr></thead><tbody>";
+    for (const Comparison& c : comparisons) {
+      out << "<tr><td class=\"l\">" << escape(c.a) << "</td><td class=\"l\">" << escape(c.b) << "</td>";
+      if (has_view) out << "<td class=\"l\">" << escape(c.view) << "</td>";
+      out << "<td data-v=\"" << sort_value(c.difference) << "\">" << (c.difference ? pct(*c.difference) : "–")
+          << "</td><td data-v=\"" << sort_value(c.low) << "\">" << interval_text(c.low, c.high) << "</td>"
+          << "<td data-v=\"" << sort_value(c.p_t) << "\">" << p_text(c.p_t) << "</td>"
+          << "<td data-v=\"" << sort_value(c.p_wilcoxon) << "\">" << p_text(c.p_wilcoxon) << "</td>";
+      if (has_bootstrap)
+        out << "<td data-v=\"" << sort_value(c.bootstrap) << "\">" << (c.bootstrap ? pct(*c.bootstrap) : "–")
+            << "</td><td data-v=\"" << sort_value(c.bootstrap_low) << "\">"
+            << interval_text(c.bootstrap_low, c.bootstrap_high) << "</td>";
+      out << "<td class=\"l\">" << (c.significant ? "<span class=\"sig\">yes</span>" : "no") << "</td></tr>";
     }
-    out << "</tbody></table>";
+    out << "</tbody></table><p class=\"note\">A − B: the mean over folds of the paired difference of test "
+           "MaxF, with its 95 % confidence interval (t, n − 1 degrees of freedom); \"A better\" where the "
+           "interval excludes 0. Pooled: the MaxF of all test frames pooled, with the interval of a paired "
+           "bootstrap over frames (docs/STATISTICS.md).</p>";
   }
   return {"ablation", "Topology × inputs", out.str()};
 }
@@ -892,7 +951,7 @@ std::string worst_frames(const ModelRecord& m, const FoldRecord* gallery, int k)
   };
   std::map<std::string, Sum> by_frame;
   for (const FoldRecord& f : m.folds)
-    for (const FrameScore& s : f.per_frame) {
+    for (const PerFrameRow& s : f.per_frame) {
       if (s.view != "perspective") continue;
       Sum& sum = by_frame[s.frame];
       sum.category = s.category;

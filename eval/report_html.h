@@ -5,13 +5,14 @@
 //
 // It is built from what the run folder holds, all optional except the run's JSON:
 // - the run's JSON: report.json (cv), ablation.json (ablate), robustness.json, ensemble.json;
-//   its "provenance" object (key/values) and, per model, "degenerate": {"flag", "reason"};
-//   an ablation's "comparisons": [{a, b, mean_diff, ci_low, ci_high, p_t, p_wilcoxon,
-//   significant}], differences of test MaxF as fractions;
+//   its "provenance" object (key/values) and, per model, "degenerate": {"flag", "reason"}
+//   (eval/degenerate.h); an ablation's "comparisons" (eval/comparison.h: a, b,
+//   mean_difference, ci95, t_test.p, wilcoxon.p, bootstrap, a_better; differences of test MaxF
+//   as fractions; a flat mean_diff, ci_low, ci_high, p_t, p_wilcoxon, significant is read too);
 // - per fold (cv: fold_K/, ablate: <model>/fold_K/): metrics.json (chosen epoch, loss),
 //   metrics.jsonl (training loss per logged step, validation MaxF per epoch),
-//   pictures/pr_curves.json (train/evaluate.h), pictures/<frame>_overlay.png and _gates.png,
-//   per_frame.csv (frame,category,view,f1,precision,recall: the worst frames by F1);
+//   pictures/pr_curves.json (train/apply/evaluate.h), pictures/<frame>_overlay.png and
+//   _gates.png, per_frame.csv (eval/per_frame.h: the worst frames by F1);
 // - robustness: contact_sheet.png.
 #include <nlohmann/json.hpp>
 
@@ -32,7 +33,8 @@ struct HtmlPicture {
   std::string data_uri;  // "data:image/jpeg;base64,..."
 };
 
-struct FrameScore {
+// A row of per_frame.csv (eval/per_frame.h), as fractions.
+struct PerFrameRow {
   std::string frame, category, view;
   double f1 = 0, precision = 0, recall = 0;
 };
@@ -42,7 +44,7 @@ struct FoldRecord {
   nlohmann::json metrics;            // metrics.json, or null
   std::vector<nlohmann::json> log;   // metrics.jsonl records
   nlohmann::json pr_curves;          // pictures/pr_curves.json, or null
-  std::vector<FrameScore> per_frame;  // per_frame.csv
+  std::vector<PerFrameRow> per_frame;  // per_frame.csv
   std::vector<HtmlPicture> pictures;
 };
 

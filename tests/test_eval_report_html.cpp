@@ -32,6 +32,11 @@ RoadMetrics scores(double maxf) {
   m.threshold = 128 / 255.0;
   m.positives = 100;
   m.negatives = 300;
+  // Counts of a model that is not degenerate (eval/degenerate.h): some road predicted, some not.
+  m.tp = 90;
+  m.fp = 10;
+  m.fn = 10;
+  m.tn = 290;
   m.frames = 4;
   return m;
 }
@@ -214,22 +219,19 @@ TEST_CASE("eval: report.html of a cv run: the table, curves, gallery, provenance
 }
 
 TEST_CASE("eval: report.html of an ablation: topology x inputs with significance marks", "[eval][html]") {
+  // Against early_rgb_adi, early_rgb is lower on every fold by 2.5-3 points (an interval above
+  // 0), cross_rgb_adi by -0.5..1.5 (an interval across 0).
   std::vector<ModelResult> models = {model("early_rgb_adi", "early", "rgb+adi", {0.96, 0.97, 0.98}),
-                                     model("early_rgb", "early", "rgb", {0.93, 0.94, 0.95}),
-                                     model("cross_rgb_adi", "cross", "rgb+adi", {0.955, 0.965, 0.975}),
+                                     model("early_rgb", "early", "rgb", {0.93, 0.945, 0.95}),
+                                     model("cross_rgb_adi", "cross", "rgb+adi", {0.955, 0.975, 0.965}),
                                      model("cross_rgb", "cross", "rgb", {0.99, 0.99, 0.99})};
   ReportOptions options;
   options.ablation = true;
   ReportPage page;
   page.kind = ReportKind::ablation;
-  page.report = report_json(models, options);
+  page.report = report_json(models, options);  // with its "comparisons" (eval/comparison.h)
   // cross_rgb collapsed: its higher MaxF must not make it the best.
   page.report["models"][3]["degenerate"] = {{"flag", true}, {"reason", "constant predictions"}};
-  page.report["comparisons"] = json::array(
-      {{{"a", "early_rgb_adi"}, {"b", "early_rgb"}, {"mean_diff", 0.03}, {"ci_low", 0.02}, {"ci_high", 0.04},
-        {"p_t", 0.0004}, {"p_wilcoxon", 0.25}, {"significant", true}},
-       {{"a", "early_rgb_adi"}, {"b", "cross_rgb_adi"}, {"mean_diff", 0.005}, {"ci_low", -0.01}, {"ci_high", 0.02},
-        {"p_t", 0.31}, {"p_wilcoxon", 0.5}, {"significant", false}}});
   for (const ModelResult& m : models) page.models.push_back({m.name, {}});
   const std::string html = render_report_html(page);
   CHECK(external_references(html).empty());
@@ -245,25 +247,44 @@ TEST_CASE("eval: report.html of an ablation: topology x inputs with significance
   CHECK(html.find("cross / rgb is degenerate: constant predictions") != std::string::npos);
   // The matrix: the best (non-degenerate) cell bold; early_rgb marked below it, cross_rgb_adi not
   // distinguishable, the degenerate cross_rgb flagged.
-  const std::size_t matrix = html.find("<table class=\"matrix\">");
-  REQUIRE(matrix != std::string::npos);
-  const std::string table = html.substr(matrix, html.find("</table>", matrix) - matrix);
+  auto matrix_of = [](const std::string& page_html) {
+    const std::size_t at = page_html.find("<table class=\"matrix\">");
+    REQUIRE(at != std::string::npos);
+    return page_html.substr(at, page_html.find("</table>", at) - at);
+  };
+  const std::string table = matrix_of(html);
   CHECK(table.find("<th class=\"l\">early</th>") != std::string::npos);
   CHECK(table.find("<th>rgb+adi</th><th>rgb</th>") != std::string::npos);
   const std::size_t best = table.find("heat best");
   REQUIRE(best != std::string::npos);
   CHECK(table.find("title=\"early_rgb_adi\"", best) < table.find("</td>", best));
   CHECK(count(table, "heat best") == 1);
-  CHECK(table.find("title=\"early_rgb\">94.00") != std::string::npos);
+  CHECK(table.find("title=\"early_rgb\">94.17") != std::string::npos);
   CHECK(count(table, "▼") == 1);
-  CHECK(count(table, "≈") == 1);
+  CHECK(table.find("title=\"early_rgb\">94.17 <span class=\"pm\">± 1.04</span> <span class=\"sig\"") != std::string::npos);
+  CHECK(count(table, "≈") >= 1);
   CHECK(table.find("degenerate") != std::string::npos);
-  // The comparisons as a sortable table in percent points.
+  // The comparisons as a sortable table in percent points: early_rgb_adi - early_rgb = 2.83.
   const std::size_t comparisons = html.find("table class=\"sortable comparisons\"");
   REQUIRE(comparisons != std::string::npos);
-  CHECK(html.find("[2.00, 4.00]", comparisons) != std::string::npos);
-  CHECK(html.find("4.0e-04", comparisons) != std::string::npos);
-  CHECK(html.find("<span class=\"sig\">yes</span>", comparisons) != std::string::npos);
+  const std::size_t row = html.find("<td class=\"l\">early_rgb_adi</td><td class=\"l\">early_rgb</td>", comparisons);
+  REQUIRE(row != std::string::npos);
+  CHECK(html.find(">2.83</td>", row) < html.find("</tr>", row));
+  CHECK(html.find("<span class=\"sig\">yes</span>", row) < html.find("</tr>", row));
+
+  // A flat layout of the same fields is read too.
+  page.report["comparisons"] = json::array(
+      {{{"a", "early_rgb_adi"}, {"b", "early_rgb"}, {"mean_diff", 0.03}, {"ci_low", 0.02}, {"ci_high", 0.04},
+        {"p_t", 0.0004}, {"p_wilcoxon", 0.25}, {"significant", true}},
+       {{"a", "early_rgb_adi"}, {"b", "cross_rgb_adi"}, {"mean_diff", 0.005}, {"ci_low", -0.01}, {"ci_high", 0.02},
+        {"p_t", 0.31}, {"p_wilcoxon", 0.5}, {"significant", false}}});
+  const std::string flat = render_report_html(page);
+  CHECK(count(matrix_of(flat), "▼") == 1);
+  CHECK(count(matrix_of(flat), "≈") == 1);
+  const std::size_t flat_table = flat.find("table class=\"sortable comparisons\"");
+  REQUIRE(flat_table != std::string::npos);
+  CHECK(flat.find("[2.00, 4.00]", flat_table) != std::string::npos);
+  CHECK(flat.find("4.0e-04", flat_table) != std::string::npos);
 }
 
 TEST_CASE("eval: report.html of a robustness run: a diverging heat map around the clean score", "[eval][html]") {
@@ -331,7 +352,8 @@ TEST_CASE("eval: report.html from a run folder: fold files, pictures as data URI
   cv::Mat image(40, 100, CV_8UC3, cv::Scalar(30, 200, 90));
   write_png_atomic((dir / "fold_0" / "pictures" / "umm_000004_overlay.png").string(), image);
   nn::write_file_atomic((dir / "fold_0" / "per_frame.csv").string(),
-                        "frame,category,view,f1,precision,recall\numm_000004,umm,perspective,0.5,0.4,0.6\n");
+                        "frame,category,view,threshold,tp,fp,fn,positives,f1_pct,precision_pct,recall_pct\n"
+                        "umm_000004,umm,perspective,0.5000,4,6,3,7,50.000000,40.000000,60.000000\n");
 
   write_report_html(dir.string(), ReportKind::cv);
   const std::string html = nn::read_file((dir / "report.html").string());
@@ -346,12 +368,17 @@ TEST_CASE("eval: report.html from a run folder: fold files, pictures as data URI
   REQUIRE(page.models[0].folds.size() == 1);
   REQUIRE(page.models[0].folds[0].pictures.size() == 1);
   CHECK(page.models[0].folds[0].pictures[0].category == "umm");
-  CHECK(page.models[0].folds[0].per_frame.size() == 1);
+  REQUIRE(page.models[0].folds[0].per_frame.size() == 1);
+  CHECK(page.models[0].folds[0].per_frame[0].f1 == Approx(0.5));
+  CHECK(page.models[0].folds[0].per_frame[0].recall == Approx(0.6));
 
   // Malformed files name themselves.
   nn::write_file_atomic((dir / "fold_0" / "per_frame.csv").string(), "frame,category,view,f1,precision\n");
   CHECK_THROWS_WITH(write_report_html(dir.string(), ReportKind::cv),
                     Catch::Contains("per_frame.csv") && Catch::Contains("'recall'"));
+  nn::write_file_atomic((dir / "fold_0" / "per_frame.csv").string(), "frame,category,view,f1_pct,precision_pct\n");
+  CHECK_THROWS_WITH(write_report_html(dir.string(), ReportKind::cv),
+                    Catch::Contains("per_frame.csv") && Catch::Contains("'recall_pct'"));
   nn::write_file_atomic((dir / "fold_0" / "per_frame.csv").string(),
                         "frame,category,view,f1,precision,recall\numm_000004,umm,perspective,x,0.4,0.6\n");
   CHECK_THROWS_WITH(write_report_html(dir.string(), ReportKind::cv),

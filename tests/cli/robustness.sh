@@ -7,11 +7,11 @@
 set -euo pipefail
 # shellcheck source=tests/cli/lib/preamble.sh
 source "$(dirname "${BASH_SOURCE[0]}")/lib/preamble.sh" "$@"
+# shellcheck source=tests/cli/lib/tiny_model.sh
+source "$(dirname "${BASH_SOURCE[0]}")/lib/tiny_model.sh"
 
-"$bin" synth --out ds --frames 10 --seed 5 --width 208 --height 64 >/dev/null
-common=(--set data.root="$work/ds" --set data.cache_dir="$work/cache" --set data.height=32
-        --set data.width=96 --set data.augment.mode=none --set model.base=4 --set model.depth=2
-        --set train.epochs=1 --set eval.pictures=0)
+tiny_dataset 10 5
+common=("${tiny[@]}" --set data.augment.mode=none --set train.epochs=1 --set eval.pictures=0)
 for model in single_rgb single_adi early_rgb_adi; do
   "$bin" --threads 2 train "$src/configs/demo/$model.json" "${common[@]}" --out "runs/$model" \
     > "train_$model.log" 2>&1 || { cat "train_$model.log"; fail "train $model"; }
@@ -81,16 +81,22 @@ rgb_clean=$(awk -F, '$1 == "single_rgb" && $3 == "perspective" && $4 == "clean" 
 [ "$rgb_missing" != "$rgb_clean" ] || fail "camera_missing did not change single_rgb's MaxF"
 echo "ok: clean and severity 0 equal roadfuse eval"
 
-# --run over an ablate-style folder (<model>/fold_0/best.safetensors) finds every model.
+# --run over an ablate-style folder (<model>/fold_0/best.safetensors) with --fold 0 finds every
+# model at that fold; a fold the run does not have is refused.
 mkdir -p grid/single_rgb grid/single_adi
 ln -s "$work/runs/single_rgb" grid/single_rgb/fold_0
 ln -s "$work/runs/single_adi" grid/single_adi/fold_0
-"$bin" --threads 2 robustness --run grid --corruptions night --severities 1 --no-bev \
+if "$bin" robustness --run grid --fold 5 --corruptions night --severities 1 > fold5.log 2>&1; then
+  fail "robustness --fold 5 of a one-fold run was accepted"
+fi
+grep -q -- "--fold 5: the run has folds 0..0" fold5.log || { cat fold5.log; fail "--fold 5: no clear message"; }
+if "$bin" robustness --run grid --fold -1 --corruptions night > fold_neg.log 2>&1; then fail "--fold -1 was accepted"; fi
+"$bin" --threads 2 robustness --run grid --fold 0 --corruptions night --severities 1 --no-bev \
   > rob_run.log 2>&1 || { cat rob_run.log; fail "robustness --run failed"; }
 grep -q "^| single_rgb |" grid/robustness/robustness.md || fail "--run lacks the single_rgb row"
 grep -q "^| single_adi |" grid/robustness/robustness.md || fail "--run lacks the single_adi row"
 # The same seed and thread count give the same report.
-"$bin" --threads 2 robustness --run grid --corruptions night --severities 1 --no-bev --out again \
+"$bin" --threads 2 robustness --run grid --fold 0 --corruptions night --severities 1 --no-bev --out again \
   > again.log 2>&1 || { cat again.log; fail "second robustness --run failed"; }
 cmp -s grid/robustness/robustness.json again/robustness.json || fail "a second run gave another report"
 echo "ok: --run scores every model of a run folder"
