@@ -242,8 +242,6 @@ RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fol
   return outcome;
 }
 
-namespace {
-
 eval::FoldResult fold_result(int fold, const nlohmann::json& test_scores, const std::string& what) {
   eval::FoldResult r;
   r.fold = fold;
@@ -255,6 +253,9 @@ eval::FoldResult fold_result(int fold, const nlohmann::json& test_scores, const 
   if (fs::exists(counts)) r.frames = eval::view_frames(eval::read_frame_counts(counts), "perspective");
   return r;
 }
+
+namespace {
+
 
 std::string inputs_label(const RunConfig& config) {
   std::string s;
@@ -303,7 +304,8 @@ bool cross_validate(const RunConfig& config, const std::string& out_dir,
 eval::ModelResult model_row(const RunConfig& config, const std::string& name) {
   eval::ModelResult m;
   m.name = name;
-  m.topology = config.model.topology;
+  // Siamese streams are their own ablation row beside the unshared topology.
+  m.topology = config.model.topology + (config.model.share_weights ? " (shared weights)" : "");
   m.inputs = inputs_label(config);
   return m;
 }
