@@ -14,6 +14,7 @@
 #include "eval/bev.h"
 #include "eval/ensemble_report.h"
 #include "eval/pictures.h"
+#include "eval/report_html.h"
 #include "eval/report.h"
 #include "nn/atomic_file.h"
 #include "nn/threads.h"
@@ -236,6 +237,7 @@ nlohmann::json run_ensemble(const std::vector<ModelSpec>& specs, const EnsembleO
   nn::write_file_atomic(out_dir + "/ensemble.json", report.dump(2) + "\n");
   nn::write_file_atomic(out_dir + "/ensemble.csv", eval::ensemble_csv(report));
   nn::write_file_atomic(out_dir + "/ensemble.md", eval::ensemble_markdown(report));
+  eval::write_report_html(out_dir, eval::ReportKind::ensemble);
   return report;
 }
 

@@ -16,6 +16,7 @@
 #include "eval/per_frame.h"
 #include "eval/provenance.h"
 #include "eval/report.h"
+#include "eval/report_html.h"
 #include "fusion/summary.h"
 #include "train/core/config.h"
 #include "nn/atomic_file.h"
@@ -223,6 +224,7 @@ RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fol
   scoring.bev = config.eval.bev;
   scoring.pictures = config.eval.pictures;
   scoring.pictures_dir = out_dir + "/pictures";
+  scoring.title = label;
   scoring.batch = config.train.batch;
   std::vector<eval::FrameCounts> frames;
   scoring.frames = &frames;
@@ -282,7 +284,7 @@ void prepare_cv_folder(const RunConfig& config, const std::string& out_dir) {
   // The temp files of writes killed here before (each fold's folder cleans its own).
   nn::remove_stale_temp_files(out_dir, [](const std::string& name) {
     return name == "config.resolved.json" || name == "report.md" || name == "report.csv" ||
-           name == "report.json" || name == "report.tex";
+           name == "report.json" || name == "report.tex" || name == "report.html";
   });
   write_resolved_config(out_dir + "/config.resolved.json", config.json);
 }
@@ -432,6 +434,7 @@ nlohmann::json distributed_cross_validation(const RunConfig& config, const std::
   options.title = "Cross-validation: " + model_name + " (" + std::to_string(model.folds.size()) + " folds)";
   options.provenance = report_provenance(clock, {&config}, group.size());
   eval::write_report(out_dir, {model}, options);
+  eval::write_report_html(out_dir, eval::ReportKind::cv);
   return eval::report_json({model}, options);
 }
 
@@ -442,7 +445,8 @@ void make_ablation_folder(const std::string& out_dir) {
   if (ec || !fs::is_directory(out_dir))
     throw std::runtime_error(out_dir + ": cannot create the output folder: " + ec.message());
   nn::remove_stale_temp_files(out_dir, [](const std::string& name) {
-    return name == "ablation.md" || name == "ablation.csv" || name == "ablation.json" || name == "ablation.tex";
+    return name == "ablation.md" || name == "ablation.csv" || name == "ablation.json" ||
+           name == "ablation.tex" || name == "report.html";
   });
 }
 
@@ -501,6 +505,7 @@ int distributed_ablation(const std::vector<GridRun>& runs, const std::string& ou
   for (const GridRun& run : runs) configs.push_back(&run.config);
   eval::write_ablation_report(out_dir, rows, "Ablation: topology x inputs",
                               report_provenance(clock, configs, group.size()));
+  eval::write_report_html(out_dir, eval::ReportKind::ablation);
   return failed;
 }
 
@@ -518,7 +523,10 @@ nlohmann::json run_cross_validation(const RunConfig& config, const std::string& 
   options.title = "Cross-validation: " + model_name + " (" + std::to_string(model.folds.size()) +
                   (complete ? "" : " finished") + " folds)";
   options.provenance = report_provenance(clock, {&config}, 1);
-  if (!model.folds.empty()) eval::write_report(out_dir, {model}, options);
+  if (!model.folds.empty()) {
+    eval::write_report(out_dir, {model}, options);
+    eval::write_report_html(out_dir, eval::ReportKind::cv);
+  }
   return eval::report_json({model}, options);
 }
 
@@ -562,6 +570,7 @@ int run_ablation(const std::string& grid_path, const std::vector<std::string>& o
     configs.push_back(&run.config);
     eval::write_ablation_report(out_dir, rows, "Ablation: topology x inputs",
                                 report_provenance(clock, configs, 1));  // after every run: the table so far
+    eval::write_report_html(out_dir, eval::ReportKind::ablation);
     if (!complete) break;  // interrupted: the next ablate call continues from here
   }
   return failed;
