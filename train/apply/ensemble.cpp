@@ -19,6 +19,7 @@
 #include "nn/threads.h"
 #include "train/core/checkpoint_io.h"
 #include "train/core/config.h"
+#include "train/core/outputs.h"
 #include "train/apply/evaluate.h"
 #include "train/apply/models.h"
 #include "train/runs/runs.h"
@@ -99,6 +100,7 @@ nlohmann::json run_ensemble(const std::vector<ModelSpec>& specs, const EnsembleO
       throw std::runtime_error("ensemble: " + m.loaded.spec.checkpoint + ": data.root is " + m.dataset.root + ", " +
                                members.front().loaded.spec.checkpoint + "'s is " + root +
                                " (members are scored on the same frames: --set data.root=DIR)");
+  claim_output_folder(out_dir, "--out", "ensemble", {root}, options.force);
   std::vector<std::string> ids, categories;
   for (const std::string& id : members.front().scored_ids) {
     bool everywhere = true;

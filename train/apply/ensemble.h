@@ -30,6 +30,7 @@ struct EnsembleOptions {
   bool write_maps = true;              // the merged probability PNGs (devkit names)
   std::vector<std::string> overrides;  // --set on every stored config (e.g. data.root=DIR)
   std::string split = "test";          // or "val": the originals of each member's validation split
+  bool force = false;                  // write into an output folder that ensemble did not make
 };
 
 // The weights of `weighted` when none are given: each member's validation MaxF (best_val_maxf of

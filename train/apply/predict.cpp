@@ -31,6 +31,7 @@
 #include "nn/autograd.h"
 #include "nn/threads.h"
 #include "train/apply/ensemble.h"
+#include "train/core/outputs.h"
 
 namespace roadfuse::train {
 namespace fs = std::filesystem;
@@ -79,6 +80,8 @@ PredictSummary run_predict(const std::vector<ModelSpec>& models, const PredictOp
   if (models.empty()) throw std::runtime_error("predict: no model to apply");
   std::vector<Member> members = load_members(models, options);
   const std::size_t n = members.size();
+  std::vector<std::string> roots = {options.kitti};
+  for (const Member& m : members) roots.push_back(m.loaded.run.data.root);
   if (options.save_arrays && n > 1)
     throw std::runtime_error("--save-arrays: writes one model's input and output; give one checkpoint, not " +
                              std::to_string(n));
@@ -114,6 +117,7 @@ PredictSummary run_predict(const std::vector<ModelSpec>& models, const PredictOp
     for (const std::string& in : m.loaded.run.data.inputs) lidar_inputs.push_back(in);
   const std::vector<std::string> ids = members.front().source.list_ids();
   if (ids.empty()) throw std::runtime_error(options.kitti + "/" + options.split + "/image_2: no frames");
+  claim_output_folder(options.out, "--out", "predict", roots, options.force);
   fs::create_directories(options.out + "/overlay");
   if (options.bev) fs::create_directories(options.out + "/bev");
   if (options.save_arrays) fs::create_directories(options.out + "/arrays");

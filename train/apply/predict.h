@@ -28,6 +28,7 @@ struct PredictOptions {
   bool bev = false;
   bool strict = false;                 // a frame without LiDAR coverage is an error
   bool save_arrays = false;            // one model: <out>/arrays/<id>_input.npy, <id>_probability.npy
+  bool force = false;                  // write into an output folder that predict did not make
   bool parallel_frames = true;         // false: one frame at a time, the network on every thread
 };
 

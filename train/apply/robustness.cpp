@@ -23,6 +23,7 @@
 #include "nn/threads.h"
 #include "train/core/checkpoint_io.h"
 #include "train/core/config.h"
+#include "train/core/outputs.h"
 #include "train/apply/evaluate.h"
 #include "eval/robustness_pictures.h"
 #include "train/runs/runs.h"
@@ -124,6 +125,9 @@ nlohmann::json run_robustness(const std::vector<ModelSpec>& specs,
   for (int s : options.severities) data::check_severity(s, "--severities");
   std::vector<Scored> models;
   for (const ModelSpec& spec : specs) models.push_back(load_scored(spec, options));
+  std::vector<std::string> roots;
+  for (const Scored& m : models) roots.push_back(m.dataset.root);
+  claim_output_folder(out_dir, "--out", "robustness", roots, options.force);
 
   nlohmann::json report;
   report["seed"] = options.seed;

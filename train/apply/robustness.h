@@ -27,6 +27,7 @@ struct RobustnessOptions {
   bool bev = true;                       // also score in bird's-eye view where the calib allows
   std::vector<std::string> overrides;    // --set on every stored config (e.g. data.root=DIR)
   bool contact_sheet = true;             // contact_sheet.png of the first test frame
+  bool force = false;                    // write into an output folder that robustness did not make
 };
 
 // Scores every model clean and under every corruption x severity and writes

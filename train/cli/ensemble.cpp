@@ -17,6 +17,7 @@ struct EnsembleArgs {
   bool bev = false;
   bool no_maps = false;
   std::string out;
+  bool force = false;
 };
 
 const roadfuse::cli::Registrar reg{"ensemble", 56, roadfuse::cli::Mpi::one_process, [](CLI::App& app) {
@@ -44,6 +45,7 @@ const roadfuse::cli::Registrar reg{"ensemble", 56, roadfuse::cli::Mpi::one_proce
   cmd->add_flag("--bev", a->bev, "Also merge and score in the KITTI server's bird's-eye view");
   cmd->add_flag("--no-maps", a->no_maps, "Write the report only, not the merged PNGs");
   cmd->add_option("--out", a->out, "Output folder (default <run>/ensemble_<method>, or ensemble/)");
+  roadfuse::cli::add_force_flag(cmd, a->force, "--out");
   cmd->callback([a] {
     using namespace roadfuse;
     const std::vector<train::ModelSpec> members = cli::selected_models(a->models, "ensemble");
@@ -53,6 +55,7 @@ const roadfuse::cli::Registrar reg{"ensemble", 56, roadfuse::cli::Mpi::one_proce
     options.write_maps = !a->no_maps;
     options.overrides = a->models.selection.overrides;
     options.split = a->split;
+    options.force = a->force;
     const std::string& run = a->models.selection.run;
     const std::string out = !a->out.empty() ? a->out
                             : run.empty()   ? std::string("ensemble")

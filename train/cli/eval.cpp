@@ -8,6 +8,7 @@
 #include "train/apply/models.h"
 #include "train/cli/cli.h"
 #include "train/cli/options.h"
+#include "train/core/outputs.h"
 #include "train/runs/runs.h"
 
 namespace {
@@ -18,6 +19,7 @@ struct EvalArgs {
   bool bev = false;
   std::string out;
   bool strict = false;
+  bool force = false;
 };
 
 void print_table(const char* view, const nlohmann::json& by_category) {
@@ -45,6 +47,7 @@ const roadfuse::cli::Registrar reg{"eval", 50, roadfuse::cli::Mpi::one_process, 
   cmd->add_flag("--bev", a->bev, "Also score in bird's-eye view (needs Tr_cam_to_road in calib)");
   cmd->add_option("--out", a->out, "Output folder (default <checkpoint folder>/eval_<split>)");
   roadfuse::cli::add_strict_flag(cmd, a->strict);
+  roadfuse::cli::add_force_flag(cmd, a->force, "--out");
   cmd->callback([a] {
     using namespace roadfuse;
     const train::ModelSpec spec = cli::selected_models(a->models, "eval").front();
@@ -57,7 +60,7 @@ const roadfuse::cli::Registrar reg{"eval", 50, roadfuse::cli::Mpi::one_process, 
         a->out.empty()
             ? (std::filesystem::path(spec.checkpoint).parent_path() / ("eval_" + a->split)).string()
             : a->out;
-    std::filesystem::create_directories(out);
+    train::claim_output_folder(out, "--out", "eval", {run.data.root}, a->force);
     const train::Dataset dataset = train::open_dataset(run.data);
     nlohmann::json result;
     if (a->split == "test") {

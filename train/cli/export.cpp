@@ -18,6 +18,7 @@
 #include "train/apply/models.h"
 #include "train/cli/cli.h"
 #include "train/cli/options.h"
+#include "train/core/outputs.h"
 
 namespace {
 
@@ -28,7 +29,17 @@ struct ExportArgs {
   int64_t width = 0;
   bool no_logits = false;
   std::string sample;
+  bool force = false;
 };
+
+// What `export --onnx` writes: an ONNX model carrying roadfuse's metadata.
+bool is_roadfuse_onnx(const std::string& path) {
+  try {
+    return roadfuse::nn::read_file(path).find("roadfuse.topology") != std::string::npos;
+  } catch (const std::exception&) {
+    return false;
+  }
+}
 
 constexpr int64_t kSampleBatch = 2;     // > 1, so a runtime's dynamic batch is exercised
 constexpr uint64_t kSampleSeed = 2024;  // the sample input's values: U(-1, 1) from nn::Rng
@@ -88,6 +99,7 @@ const roadfuse::cli::Registrar reg{"export", 57, roadfuse::cli::Mpi::one_process
   cmd->add_option("--sample", a->sample,
                   "Also write a sample input, roadfuse's logits and probabilities for it (.npy) "
                   "and sample.json to this folder");
+  roadfuse::cli::add_force_flag(cmd, a->force, "--onnx or --sample");
   cmd->callback([a] {
     using namespace roadfuse;
     if (!fusion::onnx_export_available())
@@ -97,6 +109,9 @@ const roadfuse::cli::Registrar reg{"export", 57, roadfuse::cli::Mpi::one_process
     const train::ModelSpec spec = cli::selected_models(a->models, "export").front();
     train::LoadedModel loaded = train::load_model(spec, a->models.selection.overrides);
     fusion::FusionModel& model = *loaded.model;
+    train::check_output_file(a->onnx, "--onnx", "an ONNX model written by roadfuse export", is_roadfuse_onnx,
+                             {loaded.run.data.root}, a->force);
+    if (!a->sample.empty()) train::claim_output_folder(a->sample, "--sample", "export", {loaded.run.data.root}, a->force);
     fusion::OnnxExportOptions options;
     options.height = a->height > 0 ? a->height : loaded.run.data.height;
     options.width = a->width > 0 ? a->width : loaded.run.data.width;

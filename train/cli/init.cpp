@@ -5,7 +5,10 @@
 
 #include "fusion/model.h"
 #include "train/core/checkpoint_io.h"
+#include "nn/checkpoint.h"
 #include "train/cli/cli.h"
+#include "train/cli/options.h"
+#include "train/core/outputs.h"
 #include "train/core/config.h"
 
 namespace {
@@ -14,7 +17,18 @@ struct InitArgs {
   std::string config;
   std::vector<std::string> overrides;
   std::string out;
+  bool force = false;
 };
+
+// What `init --out` writes: a checkpoint at epoch 0, step 0 (nothing trained).
+bool is_untrained_checkpoint(const std::string& path) {
+  try {
+    const roadfuse::nn::CheckpointInfo info = roadfuse::nn::read_checkpoint_info(path);
+    return info.epoch == 0 && info.step == 0;
+  } catch (const std::exception&) {
+    return false;
+  }
+}
 
 const roadfuse::cli::Registrar reg{"init", 35, roadfuse::cli::Mpi::one_process, [](CLI::App& app) {
   auto a = std::make_shared<InitArgs>();
@@ -28,9 +42,12 @@ const roadfuse::cli::Registrar reg{"init", 35, roadfuse::cli::Mpi::one_process, 
   cmd->add_option("config", a->config, "Config file (JSON, see docs/CONFIG.md)")->required();
   cmd->add_option("--set", a->overrides, "Override a config key: --set train.seed=3 (repeatable)");
   cmd->add_option("--out", a->out, "Checkpoint file to write (.safetensors)")->required();
+  roadfuse::cli::add_force_flag(cmd, a->force, "--out");
   cmd->callback([a] {
     using namespace roadfuse;
     const train::RunConfig config = train::load_run_config(a->config, a->overrides);
+    train::check_output_file(a->out, "--out", "an untrained checkpoint written by roadfuse init",
+                             is_untrained_checkpoint, {config.data.root}, a->force);
     const fusion::FusionModel model(config.model);
     train::RunState state;  // epoch 0, step 0, nothing trained
     train::save_run_checkpoint(a->out, model, nullptr, config.json, state);

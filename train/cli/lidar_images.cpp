@@ -4,6 +4,8 @@
 
 #include "data/lidar_export.h"
 #include "train/cli/cli.h"
+#include "train/cli/options.h"
+#include "train/core/outputs.h"
 
 namespace {
 
@@ -17,6 +19,7 @@ struct LidarImagesArgs {
   std::string kitti, frame, out, split = "training", grid;
   roadfuse::data::LidarImageOptions options;
   bool strict = false;
+  bool force = false;
 };
 
 const roadfuse::cli::Registrar reg{"lidar-images", 20, roadfuse::cli::Mpi::one_process, [](CLI::App& app) {
@@ -55,7 +58,9 @@ const roadfuse::cli::Registrar reg{"lidar-images", 20, roadfuse::cli::Mpi::one_p
   cmd->add_flag("--strict", args->strict,
                 "Refuse a frame without LiDAR coverage (0 points, or fewer than 3 in the image); "
                 "default: write all-zero maps with a warning");
+  roadfuse::cli::add_force_flag(cmd, args->force, "--out");
   cmd->callback([args] {
+    roadfuse::train::claim_output_folder(args->out, "--out", "lidar-images", {args->kitti}, args->force);
     if (!args->grid.empty()) {
       args->options.resolution = "network";
       parse_grid(args->grid, args->options.grid_width, args->options.grid_height);  // checked above

@@ -44,6 +44,12 @@ CLI::Option* add_strict_flag(CLI::App* cmd, bool& strict) {
                        "image) when the inputs use LiDAR; default: a warning naming the frame");
 }
 
+CLI::Option* add_force_flag(CLI::App* cmd, bool& force, const std::string& what) {
+  return cmd->add_flag("--force", force,
+                       "Write even where " + what + " holds files this command did not write (never "
+                       "inside a dataset's training/ or testing/)");
+}
+
 void add_model_options(CLI::App* cmd, ModelArgs& args, bool one) {
   args.one = one;
   train::ModelSelection& s = args.selection;

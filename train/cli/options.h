@@ -64,6 +64,9 @@ std::vector<double> parse_number_list(const std::string& text, const std::string
 // number from 0 up, got \"-1\"".
 CLI::Validator whole_number_in(long long low, long long high, const std::string& what);
 
+// --force: replace an existing output that the command did not write (train/core/outputs.h).
+CLI::Option* add_force_flag(CLI::App* cmd, bool& force, const std::string& what);
+
 // --threads N (0 = $ROADFUSE_THREADS, else all cores, or under MPI each rank's share).
 int& threads_option();
 void add_global_options(CLI::App* cmd);

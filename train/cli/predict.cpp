@@ -53,6 +53,7 @@ const roadfuse::cli::Registrar reg{"predict", 51, roadfuse::cli::Mpi::one_proces
                   "network runs one frame at a time with the network on every thread (the lowest latency)")
       ->check(CLI::IsMember({"frames", "network"}));
   roadfuse::cli::add_strict_flag(cmd, o.strict);
+  roadfuse::cli::add_force_flag(cmd, o.force, "--out");
   cmd->callback([a] {
     using namespace roadfuse;
     const std::vector<train::ModelSpec> models = cli::selected_models(a->models, "predict");

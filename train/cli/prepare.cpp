@@ -10,6 +10,7 @@
 #include "nn/threads.h"
 #include "train/cli/cli.h"
 #include "train/cli/options.h"
+#include "train/core/outputs.h"
 
 namespace {
 
@@ -30,6 +31,7 @@ const roadfuse::cli::Registrar reg{"prepare", 20, roadfuse::cli::Mpi::one_proces
     namespace data = roadfuse::data;
     roadfuse::train::RunConfig resolved = roadfuse::train::load_run_config(*config, *overrides);
     resolved.data.strict = *strict;
+    roadfuse::train::check_outside_datasets(resolved.data.cache_dir, "data.cache_dir", {resolved.data.root});
     const auto start = std::chrono::steady_clock::now();
     bool built = false;
     const data::CacheView cache = data::prepare(resolved.data, &built);

@@ -18,6 +18,7 @@ struct RobustnessArgs {
   uint64_t seed = 0;
   bool no_bev = false;
   std::string out;
+  bool force = false;
 };
 
 std::string corruption_help() {
@@ -53,6 +54,7 @@ const roadfuse::cli::Registrar reg{"robustness", 55, roadfuse::cli::Mpi::one_pro
   cmd->add_option("--seed", a->seed, "Seed of the corruptions (default 0)");
   cmd->add_flag("--no-bev", a->no_bev, "Perspective view only");
   cmd->add_option("--out", a->out, "Output folder (default <run>/robustness, or robustness/)");
+  roadfuse::cli::add_force_flag(cmd, a->force, "--out");
   cmd->callback([a] {
     using namespace roadfuse;
     const std::vector<train::ModelSpec> models = cli::selected_models(a->models, "robustness");
@@ -62,6 +64,7 @@ const roadfuse::cli::Registrar reg{"robustness", 55, roadfuse::cli::Mpi::one_pro
     options.seed = a->seed;
     options.bev = !a->no_bev;
     options.overrides = a->models.selection.overrides;
+    options.force = a->force;
     const std::string& run = a->models.selection.run;
     const std::string out = !a->out.empty() ? a->out
                             : run.empty()   ? std::string("robustness")

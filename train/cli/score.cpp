@@ -6,13 +6,26 @@
 #include "eval/score.h"
 #include "nn/atomic_file.h"
 #include "train/cli/cli.h"
+#include "train/cli/options.h"
+#include "train/core/outputs.h"
 
 namespace {
 
 struct ScoreArgs {
   roadfuse::eval::ScoreOptions options;
   std::string out;
+  bool force = false;
 };
+
+// What `score --out` writes: a JSON object with the scored frames and a view's metrics.
+bool is_score_json(const std::string& path) {
+  try {
+    const nlohmann::json j = nlohmann::json::parse(roadfuse::nn::read_file(path));
+    return j.is_object() && j.contains("frames") && (j.contains("perspective") || j.contains("bev"));
+  } catch (const std::exception&) {
+    return false;
+  }
+}
 
 const roadfuse::cli::Registrar reg{"score", 80, roadfuse::cli::Mpi::one_process, [](CLI::App& app) {
   auto args = std::make_shared<ScoreArgs>();
@@ -37,9 +50,13 @@ const roadfuse::cli::Registrar reg{"score", 80, roadfuse::cli::Mpi::one_process,
                 "The predictions are BEV images (400x800, as `predict --bev` writes for the KITTI "
                 "server): score them in bird's-eye view only");
   cmd->add_option("--out", args->out, "Write the metrics as JSON to this file");
+  roadfuse::cli::add_force_flag(cmd, args->force, "--out");
   cmd->callback([args] {
     if (args->options.pred_in_bev && args->options.bev)
       throw std::runtime_error("score: --bev-pred scores BEV predictions; --bev transforms perspective ones (give one)");
+    if (!args->out.empty())
+      roadfuse::train::check_output_file(args->out, "--out", "a score JSON written by roadfuse score", is_score_json,
+                                         {args->options.kitti_dir}, args->force);
     const auto result = roadfuse::eval::score_directory(args->options);
     std::printf("score: %zu frames from %s\n", result.frame_ids.size(), args->options.pred_dir.c_str());
     if (!args->options.pred_in_bev)

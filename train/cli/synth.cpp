@@ -9,6 +9,8 @@
 #include "data/synth.h"
 #include "nn/threads.h"
 #include "train/cli/cli.h"
+#include "train/cli/options.h"
+#include "train/core/outputs.h"
 
 namespace {
 
@@ -48,8 +50,12 @@ const roadfuse::cli::Registrar reg{"synth", 10, roadfuse::cli::Mpi::one_process,
   for (const auto& e : roadfuse::data::synth_elements())
     element_help += std::string("\n  ") + e.name + ": " + e.description;
   cmd->add_option("--without", *without, element_help)->delimiter(',');
-  cmd->callback([opt, out, without] {
+  auto force = std::make_shared<bool>(false);
+  roadfuse::cli::add_force_flag(cmd, *force, "--out");
+  cmd->callback([opt, out, without, force] {
     if (out->empty()) throw CLI::RequiredError("--out");
+    // A folder holding another dataset would have its frames replaced.
+    roadfuse::train::claim_output_folder(*out, "--out", "synth", {}, *force);
     roadfuse::data::disable_synth_elements(opt->realism, *without);
     const auto start = std::chrono::steady_clock::now();
     roadfuse::data::write_synthetic_dataset(*out, *opt);

@@ -19,6 +19,7 @@
 #include "train/core/checkpoint_io.h"
 #include "train/apply/evaluate.h"
 #include "train/core/interrupt.h"
+#include "train/core/outputs.h"
 
 namespace roadfuse::train {
 
@@ -149,6 +150,7 @@ std::vector<int64_t> widen(const std::vector<int>& v) { return {v.begin(), v.end
 }  // namespace
 
 Dataset open_dataset(const data::DataOptions& options) {
+  check_outside_datasets(options.cache_dir, "data.cache_dir", {options.root});
   data::CacheView cache = data::prepare(options);
   Dataset d;
   d.root = options.root;
@@ -166,6 +168,7 @@ Dataset open_dataset(const data::DataOptions& options) {
 RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fold,
                         const std::string& out_dir, bool resume, const std::string& label,
                         const Communicator& group) {
+  check_outside_datasets(out_dir, "--out", {dataset.root, config.data.root});
   const std::string metrics_path = out_dir + "/metrics.json";
   RunOutcome outcome;
   if (fs::exists(metrics_path)) {
@@ -251,6 +254,7 @@ void prepare_cv_folder(const RunConfig& config, const std::string& out_dir) {
   if (folds < 2)
     throw std::runtime_error("data.folds: cross-validation needs at least 2 folds, got " +
                              std::to_string(folds));
+  check_outside_datasets(out_dir, "--out", {config.data.root});
   std::error_code ec;
   fs::create_directories(out_dir, ec);
   if (ec || !fs::is_directory(out_dir))
@@ -378,7 +382,10 @@ nlohmann::json distributed_cross_validation(const RunConfig& config, const std::
 }
 
 // Creates an ablation's output folder and removes the temp files its killed table writes left.
-void make_ablation_folder(const std::string& out_dir) {
+void make_ablation_folder(const std::string& out_dir, const std::vector<GridRun>& runs) {
+  std::vector<std::string> roots;
+  for (const GridRun& run : runs) roots.push_back(run.config.data.root);
+  check_outside_datasets(out_dir, "--out", roots);
   std::error_code ec;
   fs::create_directories(out_dir, ec);
   if (ec || !fs::is_directory(out_dir))
@@ -393,7 +400,7 @@ int distributed_ablation(const std::vector<GridRun>& runs, const std::string& ou
   std::vector<bool> failed_before(runs.size(), false);
   std::vector<std::string> errors(runs.size());
   if (group.is_root()) {
-    make_ablation_folder(out_dir);
+    make_ablation_folder(out_dir, runs);
     for (std::size_t i = 0; i < runs.size(); ++i) {
       try {
         prepare_cv_folder(runs[i].config, out_dir + "/" + runs[i].name);
@@ -463,7 +470,7 @@ int run_ablation(const std::string& grid_path, const std::vector<std::string>& o
   std::vector<GridRun> runs = load_grid(grid_path, overrides);
   for (GridRun& run : runs) run.config.data.strict = strict;
   if (world().size() > 1) return distributed_ablation(runs, out_dir);
-  make_ablation_folder(out_dir);
+  make_ablation_folder(out_dir, runs);
   std::vector<eval::ModelResult> rows;
   int failed = 0;
   for (std::size_t i = 0; i < runs.size(); ++i) {
