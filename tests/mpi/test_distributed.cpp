@@ -20,6 +20,7 @@
 #include "nn/tensor.h"
 #include "nn/threads.h"
 #include "train/runs/cells.h"
+#include "train/core/checkpoint_io.h"
 #include "train/core/config.h"
 #include "train/runs/data_parallel.h"
 #include "train/runs/distributed.h"
@@ -341,6 +342,57 @@ TEST_CASE("mpi: sync_bn refuses batches with fewer samples than ranks", "[mpi][t
   } catch (const std::runtime_error& e) {
     CHECK(std::string(e.what()).find("model.sync_bn: every rank needs samples of every batch") != std::string::npos);
   }
+}
+
+TEST_CASE("mpi: data-parallel training refuses a batch smaller than the rank count", "[mpi][train]") {
+  // Batch 1 on 2 ranks: rank 0's shard would always be empty, its batch-norm statistics never move.
+  train::RunConfig config = toy_config(true, false);
+  config.train.batch = 1;
+  try {
+    train_on(world(), config, shared_dir("batch_one"), 10);
+    FAIL("no error");
+  } catch (const std::runtime_error& e) {
+    CHECK(std::string(e.what()).find("train.batch: 1 samples per batch for 2 data-parallel ranks") != std::string::npos);
+  }
+}
+
+TEST_CASE("mpi: the saved batch-norm statistics are the mean of every rank's", "[mpi][train]") {
+  // 10 samples in batches of 3: shards of 1 and 2 samples, and a last batch of 1 that rank 0
+  // gets none of. Each rank's statistics after the last step, before the epoch's end, are those
+  // of its own shards; the checkpoint must hold their mean over the ranks, not rank 0's alone.
+  train::RunConfig config = toy_config(true, false, 1);
+  config.train.batch = 3;
+  const std::string dir = shared_dir("bn_mean");
+  ToySamples set(10, 24, 20);
+  train::TrainOptions o;
+  o.config = config;
+  o.out_dir = dir;
+  o.group = &world();
+  std::vector<double> mine;  // this rank's running statistics after its last step
+  o.after_step = [&](int64_t, fusion::FusionModel& model) {
+    mine.clear();
+    for (const auto& [name, b] : model.named_buffers())
+      if (name.find("running_") != std::string::npos) mine.insert(mine.end(), b.data(), b.data() + b.numel());
+  };
+  const train::TrainResult result = train::train_model(o, all_of(set, 10), train::Subset{&set, {}});
+  REQUIRE(result.finished);
+  REQUIRE(!mine.empty());
+  std::vector<double> mean = mine;
+  world().allreduce_sum(mean.data(), static_cast<int64_t>(mean.size()));
+  for (double& v : mean) v /= world().size();
+  double spread = 0.0;  // how far this rank's own statistics are from the mean
+  for (std::size_t i = 0; i < mine.size(); ++i) spread = std::max(spread, std::abs(mine[i] - mean[i]));
+  CHECK(spread > 1e-4);  // the ranks' statistics differ: the mean is not any one rank's
+  fusion::FusionModel saved(config.model);
+  train::load_run_checkpoint(dir + "/last.safetensors", saved, nullptr, config.json);
+  std::vector<double> stored;
+  for (const auto& [name, b] : saved.named_buffers())
+    if (name.find("running_") != std::string::npos) stored.insert(stored.end(), b.data(), b.data() + b.numel());
+  REQUIRE(stored.size() == mean.size());
+  double worst = 0.0;
+  for (std::size_t i = 0; i < mean.size(); ++i)
+    worst = std::max(worst, std::abs(stored[i] - mean[i]) / std::max(std::abs(mean[i]), 1e-3));
+  CHECK(worst < 1e-6);
 }
 
 int main(int argc, char** argv) {

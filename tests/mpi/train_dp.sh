@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Data-parallel `mpirun -np 2 roadfuse train` from the command line: rank 0 alone writes the run
 # folder and prints the result; the same command twice gives the same bits; a second run with
-# --resume finds the run finished. (Equivalence with one process, sync_bn and resume after an
-# interrupt are checked in process by tests/mpi/test_distributed.cpp.)
+# --resume finds the run finished; a batch smaller than the rank count is refused. (Equivalence
+# with one process, sync_bn, resume after an interrupt and the ranks' mean batch-norm statistics
+# are checked in process by tests/mpi/test_distributed.cpp.)
 # Usage: train_dp.sh ROADFUSE_BINARY SOURCE_DIR MPIEXEC
 set -euo pipefail
 # shellcheck source=tests/mpi/lib/preamble.sh
@@ -29,4 +30,10 @@ grep -q '"sync_bn": true' a/config.resolved.json || fail "the resolved config la
 "$mpiexec" -np 2 "$bin" --threads 1 "${train[@]}" --out a --resume > again.log 2>&1 \
   || { cat again.log; fail "the second run failed"; }
 grep -q "already finished" again.log || { cat again.log; fail "the finished run was not recognised"; }
+# Fewer samples per batch than ranks: refused before anything is written.
+if "$mpiexec" -np 2 "$bin" --threads 1 "${train[@]}" --set train.batch=1 --out small > small.log 2>&1; then
+  cat small.log; fail "train.batch 1 on 2 ranks was not refused"
+fi
+grep -q "train.batch: 1 samples per batch for 2 data-parallel ranks" small.log || { cat small.log; fail "no clear message for batch 1"; }
+[ ! -e small/best.safetensors ] || fail "the refused run wrote a checkpoint"
 echo "all checks passed"

@@ -240,6 +240,7 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
   const bool writer = group.is_root();
   const bool sync_bn = parallel && config.model.sync_bn && config.model.batch_norm;
   const int64_t steps_per_epoch = (train.size() + batch - 1) / batch;
+  check_batch_covers_ranks(batch, group.size());
   if (sync_bn) {
     const int64_t last_batch = train.size() - (steps_per_epoch - 1) * batch;
     if (std::min<int64_t>(batch, last_batch) < group.size())
@@ -336,6 +337,8 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
       if (group.allreduce_max(interrupt_requested() ? 1 : 0) != 0) {
         state.epoch = epoch;
         state.step_in_epoch = s;
+        // What is saved holds every rank's statistics so far, as at an epoch's end.
+        if (parallel && !sync_bn) average_batch_norm_statistics(group, buffers);
         if (writer) {
           save_run_checkpoint(result.last_checkpoint, model, optimizer.get(), config.json, state);
           progress->message("interrupted by signal " + std::to_string(interrupt_signal()) +
@@ -420,11 +423,14 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
     }
     state.step_in_epoch = 0;
     check_ranks_agree(group, parameters, "after epoch " + std::to_string(epoch + 1));
+    // Each rank's batch-norm statistics followed its own shards (sync_bn keeps them equal): rank 0
+    // validates and saves their mean over the ranks.
+    if (parallel && !sync_bn) average_batch_norm_statistics(group, buffers);
 
     nlohmann::json record = {{"kind", "epoch"}, {"epoch", epoch + 1}, {"step", state.step},
                              {"lr", optimizer->lr()}};
     bool improved = false;
-    // Rank 0 validates (with its own BatchNorm statistics unless sync_bn) and tells the others
+    // Rank 0 validates (with the ranks' mean BatchNorm statistics) and tells the others
     // what the epoch decided.
     if (writer) {
       if (val.size() > 0) {

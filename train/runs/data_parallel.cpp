@@ -42,6 +42,40 @@ void sum_gradients(const Communicator& group, const nn::NamedTensors& parameters
   }
 }
 
+void check_batch_covers_ranks(int64_t batch, int ranks) {
+  if (ranks <= 1 || batch >= ranks) return;
+  throw std::runtime_error("train.batch: " + std::to_string(batch) + " samples per batch for " + std::to_string(ranks) +
+                           " data-parallel ranks: every rank needs at least one sample of each batch (its "
+                           "batch-norm statistics and its share of the gradient); set train.batch to at least " +
+                           std::to_string(ranks) + " or start fewer ranks");
+}
+
+namespace {
+bool is_running_statistic(const std::string& name) {
+  const auto ends_with = [&](const std::string& tail) {
+    return name.size() >= tail.size() && name.compare(name.size() - tail.size(), tail.size(), tail) == 0;
+  };
+  return ends_with("running_mean") || ends_with("running_var");
+}
+}  // namespace
+
+void average_batch_norm_statistics(const Communicator& group, const nn::NamedTensors& buffers) {
+  if (group.size() <= 1) return;
+  std::vector<double> flat;
+  for (const auto& [name, b] : buffers)
+    if (is_running_statistic(name)) flat.insert(flat.end(), b.data(), b.data() + b.numel());
+  if (flat.empty()) return;
+  group.allreduce_sum(flat.data(), static_cast<int64_t>(flat.size()));
+  std::size_t offset = 0;
+  for (const auto& [name, b] : buffers) {
+    if (!is_running_statistic(name)) continue;
+    nn::Tensor t = b;
+    float* values = t.data();
+    for (int64_t i = 0; i < t.numel(); ++i)
+      values[i] = static_cast<float>(flat[offset++] / static_cast<double>(group.size()));
+  }
+}
+
 uint64_t weights_checksum(const nn::NamedTensors& parameters) {
   uint64_t hash = 0xcbf29ce484222325ull;
   for (const auto& [name, p] : parameters)
