@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cstdlib>
 #include <exception>
 #include <iostream>
@@ -61,9 +62,25 @@ void check_runs_under_mpi(const CLI::App& app) {
 // another fold, an MPI rank or any busy process, a 2-thread training step went slower than one
 // thread (bench/shared_machine.sh). So roadfuse waits passively unless $OMP_WAIT_POLICY says
 // otherwise. libgomp reads the variable once, when it is loaded, so the process sets it and
-// starts itself again; if that fails it runs on with libgomp's default.
+// starts itself again; if that fails it runs on with libgomp's default. A value libgomp does not
+// take (it reads ACTIVE or PASSIVE in any case, spaces around allowed) would leave libgomp's
+// default in force while --version showed the value: it is replaced by PASSIVE, with a warning.
+bool valid_wait_policy(std::string value) {
+  const auto space = [](char c) { return c == ' ' || c == '\t'; };
+  while (!value.empty() && space(value.back())) value.pop_back();
+  std::size_t first = 0;
+  while (first < value.size() && space(value[first])) ++first;
+  value = value.substr(first);
+  for (char& c : value) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+  return value == "ACTIVE" || value == "PASSIVE";
+}
+
 void prefer_passive_waiting(char** argv) {
-  if (std::getenv("OMP_WAIT_POLICY") != nullptr) return;
+  if (const char* policy = std::getenv("OMP_WAIT_POLICY"); policy != nullptr) {
+    if (valid_wait_policy(policy)) return;
+    std::cerr << "roadfuse: warning: OMP_WAIT_POLICY=" << policy
+              << " is neither ACTIVE nor PASSIVE, which OpenMP would ignore; waiting passively (PASSIVE)\n";
+  }
   if (setenv("OMP_WAIT_POLICY", "PASSIVE", 1) != 0) return;
   execv("/proc/self/exe", argv);
   unsetenv("OMP_WAIT_POLICY");  // not restarted: say so in --version
