@@ -92,9 +92,9 @@ const roadfuse::cli::Registrar reg{"export", 57, roadfuse::cli::Mpi::one_process
   roadfuse::cli::add_model_options(cmd, a->models, /*one=*/true);
   cmd->add_option("--onnx", a->onnx, "The ONNX file to write")->required();
   cmd->add_option("--height", a->height, "Input height (default data.height)")
-      ->check(CLI::PositiveNumber);
+      ->check(roadfuse::cli::whole_number_in(1, 1 << 20, "an input height in pixels"));
   cmd->add_option("--width", a->width, "Input width (default data.width)")
-      ->check(CLI::PositiveNumber);
+      ->check(roadfuse::cli::whole_number_in(1, 1 << 20, "an input width in pixels"));
   cmd->add_flag("--no-logits", a->no_logits, "Output \"probability\" only");
   cmd->add_option("--sample", a->sample,
                   "Also write a sample input, roadfuse's logits and probabilities for it (.npy) "

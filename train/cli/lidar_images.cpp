@@ -41,11 +41,11 @@ const roadfuse::cli::Registrar reg{"lidar-images", 20, roadfuse::cli::Mpi::one_p
       ->check(CLI::IsMember({"training", "testing"}))
       ->capture_default_str();
   cmd->add_option("--adi-radius", args->options.adi_radius, "ADI window radius r ((2r+1)^2 window)")
-      ->check(CLI::Range(1, 50))
+      ->check(roadfuse::cli::whole_number_in(1, 50, "an ADI window radius"))
       ->capture_default_str();
   cmd->add_option("--alt-clip-percentile", args->options.alt_clip_percentile,
                   "Raise ALT points below this percentile of their z (0 = off)")
-      ->check(CLI::Range(0.0, 100.0))
+      ->check(roadfuse::cli::number_in(0, 100, "a percentile"))
       ->capture_default_str();
   cmd->add_option("--grid", args->grid,
                   "Make the maps on a WxH grid, as data.lidar.resolution \"network\" does at "

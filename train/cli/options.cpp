@@ -2,6 +2,7 @@
 #include "train/cli/options.h"
 
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <sstream>
 #include <stdexcept>
@@ -14,7 +15,7 @@ namespace roadfuse::cli {
 
 CLI::Validator whole_number_in(long long low, long long high, const std::string& what) {
   const std::string expected = what + ": a whole number from " + std::to_string(low) +
-                               (high == std::numeric_limits<long long>::max() ? " up" : " to " + std::to_string(high));
+                               (high >= std::numeric_limits<int>::max() ? " up" : " to " + std::to_string(high));
   return CLI::Validator(
       [low, high, expected](std::string& text) -> std::string {
         std::size_t used = 0;
@@ -28,6 +29,33 @@ CLI::Validator whole_number_in(long long low, long long high, const std::string&
         return "";
       },
       "", "whole_number_in");
+}
+
+namespace {
+std::string number_text(double v) {
+  char buffer[32];
+  std::snprintf(buffer, sizeof buffer, "%g", v);
+  return buffer;
+}
+}  // namespace
+
+CLI::Validator number_in(double low, double high, const std::string& what) {
+  const std::string expected = what + ": a number from " + number_text(low) +
+                               (std::isinf(high) ? " up" : " to " + number_text(high));
+  return CLI::Validator(
+      [low, high, expected](std::string& text) -> std::string {
+        std::size_t used = 0;
+        double v = 0;
+        try {
+          v = std::stod(text, &used);
+        } catch (const std::exception&) {
+          used = 0;
+        }
+        if (used == 0 || used != text.size() || !std::isfinite(v) || v < low || v > high)
+          return "expected " + expected + ", got \"" + text + "\"";
+        return "";
+      },
+      "", "number_in");
 }
 
 void add_run_options(CLI::App* cmd, RunArgs& args, const std::string& input_help,
@@ -82,8 +110,10 @@ void add_merge_options(CLI::App* cmd, MergeArgs& args, bool with_thresholds) {
     cmd->add_option("--thresholds", args.thresholds,
                     "vote, confidence: each model's road threshold byte K1,K2,... (default: its test MaxF "
                     "threshold from the metrics.json beside it)");
-  cmd->add_option("--kernel-size", args.kernel_size, "confidence: the box filter's size, odd (default 5)");
-  cmd->add_option("--alpha", args.alpha, "confidence: L_C = ceil(k/2)/k - alpha (default 0.1)");
+  cmd->add_option("--kernel-size", args.kernel_size, "confidence: the box filter's size, odd (default 5)")
+      ->check(whole_number_in(1, 255, "a box filter size (odd)"));
+  cmd->add_option("--alpha", args.alpha, "confidence: L_C = ceil(k/2)/k - alpha (default 0.1)")
+      ->check(number_in(0, 1, "the confidence margin alpha"));
 }
 
 eval::MergeOptions merge_options(const MergeArgs& args, std::size_t models) {

@@ -63,6 +63,11 @@ std::vector<double> parse_number_list(const std::string& text, const std::string
 // A check that says in words what an integer option expects: "expected a fold number: a whole
 // number from 0 up, got \"-1\"".
 CLI::Validator whole_number_in(long long low, long long high, const std::string& what);
+// The same for a real-valued option: "expected an azimuth field in degrees: a number from 1 to
+// 360, got \"400\"" (NaN and infinities are refused too).
+CLI::Validator number_in(double low, double high, const std::string& what);
+// Every numeric option of every subcommand is checked by one of the two, so that each says in
+// words what it expects (not CLI11's "Value 0 not in range 0.000000 to 1.8e308").
 
 // --force: replace an existing output that the command did not write (train/core/outputs.h).
 CLI::Option* add_force_flag(CLI::App* cmd, bool& force, const std::string& what);

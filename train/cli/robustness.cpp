@@ -1,6 +1,7 @@
 // `roadfuse robustness`: the corruption benchmark of checkpoints or of a run (train/apply/robustness.h).
 #include <cstdio>
 #include <filesystem>
+#include <limits>
 #include <memory>
 
 #include "data/corruptions.h"
@@ -51,7 +52,8 @@ const roadfuse::cli::Registrar reg{"robustness", 55, roadfuse::cli::Mpi::one_pro
       ->check(CLI::IsMember({"test"}));
   cmd->add_option("--corruptions", a->corruptions, "all, or a comma-separated list of names");
   cmd->add_option("--severities", a->severities, "e.g. 1-5, 3 or 0,2,4 (0 is the identity)");
-  cmd->add_option("--seed", a->seed, "Seed of the corruptions (default 0)");
+  cmd->add_option("--seed", a->seed, "Seed of the corruptions (default 0)")
+      ->check(roadfuse::cli::whole_number_in(0, std::numeric_limits<long long>::max(), "a seed"));
   cmd->add_flag("--no-bev", a->no_bev, "Perspective view only");
   cmd->add_option("--out", a->out, "Output folder (default <run>/robustness, or robustness/)");
   roadfuse::cli::add_force_flag(cmd, a->force, "--out");

@@ -6,6 +6,7 @@
 #include "fusion/model.h"
 #include "fusion/summary.h"
 #include "train/cli/cli.h"
+#include "train/cli/options.h"
 
 namespace {
 
@@ -27,9 +28,9 @@ const roadfuse::cli::Registrar reg{"summary", 30, roadfuse::cli::Mpi::one_proces
   cmd->add_option("config", a->config, "Config file (JSON, see docs/CONFIG.md)")->required();
   cmd->add_option("--set", a->overrides, "Override a config key: --set model.base=32 (repeatable)");
   cmd->add_option("--height", a->height, "Input height (default data.height)")
-      ->check(CLI::PositiveNumber);
+      ->check(roadfuse::cli::whole_number_in(1, 1 << 20, "an input height in pixels"));
   cmd->add_option("--width", a->width, "Input width (default data.width)")
-      ->check(CLI::PositiveNumber);
+      ->check(roadfuse::cli::whole_number_in(1, 1 << 20, "an input width in pixels"));
   cmd->callback([a] {
     using namespace roadfuse;
     const train::RunConfig config = train::load_run_config(a->config, a->overrides);

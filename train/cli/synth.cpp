@@ -2,6 +2,7 @@
 #include <chrono>
 #include <cstdio>
 #include <iostream>
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -38,14 +39,16 @@ const roadfuse::cli::Registrar reg{"synth", 10, roadfuse::cli::Mpi::one_process,
   // Required, but checked in the callback: --generator runs without it.
   cmd->add_option("--out", *out, "Output folder (gets training/{image_2,gt_image_2,calib,velodyne}); required");
   cmd->add_option("--frames", opt->frames, "Number of frames (default 289, as KITTI road training)")
-      ->check(CLI::Range(1, 1000000));
-  cmd->add_option("--seed", opt->seed, "Random seed (default 0)");
+      ->check(roadfuse::cli::whole_number_in(1, 1000000, "a frame count"));
+  cmd->add_option("--seed", opt->seed, "Random seed (default 0)")
+      ->check(roadfuse::cli::whole_number_in(0, std::numeric_limits<long long>::max(), "a seed"));
   cmd->add_option("--width", opt->width, "Image width (default 1242; the intrinsics are scaled)")
-      ->check(CLI::Range(16, 10000));
-  cmd->add_option("--height", opt->height, "Image height (default 375)")->check(CLI::Range(16, 10000));
+      ->check(roadfuse::cli::whole_number_in(16, 10000, "an image width in pixels"));
+  cmd->add_option("--height", opt->height, "Image height (default 375)")
+      ->check(roadfuse::cli::whole_number_in(16, 10000, "an image height in pixels"));
   cmd->add_option("--lidar-fov", opt->lidar_azimuth_fov_deg,
                   "LiDAR azimuth field in degrees around the camera axis (default 100; 360 = full sweep)")
-      ->check(CLI::Range(1.0, 360.0));
+      ->check(roadfuse::cli::number_in(1, 360, "an azimuth field in degrees"));
   std::string element_help = "Realism elements to switch off, comma-separated (\"all\": every one):";
   for (const auto& e : roadfuse::data::synth_elements())
     element_help += std::string("\n  ") + e.name + ": " + e.description;

@@ -1,5 +1,6 @@
 // `roadfuse train`: one training run from a config.
 #include <cstdio>
+#include <limits>
 #include <memory>
 
 #include "train/core/config.h"
@@ -27,7 +28,7 @@ const roadfuse::cli::Registrar reg{"train", 40, roadfuse::cli::Mpi::ranks, [](CL
                                  "Run folder (default runs/<topology>_<inputs>[_fold<K>])");
   cmd->add_option("--fold", a->fold,
                   "Cross-validation fold K to train (0-based); default: the plain train/val split")
-      ->check(CLI::NonNegativeNumber);
+      ->check(roadfuse::cli::whole_number_in(0, std::numeric_limits<int>::max(), "a fold number"));
   cmd->add_flag("--resume", a->resume, "Continue the interrupted run in --out");
   cmd->callback([a] {
     using namespace roadfuse;
