@@ -95,5 +95,7 @@ if "$bin" train "$src/configs/demo/early_rgb_adi.json" "${common[@]}" --set mode
   fail "resuming with another architecture succeeded"
 fi
 grep -qi "different architecture" arch.log || { cat arch.log; fail "no architecture message"; }
+grep -q "first difference: model.base: 4 in the checkpoint, 8 in the config)" arch.log || { cat arch.log; fail "the architecture message does not name the first differing key"; }
+! grep -q "vs {" arch.log || { cat arch.log; fail "the architecture message prints JSON blobs"; }
 echo "ok: a checkpoint of another architecture is refused"
 echo "all checks passed"

@@ -4,6 +4,7 @@
 #include <stdexcept>
 
 #include "nn/checkpoint.h"
+#include "train/core/config_difference.h"
 
 namespace roadfuse::train {
 
@@ -18,17 +19,55 @@ nlohmann::json architecture_keys(nlohmann::json model) {
   return model;
 }
 
-// Two configs describe the same architecture when their model sections and inputs agree.
-std::string architecture_difference(const nlohmann::json& stored, const nlohmann::json& wanted) {
-  if (architecture_keys(stored.at("model")) != architecture_keys(wanted.at("model")))
-    return "model section " + stored.at("model").dump() + " vs " + wanted.at("model").dump();
-  if (stored.at("data").at("inputs") != wanted.at("data").at("inputs"))
-    return "data.inputs " + stored.at("data").at("inputs").dump() + " vs " +
-           wanted.at("data").at("inputs").dump();
-  return "";
+// The trainer's state in a checkpoint's metadata (absent in a checkpoint of `init`: its defaults).
+// With `model`, the dropout stream is restored into it.
+RunState parse_state(const nn::CheckpointInfo& info, const std::string& path, fusion::FusionModel* model) {
+  RunState state;
+  state.epoch = info.epoch;
+  state.step = info.step;
+  const auto it = info.metadata.find(kStateKey);
+  if (it == info.metadata.end()) return state;
+  try {
+    const nlohmann::json s = nlohmann::json::parse(it->second);
+    state.step_in_epoch = s.at("step_in_epoch").get<int64_t>();
+    state.best_val_maxf = s.at("best_val_maxf").get<double>();
+    state.best_epoch = s.at("best_epoch").get<int>();
+    state.stale_epochs = s.at("stale_epochs").get<int>();
+    state.finished = s.at("finished").get<bool>();
+    state.fold = s.at("fold").get<int>();
+    // Checkpoints from before the dropout stream was saved resume with a fresh one.
+    if (model && s.contains("dropout_rng"))
+      model->dropout_rng().set_state(s.at("dropout_rng").get<std::vector<uint32_t>>());
+  } catch (const nlohmann::json::exception& e) {
+    throw std::runtime_error(path + ": metadata '" + kStateKey + "': " + e.what());
+  } catch (const std::invalid_argument& e) {
+    throw std::runtime_error(path + ": metadata '" + kStateKey + "': dropout_rng: " + e.what());
+  }
+  return state;
 }
 
 }  // namespace
+
+std::string architecture_difference(const nlohmann::json& stored, const nlohmann::json& wanted) {
+  std::string difference;
+  first_difference(architecture_keys(stored.at("model")), architecture_keys(wanted.at("model")), "model", {},
+                   difference);
+  if (difference.empty())
+    first_difference(stored.at("data").at("inputs"), wanted.at("data").at("inputs"), "data.inputs", {}, difference);
+  return difference;
+}
+
+void check_same_architecture(const nlohmann::json& stored, const nlohmann::json& config, const std::string& path) {
+  std::string difference = architecture_difference(stored, config);
+  if (difference.empty()) return;
+  // first_difference says "X there, Y now": here "there" is the checkpoint, "now" the config.
+  if (const std::size_t at = difference.rfind(" there, "); at != std::string::npos)
+    difference.replace(at, 8, " in the checkpoint, ");
+  if (difference.size() >= 4 && difference.compare(difference.size() - 4, 4, " now") == 0)
+    difference.replace(difference.size() - 4, 4, " in the config");
+  throw std::runtime_error(path + ": the checkpoint is of a different architecture than the config (first "
+                           "difference: " + difference + ")");
+}
 
 void save_run_checkpoint(const std::string& path, const fusion::FusionModel& model,
                          const nn::Optimizer* optimizer, const nlohmann::json& config,
@@ -60,36 +99,13 @@ nlohmann::json checkpoint_config(const std::string& path) {
 
 RunState load_run_checkpoint(const std::string& path, fusion::FusionModel& model,
                              nn::Optimizer* optimizer, const nlohmann::json& config) {
-  const nn::CheckpointInfo stored = nn::read_checkpoint_info(path);
-  const std::string difference = architecture_difference(stored.config, config);
-  if (!difference.empty())
-    throw std::runtime_error(path + ": the checkpoint is of a different architecture than the config (" +
-                             difference + ")");
+  check_same_architecture(nn::read_checkpoint_info(path).config, config, path);
   const nn::CheckpointInfo info = nn::load_committed_checkpoint(path, model, optimizer);
-  RunState state;
-  state.epoch = info.epoch;
-  state.step = info.step;
-  const auto it = info.metadata.find(kStateKey);
-  if (it != info.metadata.end()) {
-    nlohmann::json s;
-    try {
-      s = nlohmann::json::parse(it->second);
-      state.step_in_epoch = s.at("step_in_epoch").get<int64_t>();
-      state.best_val_maxf = s.at("best_val_maxf").get<double>();
-      state.best_epoch = s.at("best_epoch").get<int>();
-      state.stale_epochs = s.at("stale_epochs").get<int>();
-      state.finished = s.at("finished").get<bool>();
-      state.fold = s.at("fold").get<int>();
-      // Checkpoints from before the dropout stream was saved resume with a fresh one.
-      if (s.contains("dropout_rng"))
-        model.dropout_rng().set_state(s.at("dropout_rng").get<std::vector<uint32_t>>());
-    } catch (const nlohmann::json::exception& e) {
-      throw std::runtime_error(path + ": metadata '" + kStateKey + "': " + e.what());
-    } catch (const std::invalid_argument& e) {
-      throw std::runtime_error(path + ": metadata '" + kStateKey + "': dropout_rng: " + e.what());
-    }
-  }
-  return state;
+  return parse_state(info, path, &model);
+}
+
+RunState checkpoint_state(const std::string& path) {
+  return parse_state(nn::read_checkpoint_info(path), path, nullptr);
 }
 
 std::string inputs_text(const std::vector<std::string>& inputs) {

@@ -39,6 +39,17 @@ void save_run_checkpoint(const std::string& path, const fusion::FusionModel& mod
 RunState load_run_checkpoint(const std::string& path, fusion::FusionModel& model,
                              nn::Optimizer* optimizer, const nlohmann::json& config);
 
+// The first key where two resolved configs' architectures differ (model section but for
+// model.sync_bn, then data.inputs), as first_difference says it ("model.base: 4 there, 8 now",
+// `stored` there); "" when they agree.
+std::string architecture_difference(const nlohmann::json& stored, const nlohmann::json& config);
+// Throws, naming `path` (the checkpoint `stored` comes from) and the first differing key, when
+// the architectures differ.
+void check_same_architecture(const nlohmann::json& stored, const nlohmann::json& config, const std::string& path);
+
+// The trainer's state stored in a checkpoint (epoch, best epoch and MaxF, fold...), without its weights.
+RunState checkpoint_state(const std::string& path);
+
 // The resolved config stored in a checkpoint's metadata (train/apply/models.h loads models with it).
 nlohmann::json checkpoint_config(const std::string& path);
 

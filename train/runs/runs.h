@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "train/core/config_difference.h"
 #include "train/core/samples.h"
 #include "train/core/trainer.h"
 
@@ -15,14 +16,8 @@ namespace roadfuse::train {
 // The "same run?" checks of a run folder, which run_training makes before it continues a run
 // (its last.safetensors) or re-scores a finished one (its metrics.json).
 //
-// The first key where two config sections differ, as "data.a.b: X there, Y now" (or "absent
-// there" / "absent now"), written to `out`; `out` stays "" when they agree, and a walk that finds
-// `out` already set does nothing. Objects are compared key by key (the keys of `now` first, in
-// order), arrays and other values whole; the keys in `ignored` (full paths such as "data.root")
-// are left out. `path` names `there` and `now` ("data").
-void first_difference(const nlohmann::json& there, const nlohmann::json& now, const std::string& path,
-                      const std::vector<std::string>& ignored, std::string& out);
-
+// first_difference (train/core/config_difference.h) names the first key that differs.
+//
 // Throws, naming out_dir and the first key that differs, when `stored` (the folder's config, read
 // from `stored_name`, which a bad stored config's error names) has another data section than
 // `config` (data.root and data.cache_dir may differ) or another train section (train.threads and
