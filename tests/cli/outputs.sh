@@ -69,14 +69,14 @@ cmp -s gt.png ds/training/gt_image_2/um_road_000000.png || fail "score replaced 
 # Folders: their own is written again, a foreign one only with --force.
 "$bin" --threads 1 predict run/best.safetensors --kitti ds --split training --out pred > pred.log 2>&1 \
   || { cat pred.log; fail "predict into its own folder"; }
-mkdir notes && echo "mine" > notes/um_road_000000.png
+mkdir notes && echo "mine" > notes/um_road_000000.png && cp notes/um_road_000000.png mine.png
 refused p5.log "did not write (um_road_000000.png)" "$bin" --threads 1 predict run/best.safetensors --kitti ds \
   --split training --out notes
-[ "$(cat notes/um_road_000000.png)" = mine ] || fail "predict replaced a file it did not write"
+cmp -s mine.png notes/um_road_000000.png || fail "predict replaced a file it did not write"
 refused e1.log "did not write" "$bin" --threads 1 ensemble run/best.safetensors init.safetensors --out notes --weights 1,1 --method weighted
 refused y1.log "did not write" "$bin" synth --out notes --frames 2 --width 64 --height 32
 "$bin" --threads 1 predict run/best.safetensors --kitti ds --split training --out notes --force > pred.log 2>&1 \
   || { cat pred.log; fail "predict --force"; }
-[ "$(cat notes/um_road_000000.png)" != mine ] || fail "predict --force wrote nothing"
+! cmp -s mine.png notes/um_road_000000.png || fail "predict --force wrote nothing"
 "$bin" synth --out ds --frames 12 --seed 1 --width 208 --height 64 > /dev/null || fail "synth into its own folder"
 echo "all checks passed"
