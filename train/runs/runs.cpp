@@ -142,32 +142,103 @@ Dataset open_dataset(const data::DataOptions& options) {
   return d;
 }
 
+namespace {
+
+// A finished run's metrics.json against the checkpoints beside it: a hand-edited or copied file
+// would put numbers into a report that no model of this folder made.
+void check_finished_metrics(const nlohmann::json& done, int fold, const std::string& out_dir,
+                            const std::string& metrics_path) {
+  const auto refuse = [&](const std::string& what) {
+    return std::runtime_error(metrics_path + ": " + what + "; the file does not describe this folder's model "
+                              "(edited, or copied from another run): remove it to score the run again");
+  };
+  const auto number = [&](const char* key) {
+    const auto it = done.find(key);
+    if (it == done.end() || !it->is_number()) throw refuse(std::string("no number '") + key + "'");
+    return it->get<double>();
+  };
+  if (number("fold") != fold)
+    throw refuse("records fold " + done.at("fold").dump() + ", but this is the folder of " +
+                 (fold < 0 ? std::string("the plain train/val split (fold -1)") : "fold " + std::to_string(fold)));
+  const std::string best_path = out_dir + "/best.safetensors";
+  if (!fs::exists(best_path)) throw refuse("there is no " + best_path + " beside it");
+  const RunState best = checkpoint_state(best_path);
+  std::string difference;
+  first_difference(checkpoint_config(best_path), done.at("config"), "config", {"config.data.root", "config.data.cache_dir",
+                   "config.train.threads", "config.train.log_every"}, difference);
+  if (!difference.empty()) throw refuse("its config differs from " + best_path + "'s (" + difference + ")");
+  if (best.fold != fold) throw refuse(best_path + " is of fold " + std::to_string(best.fold));
+  if (number("best_epoch") != best.best_epoch)
+    throw refuse("best_epoch is " + done.at("best_epoch").dump() + ", " + best_path + " says " +
+                 std::to_string(best.best_epoch));
+  if (number("best_val_maxf") != best.best_val_maxf)
+    throw refuse("best_val_maxf is " + done.at("best_val_maxf").dump() + ", " + best_path + " says " +
+                 nlohmann::json(best.best_val_maxf).dump());
+  const std::string last_path = out_dir + "/last.safetensors";
+  if (fs::exists(last_path)) {
+    const RunState last = checkpoint_state(last_path);
+    if (!last.finished) throw refuse(last_path + " is of an unfinished run");
+    if (number("epochs") != last.epoch)
+      throw refuse("epochs is " + done.at("epochs").dump() + ", " + last_path + " says " + std::to_string(last.epoch));
+  }
+  try {
+    const nlohmann::json& all = done.at("test").at("perspective").at("all");
+    const double maxf = all.at("maxf").get<double>();
+    if (!(maxf >= 0 && maxf <= 1)) throw refuse("test.perspective.all.maxf " + all.at("maxf").dump() + " is not in [0, 1]");
+    if (all.at("frames") != done.at("test_frames"))
+      throw refuse("test.perspective.all.frames " + all.at("frames").dump() + " is not test_frames " +
+                   done.at("test_frames").dump());
+  } catch (const nlohmann::json::exception& e) {
+    throw refuse(std::string("its test scores are incomplete (") + e.what() + ")");
+  }
+}
+
+}  // namespace
+
+RunFolderState check_run_folder(const RunConfig& config, int fold, const std::string& out_dir, bool resume) {
+  const std::string metrics_path = out_dir + "/metrics.json";
+  if (fs::exists(metrics_path)) {
+    const nlohmann::json done = read_json(metrics_path);
+    if (done.is_object() && done.value("config", nlohmann::json()) == config.json) {
+      check_finished_metrics(done, fold, out_dir, metrics_path);
+      return RunFolderState::finished;
+    }
+    if (!resume)
+      throw std::runtime_error(out_dir + ": holds a finished run of a different config; choose another --out");
+    check_same_run(done.is_object() ? done.value("config", nlohmann::json::object()) : nlohmann::json::object(),
+                   metrics_path + " (stored config)", config.json, out_dir);
+  }
+  const std::string last_path = out_dir + "/last.safetensors";
+  if (!fs::exists(last_path)) return RunFolderState::fresh;
+  if (!resume)
+    throw std::runtime_error(out_dir + ": holds an unfinished run; continue it with --resume or choose another --out");
+  const nlohmann::json stored = checkpoint_config(last_path);
+  check_same_run(stored, last_path + " (stored config)", config.json, out_dir);
+  check_same_architecture(stored, config.json, last_path);
+  return RunFolderState::unfinished;
+}
+
 RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fold,
                         const std::string& out_dir, bool resume, const std::string& label,
                         const Communicator& group) {
   check_outside_datasets(out_dir, "--out", {dataset.root, config.data.root});
   const std::string metrics_path = out_dir + "/metrics.json";
   RunOutcome outcome;
-  if (fs::exists(metrics_path)) {
+  const RunFolderState state = check_run_folder(config, fold, out_dir, resume);
+  if (state == RunFolderState::finished) {
     const nlohmann::json done = read_json(metrics_path);
-    if (done.value("config", nlohmann::json()) == config.json) {
-      if (group.is_root()) std::cerr << label << ": already finished (" << metrics_path << "), skipped\n";
-      outcome.test_scores = done.at("test");
-      outcome.training.finished = true;
-      outcome.training.best_val_maxf = done.value("best_val_maxf", -1.0);
-      outcome.training.best_epoch = done.value("best_epoch", -1);
-      return outcome;
-    }
-    if (!resume)
-      throw std::runtime_error(out_dir + ": holds a finished run of a different config; choose another --out");
-    check_same_run(done.value("config", nlohmann::json::object()), metrics_path + " (stored config)",
-                   config.json, out_dir);
+    if (done.at("test_frames") != dataset.test.size())
+      throw std::runtime_error(metrics_path + ": test_frames is " + done.at("test_frames").dump() + ", but the config's "
+                               "test split has " + std::to_string(dataset.test.size()) + " frames; the file does not "
+                               "describe this folder's model: remove it to score the run again");
+    if (group.is_root()) std::cerr << label << ": already finished (" << metrics_path << "), skipped\n";
+    outcome.test_scores = done.at("test");
+    outcome.training.finished = true;
+    outcome.training.best_val_maxf = done.value("best_val_maxf", -1.0);
+    outcome.training.best_epoch = done.value("best_epoch", -1);
+    return outcome;
   }
-  const std::string last_path = out_dir + "/last.safetensors";
-  const bool has_last = fs::exists(last_path);
-  if (has_last && !resume)
-    throw std::runtime_error(out_dir + ": holds an unfinished run; continue it with --resume or choose another --out");
-  if (has_last) check_same_run(checkpoint_config(last_path), last_path + " (stored config)", config.json, out_dir);
+  const bool has_last = state == RunFolderState::unfinished;
 
   const bool cv = fold >= 0;
   if (cv && fold >= static_cast<int>(dataset.fold_train.size()))
@@ -244,6 +315,14 @@ void prepare_cv_folder(const RunConfig& config, const std::string& out_dir) {
   write_resolved_config(out_dir + "/config.resolved.json", config.json);
 }
 
+// Every fold folder of a cross-validation, checked before anything is written
+// (check_run_folder): a run that would be refused leaves the folder as it was.
+void check_cv_folder(const RunConfig& config, const std::string& out_dir) {
+  check_outside_datasets(out_dir, "--out", {config.data.root});
+  for (int k = 0; k < config.data.split.folds; ++k)
+    check_run_folder(config, k, out_dir + "/fold_" + std::to_string(k), /*resume=*/true);
+}
+
 std::string fold_label(const std::string& name, int fold, int folds) {
   return name + " fold " + std::to_string(fold + 1) + "/" + std::to_string(folds);
 }
@@ -252,6 +331,7 @@ std::string fold_label(const std::string& name, int fold, int folds) {
 bool cross_validate(const RunConfig& config, const std::string& out_dir,
                     eval::ModelResult& model) {
   const int folds = config.data.split.folds;
+  check_cv_folder(config, out_dir);
   prepare_cv_folder(config, out_dir);
   const Dataset dataset = open_dataset(config.data);
   for (int k = 0; k < folds; ++k) {
@@ -333,7 +413,12 @@ nlohmann::json distributed_cross_validation(const RunConfig& config, const std::
                                             const std::string& model_name) {
   const Communicator& group = world();
   const int folds = config.data.split.folds;
-  if (group.is_root()) prepare_cv_folder(config, out_dir);
+  // Rank 0 checks every fold and writes the folder's config.
+  if (group.is_root()) {
+    check_outside_datasets(out_dir, "--out", {config.data.root});
+    check_cv_folder(config, out_dir);
+    prepare_cv_folder(config, out_dir);
+  }
   group.barrier();
   std::vector<Cell> cells;
   const double cost = group.is_root() ? cell_cost(config) : 0.0;
@@ -359,10 +444,7 @@ nlohmann::json distributed_cross_validation(const RunConfig& config, const std::
 }
 
 // Creates an ablation's output folder and removes the temp files its killed table writes left.
-void make_ablation_folder(const std::string& out_dir, const std::vector<GridRun>& runs) {
-  std::vector<std::string> roots;
-  for (const GridRun& run : runs) roots.push_back(run.config.data.root);
-  check_outside_datasets(out_dir, "--out", roots);
+void make_ablation_folder(const std::string& out_dir) {
   std::error_code ec;
   fs::create_directories(out_dir, ec);
   if (ec || !fs::is_directory(out_dir))
@@ -372,12 +454,20 @@ void make_ablation_folder(const std::string& out_dir, const std::vector<GridRun>
   });
 }
 
+void check_ablation_folder(const std::string& out_dir, const std::vector<GridRun>& runs) {
+  std::vector<std::string> roots;
+  for (const GridRun& run : runs) roots.push_back(run.config.data.root);
+  check_outside_datasets(out_dir, "--out", roots);
+}
+
 int distributed_ablation(const std::vector<GridRun>& runs, const std::string& out_dir) {
   const Communicator& group = world();
   std::vector<bool> failed_before(runs.size(), false);
   std::vector<std::string> errors(runs.size());
   if (group.is_root()) {
-    make_ablation_folder(out_dir, runs);
+    check_ablation_folder(out_dir, runs);
+    for (const GridRun& run : runs) check_cv_folder(run.config, out_dir + "/" + run.name);
+    make_ablation_folder(out_dir);
     for (std::size_t i = 0; i < runs.size(); ++i) {
       try {
         prepare_cv_folder(runs[i].config, out_dir + "/" + runs[i].name);
@@ -431,6 +521,7 @@ int distributed_ablation(const std::vector<GridRun>& runs, const std::string& ou
 nlohmann::json run_cross_validation(const RunConfig& config, const std::string& out_dir,
                                     const std::string& model_name) {
   if (world().size() > 1) return distributed_cross_validation(config, out_dir, model_name);
+  check_outside_datasets(out_dir, "--out", {config.data.root});
   eval::ModelResult model = model_row(config, model_name);
   const bool complete = cross_validate(config, out_dir, model);
   eval::ReportOptions options;
@@ -447,7 +538,11 @@ int run_ablation(const std::string& grid_path, const std::vector<std::string>& o
   std::vector<GridRun> runs = load_grid(grid_path, overrides);
   for (GridRun& run : runs) run.config.data.strict = strict;
   if (world().size() > 1) return distributed_ablation(runs, out_dir);
-  make_ablation_folder(out_dir, runs);
+  check_ablation_folder(out_dir, runs);
+  // Every run's folds before anything is written: a refused run would otherwise replace the
+  // finished table with "failed" rows.
+  for (const GridRun& run : runs) check_cv_folder(run.config, out_dir + "/" + run.name);
+  make_ablation_folder(out_dir);
   std::vector<eval::ModelResult> rows;
   int failed = 0;
   for (std::size_t i = 0; i < runs.size(); ++i) {

@@ -37,6 +37,15 @@ struct Dataset {
 };
 Dataset open_dataset(const data::DataOptions& options);
 
+// What a run folder holds for fold `fold` (-1: the plain split) of `config`, checked without
+// writing anything: the refusals run_training would make (a finished run of another config, an
+// unfinished run without `resume`, another data or train config, another architecture), and a
+// finished run's metrics.json checked against the folder's checkpoints (its fold, best epoch,
+// best validation MaxF and epochs must be theirs, its config that of best.safetensors): a
+// metrics.json that does not describe the folder's model is refused, naming the file.
+enum class RunFolderState { fresh, unfinished, finished };
+RunFolderState check_run_folder(const RunConfig& config, int fold, const std::string& out_dir, bool resume);
+
 struct RunOutcome {
   TrainResult training;
   nlohmann::json test_scores;  // scores_to_json of the best checkpoint on the test frames
@@ -52,6 +61,8 @@ RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fol
                         const Communicator& group = self());
 
 // Every fold into out_dir/fold_<k>, then out_dir/report.{md,csv,json}. Finished folds are skipped.
+// Every fold folder is checked (check_run_folder) before anything is written, so a refused run
+// leaves the folder as it was.
 // Under MPI with more than one rank (world()), the folds are cells spread over the ranks
 // (train/runs/cells.h) and rank 0 writes the same report once all are done; the others return {}.
 nlohmann::json run_cross_validation(const RunConfig& config, const std::string& out_dir,
@@ -61,6 +72,8 @@ nlohmann::json run_cross_validation(const RunConfig& config, const std::string& 
 // table out_dir/ablation.{md,csv,json}. Finished runs are skipped; a failed run is reported
 // and the others go on. Returns the number of failed runs. Under MPI: every (run, fold) is a
 // cell (train/runs/cells.h); rank 0 writes the table once all are done (the others return 0).
+// Every run's folds are checked first (check_run_folder): one that would be refused ends the
+// command before anything is written, and the finished table stays as it was.
 // `strict` sets data.strict of every run (--strict).
 int run_ablation(const std::string& grid_path, const std::vector<std::string>& overrides,
                  const std::string& out_dir, bool strict = false);
