@@ -343,7 +343,7 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
           save_run_checkpoint(result.last_checkpoint, model, optimizer.get(), config.json, state);
           progress->message("interrupted by signal " + std::to_string(interrupt_signal()) +
                             ": checkpoint written to " + result.last_checkpoint +
-                            " (continue with --resume)");
+                            " (" + options.continue_hint + ")");
         }
         group.barrier();  // the checkpoint is whole before any rank exits
         result.interrupted = true;

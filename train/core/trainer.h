@@ -28,6 +28,8 @@ struct TrainOptions {
   bool resume = false;       // continue from out_dir/last.safetensors
   std::string label = "train";  // prefixes progress lines ("fold 2")
   int fold = -1;                // recorded in checkpoints: the CV fold, -1 for the plain split
+  // How the user continues an interrupted run, said when a signal stops it.
+  std::string continue_hint = "continue with --resume";
   // The ranks that train this run together (data parallelism): each computes its shard of every
   // batch, the gradients are summed, every rank takes the same step; only rank 0 validates and
   // writes the run folder. self() (the default): this process alone, as without MPI.

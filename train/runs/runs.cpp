@@ -220,7 +220,7 @@ RunFolderState check_run_folder(const RunConfig& config, int fold, const std::st
 
 RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fold,
                         const std::string& out_dir, bool resume, const std::string& label,
-                        const Communicator& group) {
+                        const Communicator& group, const std::string& continue_hint) {
   check_outside_datasets(out_dir, "--out", {dataset.root, config.data.root});
   const std::string metrics_path = out_dir + "/metrics.json";
   RunOutcome outcome;
@@ -254,6 +254,7 @@ RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fol
   options.label = label;
   options.fold = fold;
   options.group = &group;
+  options.continue_hint = continue_hint;
   outcome.training = train_model(options, train, val);
   if (!outcome.training.finished || !group.is_root()) return outcome;
 
@@ -323,6 +324,9 @@ void check_cv_folder(const RunConfig& config, const std::string& out_dir) {
     check_run_folder(config, k, out_dir + "/fold_" + std::to_string(k), /*resume=*/true);
 }
 
+// cv and ablate continue an interrupted fold by themselves: the same command again.
+const char kContinueCells[] = "run the same command again to continue";
+
 std::string fold_label(const std::string& name, int fold, int folds) {
   return name + " fold " + std::to_string(fold + 1) + "/" + std::to_string(folds);
 }
@@ -337,7 +341,7 @@ bool cross_validate(const RunConfig& config, const std::string& out_dir,
   for (int k = 0; k < folds; ++k) {
     const std::string label = fold_label(model.name, k, folds);
     const RunOutcome outcome = run_training(config, dataset, k, out_dir + "/fold_" + std::to_string(k),
-                                            /*resume=*/true, label);
+                                            /*resume=*/true, label, self(), kContinueCells);
     if (outcome.training.interrupted) return false;
     model.folds.push_back(fold_result(k, outcome.test_scores, out_dir + "/fold_" + std::to_string(k)));
   }
@@ -384,7 +388,7 @@ double cell_cost(const RunConfig& config) {
 CellOutcome train_cell(const RunConfig& config, const Dataset& dataset, int fold,
                        const std::string& run_dir, const std::string& label) {
   const std::string fold_dir = run_dir + "/fold_" + std::to_string(fold);
-  const RunOutcome r = run_training(config, dataset, fold, fold_dir, /*resume=*/true, label);
+  const RunOutcome r = run_training(config, dataset, fold, fold_dir, /*resume=*/true, label, self(), kContinueCells);
   CellOutcome outcome;
   outcome.status = r.training.interrupted ? CellOutcome::Status::Interrupted : CellOutcome::Status::Done;
   outcome.test = r.test_scores;

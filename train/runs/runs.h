@@ -55,10 +55,11 @@ struct RunOutcome {
 // best checkpoint on the test frames into out_dir/metrics.json. A finished run folder is not
 // trained again; an interrupted one continues when `resume` is set.
 // Data parallel over `group` (train/core/trainer.h): every rank trains, rank 0 alone scores and
-// writes; test_scores is empty on the other ranks.
+// writes; test_scores is empty on the other ranks. `continue_hint` is what an interrupt tells the user.
 RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fold,
                         const std::string& out_dir, bool resume, const std::string& label,
-                        const Communicator& group = self());
+                        const Communicator& group = self(),
+                        const std::string& continue_hint = "continue with --resume");
 
 // Every fold into out_dir/fold_<k>, then out_dir/report.{md,csv,json}. Finished folds are skipped.
 // Every fold folder is checked (check_run_folder) before anything is written, so a refused run
