@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <iostream>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -20,6 +21,7 @@
 #include "train/apply/evaluate.h"
 #include "train/core/interrupt.h"
 #include "train/core/outputs.h"
+#include "train/runs/run_lock.h"
 
 namespace roadfuse::train {
 
@@ -222,6 +224,10 @@ RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fol
                         const std::string& out_dir, bool resume, const std::string& label,
                         const Communicator& group, const std::string& continue_hint) {
   check_outside_datasets(out_dir, "--out", {dataset.root, config.data.root});
+  // One run per folder: rank 0 of the group writes it (the lock is taken before the checks, so
+  // that nothing changes between them and the writes).
+  std::optional<RunFolderLock> lock;
+  if (group.is_root()) lock.emplace(out_dir);
   const std::string metrics_path = out_dir + "/metrics.json";
   RunOutcome outcome;
   const RunFolderState state = check_run_folder(config, fold, out_dir, resume);
@@ -417,9 +423,12 @@ nlohmann::json distributed_cross_validation(const RunConfig& config, const std::
                                             const std::string& model_name) {
   const Communicator& group = world();
   const int folds = config.data.split.folds;
-  // Rank 0 checks every fold and writes the folder's config.
+  // Rank 0 locks the folder, checks every fold and writes the folder's config; each cell's rank
+  // locks its fold's folder while it trains it.
+  std::optional<RunFolderLock> lock;
   if (group.is_root()) {
     check_outside_datasets(out_dir, "--out", {config.data.root});
+    lock.emplace(out_dir);
     check_cv_folder(config, out_dir);
     prepare_cv_folder(config, out_dir);
   }
@@ -468,8 +477,10 @@ int distributed_ablation(const std::vector<GridRun>& runs, const std::string& ou
   const Communicator& group = world();
   std::vector<bool> failed_before(runs.size(), false);
   std::vector<std::string> errors(runs.size());
+  std::optional<RunFolderLock> lock;
   if (group.is_root()) {
     check_ablation_folder(out_dir, runs);
+    lock.emplace(out_dir);
     for (const GridRun& run : runs) check_cv_folder(run.config, out_dir + "/" + run.name);
     make_ablation_folder(out_dir);
     for (std::size_t i = 0; i < runs.size(); ++i) {
@@ -526,6 +537,7 @@ nlohmann::json run_cross_validation(const RunConfig& config, const std::string& 
                                     const std::string& model_name) {
   if (world().size() > 1) return distributed_cross_validation(config, out_dir, model_name);
   check_outside_datasets(out_dir, "--out", {config.data.root});
+  const RunFolderLock lock(out_dir);
   eval::ModelResult model = model_row(config, model_name);
   const bool complete = cross_validate(config, out_dir, model);
   eval::ReportOptions options;
@@ -543,6 +555,7 @@ int run_ablation(const std::string& grid_path, const std::vector<std::string>& o
   for (GridRun& run : runs) run.config.data.strict = strict;
   if (world().size() > 1) return distributed_ablation(runs, out_dir);
   check_ablation_folder(out_dir, runs);
+  const RunFolderLock lock(out_dir);
   // Every run's folds before anything is written: a refused run would otherwise replace the
   // finished table with "failed" rows.
   for (const GridRun& run : runs) check_cv_folder(run.config, out_dir + "/" + run.name);

@@ -55,7 +55,8 @@ struct RunOutcome {
 // best checkpoint on the test frames into out_dir/metrics.json. A finished run folder is not
 // trained again; an interrupted one continues when `resume` is set.
 // Data parallel over `group` (train/core/trainer.h): every rank trains, rank 0 alone scores and
-// writes; test_scores is empty on the other ranks. `continue_hint` is what an interrupt tells the user.
+// writes; test_scores is empty on the other ranks. Rank 0 of `group` holds the folder's lock
+// (train/runs/run_lock.h) while it runs. `continue_hint` is what an interrupt tells the user.
 RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fold,
                         const std::string& out_dir, bool resume, const std::string& label,
                         const Communicator& group = self(),
@@ -63,7 +64,7 @@ RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fol
 
 // Every fold into out_dir/fold_<k>, then out_dir/report.{md,csv,json}. Finished folds are skipped.
 // Every fold folder is checked (check_run_folder) before anything is written, so a refused run
-// leaves the folder as it was.
+// leaves the folder as it was; the folder is locked while the run lasts.
 // Under MPI with more than one rank (world()), the folds are cells spread over the ranks
 // (train/runs/cells.h) and rank 0 writes the same report once all are done; the others return {}.
 nlohmann::json run_cross_validation(const RunConfig& config, const std::string& out_dir,
