@@ -2,6 +2,7 @@
 // stderr), never a crash or a silently wrong number. Inputs are written to a scratch folder.
 #include <catch2/catch.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include <cmath>
 #include <cstring>
@@ -21,6 +22,7 @@
 #include "data/pointcloud.h"
 #include "nn/atomic_file.h"
 #include "tests/test_helpers.h"
+#include "nn/safetensors.h"
 
 using namespace roadfuse::data;
 using namespace roadfuse::test;
@@ -316,4 +318,168 @@ TEST_CASE("data: a frame with gt, calib or velodyne but no image is an error nam
   write_text(root + "/training/gt_image_2/um_lane_000001.png", "x");
   write_text(root + "/training/calib/notes.txt", "x");
   CHECK(list_frames(root, "training") == std::vector<std::string>{"um_000000"});
+}
+
+TEST_CASE("data: a model reading the intensity refuses a scan without one or outside [0, 1], warns on all zero",
+          "[data][frame][lidar_images][errors]") {
+  const std::string root = copy_real_frame("intensity");
+  const std::string bin = root + "/training/velodyne/um_000000.bin";
+  LoadOptions reads_intensity;
+  reads_intensity.maps = LidarMaps::for_inputs({"rgb", "intensity"});
+  LoadOptions reads_adi;
+  reads_adi.maps = LidarMaps::for_inputs({"rgb", "adi"});
+  DataOptions options;
+  options.root = root;
+  options.inputs = {"rgb", "intensity"};
+
+  SECTION("a PCD without an intensity field") {
+    fs::remove(bin);
+    const std::string pcd = root + "/training/velodyne/um_000000.pcd";
+    fs::copy_file(kKitti + "/extras/um_000000.pcd", pcd);
+    REQUIRE_THROWS_WITH(load_frame(root, "training", "um_000000", {}, reads_intensity),
+                        Catch::Contains(pcd) && Catch::Contains("no intensity field"));
+    // The cache's loader applies the same rule for such a model ...
+    REQUIRE_THROWS_WITH(kitti_frame_source(options).load("um_000000"), Catch::Contains(pcd));
+    // ... and a model that does not read the intensity takes the scan.
+    CHECK_NOTHROW(load_frame(root, "training", "um_000000", {}, reads_adi));
+    options.inputs = {"rgb", "adi"};
+    CHECK_NOTHROW(kitti_frame_source(options).load("um_000000"));
+  }
+  SECTION("intensities outside [0, 1]: 8-bit reflectance, or negative") {
+    // (The intensities of the test copy of um_000000 are all 0: these are made up, point 0 at 0.)
+    PointCloud cloud = read_velodyne_bin(kRoadBin);
+    const float scale = GENERATE(255.0f, -1.0f);
+    for (std::size_t p = 0; p < cloud.size(); ++p) cloud.xyzi[4 * p + 3] = static_cast<float>(p % 100) / 100.0f * scale;
+    write_velodyne_bin(bin, cloud);
+    REQUIRE_THROWS_WITH(load_frame(root, "training", "um_000000", {}, reads_intensity),
+                        Catch::Contains(bin) && Catch::Contains("point 1: intensity") &&
+                            Catch::Contains("outside [0, 1]"));
+    REQUIRE_THROWS_WITH(kitti_frame_source(options).load("um_000000"), Catch::Contains(bin));
+    CHECK_NOTHROW(load_frame(root, "training", "um_000000", {}, reads_adi));
+  }
+  SECTION("all intensities zero: a warning naming the file") {
+    PointCloud cloud = read_velodyne_bin(kRoadBin);
+    for (std::size_t p = 0; p < cloud.size(); ++p) cloud.xyzi[4 * p + 3] = 0.0f;
+    write_velodyne_bin(bin, cloud);
+    CerrCapture cerr;
+    CHECK_NOTHROW(load_frame(root, "training", "um_000000", {}, reads_intensity));
+    CHECK_THAT(cerr.text.str(), Catch::Contains("warning") && Catch::Contains(bin) &&
+                                    Catch::Contains("every intensity"));
+  }
+  SECTION("intensities in [0, 1] pass without a warning") {
+    PointCloud cloud = read_velodyne_bin(kRoadBin);
+    for (std::size_t p = 0; p < cloud.size(); ++p) cloud.xyzi[4 * p + 3] = static_cast<float>(p % 101) / 100.0f;
+    write_velodyne_bin(bin, cloud);
+    CerrCapture cerr;
+    CHECK_NOTHROW(load_frame(root, "training", "um_000000", {}, reads_intensity));
+    CHECK(cerr.text.str().find("intensity") == std::string::npos);
+  }
+  fs::remove_all(root);
+}
+
+TEST_CASE("data: a calib with a UTF-8 byte order mark reads as without it", "[data][calib]") {
+  const std::string dir = scratch_dir("calib_bom");
+  const std::string path = dir + "/bom.txt";
+  write_text(path, "\xEF\xBB\xBF" + roadfuse::nn::read_file(kRoadCalib));
+  const Calib with = read_calib(path), without = read_calib(kRoadCalib);
+  CHECK(with.P0 == without.P0);
+  CHECK(with.velo_to_image() == without.velo_to_image());
+  fs::remove_all(dir);
+}
+
+TEST_CASE("data: an all-zero P2 or R0_rect is an error naming the calib file and the key", "[data][calib][errors]") {
+  const std::string root = copy_real_frame("calib_zero");
+  const std::string calib = root + "/training/calib/um_000000.txt";
+  const std::string text = roadfuse::nn::read_file(kRoadCalib);
+  const auto [key, count] = GENERATE(std::make_pair(std::string("P2"), 12), std::make_pair(std::string("R0_rect"), 9));
+  std::istringstream in(text);
+  std::string edited, line;
+  while (std::getline(in, line)) {
+    if (line.rfind(key + ":", 0) == 0) {
+      line = key + ":";
+      for (int i = 0; i < count; ++i) line += " 0.000000000000e+00";
+    }
+    edited += line + "\n";
+  }
+  write_text(calib, edited);
+  const std::string quoted = "'" + key + "'";
+  REQUIRE_THROWS_WITH(read_calib(calib), Catch::Contains(calib) && Catch::Contains(quoted) && Catch::Contains("are 0"));
+  // Loading the frame names the calib, not the scan.
+  REQUIRE_THROWS_WITH(load_frame(root, "training", "um_000000"),
+                      Catch::Contains(calib) && Catch::Contains(quoted) && Catch::Contains("are 0"));
+  fs::remove_all(root);
+}
+
+TEST_CASE("data: a greyscale image_2 PNG is refused as colour, naming the file", "[data][image][errors]") {
+  const std::string root = copy_real_frame("grey_image");
+  const std::string image = root + "/training/image_2/um_000000.png";
+  const cv::Mat colour = cv::imread(kRoadImage, cv::IMREAD_COLOR);
+  cv::Mat grey;
+  cv::cvtColor(colour, grey, cv::COLOR_BGR2GRAY);
+  REQUIRE(cv::imwrite(image, grey));
+  REQUIRE_THROWS_WITH(read_image(image), Catch::Contains(image) && Catch::Contains("greyscale"));
+  REQUIRE_THROWS_WITH(load_frame(root, "training", "um_000000"), Catch::Contains(image));
+  // Colour with alpha, and 16-bit colour, still read as 8-bit BGR (as before).
+  cv::Mat bgra;
+  cv::cvtColor(colour, bgra, cv::COLOR_BGR2BGRA);
+  REQUIRE(cv::imwrite(image, bgra));
+  CHECK(cv::norm(read_image(image), colour, cv::NORM_INF) == 0);
+  cv::Mat wide;
+  colour.convertTo(wide, CV_16U, 256.0);
+  REQUIRE(cv::imwrite(image, wide));
+  CHECK(cv::norm(read_image(image), colour, cv::NORM_INF) == 0);
+  fs::remove_all(root);
+}
+
+TEST_CASE("data: a directory where a file belongs says so, for every reader", "[data][layout][errors]") {
+  const std::string root = copy_real_frame("directories");
+  const std::string training = root + "/training";
+  const auto [file, sub] = GENERATE(std::make_pair(std::string("calib/um_000000.txt"), 0),
+                                    std::make_pair(std::string("velodyne/um_000000.bin"), 1),
+                                    std::make_pair(std::string("image_2/um_000000.png"), 2),
+                                    std::make_pair(std::string("gt_image_2/um_road_000000.png"), 3));
+  const std::string path = training + "/" + file;
+  fs::remove(path);
+  fs::create_directories(path);
+  INFO(path);
+#define IS_A_DIRECTORY (Catch::Contains(path) && Catch::Contains("is a directory"))
+  if (sub == 0) CHECK_THROWS_WITH(read_calib(path), IS_A_DIRECTORY);
+  if (sub == 1) CHECK_THROWS_WITH(read_point_cloud(path), IS_A_DIRECTORY);
+  if (sub == 2) CHECK_THROWS_WITH(read_image(path), IS_A_DIRECTORY);
+  if (sub == 3) {
+    cv::Mat road, valid;
+    CHECK_THROWS_WITH(read_road_gt(path, road, valid), IS_A_DIRECTORY);
+  }
+  CHECK_THROWS_WITH(load_frame(root, "training", "um_000000"), IS_A_DIRECTORY);
+  CHECK_THROWS_WITH(roadfuse::nn::read_file(path), IS_A_DIRECTORY);
+#undef IS_A_DIRECTORY
+  // A checkpoint folder named like the file (the same reader).
+  const std::string checkpoint = root + "/best.safetensors";
+  fs::create_directories(checkpoint);
+  CHECK_THROWS_WITH(roadfuse::nn::load_safetensors(checkpoint),
+                    Catch::Contains(checkpoint) && Catch::Contains("is a directory"));
+  fs::remove_all(root);
+}
+
+TEST_CASE("data: an image or map beyond 2^26 pixels is refused before allocating, naming it and the memory",
+          "[data][image][errors]") {
+  const std::string root = copy_real_frame("huge_image");
+  const std::string image = root + "/training/image_2/um_000000.png";
+  // A PNG whose header says 20000 x 20000 (the pixels are never reached).
+  std::string png = roadfuse::nn::read_file(kRoadImage);
+  for (int at : {16, 20})
+    for (int b = 0; b < 4; ++b) png[at + b] = static_cast<char>((20000u >> (24 - 8 * b)) & 0xFFu);
+  write_text(image, png);
+  REQUIRE_THROWS_WITH(read_image(image), Catch::Contains(image) && Catch::Contains("20000 x 20000") &&
+                                             Catch::Contains("GB") && Catch::Contains("8192 x 8192"));
+  REQUIRE_THROWS_WITH(load_frame(root, "training", "um_000000"), Catch::Contains(image));
+  // A grid of 100000 x 100000 for the maps (lidar-images --grid, data.lidar.resolution "network").
+  LidarImageOptions grid;
+  grid.resolution = "network";
+  grid.grid_width = grid.grid_height = 100000;
+  REQUIRE_THROWS_WITH(make_lidar_images(read_velodyne_bin(kRoadBin), read_calib(kRoadCalib), 1242, 375, grid),
+                      Catch::Contains("--grid") && Catch::Contains("100000 x 100000") && Catch::Contains("GB"));
+  CHECK_NOTHROW(check_image_size(8192, 8192, "x", 1));
+  CHECK_THROWS(check_image_size(8192, 8193, "x", 1));
+  fs::remove_all(root);
 }

@@ -7,6 +7,10 @@
 
 #include "tests/run_roadfuse.h"
 
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -17,6 +21,8 @@
 #include "data/npy.h"
 #include "fusion/onnx_export.h"
 #include "nn/atomic_file.h"
+#include "nn/autograd.h"
+#include "nn/precision.h"
 #include "train/apply/models.h"
 #include "train/core/checkpoint_io.h"
 #include "train/core/config.h"
@@ -53,6 +59,7 @@ std::string make_checkpoint(const fs::path& dir, const std::string& name,
 
 struct Case {
   std::string name, topology, inputs, routing;
+  bool shared = false;  // model.share_weights
 };
 
 }  // namespace
@@ -105,7 +112,10 @@ TEST_CASE("export: every topology as an ONNX graph with the model's layers, weig
                           Case{"cross", "cross", R"(["rgb","adi"])", ""},
                           Case{"cross_add", "cross_add", R"(["rgb","adi"])", ""},
                           Case{"cross3", "cross", R"(["rgb","adi","alt"])", "[2,0,1]"},
-                          Case{"attention", "attention", R"(["rgb","adi"])", ""});
+                          Case{"attention", "attention", R"(["rgb","adi"])", ""},
+                          Case{"cross_add_siamese", "cross_add", R"(["rgb","adi"])", "", true},
+                          Case{"late_siamese", "late", R"(["adi","alt"])", "", true},
+                          Case{"attention_siamese", "attention", R"(["rgb","adi"])", "", true});
   const bool batch_norm = GENERATE(false, true);
   // 13x21 pads to 16x24 at depth 2; 16x24 needs no padding.
   const bool padded = GENERATE(true, false);
@@ -114,6 +124,7 @@ TEST_CASE("export: every topology as an ONNX graph with the model's layers, weig
   std::vector<std::string> overrides = {"model.topology=" + c.topology, "data.inputs=" + c.inputs,
                                         std::string("model.batch_norm=") + (batch_norm ? "true" : "false")};
   if (!c.routing.empty()) overrides.push_back("model.skip_routing=" + c.routing);
+  if (c.shared) overrides.push_back("model.share_weights=true");
   const std::string path = make_checkpoint(dir.path, c.name, overrides);
 
   train::LoadedModel loaded = train::load_model({"", path});
@@ -180,12 +191,48 @@ TEST_CASE("export: every topology as an ONNX graph with the model's layers, weig
   }
   CHECK(op_counts(graph) == expected);
 
-  // Every Conv is one of the model's Conv2d: their weights are the rank-4 tensors but "up".
+  // Every Conv runs one of the model's Conv2d, and every Conv2d runs: the weights Conv nodes
+  // read are the rank-4 tensors but "up". Unshared, each in one node; with shared weights each
+  // shared one in one node per stream ("shared.enc.1.conv1.weight" in streams.rgb.enc.1.conv1
+  // and streams.adi.enc.1.conv1), a stem in its stream's enc.0.conv1.
   const auto state = model.state_dict();
-  int conv_weights = 0;
+  std::map<std::string, int> conv_weights, uses;
   for (const auto& [key, tensor] : state)
-    if (tensor.rank() == 4 && !key.ends_with(".up.weight")) ++conv_weights;
-  CHECK(expected["Conv"] == conv_weights);
+    if (tensor.rank() == 4 && !key.ends_with(".up.weight")) conv_weights[key] = 0;
+  for (const auto& node : graph.node())
+    if (node.op_type() == "Conv") ++uses[node.input(1)];
+  for (auto& [key, n] : conv_weights) n = uses.count(key) ? uses.at(key) : 0;
+  CHECK(uses.size() == conv_weights.size());
+  for (const auto& [key, n] : conv_weights) {
+    INFO(key);
+    CHECK(n == (key.rfind("shared.", 0) == 0 ? streams : 1));
+  }
+  if (c.shared) {
+    CHECK(model.plan().shared);
+    const std::string first = model.plan().streams[0].name, second = model.plan().streams[1].name;
+    for (const std::string layer : {".enc.1.conv2", ".bottleneck.conv1"}) {
+      const onnx::NodeProto* a = find_node(graph, "streams." + first + layer);
+      const onnx::NodeProto* b = find_node(graph, "streams." + second + layer);
+      REQUIRE(a != nullptr);
+      REQUIRE(b != nullptr);
+      CHECK(a->input(1) == "shared" + layer + ".weight");
+      CHECK(b->input(1) == a->input(1));
+    }
+    const onnx::NodeProto* stem = find_node(graph, "streams." + second + ".enc.0.conv1");
+    REQUIRE(stem != nullptr);
+    CHECK(stem->input(1) == (model.plan().stems ? "streams." + second + ".stem.weight"
+                                                : std::string("shared.enc.0.conv1.weight")));
+    if (!attention) {
+      const onnx::NodeProto* up = find_node(graph, "streams." + second + ".dec.0.up");
+      REQUIRE(up != nullptr);
+      CHECK(up->input(1) == "shared.dec.0.up.weight");
+    }
+    if (batch_norm) {
+      const onnx::NodeProto* bn = find_node(graph, "streams." + second + ".enc.0.bn2");
+      REQUIRE(bn != nullptr);
+      CHECK(bn->input(3) == "shared.enc.0.bn2.running_mean");
+    }
+  }
 
   // The initializers are the state_dict under its names, bit for bit (bar num_batches_tracked),
   // plus the int64 constants of Pad and Slice.
@@ -304,6 +351,17 @@ TEST_CASE("export: the command writes the model and a sample, and refuses bad in
     CHECK_THAT(out.text, Catch::Contains("model.topology") && Catch::Contains("spiral"));
     CHECK_FALSE(fs::exists(onnx_path + ".bad"));
   }
+  SECTION("a sample too large to compute is refused up front, naming the size and the memory") {
+    const Output out = run_roadfuse("export '" + path + "' --onnx '" + onnx_path + ".huge' --sample '" +
+                                    sample + ".huge' --height 20000 --width 20000");
+    INFO(out.text);
+    CHECK(out.status != 0);
+    CHECK_THAT(out.text, Catch::Contains("export --sample") && Catch::Contains("20000 x 20000") &&
+                             Catch::Contains("GB"));
+    CHECK_THAT(out.text, !Catch::Contains("bad_alloc"));
+    CHECK_FALSE(fs::exists(onnx_path + ".huge"));
+    CHECK_FALSE(fs::exists(sample + ".huge"));
+  }
   SECTION("a missing checkpoint is named") {
     const Output out = run_roadfuse("export '" + (dir.path / "none.safetensors").string() + "' --onnx '" +
                                     onnx_path + ".none'");
@@ -318,6 +376,55 @@ TEST_CASE("export: the command writes the model and a sample, and refuses bad in
     CHECK_THAT(out.text, Catch::Contains("model.padding") && Catch::Contains("--height"));
     CHECK_FALSE(fs::exists(onnx_path + ".r"));
   }
+}
+
+// The float32 values of a .npy file written by data::write_npy (v1.0 header).
+std::vector<float> npy_values(const std::string& path) {
+  const std::string bytes = nn::read_file(path);
+  REQUIRE(bytes.size() > 10);
+  const std::size_t header = 10 + (static_cast<unsigned char>(bytes[8]) | static_cast<unsigned char>(bytes[9]) << 8);
+  std::vector<float> values((bytes.size() - header) / 4);
+  std::memcpy(values.data(), bytes.data() + header, values.size() * 4);
+  return values;
+}
+
+TEST_CASE("export: the sample of a bf16 checkpoint is the fp32 forward the graph computes",
+          "[train][export][cli][bf16]") {
+  if (!nn::bf16_supported()) {
+    WARN("no bf16 kernels here (" << nn::bf16_unsupported_reason() << "): nothing to compare");
+    return;
+  }
+  TempDir dir("export_bf16");
+  const std::string path = make_checkpoint(dir.path, "bf16", {"train.precision=bf16", "model.base=8"});
+  const std::string sample = (dir.path / "sample").string();
+  const Output out = run_roadfuse("export '" + path + "' --onnx '" + (dir.path / "m.onnx").string() +
+                                  "' --sample '" + sample + "'");
+  INFO(out.text);
+  REQUIRE(out.status == 0);
+  CHECK_THAT(out.text, Catch::Contains("bf16") && Catch::Contains("fp32"));
+  const std::vector<float> input = npy_values(sample + "/input.npy");
+  const std::vector<float> written = npy_values(sample + "/logits.npy");
+  train::CheckpointModel loaded = train::load_checkpoint_model(path);
+  REQUIRE(loaded.model->options().precision == nn::Precision::bf16);
+  loaded.model->eval();
+  const nn::Tensor x = nn::Tensor::from_vector({2, 3, 13, 21}, input);
+  nn::NoGradGuard no_grad;
+  const nn::Tensor bf16 = loaded.model->forward(x);
+  const nn::Tensor fp32 = fusion::onnx_graph_forward(*loaded.model, x);
+  REQUIRE(loaded.model->options().precision == nn::Precision::bf16);  // restored
+  loaded.model->set_precision(nn::Precision::fp32);
+  const nn::Tensor plain = loaded.model->forward(x);
+  REQUIRE(written.size() == static_cast<std::size_t>(fp32.numel()));
+  double to_fp32 = 0, to_bf16 = 0, graph_vs_plain = 0;
+  for (std::size_t i = 0; i < written.size(); ++i) {
+    to_fp32 = std::max(to_fp32, std::abs(double(written[i]) - fp32.data()[i]));
+    to_bf16 = std::max(to_bf16, std::abs(double(written[i]) - bf16.data()[i]));
+    graph_vs_plain = std::max(graph_vs_plain, std::abs(double(plain.data()[i]) - fp32.data()[i]));
+  }
+  INFO("sample - fp32 forward: " << to_fp32 << ", sample - bf16 forward: " << to_bf16);
+  CHECK(graph_vs_plain == 0);
+  CHECK(to_fp32 < 1e-6);
+  CHECK(to_bf16 > 1e-5);  // the two forwards differ, so the comparison above means something
 }
 
 #endif

@@ -28,6 +28,7 @@
 #include "eval/frame_truth.h"
 #include "eval/metrics.h"
 #include "eval/pictures.h"
+#include "fusion/output_check.h"
 #include "nn/autograd.h"
 #include "nn/threads.h"
 #include "train/apply/ensemble.h"
@@ -89,13 +90,9 @@ PredictSummary run_predict(const std::vector<ModelSpec>& models, const PredictOp
   eval::MergeOptions bev_merge = merge;
   if (n > 1) {
     if (merge.method == eval::MergeMethod::Weighted && merge.weights.empty()) {
-      std::vector<std::string> checkpoints;
-      std::vector<double> val_maxf;
-      for (const Member& m : members) {
-        checkpoints.push_back(m.loaded.spec.checkpoint);
-        val_maxf.push_back(m.loaded.state.best_val_maxf);
-      }
-      merge.weights = validation_weights(checkpoints, val_maxf);
+      std::vector<const LoadedModel*> loaded;
+      for (const Member& m : members) loaded.push_back(&m.loaded);
+      merge.weights = validation_weights(loaded);
     }
     if (eval::merge_uses_thresholds(merge.method) && merge.thresholds.empty()) {
       for (const Member& m : members) {
@@ -166,7 +163,9 @@ PredictSummary run_predict(const std::vector<ModelSpec>& models, const PredictOp
       const nn::Tensor x = nn::Tensor::from_vector({1, m.loaded.model->input_channels(), h, w}, planes);
       {
         nn::NoGradGuard no_grad;
-        const nn::Tensor p = nn::sigmoid(m.loaded.model->forward(x));
+        const nn::Tensor logits = m.loaded.model->forward(x);
+        fusion::check_frame_logits(*m.loaded.model, x, logits, {ids[i]});
+        const nn::Tensor p = nn::sigmoid(logits);
         if (options.save_arrays) {
           data::write_npy(options.out + "/arrays/" + ids[i] + "_input.npy", x.shape(), x.data());
           data::write_npy(options.out + "/arrays/" + ids[i] + "_probability.npy", {h, w}, p.data());

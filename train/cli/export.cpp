@@ -9,6 +9,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "data/kitti.h"
 #include "data/npy.h"
 #include "fusion/onnx_export.h"
 #include "nn/atomic_file.h"
@@ -57,7 +58,7 @@ void write_sample(const std::string& dir, const std::string& onnx_path,
   nn::Tensor logits, probability;
   {
     nn::NoGradGuard no_grad;
-    logits = model.forward(input);
+    logits = fusion::onnx_graph_forward(model, input);  // fp32, as the graph (not a bf16 forward)
     probability = nn::sigmoid(logits);
   }
   // Lists, so that the inputs keep the model's order.
@@ -122,6 +123,10 @@ const roadfuse::cli::Registrar reg{"export", 57, roadfuse::cli::Mpi::one_process
                         {"roadfuse.topology", model.plan().topology},
                         {"roadfuse.inputs", inputs},
                         {"roadfuse.config", loaded.run.json.dump()}};
+    if (!a->sample.empty())  // before anything is written: the input and the forward's full-size maps
+      data::check_image_size(options.width, options.height, "export --sample at --width x --height",
+                             4.0 * kSampleBatch * (model.input_channels() + 5.0 * model.options().base *
+                                                   static_cast<double>(model.plan().streams.size())));
     const std::string bytes = fusion::export_onnx(model, options);
     const std::filesystem::path folder = std::filesystem::path(a->onnx).parent_path();
     std::error_code error;
@@ -141,6 +146,9 @@ const roadfuse::cli::Registrar reg{"export", 57, roadfuse::cli::Mpi::one_process
     if (!a->sample.empty()) {
       write_sample(a->sample, a->onnx, model, options.height, options.width);
       std::printf("export: sample input and roadfuse's outputs in %s/sample.json\n", a->sample.c_str());
+      if (model.options().precision != nn::Precision::fp32)
+        std::printf("export: the checkpoint runs its convs in %s; the ONNX graph is fp32, and so are the "
+                    "sample's outputs (docs/INTEROP.md)\n", nn::precision_name(model.options().precision));
     }
   });
 }};
