@@ -4,6 +4,8 @@
 
 #include "data/lidar_export.h"
 #include "train/cli/cli.h"
+#include "train/cli/options.h"
+#include "train/core/outputs.h"
 
 namespace {
 
@@ -17,6 +19,7 @@ struct LidarImagesArgs {
   std::string kitti, frame, out, split = "training", grid;
   roadfuse::data::LidarImageOptions options;
   bool strict = false;
+  bool force = false;
 };
 
 const roadfuse::cli::Registrar reg{"lidar-images", 20, roadfuse::cli::Mpi::one_process, [](CLI::App& app) {
@@ -39,11 +42,11 @@ const roadfuse::cli::Registrar reg{"lidar-images", 20, roadfuse::cli::Mpi::one_p
       ->check(CLI::IsMember({"training", "testing"}))
       ->capture_default_str();
   cmd->add_option("--adi-radius", args->options.adi_radius, "ADI window radius r ((2r+1)^2 window)")
-      ->check(CLI::Range(1, 50))
+      ->check(roadfuse::cli::whole_number_in(1, 50, "an ADI window radius"))
       ->capture_default_str();
   cmd->add_option("--alt-clip-percentile", args->options.alt_clip_percentile,
                   "Raise ALT points below this percentile of their z (0 = off)")
-      ->check(CLI::Range(0.0, 100.0))
+      ->check(roadfuse::cli::number_in(0, 100, "a percentile"))
       ->capture_default_str();
   cmd->add_option("--grid", args->grid,
                   "Make the maps on a WxH grid, as data.lidar.resolution \"network\" does at "
@@ -62,7 +65,9 @@ const roadfuse::cli::Registrar reg{"lidar-images", 20, roadfuse::cli::Mpi::one_p
   cmd->add_flag("--strict", args->strict,
                 "Refuse a frame without LiDAR coverage (0 points, or fewer than 3 in the image); "
                 "default: write all-zero maps with a warning");
+  roadfuse::cli::add_force_flag(cmd, args->force, "--out");
   cmd->callback([args] {
+    roadfuse::train::claim_output_folder(args->out, "--out", "lidar-images", {args->kitti}, args->force);
     if (!args->grid.empty()) {
       args->options.resolution = "network";
       parse_grid(args->grid, args->options.grid_width, args->options.grid_height);  // checked above

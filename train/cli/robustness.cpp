@@ -1,6 +1,7 @@
 // `roadfuse robustness`: the corruption benchmark of checkpoints or of a run (train/apply/robustness.h).
 #include <cstdio>
 #include <filesystem>
+#include <limits>
 #include <memory>
 
 #include "data/corruptions.h"
@@ -18,6 +19,7 @@ struct RobustnessArgs {
   uint64_t seed = 0;
   bool no_bev = false;
   std::string out;
+  bool force = false;
 };
 
 std::string corruption_help() {
@@ -50,9 +52,11 @@ const roadfuse::cli::Registrar reg{"robustness", 55, roadfuse::cli::Mpi::one_pro
       ->check(CLI::IsMember({"test"}));
   cmd->add_option("--corruptions", a->corruptions, "all, or a comma-separated list of names");
   cmd->add_option("--severities", a->severities, "e.g. 1-5, 3 or 0,2,4 (0 is the identity)");
-  cmd->add_option("--seed", a->seed, "Seed of the corruptions (default 0)");
+  cmd->add_option("--seed", a->seed, "Seed of the corruptions (default 0)")
+      ->check(roadfuse::cli::whole_number_in(0, std::numeric_limits<long long>::max(), "a seed"));
   cmd->add_flag("--no-bev", a->no_bev, "Perspective view only");
   cmd->add_option("--out", a->out, "Output folder (default <run>/robustness, or robustness/)");
+  roadfuse::cli::add_force_flag(cmd, a->force, "--out");
   cmd->callback([a] {
     using namespace roadfuse;
     const std::vector<train::ModelSpec> models = cli::selected_models(a->models, "robustness");
@@ -62,6 +66,7 @@ const roadfuse::cli::Registrar reg{"robustness", 55, roadfuse::cli::Mpi::one_pro
     options.seed = a->seed;
     options.bev = !a->no_bev;
     options.overrides = a->models.selection.overrides;
+    options.force = a->force;
     const std::string& run = a->models.selection.run;
     const std::string out = !a->out.empty() ? a->out
                             : run.empty()   ? std::string("robustness")

@@ -24,7 +24,9 @@
 #include "train/core/checkpoint_io.h"
 #include "train/apply/evaluate.h"
 #include "train/core/interrupt.h"
+#include "train/core/outputs.h"
 #include "train/core/progress.h"
+#include "train/runs/run_lock.h"
 
 namespace roadfuse::train {
 
@@ -45,29 +47,6 @@ void write_json(const std::string& path, const nlohmann::json& j) {
 }
 
 }  // namespace
-
-void first_difference(const nlohmann::json& there, const nlohmann::json& now, const std::string& path,
-                      const std::vector<std::string>& ignored, std::string& out) {
-  if (!out.empty()) return;
-  if (!there.is_object() || !now.is_object()) {
-    if (there != now) out = path + ": " + there.dump() + " there, " + now.dump() + " now";
-    return;
-  }
-  const auto skip = [&](const std::string& key) {
-    return std::find(ignored.begin(), ignored.end(), key) != ignored.end();
-  };
-  for (auto it = now.begin(); it != now.end() && out.empty(); ++it) {
-    const std::string key = path + "." + it.key();
-    if (skip(key)) continue;
-    if (!there.contains(it.key()))
-      out = key + ": absent there, " + it.value().dump() + " now";
-    else
-      first_difference(there.at(it.key()), it.value(), key, ignored, out);
-  }
-  for (auto it = there.begin(); it != there.end() && out.empty(); ++it)
-    if (!now.contains(it.key()) && !skip(path + "." + it.key()))
-      out = path + "." + it.key() + ": " + it.value().dump() + " there, absent now";
-}
 
 // A run folder's models carry on only with the data and the training they were made with.
 // - Another data config: its models would be resumed, or re-scored when finished, on inputs
@@ -155,6 +134,7 @@ std::vector<int64_t> widen(const std::vector<int>& v) { return {v.begin(), v.end
 }  // namespace
 
 Dataset open_dataset(const data::DataOptions& options) {
+  check_outside_datasets(options.cache_dir, "data.cache_dir", {options.root});
   data::CacheView cache = data::prepare(options);
   Dataset d;
   d.root = options.root;
@@ -170,32 +150,108 @@ Dataset open_dataset(const data::DataOptions& options) {
   return d;
 }
 
-RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fold,
-                        const std::string& out_dir, bool resume, const std::string& label,
-                        const Communicator& group) {
+namespace {
+
+// A finished run's metrics.json against the checkpoints beside it: a hand-edited or copied file
+// would put numbers into a report that no model of this folder made.
+void check_finished_metrics(const nlohmann::json& done, int fold, const std::string& out_dir,
+                            const std::string& metrics_path) {
+  const auto refuse = [&](const std::string& what) {
+    return std::runtime_error(metrics_path + ": " + what + "; the file does not describe this folder's model "
+                              "(edited, or copied from another run): remove it to score the run again");
+  };
+  const auto number = [&](const char* key) {
+    const auto it = done.find(key);
+    if (it == done.end() || !it->is_number()) throw refuse(std::string("no number '") + key + "'");
+    return it->get<double>();
+  };
+  if (number("fold") != fold)
+    throw refuse("records fold " + done.at("fold").dump() + ", but this is the folder of " +
+                 (fold < 0 ? std::string("the plain train/val split (fold -1)") : "fold " + std::to_string(fold)));
+  const std::string best_path = out_dir + "/best.safetensors";
+  if (!fs::exists(best_path)) throw refuse("there is no " + best_path + " beside it");
+  const RunState best = checkpoint_state(best_path);
+  std::string difference;
+  first_difference(checkpoint_config(best_path), done.at("config"), "config", {"config.data.root", "config.data.cache_dir",
+                   "config.train.threads", "config.train.log_every"}, difference);
+  if (!difference.empty()) throw refuse("its config differs from " + best_path + "'s (" + difference + ")");
+  if (best.fold != fold) throw refuse(best_path + " is of fold " + std::to_string(best.fold));
+  if (number("best_epoch") != best.best_epoch)
+    throw refuse("best_epoch is " + done.at("best_epoch").dump() + ", " + best_path + " says " +
+                 std::to_string(best.best_epoch));
+  if (number("best_val_maxf") != best.best_val_maxf)
+    throw refuse("best_val_maxf is " + done.at("best_val_maxf").dump() + ", " + best_path + " says " +
+                 nlohmann::json(best.best_val_maxf).dump());
+  const std::string last_path = out_dir + "/last.safetensors";
+  if (fs::exists(last_path)) {
+    const RunState last = checkpoint_state(last_path);
+    if (!last.finished) throw refuse(last_path + " is of an unfinished run");
+    if (number("epochs") != last.epoch)
+      throw refuse("epochs is " + done.at("epochs").dump() + ", " + last_path + " says " + std::to_string(last.epoch));
+  }
+  try {
+    const nlohmann::json& all = done.at("test").at("perspective").at("all");
+    const double maxf = all.at("maxf").get<double>();
+    if (!(maxf >= 0 && maxf <= 1)) throw refuse("test.perspective.all.maxf " + all.at("maxf").dump() + " is not in [0, 1]");
+    if (all.at("frames") != done.at("test_frames"))
+      throw refuse("test.perspective.all.frames " + all.at("frames").dump() + " is not test_frames " +
+                   done.at("test_frames").dump());
+  } catch (const nlohmann::json::exception& e) {
+    throw refuse(std::string("its test scores are incomplete (") + e.what() + ")");
+  }
+}
+
+}  // namespace
+
+RunFolderState check_run_folder(const RunConfig& config, int fold, const std::string& out_dir, bool resume) {
   const std::string metrics_path = out_dir + "/metrics.json";
-  const eval::ProvenanceClock clock;
-  RunOutcome outcome;
   if (fs::exists(metrics_path)) {
     const nlohmann::json done = read_json(metrics_path);
-    if (done.value("config", nlohmann::json()) == config.json) {
-      if (group.is_root()) std::cerr << label << ": already finished (" << metrics_path << "), skipped\n";
-      outcome.test_scores = done.at("test");
-      outcome.training.finished = true;
-      outcome.training.best_val_maxf = done.value("best_val_maxf", -1.0);
-      outcome.training.best_epoch = done.value("best_epoch", -1);
-      return outcome;
+    if (done.is_object() && done.value("config", nlohmann::json()) == config.json) {
+      check_finished_metrics(done, fold, out_dir, metrics_path);
+      return RunFolderState::finished;
     }
     if (!resume)
       throw std::runtime_error(out_dir + ": holds a finished run of a different config; choose another --out");
-    check_same_run(done.value("config", nlohmann::json::object()), metrics_path + " (stored config)",
-                   config.json, out_dir);
+    check_same_run(done.is_object() ? done.value("config", nlohmann::json::object()) : nlohmann::json::object(),
+                   metrics_path + " (stored config)", config.json, out_dir);
   }
   const std::string last_path = out_dir + "/last.safetensors";
-  const bool has_last = fs::exists(last_path);
-  if (has_last && !resume)
+  if (!fs::exists(last_path)) return RunFolderState::fresh;
+  if (!resume)
     throw std::runtime_error(out_dir + ": holds an unfinished run; continue it with --resume or choose another --out");
-  if (has_last) check_same_run(checkpoint_config(last_path), last_path + " (stored config)", config.json, out_dir);
+  const nlohmann::json stored = checkpoint_config(last_path);
+  check_same_run(stored, last_path + " (stored config)", config.json, out_dir);
+  check_same_architecture(stored, config.json, last_path);
+  return RunFolderState::unfinished;
+}
+
+RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fold,
+                        const std::string& out_dir, bool resume, const std::string& label,
+                        const Communicator& group, const std::string& continue_hint) {
+  check_outside_datasets(out_dir, "--out", {dataset.root, config.data.root});
+  // One run per folder: rank 0 of the group writes it (the lock is taken before the checks, so
+  // that nothing changes between them and the writes).
+  std::optional<RunFolderLock> lock;
+  if (group.is_root()) lock.emplace(out_dir);
+  const std::string metrics_path = out_dir + "/metrics.json";
+  const eval::ProvenanceClock clock;
+  RunOutcome outcome;
+  const RunFolderState state = check_run_folder(config, fold, out_dir, resume);
+  if (state == RunFolderState::finished) {
+    const nlohmann::json done = read_json(metrics_path);
+    if (done.at("test_frames") != dataset.test.size())
+      throw std::runtime_error(metrics_path + ": test_frames is " + done.at("test_frames").dump() + ", but the config's "
+                               "test split has " + std::to_string(dataset.test.size()) + " frames; the file does not "
+                               "describe this folder's model: remove it to score the run again");
+    if (group.is_root()) std::cerr << label << ": already finished (" << metrics_path << "), skipped\n";
+    outcome.test_scores = done.at("test");
+    outcome.training.finished = true;
+    outcome.training.best_val_maxf = done.value("best_val_maxf", -1.0);
+    outcome.training.best_epoch = done.value("best_epoch", -1);
+    return outcome;
+  }
+  const bool has_last = state == RunFolderState::unfinished;
 
   const bool cv = fold >= 0;
   if (cv && fold >= static_cast<int>(dataset.fold_train.size()))
@@ -213,6 +269,7 @@ RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fol
   options.group = &group;
   options.dataset_root = dataset.root;
   options.provenance = [&] { return clock.record(config.json, dataset.fingerprint, group.size()); };
+  options.continue_hint = continue_hint;
   outcome.training = train_model(options, train, val);
   if (!outcome.training.finished || !group.is_root()) return outcome;
 
@@ -277,6 +334,7 @@ void prepare_cv_folder(const RunConfig& config, const std::string& out_dir) {
   if (folds < 2)
     throw std::runtime_error("data.folds: cross-validation needs at least 2 folds, got " +
                              std::to_string(folds));
+  check_outside_datasets(out_dir, "--out", {config.data.root});
   std::error_code ec;
   fs::create_directories(out_dir, ec);
   if (ec || !fs::is_directory(out_dir))
@@ -289,6 +347,17 @@ void prepare_cv_folder(const RunConfig& config, const std::string& out_dir) {
   write_resolved_config(out_dir + "/config.resolved.json", config.json);
 }
 
+// Every fold folder of a cross-validation, checked before anything is written
+// (check_run_folder): a run that would be refused leaves the folder as it was.
+void check_cv_folder(const RunConfig& config, const std::string& out_dir) {
+  check_outside_datasets(out_dir, "--out", {config.data.root});
+  for (int k = 0; k < config.data.split.folds; ++k)
+    check_run_folder(config, k, out_dir + "/fold_" + std::to_string(k), /*resume=*/true);
+}
+
+// cv and ablate continue an interrupted fold by themselves: the same command again.
+const char kContinueCells[] = "run the same command again to continue";
+
 std::string fold_label(const std::string& name, int fold, int folds) {
   return name + " fold " + std::to_string(fold + 1) + "/" + std::to_string(folds);
 }
@@ -298,6 +367,7 @@ std::string fold_label(const std::string& name, int fold, int folds) {
 bool cross_validate(const RunConfig& config, const std::string& out_dir,
                     eval::ModelResult& model, OverallProgress& overall, std::size_t first_cell) {
   const int folds = config.data.split.folds;
+  check_cv_folder(config, out_dir);
   prepare_cv_folder(config, out_dir);
   const Dataset dataset = open_dataset(config.data);
   for (int k = 0; k < folds; ++k) {
@@ -306,7 +376,8 @@ bool cross_validate(const RunConfig& config, const std::string& out_dir,
     const std::size_t cell = first_cell + static_cast<std::size_t>(k);
     const bool finished_before = fs::exists(fold_dir + "/metrics.json");
     overall.start(cell);
-    const RunOutcome outcome = run_training(config, dataset, k, fold_dir, /*resume=*/true, label);
+    const RunOutcome outcome = run_training(config, dataset, k, fold_dir, /*resume=*/true, label, self(),
+                                            kContinueCells);
     if (outcome.training.interrupted) return false;
     overall.finish(cell, !finished_before);
     model.folds.push_back(fold_result(k, outcome.test_scores, out_dir + "/fold_" + std::to_string(k)));
@@ -381,7 +452,7 @@ double cell_cost(const RunConfig& config) {
 CellOutcome train_cell(const RunConfig& config, const Dataset& dataset, int fold,
                        const std::string& run_dir, const std::string& label) {
   const std::string fold_dir = run_dir + "/fold_" + std::to_string(fold);
-  const RunOutcome r = run_training(config, dataset, fold, fold_dir, /*resume=*/true, label);
+  const RunOutcome r = run_training(config, dataset, fold, fold_dir, /*resume=*/true, label, self(), kContinueCells);
   CellOutcome outcome;
   outcome.status = r.training.interrupted ? CellOutcome::Status::Interrupted : CellOutcome::Status::Done;
   outcome.test = r.test_scores;
@@ -411,7 +482,15 @@ nlohmann::json distributed_cross_validation(const RunConfig& config, const std::
   const eval::ProvenanceClock clock;
   const Communicator& group = world();
   const int folds = config.data.split.folds;
-  if (group.is_root()) prepare_cv_folder(config, out_dir);
+  // Rank 0 locks the folder, checks every fold and writes the folder's config; each cell's rank
+  // locks its fold's folder while it trains it.
+  std::optional<RunFolderLock> lock;
+  if (group.is_root()) {
+    check_outside_datasets(out_dir, "--out", {config.data.root});
+    lock.emplace(out_dir);
+    check_cv_folder(config, out_dir);
+    prepare_cv_folder(config, out_dir);
+  }
   group.barrier();
   std::vector<Cell> cells;
   const double cost = group.is_root() ? cell_cost(config) : 0.0;
@@ -450,12 +529,22 @@ void make_ablation_folder(const std::string& out_dir) {
   });
 }
 
+void check_ablation_folder(const std::string& out_dir, const std::vector<GridRun>& runs) {
+  std::vector<std::string> roots;
+  for (const GridRun& run : runs) roots.push_back(run.config.data.root);
+  check_outside_datasets(out_dir, "--out", roots);
+}
+
 int distributed_ablation(const std::vector<GridRun>& runs, const std::string& out_dir) {
   const eval::ProvenanceClock clock;
   const Communicator& group = world();
   std::vector<bool> failed_before(runs.size(), false);
   std::vector<std::string> errors(runs.size());
+  std::optional<RunFolderLock> lock;
   if (group.is_root()) {
+    check_ablation_folder(out_dir, runs);
+    lock.emplace(out_dir);
+    for (const GridRun& run : runs) check_cv_folder(run.config, out_dir + "/" + run.name);
     make_ablation_folder(out_dir);
     for (std::size_t i = 0; i < runs.size(); ++i) {
       try {
@@ -515,6 +604,8 @@ nlohmann::json run_cross_validation(const RunConfig& config, const std::string& 
                                     const std::string& model_name) {
   if (world().size() > 1) return distributed_cross_validation(config, out_dir, model_name);
   const eval::ProvenanceClock clock;
+  check_outside_datasets(out_dir, "--out", {config.data.root});
+  const RunFolderLock lock(out_dir);
   eval::ModelResult model = model_row(config, model_name);
   const std::size_t folds = static_cast<std::size_t>(std::max(0, config.data.split.folds));
   OverallProgress overall("cv", std::vector<double>(folds, 1.0));  // the folds cost the same
@@ -538,6 +629,11 @@ int run_ablation(const std::string& grid_path, const std::vector<std::string>& o
   for (GridRun& run : runs) run.config.data.strict = strict;
   if (world().size() > 1) return distributed_ablation(runs, out_dir);
   const eval::ProvenanceClock clock;
+  check_ablation_folder(out_dir, runs);
+  const RunFolderLock lock(out_dir);
+  // Every run's folds before anything is written: a refused run would otherwise replace the
+  // finished table with "failed" rows.
+  for (const GridRun& run : runs) check_cv_folder(run.config, out_dir + "/" + run.name);
   make_ablation_folder(out_dir);
   std::vector<eval::ModelResult> rows;
   std::vector<const RunConfig*> configs;  // of the runs so far
