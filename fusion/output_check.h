@@ -12,12 +12,14 @@
 namespace roadfuse::fusion {
 
 // `input` [N, C, H, W] and `logits` [N, 1, H', W'] = model.forward(input); frames[k] names
-// sample k in messages. Throws std::runtime_error naming the frame when its logits hold a NaN or
-// an infinity, or are one value over the whole frame while every input modality of the model
-// varies over it (a frame with image and LiDAR content; a frame with a blank or missing sensor
-// is not judged). The message names the first layer whose output is not finite, found by a
-// second, checking forward of that frame (convs unfused, so a NaN a ReLU hides is seen), or says
-// that every layer's output was finite.
+// sample k in messages. Looks closer at a frame whose logits hold a NaN or an infinity, or are
+// one value over the whole frame while every input modality of the model varies over it (a
+// frame with image and LiDAR content; a frame with a blank or missing sensor is not judged): a
+// second, checking forward of that frame (convs unfused, so a NaN a ReLU hides is seen) finds
+// the first layer whose output is not finite. Throws std::runtime_error naming the frame and that
+// layer when there is one or the logits are not finite. Constant logits with every layer finite
+// come from a model whose ReLUs are all dead (a degenerate model, e.g. a tiny one after an
+// epoch): a warning on std::cerr naming the frame, not an error.
 void check_frame_logits(FusionModel& model, const nn::Tensor& input, const nn::Tensor& logits,
                         const std::vector<std::string>& frames);
 

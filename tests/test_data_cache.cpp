@@ -18,9 +18,11 @@
 #include "data/hash.h"
 #include "nn/atomic_file.h"
 #include "nn/threads.h"
+#include "tests/test_helpers.h"
 
 using namespace roadfuse;
 using namespace roadfuse::data;
+using roadfuse::test::ScratchDir;
 namespace fs = std::filesystem;
 
 namespace {
@@ -84,15 +86,6 @@ struct TinySource {
   }
 };
 
-struct TempDir {
-  fs::path path;
-  explicit TempDir(const std::string& name) : path(fs::temp_directory_path() / name) {
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~TempDir() { fs::remove_all(path); }
-};
-
 DataOptions tiny_config(const fs::path& cache_dir) {
   DataOptions o;
   o.root = "datasets/tiny";
@@ -149,7 +142,7 @@ std::set<std::string> sources_of(const CacheView& c, const std::vector<int>& ind
 }  // namespace
 
 TEST_CASE("data: cache read back equals the samples written", "[data][cache]") {
-  TempDir tmp("roadfuse_test_cache_roundtrip");
+  ScratchDir tmp("cache_roundtrip");
   const DataOptions cfg = tiny_config(tmp.path / "cache");
   TinySource tiny;
   bool built = false;
@@ -202,7 +195,7 @@ TEST_CASE("data: cache read back equals the samples written", "[data][cache]") {
 }
 
 TEST_CASE("data: cache index lists keep every copy with its source frame", "[data][cache]") {
-  TempDir tmp("roadfuse_test_cache_grouping");
+  ScratchDir tmp("cache_grouping");
   const CacheView cache = prepare(tiny_config(tmp.path / "cache"), TinySource{}.source());
   const Splits& s = cache.splits();
   const std::set<std::string> test_sources(s.test.begin(), s.test.end());
@@ -265,7 +258,7 @@ TEST_CASE("data: cache key changes with sample-changing keys only", "[data][cach
 }
 
 TEST_CASE("data: a changed config builds a new cache, an unchanged one is reused", "[data][cache]") {
-  TempDir tmp("roadfuse_test_cache_rebuild");
+  ScratchDir tmp("cache_rebuild");
   DataOptions cfg = tiny_config(tmp.path / "cache");
   TinySource tiny;
   bool built = false;
@@ -285,7 +278,7 @@ TEST_CASE("data: a changed config builds a new cache, an unchanged one is reused
 }
 
 TEST_CASE("data: an incomplete cache is never used", "[data][cache]") {
-  TempDir tmp("roadfuse_test_cache_partial");
+  ScratchDir tmp("cache_partial");
   const DataOptions cfg = tiny_config(tmp.path / "cache");
   const std::string dir = cache_dir_for(cfg);
   // A crash mid-build: samples and splits but no index.
@@ -318,7 +311,7 @@ TEST_CASE("data: an incomplete cache is never used", "[data][cache]") {
 }
 
 TEST_CASE("data: a cache from other dataset files is rebuilt", "[data][cache]") {
-  TempDir tmp("roadfuse_test_cache_stamp");
+  ScratchDir tmp("cache_stamp");
   const DataOptions cfg = tiny_config(tmp.path / "cache");
   TinySource tiny;
   auto stamp = std::make_shared<std::string>("files v1");
@@ -344,7 +337,7 @@ TEST_CASE("data: a cache from other dataset files is rebuilt", "[data][cache]") 
 }
 
 TEST_CASE("data: the KITTI source's fingerprint follows the dataset's files", "[data][cache]") {
-  TempDir tmp("roadfuse_test_cache_fingerprint");
+  ScratchDir tmp("cache_fingerprint");
   const fs::path root = tmp.path / "kitti";
   fs::create_directories(root);
   fs::copy(std::string(ROADFUSE_TEST_DATA) + "/kitti/training", root / "training",
@@ -368,7 +361,7 @@ TEST_CASE("data: the KITTI source's fingerprint follows the dataset's files", "[
 }
 
 TEST_CASE("data: cache bytes do not depend on the thread count", "[data][cache]") {
-  TempDir tmp("roadfuse_test_cache_threads");
+  ScratchDir tmp("cache_threads");
   const int saved = nn::num_threads();
   nn::set_num_threads(1);
   const CacheView one = prepare(tiny_config(tmp.path / "one"), TinySource{}.source());
@@ -380,7 +373,7 @@ TEST_CASE("data: cache bytes do not depend on the thread count", "[data][cache]"
 }
 
 TEST_CASE("data: online mode stores originals and augments per epoch", "[data][cache]") {
-  TempDir tmp("roadfuse_test_cache_online");
+  ScratchDir tmp("cache_online");
   DataOptions cfg = tiny_config(tmp.path / "cache");
   cfg.augment.mode = "online";
   const CacheView cache = prepare(cfg, TinySource{}.source());
@@ -404,7 +397,7 @@ TEST_CASE("data: online mode stores originals and augments per epoch", "[data][c
 }
 
 TEST_CASE("data: cache errors name the frame or the key", "[data][cache]") {
-  TempDir tmp("roadfuse_test_cache_errors");
+  ScratchDir tmp("cache_errors");
   DataOptions cfg = tiny_config(tmp.path / "cache");
   cfg.inputs = {"rgb", "depth"};
   REQUIRE_THROWS_WITH(prepare(cfg, TinySource{}.source()), Catch::Contains("depth") && Catch::Contains("um_000000"));
@@ -452,7 +445,7 @@ DataOptions real_frame_rgb_adi_config(const fs::path& dir, int height, int width
 }
 
 TEST_CASE("data: a cache with data.lidar.resolution \"network\" holds the maps made on the network's grid", "[data][cache]") {
-  TempDir tmp("roadfuse_test_cache_lidar_grid");
+  ScratchDir tmp("cache_lidar_grid");
   const fs::path root = tmp.path / "kitti";
   const fs::path kitti = fs::path(ROADFUSE_TEST_DATA) / "kitti" / "training";
   DataOptions cfg = real_frame_rgb_adi_config(tmp.path, 125, 414);
@@ -487,7 +480,7 @@ TEST_CASE("data: a cache with data.lidar.resolution \"network\" holds the maps m
 }
 
 TEST_CASE("data: a cache with data.lidar.adi_scale \"log\" holds the log-scaled ADI of the same samples", "[data][cache]") {
-  TempDir tmp("roadfuse_test_cache_adi_scale");
+  ScratchDir tmp("cache_adi_scale");
   const DataOptions linear = real_frame_rgb_adi_config(tmp.path, 64, 208);
   DataOptions log = linear;
   log.lidar.adi_scale = "log";
@@ -550,7 +543,7 @@ TEST_CASE("data: CRC-32C gives the known values, by table and by instruction", "
 
 TEST_CASE("data: a corrupted cache record is an error naming the file, the record and the rebuild",
           "[data][cache][crc]") {
-  TempDir tmp("roadfuse_test_cache_crc");
+  ScratchDir tmp("cache_crc");
   const DataOptions cfg = tiny_config(tmp.path / "cache");
   TinySource tiny;
   const CacheView cache = prepare(cfg, tiny.source());
@@ -593,7 +586,7 @@ TEST_CASE("data: a corrupted cache record is an error naming the file, the recor
 
 TEST_CASE("data: a cache index whose layout does not fit its inputs is refused, an old format rebuilt",
           "[data][cache][crc]") {
-  TempDir tmp("roadfuse_test_cache_layout");
+  ScratchDir tmp("cache_layout");
   const DataOptions cfg = tiny_config(tmp.path / "cache");
   TinySource tiny;
   const std::string dir = prepare(cfg, tiny.source()).dir();

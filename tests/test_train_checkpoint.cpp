@@ -4,8 +4,6 @@
 
 #include "tests/run_roadfuse.h"
 
-#include <unistd.h>
-
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -15,8 +13,10 @@
 
 #include "fusion/model.h"
 #include "nn/safetensors.h"
+#include "train/apply/models.h"
 #include "train/core/checkpoint_io.h"
 #include "train/core/config.h"
+#include "tests/test_helpers.h"
 
 using namespace roadfuse;
 namespace fs = std::filesystem;
@@ -30,9 +30,7 @@ using roadfuse::testing::run_roadfuse;
 
 TEST_CASE("train: eval and predict refuse a checkpoint with NaN or infinite weights",
           "[train][checkpoint][cli]") {
-  const fs::path dir = fs::temp_directory_path() / ("roadfuse_test_nan_ckpt_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
+  const fs::path dir = roadfuse::test::fresh_dir("nan_ckpt");
   const train::RunConfig config = train::load_run_config(
       ROADFUSE_SOURCE_DIR "/configs/demo/early_rgb_adi.json", {"model.base=4", "model.depth=2"});
   fusion::FusionModel model(config.model);
@@ -63,9 +61,7 @@ TEST_CASE("train: eval and predict refuse a checkpoint with NaN or infinite weig
 
 TEST_CASE("train: a checkpoint with a negative variance or counter is refused at load, naming the tensor",
           "[train][checkpoint][cli]") {
-  const fs::path dir = fs::temp_directory_path() / ("roadfuse_test_bad_stats_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
+  const fs::path dir = roadfuse::test::fresh_dir("train_bad_stats");
   const train::RunConfig config = train::load_run_config(
       ROADFUSE_SOURCE_DIR "/configs/demo/early_rgb_adi.json",
       {"model.base=4", "model.depth=2", "model.batch_norm=true"});
@@ -81,7 +77,7 @@ TEST_CASE("train: a checkpoint with a negative variance or counter is refused at
   file.tensors.at(tensor).data()[0] = value;
   nn::save_safetensors(path, file.tensors, file.metadata);
 
-  CHECK_THROWS_WITH(train::load_checkpoint_model(path),
+  CHECK_THROWS_WITH(train::load_model({"", path}),
                     Catch::Contains(path) && Catch::Contains("'" + tensor + "'") && Catch::Contains(why));
   const Output eval = run_roadfuse("eval '" + path + "' --out '" + (dir / "ev").string() + "'");
   INFO(eval.text);
@@ -98,9 +94,7 @@ TEST_CASE("train: a checkpoint with a negative variance or counter is refused at
 
 TEST_CASE("train: predict refuses the logits of finite but impossible weights, naming frame and layer",
           "[train][checkpoint][cli]") {
-  const fs::path dir = fs::temp_directory_path() / ("roadfuse_test_huge_ckpt_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
+  const fs::path dir = roadfuse::test::fresh_dir("train_huge_ckpt");
   const train::RunConfig config = train::load_run_config(
       ROADFUSE_SOURCE_DIR "/configs/demo/early_rgb_adi.json", {"model.base=4", "model.depth=2"});
   fusion::FusionModel model(config.model);

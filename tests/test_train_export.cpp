@@ -7,8 +7,6 @@
 
 #include "tests/run_roadfuse.h"
 
-#include <unistd.h>
-
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -26,6 +24,7 @@
 #include "train/apply/models.h"
 #include "train/core/checkpoint_io.h"
 #include "train/core/config.h"
+#include "tests/test_helpers.h"
 
 #ifdef ROADFUSE_WITH_ONNX
 #include <onnx/checker.h>
@@ -42,15 +41,7 @@ namespace {
 using roadfuse::testing::Output;
 using roadfuse::testing::run_roadfuse;
 
-struct TempDir {
-  fs::path path;
-  explicit TempDir(const std::string& name)
-      : path(fs::temp_directory_path() / ("roadfuse_test_" + name + "_" + std::to_string(::getpid()))) {
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~TempDir() { fs::remove_all(path); }
-};
+using roadfuse::test::ScratchDir;
 
 // A small model's checkpoint (depth 2, base 2) written by the trainer's own save.
 std::string make_checkpoint(const fs::path& dir, const std::string& name,
@@ -111,7 +102,7 @@ onnx::ModelProto parse_checked(const std::string& bytes) {
 
 TEST_CASE("export: every topology as an ONNX graph with the model's layers, weights and shapes",
           "[train][export]") {
-  TempDir dir("export_topologies");
+  ScratchDir dir("export_topologies");
   const Case c = GENERATE(Case{"single", "single", R"(["rgb"])", ""},
                           Case{"early", "early", R"(["rgb","adi"])", ""},
                           Case{"late", "late", R"(["rgb","adi"])", ""},
@@ -248,7 +239,7 @@ TEST_CASE("export: every topology as an ONNX graph with the model's layers, weig
 
 TEST_CASE("export: the padding mode becomes Pad's mode, and --no-logits drops the output",
           "[train][export]") {
-  TempDir dir("export_padding");
+  ScratchDir dir("export_padding");
   const auto [padding, mode] = GENERATE(std::pair{"zeros", "constant"}, std::pair{"replicate", "edge"},
                                         std::pair{"reflect", "reflect"});
   const std::string path = make_checkpoint(dir.path, padding, {std::string("model.padding=") + padding});
@@ -269,7 +260,7 @@ TEST_CASE("export: the padding mode becomes Pad's mode, and --no-logits drops th
 
 TEST_CASE("export: the command writes the model and a sample, and refuses bad input",
           "[train][export][cli]") {
-  TempDir dir("export_cli");
+  ScratchDir dir("export_cli");
   const std::string path = make_checkpoint(dir.path, "late", {"model.topology=late", R"(data.inputs=["rgb","adi"])",
                                                               "model.batch_norm=true"});
   const std::string onnx_path = (dir.path / "model.onnx").string();
@@ -360,7 +351,7 @@ TEST_CASE("export: the sample of a bf16 checkpoint is the fp32 forward the graph
     WARN("no bf16 kernels here (" << nn::bf16_unsupported_reason() << "): nothing to compare");
     return;
   }
-  TempDir dir("export_bf16");
+  ScratchDir dir("export_bf16");
   const std::string path = make_checkpoint(dir.path, "bf16", {"train.precision=bf16", "model.base=8"});
   const std::string sample = (dir.path / "sample").string();
   const Output out = run_roadfuse("export '" + path + "' --onnx '" + (dir.path / "m.onnx").string() +
@@ -370,7 +361,7 @@ TEST_CASE("export: the sample of a bf16 checkpoint is the fp32 forward the graph
   CHECK_THAT(out.text, Catch::Contains("bf16") && Catch::Contains("fp32"));
   const std::vector<float> input = npy_values(sample + "/input.npy");
   const std::vector<float> written = npy_values(sample + "/logits.npy");
-  train::CheckpointModel loaded = train::load_checkpoint_model(path);
+  train::LoadedModel loaded = train::load_model({"", path});
   REQUIRE(loaded.model->options().precision == nn::Precision::bf16);
   loaded.model->eval();
   const nn::Tensor x = nn::Tensor::from_vector({2, 3, 13, 21}, input);
@@ -396,7 +387,7 @@ TEST_CASE("export: the sample of a bf16 checkpoint is the fp32 forward the graph
 #endif
 
 TEST_CASE("export: write_npy of a shape writes what NumPy and read_npy read", "[train][export]") {
-  TempDir dir("export_npy");
+  ScratchDir dir("export_npy");
   const std::vector<float> values = {1.5f, -2, 3, 4, 5, 6.25f};
   const std::string matrix = (dir.path / "m.npy").string();
   data::write_npy(matrix, {2, 3}, values.data());
@@ -416,7 +407,7 @@ TEST_CASE("export: write_npy of a shape writes what NumPy and read_npy read", "[
 #ifndef ROADFUSE_WITH_ONNX
 
 TEST_CASE("export: a build without ONNX says so", "[train][export][cli]") {
-  TempDir dir("export_without_onnx");
+  ScratchDir dir("export_without_onnx");
   const std::string path = make_checkpoint(dir.path, "single", {});
   train::LoadedModel loaded = train::load_model({"", path});
   CHECK_FALSE(fusion::onnx_export_available());

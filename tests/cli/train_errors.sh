@@ -1,12 +1,9 @@
 #!/usr/bin/env bash
 # Bad input to the training commands: each fails with a clear message and a non-zero status.
 # Usage: train_errors.sh ROADFUSE_BINARY SOURCE_DIR
-set -u
-bin="$1"
-src="$2"
-work="$(mktemp -d)"
-trap 'rm -rf "$work"' EXIT
-cd "$work"
+set -u  # not -e: each check counts its failure and the script goes on
+# shellcheck source=tests/cli/lib/preamble.sh
+source "$(dirname "${BASH_SOURCE[0]}")/lib/preamble.sh" "$@"
 failures=0
 
 # expect_failure "what" "pattern" command...: the command must exit non-zero and print pattern.
@@ -48,7 +45,7 @@ expect_failure "unwritable output folder" "blocked" \
   --set data.test_frames=30 --set train.epochs=1 --out "$work/blocked/run"
 
 # A split with no test frames is refused before any training, saying how test_frames scales.
-expect_failure "no test frames" "leave no test frames" \
+expect_failure "no test frames" "0 test frames of" \
   "$bin" train "$config" --set data.root="$work/ds" --set data.cache_dir="$work/cache" \
   --set data.test_frames=3 --set train.epochs=1 --out "$work/notest"
 [ -e "$work/notest/last.safetensors" ] && { echo "FAIL: no test frames: trained anyway"; failures=$((failures + 1)); }
