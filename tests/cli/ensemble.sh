@@ -46,11 +46,14 @@ size=$(png_size "one/$(ls one | grep -m1 _road_)")
 [ "$size" = "208x64" ] || fail "merged PNG is $size, not the full 208x64"
 echo "ok: an ensemble of one member is that member, as eval scores it"
 
-# Identical members give the member back (vote at the member's MaxF threshold: its PRE, REC, MaxF).
+# Identical members give the member back (vote at the member's MaxF threshold: its PRE, REC, MaxF):
+# copies of one checkpoint (the same file twice is refused, below).
+B_dir=$(dirname "$B")
+for copy in copy1 copy2; do mkdir -p "$copy" && cp "$B" "$copy/best.safetensors"; done
 for method in mean max logit_mean vote; do
-  "$bin" --threads 2 ensemble "$B" "$B" "$B" --method "$method" --no-maps --out "same_$method" > "same_$method.log" 2>&1 \
+  "$bin" --threads 2 ensemble "$B" copy1/best.safetensors copy2/best.safetensors --method "$method" --no-maps --out "same_$method" > "same_$method.log" 2>&1 \
     || { cat "same_$method.log"; fail "ensemble of identical members, $method"; }
-  m=$(csv_row "same_$method/ensemble.csv" perspective all "$B" | head -1)
+  m=$(csv_row "same_$method/ensemble.csv" perspective all "$(basename "$B_dir")" | head -1)
   e=$(csv_row "same_$method/ensemble.csv" perspective all "ensemble ($method)")
   [ -n "$m" ] || { cat "same_$method/ensemble.csv"; fail "$method: no member row"; }
   if [ "$method" = vote ]; then m=$(echo "$m" | cut -d, -f1-3); e=$(echo "$e" | cut -d, -f1-3); fi
@@ -89,7 +92,7 @@ echo "ok: --run of a cv folder merges its folds, deterministically"
 # --allow-partial goes on without it and says so. The same checkpoint twice is refused.
 mkdir -p partial
 ln -s "$work/runs/early" partial/fold_0
-echo '{"data": {"split": {"folds": 2}}}' > partial/config.resolved.json
+echo '{"data": {"folds": 2}}' > partial/config.resolved.json
 if "$bin" ensemble --run partial --no-maps > partial.log 2>&1; then fail "a cv run missing fold_1 was merged"; fi
 grep -q "partial/fold_1 (missing" partial.log || { cat partial.log; fail "the missing fold is not named"; }
 "$bin" --threads 2 ensemble --run partial --allow-partial --no-maps > partial_ok.log 2>&1 \
