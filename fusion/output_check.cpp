@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <iostream>
 #include <stdexcept>
 
 #include "data/modality.h"
@@ -71,11 +72,18 @@ void check_frame_logits(FusionModel& model, const nn::Tensor& input, const nn::T
     const std::string layer = first_non_finite_layer(model, one);
     char value[32];
     std::snprintf(value, sizeof value, "%.9g", static_cast<double>(out[0]));
+    if (bad.empty() && layer.empty()) {
+      // Every layer finite: a model whose ReLUs are all dead (a degenerate, not a damaged one).
+      std::cerr << ("roadfuse: warning: frame " + frame + ": the model's logits are " + value +
+                    " at every pixel of a frame with image and LiDAR content, with every layer's "
+                    "output finite: a degenerate model (its road map is one value)\n");
+      continue;
+    }
     throw std::runtime_error(
         "frame " + frame + ": the model's logits " +
         (bad.empty() ? "are " + std::string(value) + " at every pixel of a frame with image and LiDAR content"
                      : "hold " + bad) +
-        (layer.empty() ? "; every layer's output is finite"
+        (layer.empty() ? std::string("; every layer's output is finite")
                        : "; the first layer whose output is not finite is " + layer) +
         ": the checkpoint's weights cannot give a road map (a damaged or edited checkpoint, or a "
         "diverged training run)");

@@ -481,7 +481,7 @@ TEST_CASE("config: the layers' options are checked where the JSON is read", "[tr
 
 TEST_CASE("config: data.test_frames and data.max_frames follow the one scaled rule of the splits",
           "[train][config]") {
-  TempDir dir;
+  ScratchDir dir("train_config");
   auto load = [&](const std::string& json) { return load_run_config(dir.write("t.json", json)); };
   // prepare --help's own example: 89 test frames scaled to 20 frames are 6, 14 are left for 5 folds.
   CHECK_NOTHROW(load(R"({"data": {"test_frames": 89, "max_frames": 20}})"));
@@ -560,7 +560,7 @@ TEST_CASE("config: train.precision reaches the model, and bf16 is refused where 
 }
 
 TEST_CASE("config: a key given twice in one object is refused, naming the file and the key", "[train][config]") {
-  TempDir dir;
+  ScratchDir dir("train_config");
   const std::string top = dir.write("top.json", R"({"train": {"lr": 0.01}, "train": {"epochs": 3}})");
   CHECK_THROWS_WITH(load_run_config(top), Catch::Contains(top) && Catch::Contains("key 'train'") &&
                                               Catch::Contains("twice"));
@@ -579,7 +579,7 @@ TEST_CASE("config: a key given twice in one object is refused, naming the file a
 }
 
 TEST_CASE("config: a number out of double range names the file", "[train][config]") {
-  TempDir dir;
+  ScratchDir dir("train_config");
   const std::string path = dir.write("huge.json", R"({"train": {"lr": 1e400}})");
   CHECK_THROWS_WITH(load_run_config(path), Catch::StartsWith(path + ": ") && Catch::Contains("1e400"));
 }

@@ -394,7 +394,7 @@ TEST_CASE("export: the sample of a bf16 checkpoint is the fp32 forward the graph
     WARN("no bf16 kernels here (" << nn::bf16_unsupported_reason() << "): nothing to compare");
     return;
   }
-  TempDir dir("export_bf16");
+  ScratchDir dir("export_bf16");
   const std::string path = make_checkpoint(dir.path, "bf16", {"train.precision=bf16", "model.base=8"});
   const std::string sample = (dir.path / "sample").string();
   const Output out = run_roadfuse("export '" + path + "' --onnx '" + (dir.path / "m.onnx").string() +
@@ -404,7 +404,7 @@ TEST_CASE("export: the sample of a bf16 checkpoint is the fp32 forward the graph
   CHECK_THAT(out.text, Catch::Contains("bf16") && Catch::Contains("fp32"));
   const std::vector<float> input = npy_values(sample + "/input.npy");
   const std::vector<float> written = npy_values(sample + "/logits.npy");
-  train::CheckpointModel loaded = train::load_checkpoint_model(path);
+  train::LoadedModel loaded = train::load_model({"", path});
   REQUIRE(loaded.model->options().precision == nn::Precision::bf16);
   loaded.model->eval();
   const nn::Tensor x = nn::Tensor::from_vector({2, 3, 13, 21}, input);

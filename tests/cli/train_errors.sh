@@ -45,7 +45,7 @@ expect_failure "unwritable output folder" "blocked" \
   --set data.test_frames=30 --set train.epochs=1 --out "$work/blocked/run"
 
 # A split with no test frames is refused before any training, saying how test_frames scales.
-expect_failure "no test frames" "leave no test frames" \
+expect_failure "no test frames" "0 test frames of" \
   "$bin" train "$config" --set data.root="$work/ds" --set data.cache_dir="$work/cache" \
   --set data.test_frames=3 --set train.epochs=1 --out "$work/notest"
 [ -e "$work/notest/last.safetensors" ] && { echo "FAIL: no test frames: trained anyway"; failures=$((failures + 1)); }
