@@ -118,6 +118,7 @@ TEST_CASE("train: a Siamese checkpoint round trip, and checkpoints without share
   train::LoadedModel old_model = train::load_model({"", old_path});
   CHECK_FALSE(old_model.model->plan().shared);
   CHECK(old_model.model->state_dict().count("streams.rgb.enc.0.conv1.weight") == 1);
+}
 
 TEST_CASE("train: a checkpoint with a negative variance or counter is refused at load, naming the tensor",
           "[train][checkpoint][cli]") {
