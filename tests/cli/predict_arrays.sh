@@ -57,8 +57,9 @@ paste <(planes "$c") <(planes "$a") | awk '
   END { printf "compared %d values, %d at road level, largest difference %g\n", n, low, worst;
         exit !(n == 40 * 130 && low > 500 && worst < 2e-5) }' > scale.log || { cat scale.log; fail "the log ADI is not ln(1 + 100 linear) / ln(101)"; }
 
+cp m.safetensors m2.safetensors  # two models (the same file twice is refused as such)
 set +e
-"$bin" --threads 1 predict m.safetensors m.safetensors --kitti "$src/tests/data/kitti" --split training \
+"$bin" --threads 1 predict m.safetensors m2.safetensors --kitti "$src/tests/data/kitti" --split training \
   --out q --save-arrays > q.log 2>&1
 status=$?
 set -e
