@@ -9,8 +9,8 @@
 #include <stdexcept>
 #include <vector>
 
+#include "data/crc32c.h"
 #include "nn/build_info.h"
-#include "nn/crc32c.h"
 
 #if defined(ROADFUSE_WITH_TENSORBOARD)
 #include "eval/proto/event.pb.h"
@@ -36,9 +36,9 @@ std::string tfrecord_frame(const std::string& data) {
   std::string out;
   out.reserve(data.size() + 16);
   put_le(out, data.size(), 8);
-  put_le(out, nn::mask_crc32c(nn::crc32c(out.data(), 8)), 4);
+  put_le(out, mask_crc32c(data::crc32c(out.data(), 8)), 4);
   out += data;
-  put_le(out, nn::mask_crc32c(nn::crc32c(data)), 4);
+  put_le(out, mask_crc32c(data::crc32c(data.data(), data.size())), 4);
   return out;
 }
 

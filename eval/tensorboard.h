@@ -4,7 +4,7 @@
 // A file is a sequence of TFRecords, each
 //   uint64 length (little endian) | uint32 masked CRC-32C of those 8 bytes |
 //   length bytes of data          | uint32 masked CRC-32C of the data
-// (nn/crc32c.h: mask_crc32c), whose data is a serialized tensorboard.Event (eval/proto/event.proto,
+// (data/crc32c.h, masked by mask_crc32c below), whose data is a serialized tensorboard.Event (eval/proto/event.proto,
 // a subset of TensorBoard's own definitions with the same field numbers). The first record is the
 // event with file_version "brain.Event:2"; then one event per value: a scalar
 // (Summary.Value.simple_value) or an image (Summary.Value.image: PNG bytes). Every record is
@@ -49,5 +49,13 @@ class EventWriter {
 
 // The TFRecord framing of one record's data (length, masked CRCs): the bytes the writer appends.
 std::string tfrecord_frame(const std::string& data);
+
+// TFRecord's mask of a CRC-32C: ((crc >> 15) | (crc << 17)) + 0xa282ead8, so that the CRC of data
+// that itself holds CRCs stays well distributed; unmask_crc32c undoes it.
+inline uint32_t mask_crc32c(uint32_t crc) { return ((crc >> 15) | (crc << 17)) + 0xa282ead8u; }
+inline uint32_t unmask_crc32c(uint32_t masked) {
+  const uint32_t rot = masked - 0xa282ead8u;
+  return (rot >> 17) | (rot << 15);
+}
 
 }  // namespace roadfuse::eval

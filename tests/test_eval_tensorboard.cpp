@@ -12,7 +12,7 @@
 
 #include "eval/tensorboard.h"
 #include "nn/build_info.h"
-#include "nn/crc32c.h"
+#include "data/crc32c.h"
 
 #if defined(ROADFUSE_WITH_TENSORBOARD)
 #include "tfevents.h"
@@ -42,9 +42,18 @@ TEST_CASE("tensorboard: a TFRecord frame is length, masked CRCs and data", "[eva
     for (int i = 3; i >= 0; --i) v = (v << 8) | static_cast<unsigned char>(frame[at + static_cast<std::size_t>(i)]);
     return v;
   };
-  CHECK(le32(8) == nn::mask_crc32c(nn::crc32c(frame.data(), 8)));
+  CHECK(le32(8) == eval::mask_crc32c(data::crc32c(frame.data(), 8)));
   CHECK(frame.substr(12, data.size()) == data);
-  CHECK(le32(12 + data.size()) == nn::mask_crc32c(0xE3069283u));  // CRC-32C("123456789")
+  CHECK(le32(12 + data.size()) == eval::mask_crc32c(0xE3069283u));  // CRC-32C("123456789")
+}
+
+TEST_CASE("tensorboard: TFRecord's mask of a CRC and its inverse", "[eval][tensorboard]") {
+  // The mask of 0 is the constant alone; rotating right by 15 moves the low 15 bits to the top.
+  CHECK(eval::mask_crc32c(0) == 0xa282ead8u);
+  CHECK(eval::mask_crc32c(1) == (0x00020000u + 0xa282ead8u));
+  CHECK(eval::mask_crc32c(0x8000u) == (1u + 0xa282ead8u));
+  for (uint32_t v : {0u, 1u, 0xE3069283u, 0xffffffffu, 0x12345678u})
+    CHECK(eval::unmask_crc32c(eval::mask_crc32c(v)) == v);
 }
 
 #if defined(ROADFUSE_WITH_TENSORBOARD)

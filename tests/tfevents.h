@@ -12,7 +12,8 @@
 
 #include "eval/proto/event.pb.h"
 #include "nn/atomic_file.h"
-#include "nn/crc32c.h"
+#include "data/crc32c.h"
+#include "eval/tensorboard.h"
 
 namespace roadfuse::test {
 
@@ -31,11 +32,11 @@ inline std::vector<tensorboard::Event> read_events(const std::string& path) {
     REQUIRE(at + 12 <= bytes.size());
     const uint64_t length = read_le(bytes, at, 8);
     const uint32_t length_crc = static_cast<uint32_t>(read_le(bytes, at + 8, 4));
-    REQUIRE(nn::unmask_crc32c(length_crc) == nn::crc32c(bytes.data() + at, 8));
+    REQUIRE(eval::unmask_crc32c(length_crc) == data::crc32c(bytes.data() + at, 8));
     REQUIRE(at + 12 + length + 4 <= bytes.size());
     const std::string data = bytes.substr(at + 12, length);
     const uint32_t data_crc = static_cast<uint32_t>(read_le(bytes, at + 12 + length, 4));
-    REQUIRE(nn::unmask_crc32c(data_crc) == nn::crc32c(data));
+    REQUIRE(eval::unmask_crc32c(data_crc) == data::crc32c(data.data(), data.size()));
     tensorboard::Event event;
     REQUIRE(event.ParseFromString(data));
     events.push_back(event);
