@@ -98,7 +98,7 @@ nlohmann::json run_ensemble(const std::vector<ModelSpec>& specs, const EnsembleO
       throw std::runtime_error("ensemble: " + m.loaded.spec.checkpoint + ": data.root is " + m.dataset.root + ", " +
                                members.front().loaded.spec.checkpoint + "'s is " + root +
                                " (members are scored on the same frames: --set data.root=DIR)");
-  claim_output_folder(out_dir, "--out", "ensemble", {root}, options.force);
+  check_output_folder(out_dir, "--out", "ensemble", {root}, options.force);
   std::vector<std::string> ids, categories;
   for (const std::string& id : members.front().scored_ids) {
     bool everywhere = true;
@@ -164,7 +164,7 @@ nlohmann::json run_ensemble(const std::vector<ModelSpec>& specs, const EnsembleO
   // Pass 2: the merged map of each frame, in parallel; per-frame evaluators merged in order.
   const data::KittiLayout layout(root, "training");
   if (options.write_maps) {
-    fs::create_directories(out_dir);
+    mark_output_folder(out_dir, "--out", "ensemble");
     if (options.bev && bev_everywhere) fs::create_directories(fs::path(out_dir) / "bev");
   }
   const bool confidence = merge.method == eval::MergeMethod::Confidence;
@@ -234,7 +234,7 @@ nlohmann::json run_ensemble(const std::vector<ModelSpec>& specs, const EnsembleO
   report["ensemble"] = e;
   report["mean_of_members"] = eval::mean_of_members(report["members"]);
 
-  fs::create_directories(out_dir);
+  mark_output_folder(out_dir, "--out", "ensemble");
   nn::write_file_atomic(out_dir + "/ensemble.json", report.dump(2) + "\n");
   nn::write_file_atomic(out_dir + "/ensemble.csv", eval::ensemble_csv(report));
   nn::write_file_atomic(out_dir + "/ensemble.md", eval::ensemble_markdown(report));

@@ -127,7 +127,7 @@ nlohmann::json run_robustness(const std::vector<ModelSpec>& specs,
   for (const ModelSpec& spec : specs) models.push_back(load_scored(spec, options));
   std::vector<std::string> roots;
   for (const Scored& m : models) roots.push_back(m.dataset.root);
-  claim_output_folder(out_dir, "--out", "robustness", roots, options.force);
+  check_output_folder(out_dir, "--out", "robustness", roots, options.force);
 
   nlohmann::json report;
   report["seed"] = options.seed;
@@ -275,7 +275,7 @@ nlohmann::json run_robustness(const std::vector<ModelSpec>& specs,
   }
   for (nlohmann::json& row : report["models"]) eval::summarise_robustness(row, options.corruptions, options.severities);
 
-  fs::create_directories(out_dir);
+  mark_output_folder(out_dir, "--out", "robustness");
   nn::write_file_atomic(out_dir + "/robustness.json", report.dump(2) + "\n");
   nn::write_file_atomic(out_dir + "/robustness.csv", eval::robustness_csv(report));
   nn::write_file_atomic(out_dir + "/robustness.md", eval::robustness_markdown(report));

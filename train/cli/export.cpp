@@ -50,7 +50,7 @@ constexpr uint64_t kSampleSeed = 2024;  // the sample input's values: U(-1, 1) f
 void write_sample(const std::string& dir, const std::string& onnx_path,
                   roadfuse::fusion::FusionModel& model, int64_t height, int64_t width) {
   using namespace roadfuse;
-  std::filesystem::create_directories(dir);
+  train::mark_output_folder(dir, "--sample", "export");
   nn::Tensor input = nn::Tensor::empty({kSampleBatch, model.input_channels(), height, width});
   nn::Rng rng(kSampleSeed);
   float* values = input.data();
@@ -112,7 +112,7 @@ const roadfuse::cli::Registrar reg{"export", 57, roadfuse::cli::Mpi::one_process
     fusion::FusionModel& model = *loaded.model;
     train::check_output_file(a->onnx, "--onnx", "an ONNX model written by roadfuse export", is_roadfuse_onnx,
                              {loaded.run.data.root}, a->force);
-    if (!a->sample.empty()) train::claim_output_folder(a->sample, "--sample", "export", {loaded.run.data.root}, a->force);
+    if (!a->sample.empty()) train::check_output_folder(a->sample, "--sample", "export", {loaded.run.data.root}, a->force);
     fusion::OnnxExportOptions options;
     options.height = a->height > 0 ? a->height : loaded.run.data.height;
     options.width = a->width > 0 ? a->width : loaded.run.data.width;

@@ -60,13 +60,14 @@ const roadfuse::cli::Registrar reg{"lidar-images", 20, roadfuse::cli::Mpi::one_p
                 "default: write all-zero maps with a warning");
   roadfuse::cli::add_force_flag(cmd, args->force, "--out");
   cmd->callback([args] {
-    roadfuse::train::claim_output_folder(args->out, "--out", "lidar-images", {args->kitti}, args->force);
+    roadfuse::train::check_output_folder(args->out, "--out", "lidar-images", {args->kitti}, args->force);
     if (!args->grid.empty()) {
       args->options.resolution = "network";
       parse_grid(args->grid, args->options.grid_width, args->options.grid_height);  // checked above
     }
     const auto result = roadfuse::data::export_lidar_images(args->kitti, args->split, args->frame,
                                                             args->out, args->options, args->strict);
+    roadfuse::train::mark_output_folder(args->out, "--out", "lidar-images");
     std::printf("lidar-images: %s %dx%d: %zu points in the image, %zu after z-buffering\n",
                 args->frame.c_str(), result.width, result.height, result.in_image_points,
                 result.kept_points);

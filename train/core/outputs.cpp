@@ -70,7 +70,7 @@ void check_output_file(const std::string& path, const std::string& option, const
                            "; it would be replaced: choose another " + option + ", or add --force to replace it");
 }
 
-void claim_output_folder(const std::string& dir, const std::string& option, const std::string& command,
+void check_output_folder(const std::string& dir, const std::string& option, const std::string& command,
                          const std::vector<std::string>& dataset_roots, bool force) {
   check_outside_datasets(dir, option, dataset_roots);
   std::error_code ec;
@@ -87,12 +87,22 @@ void claim_output_folder(const std::string& dir, const std::string& option, cons
       }
     }
   }
+}
+
+void mark_output_folder(const std::string& dir, const std::string& option, const std::string& command) {
+  std::error_code ec;
   fs::create_directories(dir, ec);
   if (!fs::is_directory(dir))
     throw std::runtime_error(option + " " + dir + ": cannot create the output folder: " + ec.message());
   if (marker_command(dir) != command)
     nn::write_file_atomic((fs::path(dir) / kOutputMarker).string(),
                           nlohmann::json{{"command", command}}.dump() + "\n");
+}
+
+void claim_output_folder(const std::string& dir, const std::string& option, const std::string& command,
+                         const std::vector<std::string>& dataset_roots, bool force) {
+  check_output_folder(dir, option, command, dataset_roots, force);
+  mark_output_folder(dir, option, command);
 }
 
 }  // namespace roadfuse::train

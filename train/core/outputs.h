@@ -31,8 +31,14 @@ void check_output_file(const std::string& path, const std::string& option, const
                        const std::vector<std::string>& dataset_roots, bool force);
 
 // An output folder `dir` (given with `option`) for subcommand `command`: outside the datasets,
-// and absent, empty, or marked as written by `command` (or `force`). Then creates it and writes
-// its marker. Throws naming the folder and one of the files it holds otherwise.
+// and absent, empty, or marked as written by `command` (or `force`). Throws naming the folder and
+// one of the files it holds otherwise. Writes nothing: a command checks at its start and marks
+// the folder when it first writes into it, so that a command refused in between leaves no folder.
+void check_output_folder(const std::string& dir, const std::string& option, const std::string& command,
+                         const std::vector<std::string>& dataset_roots, bool force);
+// Creates `dir` and writes its marker naming `command`.
+void mark_output_folder(const std::string& dir, const std::string& option, const std::string& command);
+// check_output_folder, then mark_output_folder.
 void claim_output_folder(const std::string& dir, const std::string& option, const std::string& command,
                          const std::vector<std::string>& dataset_roots, bool force);
 
