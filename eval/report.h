@@ -76,6 +76,9 @@ struct ReportOptions {
   bool compare = true;                // the pairwise comparisons (two or more models)
   int bootstrap_resamples = 10000;    // 0: no bootstrap over test frames
   BootstrapOptions bootstrap;         // its seed and confidence (resamples from the line above)
+  // eval/provenance.h's record: write_report puts it into the JSON ("provenance") and ends the
+  // Markdown with its block. Null: neither.
+  nlohmann::json provenance;
 };
 
 std::string report_markdown(const std::vector<ModelResult>& models, const ReportOptions& options);
@@ -88,7 +91,8 @@ std::string report_tex(const std::vector<ModelResult>& models, const ReportOptio
 void write_report(const std::string& dir, const std::vector<ModelResult>& models,
                   const ReportOptions& options = {}, const std::string& stem = "report");
 void write_ablation_report(const std::string& dir, const std::vector<ModelResult>& models,
-                           std::string title = "Ablation: topology x inputs");
+                           std::string title = "Ablation: topology x inputs",
+                           const nlohmann::json& provenance = nullptr);
 
 // RoadMetrics <-> JSON (fractions, counts), e.g. for a run's metrics.json. from_json throws
 // naming `what` and the missing or mistyped field.

@@ -21,8 +21,8 @@
 #include "data/lidar_images.h"
 #include "data/pointcloud.h"
 #include "nn/atomic_file.h"
-#include "tests/test_helpers.h"
 #include "nn/safetensors.h"
+#include "tests/test_helpers.h"
 
 using namespace roadfuse::data;
 using namespace roadfuse::test;
@@ -378,7 +378,7 @@ TEST_CASE("data: a model reading the intensity refuses a scan without one or out
 }
 
 TEST_CASE("data: a calib with a UTF-8 byte order mark reads as without it", "[data][calib]") {
-  const std::string dir = scratch_dir("calib_bom");
+  const std::string dir = fresh_dir("data_bad_input_calib_bom");
   const std::string path = dir + "/bom.txt";
   write_text(path, "\xEF\xBB\xBF" + roadfuse::nn::read_file(kRoadCalib));
   const Calib with = read_calib(path), without = read_calib(kRoadCalib);

@@ -543,7 +543,7 @@ TEST_CASE("data: CRC-32C gives the known values, by table and by instruction", "
 
 TEST_CASE("data: a corrupted cache record is an error naming the file, the record and the rebuild",
           "[data][cache][crc]") {
-  TempDir tmp("roadfuse_test_cache_crc");
+  ScratchDir tmp("cache_crc");
   const DataOptions cfg = tiny_config(tmp.path / "cache");
   TinySource tiny;
   const CacheView cache = prepare(cfg, tiny.source());
@@ -586,7 +586,7 @@ TEST_CASE("data: a corrupted cache record is an error naming the file, the recor
 
 TEST_CASE("data: a cache index whose layout does not fit its inputs is refused, an old format rebuilt",
           "[data][cache][crc]") {
-  TempDir tmp("roadfuse_test_cache_layout");
+  ScratchDir tmp("cache_layout");
   const DataOptions cfg = tiny_config(tmp.path / "cache");
   TinySource tiny;
   const std::string dir = prepare(cfg, tiny.source()).dir();

@@ -3,7 +3,9 @@
 // finite (convs unfused, so a NaN a ReLU would hide is found).
 #include <catch2/catch.hpp>
 
+#include <iostream>
 #include <limits>
+#include <sstream>
 
 #include "fusion/model.h"
 #include "fusion/output_check.h"
@@ -31,6 +33,13 @@ nn::Tensor random_input(int64_t n, int64_t h, int64_t w, uint64_t seed) {
   for (int64_t i = 0; i < x.numel(); ++i) x.data()[i] = rng.uniform(0.0f, 1.0f);
   return x;
 }
+
+struct CerrCapture {
+  std::ostringstream text;
+  std::streambuf* old;
+  CerrCapture() : old(std::cerr.rdbuf(text.rdbuf())) {}
+  ~CerrCapture() { std::cerr.rdbuf(old); }
+};
 
 nn::Tensor parameter(FusionModel& model, const std::string& name) {
   for (auto& [n, t] : model.named_parameters())
@@ -78,7 +87,7 @@ TEST_CASE("fusion: finite but impossible weights are named by frame and first no
   CHECK_THAT(first_non_finite_layer(model, x), Catch::StartsWith("streams.rgb_adi.enc.0.conv1 (Conv2d)"));
 }
 
-TEST_CASE("fusion: constant logits are refused only on frames with image and LiDAR content",
+TEST_CASE("fusion: constant logits with every layer finite are a degenerate model: a warning, no error",
           "[fusion][output_check]") {
   FusionModel model(small(false));
   model.eval();
@@ -88,13 +97,18 @@ TEST_CASE("fusion: constant logits are refused only on frames with image and LiD
   for (int64_t i = 0; i < head.numel(); ++i) head.data()[i] = 0.0f;
   nn::Tensor x = random_input(2, 12, 20, 9);
   const nn::Tensor logits = model.forward(x);
-  CHECK_THROWS_WITH(check_frame_logits(model, x, logits, {"uu_000001", "uu_000002"}),
-                    Catch::Contains("frame uu_000001") && Catch::Contains("at every pixel") &&
-                        Catch::Contains("every layer's output is finite"));
+  {
+    CerrCapture cerr;
+    CHECK_NOTHROW(check_frame_logits(model, x, logits, {"uu_000001", "uu_000002"}));
+    CHECK_THAT(cerr.text.str(), Catch::Contains("warning: frame uu_000001") && Catch::Contains("at every pixel") &&
+                                    Catch::Contains("degenerate"));
+  }
   // Frame 0 with a blank LiDAR channel (a missing scan) and frame 1 with a blank image: not judged.
   const int64_t plane = 12 * 20;
   for (int64_t i = 0; i < plane; ++i) x.data()[3 * plane + i] = 0.0f;
   for (int64_t c = 0; c < 3; ++c)
     for (int64_t i = 0; i < plane; ++i) x.data()[(4 + c) * plane + i] = 0.5f;
+  CerrCapture cerr;
   CHECK_NOTHROW(check_frame_logits(model, x, model.forward(x), {"uu_000001", "uu_000002"}));
+  CHECK(cerr.text.str().empty());
 }

@@ -18,6 +18,7 @@
 #include "data/corruptions.h"
 #include "data/modality.h"
 #include "eval/pictures.h"
+#include "eval/report_html.h"
 #include "eval/robustness_report.h"
 #include "nn/atomic_file.h"
 #include "nn/threads.h"
@@ -286,6 +287,7 @@ nlohmann::json run_robustness(const std::vector<ModelSpec>& specs,
                            eval::corruption_contact_sheet(m.loaded.run.data.root, m.test_ids.front(), data::lidar_image_options(m.loaded.run.data),
                                                     options.corruptions, options.severities, options.seed));
   }
+  eval::write_report_html(out_dir, eval::ReportKind::robustness);
   return report;
 }
 

@@ -11,9 +11,12 @@
 
 #include "data/cache.h"
 #include "data/corruptions.h"
+#include "data/fingerprint.h"
 #include "data/hash.h"
 #include "eval/per_frame.h"
+#include "eval/provenance.h"
 #include "eval/report.h"
+#include "eval/report_html.h"
 #include "fusion/summary.h"
 #include "train/core/config.h"
 #include "nn/atomic_file.h"
@@ -22,6 +25,7 @@
 #include "train/apply/evaluate.h"
 #include "train/core/interrupt.h"
 #include "train/core/outputs.h"
+#include "train/core/progress.h"
 #include "train/runs/run_lock.h"
 
 namespace roadfuse::train {
@@ -63,8 +67,8 @@ void check_same_run(const nlohmann::json& stored_raw, const std::string& stored_
     throw std::runtime_error(out_dir + ": holds a run trained with another data config (" + difference +
                              "); continuing it would score its models on inputs they were not "
                              "trained on: choose another --out, or remove the folder to start again");
-  first_difference(stored.at("train"), config.at("train"), "train", {"train.threads", "train.log_every"},
-                   difference);
+  first_difference(stored.at("train"), config.at("train"), "train",
+                   {"train.threads", "train.log_every", "train.tensorboard"}, difference);
   if (!difference.empty())
     throw std::runtime_error(out_dir + ": holds a run trained with another train config (" + difference +
                              "); continuing it would not give the run this config asks for: choose "
@@ -141,6 +145,7 @@ Dataset open_dataset(const data::DataOptions& options) {
     d.fold_train.push_back(widen(cache.fold_train(k)));
     d.fold_val.push_back(widen(cache.fold_val(k)));
   }
+  d.fingerprint = data::dataset_fingerprint(cache.dir());
   d.samples = std::make_unique<CacheSamples>(std::move(cache), options);
   return d;
 }
@@ -230,6 +235,7 @@ RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fol
   std::optional<RunFolderLock> lock;
   if (group.is_root()) lock.emplace(out_dir);
   const std::string metrics_path = out_dir + "/metrics.json";
+  const eval::ProvenanceClock clock;
   RunOutcome outcome;
   const RunFolderState state = check_run_folder(config, fold, out_dir, resume);
   if (state == RunFolderState::finished) {
@@ -261,6 +267,8 @@ RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fol
   options.label = label;
   options.fold = fold;
   options.group = &group;
+  options.dataset_root = dataset.root;
+  options.provenance = [&] { return clock.record(config.json, dataset.fingerprint, group.size()); };
   options.continue_hint = continue_hint;
   outcome.training = train_model(options, train, val);
   if (!outcome.training.finished || !group.is_root()) return outcome;
@@ -273,6 +281,7 @@ RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fol
   scoring.bev = config.eval.bev;
   scoring.pictures = config.eval.pictures;
   scoring.pictures_dir = out_dir + "/pictures";
+  scoring.title = label;
   scoring.batch = config.train.batch;
   std::vector<eval::FrameCounts> frames;
   scoring.frames = &frames;
@@ -293,7 +302,8 @@ RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fol
                             {"epochs", outcome.training.epochs_done},
                             {"steps", outcome.training.steps},
                             {"test_frames", dataset.test.size()},
-                            {"test", outcome.test_scores}});
+                            {"test", outcome.test_scores},
+                            {"provenance", clock.record(config.json, dataset.fingerprint, group.size())}});
   return outcome;
 }
 
@@ -332,7 +342,7 @@ void prepare_cv_folder(const RunConfig& config, const std::string& out_dir) {
   // The temp files of writes killed here before (each fold's folder cleans its own).
   nn::remove_stale_temp_files(out_dir, [](const std::string& name) {
     return name == "config.resolved.json" || name == "report.md" || name == "report.csv" ||
-           name == "report.json" || name == "report.tex";
+           name == "report.json" || name == "report.tex" || name == "report.html";
   });
   write_resolved_config(out_dir + "/config.resolved.json", config.json);
 }
@@ -353,20 +363,52 @@ std::string fold_label(const std::string& name, int fold, int folds) {
 }
 
 // Cross-validates into out_dir; the folds done so far, in `model`. False when interrupted.
+// Fold k is cell first_cell + k of `overall`.
 bool cross_validate(const RunConfig& config, const std::string& out_dir,
-                    eval::ModelResult& model) {
+                    eval::ModelResult& model, OverallProgress& overall, std::size_t first_cell) {
   const int folds = config.data.split.folds;
   check_cv_folder(config, out_dir);
   prepare_cv_folder(config, out_dir);
   const Dataset dataset = open_dataset(config.data);
   for (int k = 0; k < folds; ++k) {
     const std::string label = fold_label(model.name, k, folds);
-    const RunOutcome outcome = run_training(config, dataset, k, out_dir + "/fold_" + std::to_string(k),
-                                            /*resume=*/true, label, self(), kContinueCells);
+    const std::string fold_dir = out_dir + "/fold_" + std::to_string(k);
+    const std::size_t cell = first_cell + static_cast<std::size_t>(k);
+    const bool finished_before = fs::exists(fold_dir + "/metrics.json");
+    overall.start(cell);
+    const RunOutcome outcome = run_training(config, dataset, k, fold_dir, /*resume=*/true, label, self(),
+                                            kContinueCells);
     if (outcome.training.interrupted) return false;
+    overall.finish(cell, !finished_before);
     model.folds.push_back(fold_result(k, outcome.test_scores, out_dir + "/fold_" + std::to_string(k)));
   }
   return true;
+}
+
+// The provenance record of a report over `configs` (a cv's one, an ablation's runs in order):
+// the dataset fingerprint of their caches, or, when the runs read several, the FNV-1a 64 of
+// that list ("" for a cache that is missing, as a run that failed before building it).
+nlohmann::json report_provenance(const eval::ProvenanceClock& clock,
+                                 const std::vector<const RunConfig*>& configs, int ranks) {
+  nlohmann::json jsons = nlohmann::json::array();
+  std::vector<std::string> fingerprints;
+  for (const RunConfig* c : configs) {
+    jsons.push_back(c->json);
+    std::string fingerprint;
+    try {
+      fingerprint = data::dataset_fingerprint(c->data);
+    } catch (const std::exception&) {
+    }
+    if (std::find(fingerprints.begin(), fingerprints.end(), fingerprint) == fingerprints.end())
+      fingerprints.push_back(fingerprint);
+  }
+  std::string dataset = fingerprints.size() == 1 ? fingerprints.front() : "";
+  if (fingerprints.size() > 1) {
+    std::string list;
+    for (const std::string& f : fingerprints) list += f + ",";
+    dataset = data::hex64(data::fnv1a64(list));
+  }
+  return clock.record(configs.size() == 1 ? jsons.front() : jsons, dataset, ranks);
 }
 
 eval::ModelResult model_row(const RunConfig& config, const std::string& name) {
@@ -437,6 +479,7 @@ bool any_interrupted(const std::vector<CellOutcome>& outcomes, const std::string
 
 nlohmann::json distributed_cross_validation(const RunConfig& config, const std::string& out_dir,
                                             const std::string& model_name) {
+  const eval::ProvenanceClock clock;
   const Communicator& group = world();
   const int folds = config.data.split.folds;
   // Rank 0 locks the folder, checks every fold and writes the folder's config; each cell's rank
@@ -468,7 +511,9 @@ nlohmann::json distributed_cross_validation(const RunConfig& config, const std::
   }
   eval::ReportOptions options;
   options.title = "Cross-validation: " + model_name + " (" + std::to_string(model.folds.size()) + " folds)";
+  options.provenance = report_provenance(clock, {&config}, group.size());
   eval::write_report(out_dir, {model}, options);
+  eval::write_report_html(out_dir, eval::ReportKind::cv);
   return eval::report_json({model}, options);
 }
 
@@ -479,7 +524,8 @@ void make_ablation_folder(const std::string& out_dir) {
   if (ec || !fs::is_directory(out_dir))
     throw std::runtime_error(out_dir + ": cannot create the output folder: " + ec.message());
   nn::remove_stale_temp_files(out_dir, [](const std::string& name) {
-    return name == "ablation.md" || name == "ablation.csv" || name == "ablation.json" || name == "ablation.tex";
+    return name == "ablation.md" || name == "ablation.csv" || name == "ablation.json" ||
+           name == "ablation.tex" || name == "report.html";
   });
 }
 
@@ -490,6 +536,7 @@ void check_ablation_folder(const std::string& out_dir, const std::vector<GridRun
 }
 
 int distributed_ablation(const std::vector<GridRun>& runs, const std::string& out_dir) {
+  const eval::ProvenanceClock clock;
   const Communicator& group = world();
   std::vector<bool> failed_before(runs.size(), false);
   std::vector<std::string> errors(runs.size());
@@ -543,7 +590,11 @@ int distributed_ablation(const std::vector<GridRun>& runs, const std::string& ou
     }
     rows.push_back(model);
   }
-  eval::write_ablation_report(out_dir, rows);
+  std::vector<const RunConfig*> configs;
+  for (const GridRun& run : runs) configs.push_back(&run.config);
+  eval::write_ablation_report(out_dir, rows, "Ablation: topology x inputs",
+                              report_provenance(clock, configs, group.size()));
+  eval::write_report_html(out_dir, eval::ReportKind::ablation);
   return failed;
 }
 
@@ -552,14 +603,21 @@ int distributed_ablation(const std::vector<GridRun>& runs, const std::string& ou
 nlohmann::json run_cross_validation(const RunConfig& config, const std::string& out_dir,
                                     const std::string& model_name) {
   if (world().size() > 1) return distributed_cross_validation(config, out_dir, model_name);
+  const eval::ProvenanceClock clock;
   check_outside_datasets(out_dir, "--out", {config.data.root});
   const RunFolderLock lock(out_dir);
   eval::ModelResult model = model_row(config, model_name);
-  const bool complete = cross_validate(config, out_dir, model);
+  const std::size_t folds = static_cast<std::size_t>(std::max(0, config.data.split.folds));
+  OverallProgress overall("cv", std::vector<double>(folds, 1.0));  // the folds cost the same
+  const bool complete = cross_validate(config, out_dir, model, overall, 0);
   eval::ReportOptions options;
   options.title = "Cross-validation: " + model_name + " (" + std::to_string(model.folds.size()) +
                   (complete ? "" : " finished") + " folds)";
-  if (!model.folds.empty()) eval::write_report(out_dir, {model}, options);
+  options.provenance = report_provenance(clock, {&config}, 1);
+  if (!model.folds.empty()) {
+    eval::write_report(out_dir, {model}, options);
+    eval::write_report_html(out_dir, eval::ReportKind::cv);
+  }
   return eval::report_json({model}, options);
 }
 
@@ -570,6 +628,7 @@ int run_ablation(const std::string& grid_path, const std::vector<std::string>& o
   std::vector<GridRun> runs = load_grid(grid_path, overrides);
   for (GridRun& run : runs) run.config.data.strict = strict;
   if (world().size() > 1) return distributed_ablation(runs, out_dir);
+  const eval::ProvenanceClock clock;
   check_ablation_folder(out_dir, runs);
   const RunFolderLock lock(out_dir);
   // Every run's folds before anything is written: a refused run would otherwise replace the
@@ -577,6 +636,16 @@ int run_ablation(const std::string& grid_path, const std::vector<std::string>& o
   for (const GridRun& run : runs) check_cv_folder(run.config, out_dir + "/" + run.name);
   make_ablation_folder(out_dir);
   std::vector<eval::ModelResult> rows;
+  std::vector<const RunConfig*> configs;  // of the runs so far
+  // Every (run, fold) a cell of the overall ETA, weighted by its cost.
+  std::vector<double> costs;
+  std::vector<std::size_t> first_cell;
+  for (const GridRun& run : runs) {
+    first_cell.push_back(costs.size());
+    costs.insert(costs.end(), static_cast<std::size_t>(std::max(0, run.config.data.split.folds)),
+                 cell_cost(run.config));
+  }
+  OverallProgress overall("ablate", costs);
   int failed = 0;
   for (std::size_t i = 0; i < runs.size(); ++i) {
     const GridRun& run = runs[i];
@@ -584,15 +653,20 @@ int run_ablation(const std::string& grid_path, const std::vector<std::string>& o
     eval::ModelResult model = model_row(run.config, run.name);
     bool complete = true;
     try {
-      complete = cross_validate(run.config, out_dir + "/" + run.name, model);
+      complete = cross_validate(run.config, out_dir + "/" + run.name, model, overall, first_cell[i]);
     } catch (const std::exception& e) {
+      for (int k = 0; k < run.config.data.split.folds; ++k)
+        overall.drop(first_cell[i] + static_cast<std::size_t>(k));
       model.folds.clear();
       model.error = e.what();
       ++failed;
       std::cerr << "ablate: run " << run.name << " failed: " << e.what() << "\n";
     }
     rows.push_back(model);
-    eval::write_ablation_report(out_dir, rows);  // after every run: the table so far
+    configs.push_back(&run.config);
+    eval::write_ablation_report(out_dir, rows, "Ablation: topology x inputs",
+                                report_provenance(clock, configs, 1));  // after every run: the table so far
+    eval::write_report_html(out_dir, eval::ReportKind::ablation);
     if (!complete) break;  // interrupted: the next ablate call continues from here
   }
   return failed;
