@@ -3,7 +3,7 @@
 # (train/core/outputs.h): predict, lidar-images, train and score refuse an output inside
 # <root>/training or <root>/testing (also through a symbolic link), leaving the ground truth
 # untouched; init refuses to replace a trained checkpoint and score a PNG, unless --force;
-# predict, ensemble and synth refuse a non-empty folder they did not write, unless --force, and
+# predict, ensemble, synth and compare refuse a non-empty folder they did not write, unless --force, and
 # write again into their own.
 # Usage: outputs.sh ROADFUSE_BINARY SOURCE_DIR
 set -euo pipefail
@@ -75,6 +75,8 @@ refused p5.log "did not write (um_road_000000.png)" "$bin" --threads 1 predict r
 cmp -s mine.png notes/um_road_000000.png || fail "predict replaced a file it did not write"
 refused e1.log "did not write" "$bin" --threads 1 ensemble run/best.safetensors init.safetensors --out notes --weights 1,1 --method weighted
 refused y1.log "did not write" "$bin" synth --out notes --frames 2 --width 64 --height 32
+refused m1.log "did not write" "$bin" compare run run --out run
+[ ! -e run/compare.md ] || fail "compare wrote into a run folder"
 "$bin" --threads 1 predict run/best.safetensors --kitti ds --split training --out notes --force > pred.log 2>&1 \
   || { cat pred.log; fail "predict --force"; }
 ! cmp -s mine.png notes/um_road_000000.png || fail "predict --force wrote nothing"

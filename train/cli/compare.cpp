@@ -3,6 +3,8 @@
 #include <memory>
 
 #include "train/cli/cli.h"
+#include "train/cli/options.h"
+#include "train/core/outputs.h"
 #include "train/runs/compare.h"
 
 namespace {
@@ -10,6 +12,7 @@ namespace {
 struct CompareArgs {
   std::vector<std::string> runs;
   std::string out = "compare";
+  bool force = false;
 };
 
 const roadfuse::cli::Registrar reg{"compare", 43, roadfuse::cli::Mpi::one_process, [](CLI::App& app) {
@@ -24,8 +27,12 @@ const roadfuse::cli::Registrar reg{"compare", 43, roadfuse::cli::Mpi::one_proces
       "Example: roadfuse compare runs/early_rgb_adi runs/cross_rgb_adi --out runs/compare");
   cmd->add_option("run", a->runs, "cv run folders (two or more)")->required()->expected(2, -1);
   cmd->add_option("--out", a->out, "Output folder (default compare/)");
+  roadfuse::cli::add_force_flag(cmd, a->force, "--out");
   cmd->callback([a] {
+    // Not into a run folder or any other folder of files compare did not write (train/core/outputs.h).
+    roadfuse::train::check_output_folder(a->out, "--out", "compare", {}, a->force);
     roadfuse::train::compare_runs(a->runs, a->out);
+    roadfuse::train::mark_output_folder(a->out, "--out", "compare");
     std::printf("compare: %zu runs; %s/compare.md\n", a->runs.size(), a->out.c_str());
   });
 }};
