@@ -1,5 +1,6 @@
 #include "eval/provenance.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <ctime>
 #include <sstream>
@@ -60,6 +61,17 @@ const std::vector<std::string>& fingerprint_ignored_keys() {
 
 std::string config_fingerprint(const nlohmann::json& config) {
   return data::hex64(data::fnv1a64(without_ignored(config).dump()));
+}
+
+std::string combined_fingerprint(const std::vector<std::string>& fingerprints) {
+  std::vector<std::string> distinct;
+  for (const std::string& f : fingerprints)
+    if (std::find(distinct.begin(), distinct.end(), f) == distinct.end()) distinct.push_back(f);
+  if (distinct.empty()) return "";
+  if (distinct.size() == 1) return distinct.front();
+  std::string list;
+  for (const std::string& f : distinct) list += f + ",";
+  return data::hex64(data::fnv1a64(list));
 }
 
 std::string iso8601_utc(std::chrono::system_clock::time_point time) {

@@ -34,6 +34,11 @@ const std::vector<std::string>& fingerprint_ignored_keys();  // "data.root", "tr
 // configs (an ablation's runs) hashes them in order.
 std::string config_fingerprint(const nlohmann::json& config);
 
+// The dataset fingerprint of a report over several runs: their one fingerprint where they all
+// share it (duplicates count once, in order), else the FNV-1a 64 of the list ("" for a run
+// without one).
+std::string combined_fingerprint(const std::vector<std::string>& fingerprints);
+
 // "2025-01-31T12:00:00Z".
 std::string iso8601_utc(std::chrono::system_clock::time_point time);
 

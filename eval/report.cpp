@@ -622,6 +622,7 @@ void write_report(const std::string& dir, const std::vector<ModelResult>& models
     md += provenance_markdown(options.provenance);
     json["provenance"] = options.provenance;
   }
+  if (!options.runs.is_null()) json["runs"] = options.runs;
   nn::write_file_atomic(base + ".md", md);
   nn::write_file_atomic(base + ".csv", report_csv(models));
   nn::write_file_atomic(base + ".json", json.dump(2) + "\n");

@@ -79,6 +79,9 @@ struct ReportOptions {
   // eval/provenance.h's record: write_report puts it into the JSON ("provenance") and ends the
   // Markdown with its block. Null: neither.
   nlohmann::json provenance;
+  // Written into the JSON as "runs" where not null: `roadfuse compare`'s run folders
+  // ([{name, folder}]), where report.html finds each model's folds.
+  nlohmann::json runs;
 };
 
 std::string report_markdown(const std::vector<ModelResult>& models, const ReportOptions& options);

@@ -598,6 +598,41 @@ std::string interval_text(const std::optional<double>& low, const std::optional<
 
 std::string sort_value(const std::optional<double>& v) { return v ? number(*v, 8) : ""; }
 
+// The paired comparisons (eval/comparison.h) as a sortable table, "" without any.
+std::string comparisons_table(const std::vector<Comparison>& comparisons) {
+  std::ostringstream out;
+  if (!comparisons.empty()) {
+    const bool has_view = std::any_of(comparisons.begin(), comparisons.end(),
+                                      [](const Comparison& c) { return !c.view.empty(); });
+    const bool has_bootstrap = std::any_of(comparisons.begin(), comparisons.end(),
+                                           [](const Comparison& c) { return c.bootstrap.has_value(); });
+    out << "<h3>Paired comparisons across folds (test MaxF)</h3>"
+           "<table class=\"sortable comparisons\"><thead><tr><th class=\"l\">A</th><th class=\"l\">B</th>";
+    if (has_view) out << "<th class=\"l\">view</th>";
+    out << "<th>A − B (pp)</th><th>95 % CI (pp)</th><th>p (paired t)</th><th>p (Wilcoxon)</th>";
+    if (has_bootstrap) out << "<th>pooled A − B (pp)</th><th>bootstrap 95 % CI (pp)</th>";
+    out << "<th class=\"l\">A better</th></tr></thead><tbody>";
+    for (const Comparison& c : comparisons) {
+      out << "<tr><td class=\"l\">" << escape(c.a) << "</td><td class=\"l\">" << escape(c.b) << "</td>";
+      if (has_view) out << "<td class=\"l\">" << escape(c.view) << "</td>";
+      out << "<td data-v=\"" << sort_value(c.difference) << "\">" << (c.difference ? pct(*c.difference) : "–")
+          << "</td><td data-v=\"" << sort_value(c.low) << "\">" << interval_text(c.low, c.high) << "</td>"
+          << "<td data-v=\"" << sort_value(c.p_t) << "\">" << p_text(c.p_t) << "</td>"
+          << "<td data-v=\"" << sort_value(c.p_wilcoxon) << "\">" << p_text(c.p_wilcoxon) << "</td>";
+      if (has_bootstrap)
+        out << "<td data-v=\"" << sort_value(c.bootstrap) << "\">" << (c.bootstrap ? pct(*c.bootstrap) : "–")
+            << "</td><td data-v=\"" << sort_value(c.bootstrap_low) << "\">"
+            << interval_text(c.bootstrap_low, c.bootstrap_high) << "</td>";
+      out << "<td class=\"l\">" << (c.significant ? "<span class=\"sig\">yes</span>" : "no") << "</td></tr>";
+    }
+    out << "</tbody></table><p class=\"note\">A − B: the mean over folds of the paired difference of test "
+           "MaxF, with its 95 % confidence interval (t, n − 1 degrees of freedom); \"A better\" where the "
+           "interval excludes 0. Pooled: the MaxF of all test frames pooled, with the interval of a paired "
+           "bootstrap over frames (docs/STATISTICS.md).</p>";
+  }
+  return out.str();
+}
+
 Section ablation_section(const ReportPage& page) {
   const json& models = at_or_null(page.report, "models");
   const std::vector<Comparison> comparisons = read_comparisons(at_or_null(page.report, "comparisons"));
@@ -673,36 +708,32 @@ Section ablation_section(const ReportPage& page) {
              "excludes 0); ≈: not distinguishable from the best.";
     out << "</p>";
   }
-  if (!comparisons.empty()) {
-    const bool has_view = std::any_of(comparisons.begin(), comparisons.end(),
-                                      [](const Comparison& c) { return !c.view.empty(); });
-    const bool has_bootstrap = std::any_of(comparisons.begin(), comparisons.end(),
-                                           [](const Comparison& c) { return c.bootstrap.has_value(); });
-    out << "<h3>Paired comparisons across folds (test MaxF)</h3>"
-           "<table class=\"sortable comparisons\"><thead><tr><th class=\"l\">A</th><th class=\"l\">B</th>";
-    if (has_view) out << "<th class=\"l\">view</th>";
-    out << "<th>A − B (pp)</th><th>95 % CI (pp)</th><th>p (paired t)</th><th>p (Wilcoxon)</th>";
-    if (has_bootstrap) out << "<th>pooled A − B (pp)</th><th>bootstrap 95 % CI (pp)</th>";
-    out << "<th class=\"l\">A better</th></tr></thead><tbody>";
-    for (const Comparison& c : comparisons) {
-      out << "<tr><td class=\"l\">" << escape(c.a) << "</td><td class=\"l\">" << escape(c.b) << "</td>";
-      if (has_view) out << "<td class=\"l\">" << escape(c.view) << "</td>";
-      out << "<td data-v=\"" << sort_value(c.difference) << "\">" << (c.difference ? pct(*c.difference) : "–")
-          << "</td><td data-v=\"" << sort_value(c.low) << "\">" << interval_text(c.low, c.high) << "</td>"
-          << "<td data-v=\"" << sort_value(c.p_t) << "\">" << p_text(c.p_t) << "</td>"
-          << "<td data-v=\"" << sort_value(c.p_wilcoxon) << "\">" << p_text(c.p_wilcoxon) << "</td>";
-      if (has_bootstrap)
-        out << "<td data-v=\"" << sort_value(c.bootstrap) << "\">" << (c.bootstrap ? pct(*c.bootstrap) : "–")
-            << "</td><td data-v=\"" << sort_value(c.bootstrap_low) << "\">"
-            << interval_text(c.bootstrap_low, c.bootstrap_high) << "</td>";
-      out << "<td class=\"l\">" << (c.significant ? "<span class=\"sig\">yes</span>" : "no") << "</td></tr>";
-    }
-    out << "</tbody></table><p class=\"note\">A − B: the mean over folds of the paired difference of test "
-           "MaxF, with its 95 % confidence interval (t, n − 1 degrees of freedom); \"A better\" where the "
-           "interval excludes 0. Pooled: the MaxF of all test frames pooled, with the interval of a paired "
-           "bootstrap over frames (docs/STATISTICS.md).</p>";
-  }
+  out << comparisons_table(comparisons);
   return {"ablation", "Topology × inputs", out.str()};
+}
+
+// `roadfuse compare`: which runs are better than which, then the table of every pair.
+Section compare_section(const ReportPage& page) {
+  const std::vector<Comparison> comparisons = read_comparisons(at_or_null(page.report, "comparisons"));
+  if (comparisons.empty()) return {"comparisons", "Which differences are real", ""};
+  std::ostringstream out;
+  std::vector<std::string> better;
+  for (const Comparison& c : comparisons)
+    if (c.significant && (c.view.empty() || c.view == "perspective"))
+      better.push_back("<li>" + escape(c.a) + " is better than " + escape(c.b) + " by " +
+                       (c.difference ? pct(*c.difference) : std::string("–")) + " pp (95 % CI " +
+                       interval_text(c.low, c.high) + ")</li>");
+  if (better.empty())
+    out << "<p class=\"note\">No difference of test MaxF between these runs is larger than fold noise (every "
+           "95 % interval of a paired difference includes 0).</p>";
+  else
+  {
+    out << "<ul class=\"better\">";
+    for (const std::string& b : better) out << b;
+    out << "</ul>";
+  }
+  out << comparisons_table(comparisons);
+  return {"comparisons", "Which differences are real", out.str()};
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -876,7 +907,7 @@ Section pr_section(const ReportPage& page) {
   bool any = false;
   for (const char* view : kViews) {
     std::vector<std::string> charts;
-    if (page.kind == ReportKind::ablation) {
+    if (page.kind == ReportKind::ablation || page.kind == ReportKind::compare) {
       // One curve per model: its first fold's.
       std::vector<svg::Series> series;
       for (const ModelRecord& m : page.models)
@@ -1247,6 +1278,10 @@ std::string page_title(const ReportPage& page) {
     }
     case ReportKind::ensemble:
       return "Ensemble (" + string_at(page.report, "method") + ")";
+    case ReportKind::compare: {
+      const std::string t = string_at(page.report, "title");
+      return t.empty() ? "Comparison of runs" : t;
+    }
   }
   return "roadfuse report";
 }
@@ -1259,6 +1294,7 @@ const char* report_json_name(ReportKind kind) {
     case ReportKind::ablation: return "ablation.json";
     case ReportKind::robustness: return "robustness.json";
     case ReportKind::ensemble: return "ensemble.json";
+    case ReportKind::compare: return "compare.json";
   }
   return "report.json";
 }
@@ -1289,18 +1325,27 @@ ReportPage read_report_page(const std::string& dir, ReportKind kind) {
   const fs::path json_path = root / report_json_name(kind);
   if (!fs::exists(json_path)) throw std::runtime_error(json_path.string() + ": no such file (the run's report)");
   page.report = read_json_file(json_path.string());
-  if (kind == ReportKind::cv || kind == ReportKind::ablation) {
+  if (kind == ReportKind::cv || kind == ReportKind::ablation || kind == ReportKind::compare) {
+    // A compared run's folds are in its own folder ("runs": [{name, folder}]): fold_K/, or, for a
+    // train run, the folder itself.
+    std::map<std::string, fs::path> run_folders;
+    if (kind == ReportKind::compare)
+      if (const json& runs = at_or_null(page.report, "runs"); runs.is_array())
+        for (const json& r : runs) run_folders[string_at(r, "name")] = fs::path(string_at(r, "folder"));
     const json& models = at_or_null(page.report, "models");
     if (!models.is_array()) throw std::runtime_error(json_path.string() + ": field 'models': expected an array");
     for (const json& m : models) {
       ModelRecord record;
       record.name = model_name(m);
-      const fs::path model_dir = kind == ReportKind::ablation ? root / record.name : root;
+      const fs::path model_dir = kind == ReportKind::ablation ? root / record.name
+                                 : kind == ReportKind::compare ? run_folders[record.name]
+                                                               : root;
+      const bool train_run = kind == ReportKind::compare && !model_dir.empty() && fs::exists(model_dir / "metrics.json");
       const json& folds = at_or_null(m, "folds");
-      if (folds.is_array())
+      if (folds.is_array() && !(kind == ReportKind::compare && model_dir.empty()))
         for (const json& f : folds) {
           const int fold = static_cast<int>(number_at(f, "fold").value_or(0));
-          record.folds.push_back(read_fold(model_dir / ("fold_" + std::to_string(fold)), fold));
+          record.folds.push_back(read_fold(train_run ? model_dir : model_dir / ("fold_" + std::to_string(fold)), fold));
         }
       page.models.push_back(std::move(record));
     }
@@ -1317,6 +1362,15 @@ std::string render_report_html(const ReportPage& page) {
     case ReportKind::ablation:
       sections.push_back(summary_section(page));
       if (page.kind == ReportKind::ablation) sections.push_back(ablation_section(page));
+      sections.push_back(fold_spread_section(page));
+      sections.push_back(learning_section(page));
+      sections.push_back(pr_section(page));
+      sections.push_back(gallery_section(page));
+      sections.push_back(gates_section(page));
+      break;
+    case ReportKind::compare:
+      sections.push_back(summary_section(page));
+      sections.push_back(compare_section(page));
       sections.push_back(fold_spread_section(page));
       sections.push_back(learning_section(page));
       sections.push_back(pr_section(page));
@@ -1345,6 +1399,7 @@ std::string render_report_html(const ReportPage& page) {
   const char* kind_name = page.kind == ReportKind::cv          ? "cross-validation"
                           : page.kind == ReportKind::ablation  ? "ablation"
                           : page.kind == ReportKind::robustness ? "robustness benchmark"
+                          : page.kind == ReportKind::compare    ? "comparison"
                                                                 : "ensemble";
   std::ostringstream out;
   out << "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"

@@ -1,5 +1,5 @@
 #pragma once
-// report.html: one self-contained page per run (cv, ablate, robustness, ensemble), readable
+// report.html: one self-contained page per run (cv, ablate, robustness, ensemble, compare), readable
 // offline and attachable to an e-mail. CSS and JS (table sorting) inline, charts as inline SVG
 // (eval/svg.h), pictures as data: URIs; the page requests no other file and no host.
 //
@@ -13,7 +13,9 @@
 //   metrics.jsonl (training loss per logged step, validation MaxF per epoch),
 //   pictures/pr_curves.json (train/apply/evaluate.h), pictures/<frame>_overlay.png and
 //   _gates.png, per_frame.csv (eval/per_frame.h: the worst frames by F1);
-// - robustness: contact_sheet.png.
+// - robustness: contact_sheet.png;
+// - compare (`roadfuse compare`): compare.json's "runs" ([{name, folder}]) says where each
+//   model's folds are: <folder>/fold_K/, or <folder> itself for a train run.
 #include <nlohmann/json.hpp>
 
 #include <string>
@@ -21,9 +23,9 @@
 
 namespace roadfuse::eval {
 
-enum class ReportKind { cv, ablation, robustness, ensemble };
+enum class ReportKind { cv, ablation, robustness, ensemble, compare };
 
-// "report.json", "ablation.json", "robustness.json", "ensemble.json".
+// "report.json", "ablation.json", "robustness.json", "ensemble.json", "compare.json".
 const char* report_json_name(ReportKind kind);
 
 struct HtmlPicture {

@@ -14,6 +14,7 @@
 #include <unistd.h>
 
 #include "data/fingerprint.h"
+#include "data/hash.h"
 #include "eval/provenance.h"
 #include "nn/atomic_file.h"
 #include "nn/build_info.h"
@@ -248,4 +249,18 @@ TEST_CASE("provenance: the dataset fingerprint covers the index and the splits, 
   fs::remove(dir / "splits.json");
   REQUIRE_THROWS_WITH(data::dataset_fingerprint(dir.string()), Catch::Contains((dir / "splits.json").string()));
   fs::remove_all(dir);
+}
+
+TEST_CASE("provenance: a report over several datasets records one fingerprint", "[eval][provenance]") {
+  // The same dataset throughout: its fingerprint.
+  CHECK(eval::combined_fingerprint({"00aa", "00aa", "00aa"}) == "00aa");
+  CHECK(eval::combined_fingerprint({}).empty());
+  // Several: the FNV-1a 64 of the distinct ones in order, so the order matters and repeats do not.
+  const std::string two = eval::combined_fingerprint({"00aa", "11bb"});
+  CHECK(two == data::hex64(data::fnv1a64("00aa,11bb,")));
+  CHECK(two.size() == 16);
+  CHECK(eval::combined_fingerprint({"00aa", "11bb", "00aa", "11bb"}) == two);
+  CHECK(eval::combined_fingerprint({"11bb", "00aa"}) != two);
+  // A run without one ("") still counts as another dataset.
+  CHECK(eval::combined_fingerprint({"00aa", ""}) != "00aa");
 }

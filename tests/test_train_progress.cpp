@@ -79,3 +79,36 @@ TEST_CASE("overall progress: cells counted as they start, finish and drop", "[tr
   }
   CHECK(train::OverallProgress::current() == nullptr);
 }
+
+TEST_CASE("parallel ETA: pending cells go to the first free worker, in hand-out order", "[train][progress]") {
+  using S = EtaCell::State;
+  // Speed from the done cells: cost 2 in 20 s and cost 1 in 10 s: 0.1 per second per worker.
+  // Two workers: one is 5 s into a cost-1 cell (5 s left), the other idle; pending costs 3, 1, 1
+  // in that order: the idle worker takes the 30 s cell, the other takes 10 s + 10 s after its
+  // 5 s: max(30, 25) = 30 s.
+  std::vector<EtaCell> cells = {cell(S::done, 2, 20), cell(S::done, 1, 10), cell(S::running, 1, 5),
+                                cell(S::pending, 3), cell(S::pending, 1), cell(S::pending, 1)};
+  CHECK(train::parallel_eta_seconds(cells, 2) == Approx(30));
+  // One worker does it all in sequence: 5 + 30 + 10 + 10.
+  CHECK(train::parallel_eta_seconds(cells, 1) == Approx(55));
+  // A running cell past its expected time is taken as about to finish.
+  std::vector<EtaCell> late = {cell(S::done, 1, 10), cell(S::running, 1, 50), cell(S::pending, 1)};
+  CHECK(train::parallel_eta_seconds(late, 2) == Approx(10));
+  // Cells an earlier run finished and dropped ones say nothing and are not waited for.
+  std::vector<EtaCell> mixed = {cell(S::done, 1, 0.01, false), cell(S::done, 1, 10), cell(S::dropped, 5),
+                                cell(S::pending, 1)};
+  CHECK(train::parallel_eta_seconds(mixed, 2) == Approx(10));
+  // Nothing measured yet: unknown; nothing left: 0.
+  CHECK(std::isnan(train::parallel_eta_seconds({cell(S::running, 1, 5), cell(S::pending, 1)}, 2)));
+  CHECK(train::parallel_eta_seconds({cell(S::done, 1, 5), cell(S::dropped, 1)}, 2) == 0.0);
+}
+
+TEST_CASE("overall status: Progress lines carry it where no OverallProgress lives", "[train][progress]") {
+  CHECK(train::OverallStatus::current() == nullptr);
+  {
+    train::OverallStatus status([] { return std::string("cv 1/3 cells done, 1 running, 1 left, ETA 10s (2 ranks)"); });
+    REQUIRE(train::OverallStatus::current() == &status);
+    CHECK(train::OverallStatus::current()->text() == "cv 1/3 cells done, 1 running, 1 left, ETA 10s (2 ranks)");
+  }
+  CHECK(train::OverallStatus::current() == nullptr);
+}

@@ -21,6 +21,17 @@ grep -q "^## Which differences are real" cmp/compare.md || { cat cmp/compare.md;
 grep -q "single_rgb" cmp/compare.md && grep -q "single_adi" cmp/compare.md || fail "a run is missing from the table"
 grep -q '"comparisons"' cmp/compare.json || fail "no comparisons in the json"
 grep -q '"p_wilcoxon"\|"wilcoxon"' cmp/compare.json || fail "no Wilcoxon test in the json"
+[ -s cmp/report.html ] || fail "compare wrote no report.html"
+grep -q "^## Provenance" cmp/compare.md || { cat cmp/compare.md; fail "compare.md has no provenance block"; }
+json_string_field() { grep -o "\"$1\": *\"[^\"]*\"" cmp/compare.json | head -1 | sed -E 's/.*: *"(.*)"/\1/'; }
+[ -n "$(json_string_field commit)" ] || fail "compare.json's provenance has no commit"
+# The runs read two caches (rgb, adi): the record holds the hash of their two fingerprints.
+fp() { grep -o '"dataset_fingerprint": *"[0-9a-f]*"' "$1" | head -1 | sed -E 's/.*"([0-9a-f]*)"$/\1/'; }
+fp_rgb=$(fp single_rgb/report.json) fp_adi=$(fp single_adi/report.json) fp_cmp=$(fp cmp/compare.json)
+[ -n "$fp_rgb" ] && [ -n "$fp_adi" ] || fail "the cv runs recorded no dataset fingerprint"
+[ "${#fp_cmp}" -eq 16 ] && [ "$fp_cmp" != "$fp_rgb" ] && [ "$fp_cmp" != "$fp_adi" ] \
+  || fail "compare.json's dataset fingerprint '$fp_cmp' is not the combination of '$fp_rgb' and '$fp_adi'"
+grep -q "\"folder\": *\"$work/single_adi\"" cmp/compare.json || { grep -A3 '"runs"' cmp/compare.json; fail "compare.json does not list the run folders"; }
 echo "ok: two cv runs compared"
 
 "$bin" --threads 2 cv "$src/configs/demo/single_alt.json" "${common[@]}" --set data.folds=2 --out alt2 > alt.log 2>&1 \

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# report.html of a tiny cv and a tiny ablation, opened in headless Chromium: the page runs
+# report.html of a tiny cv, a tiny ablation and a comparison of two of its runs, opened in headless Chromium: the page runs
 # without a script or console error, requests nothing outside itself (the host resolver maps
 # every name to nowhere, and the page lists what it loaded in #page-check), shows its tables
 # and charts, and its screenshot is not blank. A page with an outside picture and a script error
@@ -33,6 +33,8 @@ cat > grid.json <<GRID
           {"name": "attention_rgb_adi", "set": {"model": {"topology": "attention"}, "data": {"inputs": ["rgb", "adi"]}}}]}
 GRID
 "$bin" --threads 2 ablate grid.json "${common[@]}" --out ab > ab.log 2>&1 || { cat ab.log; fail "ablate exited non-zero"; }
+# Two of the ablation's runs compared as runs made separately: their folds are in their own folders.
+"$bin" compare ab/single_rgb ab/early_rgb_adi --out cmp > cmp.log 2>&1 || { cat cmp.log; fail "compare exited non-zero"; }
 
 # The overlays cover every category of the test split (3 pictures: one of each).
 for c in um umm uu; do
@@ -41,13 +43,13 @@ done
 [ -s cv/fold_0/pictures/pr_curve_bev.png ] || fail "no BEV PR-curve picture"
 
 # Statically: no src= or href= but data: URIs and anchors, no <link>, no @import, no url() of a file.
-for page in cv/report.html ab/report.html; do
+for page in cv/report.html ab/report.html cmp/report.html; do
   [ -s "$page" ] || fail "missing $page"
   outside=$(grep -oiE "(src|href)[[:space:]]*=[[:space:]]*[\"']?[^\"' >]*" "$page" | grep -viE "=[[:space:]]*[\"']?(data:|#)" || true)
   [ -z "$outside" ] || fail "$page refers outside itself: $outside"
   ! grep -qiE "<link|@import|url\([[:space:]]*[\"']?[^d\"' ]" "$page" || fail "$page loads a style sheet or a url()"
 done
-echo "ok: cv and ablate wrote self-contained report.html pages"
+echo "ok: cv, ablate and compare wrote self-contained report.html pages"
 
 # Chromium, without network (every host name resolves to nothing) and with its own profile.
 run_browser() {  # OUTPUT_LOG ARGS...
@@ -71,7 +73,7 @@ render() {
 # The page's self-check: data-errors and data-resources, as its load handler set them.
 page_check() { grep -o '<pre id="page-check"[^>]*>' "$1.dom" || true; }
 
-for name in cv ab; do
+for name in cv ab cmp; do
   render "$name/report.html" "$name"
   check=$(page_check "$name")
   [ -n "$check" ] || fail "$name: no #page-check in the DOM"
@@ -93,6 +95,8 @@ for name in cv ab; do
 done
 grep -q '<table class="matrix">' ab.dom || fail "ab: no topology x inputs matrix"
 grep -q 'id="gates"' ab.dom || fail "ab: no attention gates of attention_rgb_adi"
+grep -q 'id="comparisons"' cmp.dom || fail "cmp: no section on which differences are real"
+grep -q 'id="learning"' cmp.dom || fail "cmp: no learning curves read from the runs' folders"
 
 # The check catches what it is for: a picture from a host and a script error.
 sed -e 's|</main>|<img src="http://example.invalid/x.png" alt="x"><script>undefined_function();</script></main>|' \

@@ -35,7 +35,14 @@ same_report two
 [ "$(grep -c "report written" two.log)" -eq 1 ] || { cat two.log; fail "expected one 'report written' line (rank 0's)"; }
 grep -q "^rank 1/2: early_rgb_adi fold" two.log || { cat two.log; fail "rank 1 trained no fold"; }
 [ "$(ls cache | grep -vc '\.lock$')" -eq 1 ] || { ls -la cache; fail "expected one cache folder"; }
-echo "ok: 2 ranks give the single-process report, byte for byte"
+# Rank 0 keeps the whole job's ETA: after each cell, and on its own progress lines.
+grep -q "^rank 0: cv 1/3 cells done, [0-9] running, [0-9] left, ETA .* (2 ranks)" two.log \
+  || { cat two.log; fail "rank 0 printed no overall ETA when the first cell ended"; }
+grep -q "^rank 0: cv 3/3 cells done, 0 running, 0 left, ETA 0s (2 ranks)" two.log \
+  || { cat two.log; fail "rank 0's last overall line should say all cells are done"; }
+grep -q "^rank 0/2: early_rgb_adi fold .*| cv [0-9]/3 cells done, [0-9] running, [0-9] left, ETA " two.log \
+  || { cat two.log; fail "rank 0's progress lines carry no overall ETA"; }
+echo "ok: 2 ranks give the single-process report, byte for byte, with an overall ETA"
 
 # Rank 1 dies (as kill -9 would: ROADFUSE_FAULT_AT ends it with _exit(137)) at its 50th on-disk
 # write: in its first fold, during epoch 2, after the checkpoint of epoch 1 (a fold writes 42

@@ -23,7 +23,8 @@ const roadfuse::cli::Registrar reg{"compare", 43, roadfuse::cli::Mpi::one_proces
       "mean in bold among models that did not collapse) and, for every pair, the mean difference\n"
       "of test MaxF with its 95 % interval, a paired t-test and a Wilcoxon signed-rank test across\n"
       "folds, and a paired bootstrap over test frames (docs/STATISTICS.md). Runs whose folds or\n"
-      "test frames differ are refused. Writes <out>/compare.md, .csv, .json and .tex.\n"
+      "test frames differ are refused. Writes <out>/compare.md, .csv, .json, .tex and report.html\n"
+      "(with the runs' learning curves, PR curves and overlays, read from their folders).\n"
       "Example: roadfuse compare runs/early_rgb_adi runs/cross_rgb_adi --out runs/compare");
   cmd->add_option("run", a->runs, "cv run folders (two or more)")->required()->expected(2, -1);
   cmd->add_option("--out", a->out, "Output folder (default compare/)");

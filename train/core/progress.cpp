@@ -47,9 +47,42 @@ double overall_eta_seconds(const std::vector<EtaCell>& cells, double running_fra
   return std::isfinite(speed) && speed > 0 ? cost_left / speed : NAN;
 }
 
+double parallel_eta_seconds(const std::vector<EtaCell>& cells, int workers) {
+  double cost_done = 0, seconds_done = 0;
+  for (const EtaCell& c : cells)
+    if (c.state == EtaCell::State::done && c.measured && c.seconds > 0) {
+      cost_done += c.cost * (1.0 - c.fraction_at_start);
+      seconds_done += c.seconds;
+    }
+  std::vector<double> free_at;  // when each worker is free, in seconds from now
+  bool any_left = false;
+  for (const EtaCell& c : cells) any_left |= c.state == EtaCell::State::pending || c.state == EtaCell::State::running;
+  if (!any_left) return 0.0;
+  if (!(seconds_done > 0 && cost_done > 0)) return NAN;
+  const double speed = cost_done / seconds_done;
+  for (const EtaCell& c : cells)
+    if (c.state == EtaCell::State::running) free_at.push_back(std::max(0.0, c.cost / speed - c.seconds));
+  while (static_cast<int>(free_at.size()) < std::max(1, workers)) free_at.push_back(0.0);
+  for (const EtaCell& c : cells) {
+    if (c.state != EtaCell::State::pending) continue;
+    auto first = std::min_element(free_at.begin(), free_at.end());
+    *first += c.cost / speed;
+  }
+  return *std::max_element(free_at.begin(), free_at.end());
+}
+
 namespace {
 OverallProgress* g_overall = nullptr;
+const OverallStatus* g_status = nullptr;
 }  // namespace
+
+OverallStatus::OverallStatus(std::function<std::string()> text) : text_(std::move(text)), previous_(g_status) {
+  g_status = this;
+}
+
+OverallStatus::~OverallStatus() { g_status = previous_; }
+
+const OverallStatus* OverallStatus::current() { return g_status; }
 
 OverallProgress::OverallProgress(std::string what, const std::vector<double>& costs)
     : what_(std::move(what)), previous_(g_overall) {
@@ -139,6 +172,7 @@ void Progress::update(int epoch, int epochs, int64_t step, int64_t steps, double
   // A cell of a cv or an ablation: the whole job's ETA too.
   std::string overall;
   if (overall_progress) overall = " | " + overall_progress->status();
+  else if (const OverallStatus* status = OverallStatus::current()) overall = " | " + status->text();
   char line[512];
   if (tty_) {
     constexpr int kWidth = 24;

@@ -3,6 +3,7 @@
 // otherwise (logs, CI), so neither floods nor goes silent.
 #include <chrono>
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -46,6 +47,12 @@ struct EtaCell {
 double overall_eta_seconds(const std::vector<EtaCell>& cells, double running_fraction,
                            double running_seconds);
 
+// Seconds until `workers` training in parallel finish `cells`, which are in the order they are
+// handed out (train/runs/cells.h: rank 0 gives each pending cell, in order, to the first rank
+// that is free). A running cell has run `seconds` so far and takes cost / speed in all; the
+// speed is overall_eta_seconds's, from the measured done cells. NaN before any is measured.
+double parallel_eta_seconds(const std::vector<EtaCell>& cells, int workers);
+
 // The cells of the cv or ablation this process is running (one at a time): while one lives,
 // every Progress line ends with "<what> k/n cells done, m left, ETA ..." (overall_eta_seconds).
 class OverallProgress {
@@ -74,6 +81,23 @@ class OverallProgress {
   double fraction_ = 0;  // of the running cell
   std::chrono::steady_clock::time_point started_;
   OverallProgress* previous_;
+};
+
+// A status line for the Progress lines of this process from elsewhere: rank 0 of an MPI cv or
+// ablation, whose cells run on every rank (train/runs/cells.h). While one lives and no
+// OverallProgress does, every Progress line ends with its text.
+class OverallStatus {
+ public:
+  explicit OverallStatus(std::function<std::string()> text);
+  ~OverallStatus();
+  OverallStatus(const OverallStatus&) = delete;
+  OverallStatus& operator=(const OverallStatus&) = delete;
+  std::string text() const { return text_(); }
+  static const OverallStatus* current();
+
+ private:
+  std::function<std::string()> text_;
+  const OverallStatus* previous_;
 };
 
 }  // namespace roadfuse::train

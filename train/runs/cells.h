@@ -20,6 +20,7 @@ struct Cell {
   int run = 0;     // index of its run (the grid's order; 0 for cv)
   int fold = 0;
   double cost = 0; // relative: multiply-accumulates per image x epochs
+  bool finished_before = false;  // an earlier run finished it: not timed for the overall ETA
 };
 
 struct CellOutcome {
@@ -34,9 +35,14 @@ struct CellOutcome {
 // would not have trained them) and every other run goes on. An Interrupted cell stops the
 // handing out. Returns every cell's outcome (in the order of `cells`) on rank 0, nothing on
 // the others. `runs_failed_before` marks runs that failed before any cell (rank 0 only).
+// With a `what` ("cv", "ablate") and two or more ranks, rank 0 keeps the overall ETA of the job
+// (parallel_eta_seconds, train/core/progress.h): its own progress lines end with
+// "<what> k/n cells done, r running, m left, ETA 1h02m (2 ranks)", and it prints that line
+// whenever a cell ends.
 std::vector<CellOutcome> run_cells(const Communicator& group, const std::vector<Cell>& cells,
                                    const std::function<CellOutcome(const Cell&)>& train_cell,
-                                   const std::vector<bool>& runs_failed_before = {});
+                                   const std::vector<bool>& runs_failed_before = {},
+                                   const std::string& what = "");
 
 // The order rank 0 hands cells out in: by cost, highest first; equal costs in their given order.
 std::vector<std::size_t> cell_order(const std::vector<Cell>& cells);

@@ -8,6 +8,8 @@
 #include <stdexcept>
 
 #include "eval/comparison.h"
+#include "eval/provenance.h"
+#include "eval/report_html.h"
 #include "train/runs/runs.h"
 
 namespace roadfuse::train {
@@ -43,6 +45,21 @@ std::string fold_list(const std::vector<int>& folds) {
   return s.empty() ? "none" : s;
 }
 
+// The dataset fingerprint a run recorded in its provenance (report.json, or a train run's
+// metrics.json), "" where it recorded none.
+std::string recorded_dataset_fingerprint(const std::string& run_dir) {
+  for (const char* name : {"report.json", "metrics.json"}) {
+    const fs::path path = fs::path(run_dir) / name;
+    if (!fs::is_regular_file(path)) continue;
+    const nlohmann::json j = read_json(path);
+    if (j.contains("provenance") && j["provenance"].is_object()) {
+      const nlohmann::json& f = j["provenance"].value("dataset_fingerprint", nlohmann::json());
+      if (f.is_string()) return f.get<std::string>();
+    }
+  }
+  return "";
+}
+
 }  // namespace
 
 eval::ModelResult cv_run_result(const std::string& run_dir) {
@@ -76,12 +93,15 @@ eval::ModelResult cv_run_result(const std::string& run_dir) {
 
 nlohmann::json compare_runs(const std::vector<std::string>& run_dirs, const std::string& out_dir) {
   if (run_dirs.size() < 2) throw std::runtime_error("compare: give two or more cv run folders");
+  const eval::ProvenanceClock clock;
+  nlohmann::json configs = nlohmann::json::array();
   std::vector<eval::ModelResult> models;
   std::vector<nlohmann::json> splits;
   for (const std::string& dir : run_dirs) {
     models.push_back(cv_run_result(dir));
     // What decides the folds and the test frames (besides the frames themselves).
-    const nlohmann::json data = resolved_config(dir).at("data");
+    configs.push_back(resolved_config(dir));
+    const nlohmann::json data = configs.back().at("data");
     nlohmann::json split = nlohmann::json::object();
     for (const char* key : {"seed", "test_frames", "folds", "val_fraction", "max_frames"})
       split[key] = data.contains(key) ? data.at(key) : nlohmann::json();
@@ -111,15 +131,29 @@ nlohmann::json compare_runs(const std::vector<std::string>& run_dirs, const std:
   for (const auto& m : models) ++names[m.name];
   for (std::size_t i = 0; i < models.size(); ++i)
     if (names[models[i].name] > 1) models[i].name = run_dirs[i];
+  // The runs' datasets: their one fingerprint, or the FNV-1a 64 of the list where they differ
+  // (as an ablation over several caches records), "" where a run recorded none.
+  std::vector<std::string> fingerprints;
+  for (const std::string& dir : run_dirs) fingerprints.push_back(recorded_dataset_fingerprint(dir));
+  const std::string dataset = eval::combined_fingerprint(fingerprints);
   eval::ReportOptions options;
   options.title = "Comparison of cv runs";
+  options.runs = nlohmann::json::array();
+  for (std::size_t i = 0; i < models.size(); ++i)
+    options.runs.push_back({{"name", models[i].name},
+                            {"folder", fs::absolute(run_dirs[i]).lexically_normal().string()}});
   fs::create_directories(out_dir);
   try {
+    options.provenance = clock.record(configs, dataset, 1);
     eval::write_report(out_dir, models, options, "compare");
   } catch (const std::invalid_argument& e) {
     throw std::runtime_error(std::string("compare: the runs were not scored on the same test frames: ") + e.what());
   }
-  return eval::report_json(models, options);
+  eval::write_report_html(out_dir, eval::ReportKind::compare);
+  nlohmann::json json = eval::report_json(models, options);
+  json["provenance"] = options.provenance;
+  json["runs"] = options.runs;
+  return json;
 }
 
 }  // namespace roadfuse::train

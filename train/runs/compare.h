@@ -20,7 +20,8 @@ namespace roadfuse::train {
 // difference from noise. Throws naming the folder when it is not a finished run.
 eval::ModelResult cv_run_result(const std::string& run_dir);
 
-// Compares the runs (two or more) and writes out_dir/compare.{md,csv,json,tex}. Returns the json.
+// Compares the runs (two or more) and writes out_dir/compare.{md,csv,json,tex} (with the provenance
+// of this comparison and the runs' folders, "runs") and report.html. Returns the json.
 nlohmann::json compare_runs(const std::vector<std::string>& run_dirs, const std::string& out_dir);
 
 }  // namespace roadfuse::train

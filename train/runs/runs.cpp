@@ -399,15 +399,9 @@ nlohmann::json report_provenance(const eval::ProvenanceClock& clock,
       fingerprint = data::dataset_fingerprint(c->data);
     } catch (const std::exception&) {
     }
-    if (std::find(fingerprints.begin(), fingerprints.end(), fingerprint) == fingerprints.end())
-      fingerprints.push_back(fingerprint);
+    fingerprints.push_back(fingerprint);
   }
-  std::string dataset = fingerprints.size() == 1 ? fingerprints.front() : "";
-  if (fingerprints.size() > 1) {
-    std::string list;
-    for (const std::string& f : fingerprints) list += f + ",";
-    dataset = data::hex64(data::fnv1a64(list));
-  }
+  const std::string dataset = eval::combined_fingerprint(fingerprints);
   return clock.record(configs.size() == 1 ? jsons.front() : jsons, dataset, ranks);
 }
 
@@ -494,12 +488,13 @@ nlohmann::json distributed_cross_validation(const RunConfig& config, const std::
   group.barrier();
   std::vector<Cell> cells;
   const double cost = group.is_root() ? cell_cost(config) : 0.0;
-  for (int k = 0; k < folds; ++k) cells.push_back({0, k, cost});
+  for (int k = 0; k < folds; ++k)
+    cells.push_back({0, k, cost, fs::exists(out_dir + "/fold_" + std::to_string(k) + "/metrics.json")});
   DatasetShelf shelf;
   const std::vector<CellOutcome> outcomes = run_cells(group, cells, [&](const Cell& cell) {
     return train_cell(config, shelf.get(config), cell.fold, out_dir,
                       rank_prefix() + fold_label(model_name, cell.fold, folds));
-  });
+  }, {}, "cv");
   if (!group.is_root()) return {};
   if (any_interrupted(outcomes, "cv")) return {};
   eval::ModelResult model = model_row(config, model_name);
@@ -560,14 +555,15 @@ int distributed_ablation(const std::vector<GridRun>& runs, const std::string& ou
   for (std::size_t i = 0; i < runs.size(); ++i) {
     const double cost = group.is_root() && !failed_before[i] ? cell_cost(runs[i].config) : 0.0;
     for (int k = 0; k < runs[i].config.data.split.folds; ++k)
-      cells.push_back({static_cast<int>(i), k, cost});
+      cells.push_back({static_cast<int>(i), k, cost,
+                       fs::exists(out_dir + "/" + runs[i].name + "/fold_" + std::to_string(k) + "/metrics.json")});
   }
   DatasetShelf shelf;
   const std::vector<CellOutcome> outcomes = run_cells(group, cells, [&](const Cell& cell) {
     const GridRun& run = runs[static_cast<std::size_t>(cell.run)];
     return train_cell(run.config, shelf.get(run.config), cell.fold, out_dir + "/" + run.name,
                       rank_prefix() + fold_label(run.name, cell.fold, run.config.data.split.folds));
-  }, failed_before);
+  }, failed_before, "ablate");
   if (!group.is_root()) return 0;
   if (any_interrupted(outcomes, "ablate")) return 0;
   std::vector<eval::ModelResult> rows;
