@@ -1360,17 +1360,10 @@ std::string render_report_html(const ReportPage& page) {
   switch (page.kind) {
     case ReportKind::cv:
     case ReportKind::ablation:
-      sections.push_back(summary_section(page));
-      if (page.kind == ReportKind::ablation) sections.push_back(ablation_section(page));
-      sections.push_back(fold_spread_section(page));
-      sections.push_back(learning_section(page));
-      sections.push_back(pr_section(page));
-      sections.push_back(gallery_section(page));
-      sections.push_back(gates_section(page));
-      break;
     case ReportKind::compare:
       sections.push_back(summary_section(page));
-      sections.push_back(compare_section(page));
+      if (page.kind == ReportKind::ablation) sections.push_back(ablation_section(page));
+      if (page.kind == ReportKind::compare) sections.push_back(compare_section(page));
       sections.push_back(fold_spread_section(page));
       sections.push_back(learning_section(page));
       sections.push_back(pr_section(page));

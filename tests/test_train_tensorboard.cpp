@@ -16,6 +16,7 @@
 #include "train/core/config.h"
 #include "train/core/metrics_log.h"
 #include "train/core/trainer.h"
+#include "tests/toy_samples.h"
 
 #if defined(ROADFUSE_WITH_TENSORBOARD)
 #include "tfevents.h"
@@ -25,40 +26,6 @@ using namespace roadfuse;
 namespace fs = std::filesystem;
 
 namespace {
-
-// One channel, brighter below a random horizon (the road), with noise.
-class HorizonSamples : public train::SampleSet {
- public:
-  HorizonSamples(int count, int h, int w) : h_(h), w_(w) {
-    nn::Rng rng(5);
-    for (int i = 0; i < count; ++i) {
-      std::vector<float> x(static_cast<std::size_t>(h * w)), road(x.size());
-      const int horizon = h / 3 + static_cast<int>(rng.below(static_cast<uint32_t>(h / 3)));
-      for (int k = 0; k < h * w; ++k) {
-        road[static_cast<std::size_t>(k)] = k / w >= horizon ? 1.0f : 0.0f;
-        x[static_cast<std::size_t>(k)] = 0.3f + 0.4f * road[static_cast<std::size_t>(k)] + rng.uniform(-0.15f, 0.15f);
-      }
-      inputs_.push_back(x);
-      roads_.push_back(road);
-    }
-  }
-  int64_t size() const override { return static_cast<int64_t>(inputs_.size()); }
-  int channels() const override { return 1; }
-  int height() const override { return h_; }
-  int width() const override { return w_; }
-  void copy(int64_t i, int, float* input, float* road, float* valid) const override {
-    const auto k = static_cast<std::size_t>(i);
-    std::copy(inputs_[k].begin(), inputs_[k].end(), input);
-    std::copy(roads_[k].begin(), roads_[k].end(), road);
-    std::fill(valid, valid + h_ * w_, 1.0f);
-  }
-  std::string source_id(int64_t i) const override { return "um_" + std::to_string(1000000 + i).substr(1); }
-  std::string category(int64_t) const override { return "um"; }
-
- private:
-  int h_, w_;
-  std::vector<std::vector<float>> inputs_, roads_;
-};
 
 train::TrainOptions options(const std::string& name, bool tensorboard) {
   nlohmann::json c = train::default_config();
@@ -93,7 +60,7 @@ train::Subset range(const train::SampleSet& set, int64_t begin, int64_t end) {
 TEST_CASE("tensorboard: training writes what metrics.jsonl logs, and nothing else changes",
           "[train][tensorboard]") {
   nn::set_num_threads(2);
-  const HorizonSamples samples(20, 24, 20);
+  const test::ToySamples samples({20, 24, 20, 5, test::ToyScenes::Invalid::none, false});
   const train::Subset train_set = range(samples, 0, 16), val = range(samples, 16, 20);
   const train::TrainOptions with = options("tb_on", true), without = options("tb_off", false);
   REQUIRE(train::train_model(with, train_set, val).finished);

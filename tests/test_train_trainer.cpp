@@ -17,56 +17,13 @@
 #include "train/core/interrupt.h"
 #include "train/core/metrics_log.h"
 #include "train/core/trainer.h"
+#include "tests/toy_samples.h"
 #include "tests/test_helpers.h"
 
 using namespace roadfuse;
 namespace fs = std::filesystem;
 
 namespace {
-
-// Road is the lower part of the image below a random horizon; the single input channel is
-// brighter on the road, plus noise. Two categories so evaluation pools by category.
-class ToySamples : public train::SampleSet {
- public:
-  ToySamples(int count, int h, int w, uint64_t seed) : h_(h), w_(w) {
-    nn::Rng rng(seed);
-    for (int i = 0; i < count; ++i) {
-      std::vector<float> x(static_cast<std::size_t>(h * w)), road(x.size()), valid(x.size(), 1.0f);
-      const int horizon = h / 3 + static_cast<int>(rng.below(static_cast<uint32_t>(h / 3)));
-      for (int r = 0; r < h; ++r)
-        for (int c = 0; c < w; ++c) {
-          const bool on_road = r >= horizon;
-          const std::size_t k = static_cast<std::size_t>(r * w + c);
-          road[k] = on_road ? 1.0f : 0.0f;
-          x[k] = (on_road ? 0.7f : 0.3f) + rng.uniform(-0.15f, 0.15f);
-        }
-      valid[0] = 0.0f;  // one invalid pixel per sample
-      inputs_.push_back(x);
-      roads_.push_back(road);
-      valids_.push_back(valid);
-    }
-  }
-  int64_t size() const override { return static_cast<int64_t>(inputs_.size()); }
-  int channels() const override { return 1; }
-  int height() const override { return h_; }
-  int width() const override { return w_; }
-  void copy(int64_t i, int, float* input, float* road, float* valid) const override {
-    const auto k = static_cast<std::size_t>(i);
-    std::copy(inputs_[k].begin(), inputs_[k].end(), input);
-    std::copy(roads_[k].begin(), roads_[k].end(), road);
-    std::copy(valids_[k].begin(), valids_[k].end(), valid);
-  }
-  std::string source_id(int64_t i) const override {
-    char buf[32];
-    std::snprintf(buf, sizeof buf, "%s_%06lld", i % 2 ? "um" : "uu", static_cast<long long>(i));
-    return buf;
-  }
-  std::string category(int64_t i) const override { return i % 2 ? "um" : "uu"; }
-
- private:
-  int h_, w_;
-  std::vector<std::vector<float>> inputs_, roads_, valids_;
-};
 
 nlohmann::json toy_json(int epochs) {
   nlohmann::json c = train::default_config();
@@ -105,7 +62,7 @@ std::vector<double> step_losses(const std::string& dir) {
 TEST_CASE("train: a small U-Net learns the toy road and keeps best and last checkpoints",
           "[train][trainer]") {
   nn::set_num_threads(2);
-  ToySamples samples(24, 24, 20, 1);
+  test::ToySamples samples(24, 24, 20, 1);
   train::TrainOptions o;
   o.config = toy_config(6);
   o.out_dir = roadfuse::test::fresh_path("learn");
@@ -139,7 +96,7 @@ TEST_CASE("train: a small U-Net learns the toy road and keeps best and last chec
 TEST_CASE("train: an interrupted run resumes to the same numbers as an uninterrupted one",
           "[train][trainer][resume]") {
   nn::set_num_threads(2);
-  ToySamples samples(20, 24, 20, 2);
+  test::ToySamples samples(20, 24, 20, 2);
   const train::Subset train = all_of(samples, 0, 14), val = all_of(samples, 14, 20);
   // With dropout the masks must continue the same stream too (the checkpoint carries it).
   const double dropout = GENERATE(0.0, 0.3);
@@ -181,7 +138,7 @@ TEST_CASE("train: an interrupted run resumes to the same numbers as an uninterru
 
 TEST_CASE("train: resume without a checkpoint and a NaN loss are clear errors", "[train][trainer]") {
   nn::set_num_threads(2);
-  ToySamples samples(8, 24, 20, 3);
+  test::ToySamples samples(8, 24, 20, 3);
   train::TrainOptions o;
   o.config = toy_config(1);
   o.out_dir = roadfuse::test::fresh_path("errors");
@@ -215,7 +172,7 @@ nn::Tensor tensor_named(const fusion::FusionModel& model, const std::string& par
 TEST_CASE("train: a non-finite weight or BatchNorm statistic stops the run, naming it, and no "
           "checkpoint holds it", "[train][trainer]") {
   nn::set_num_threads(2);
-  ToySamples samples(14, 24, 20, 4);  // 14 samples, batch 4: 4 steps per epoch
+  test::ToySamples samples(14, 24, 20, 4);  // 14 samples, batch 4: 4 steps per epoch
   const train::Subset train = all_of(samples, 0, 14), val = all_of(samples, 0, 4);
   train::TrainOptions o;
   nlohmann::json with_bn = toy_json(3);
@@ -262,7 +219,7 @@ TEST_CASE("train: a non-finite weight or BatchNorm statistic stops the run, nami
 }
 
 TEST_CASE("train: head_bias prior starts the head at the logit of the road share", "[train][trainer]") {
-  const ToySamples set(6, 24, 20, 5);
+  const test::ToySamples set(6, 24, 20, 5);
   const train::Subset subset = all_of(set, 0, 6);
   // The share, counted here from the samples' masks (valid pixels only).
   std::vector<float> input(24 * 20), road(24 * 20), valid(24 * 20);
@@ -319,7 +276,7 @@ TEST_CASE("train: train.precision bf16 learns the toy road as fp32 does", "[trai
     return;
   }
   nn::set_num_threads(2);
-  ToySamples samples(24, 24, 20, 1);
+  test::ToySamples samples(24, 24, 20, 1);
   auto run = [&](const std::string& precision, std::vector<double>& losses) {
     nlohmann::json c = toy_json(6);
     c["train"]["precision"] = precision;
@@ -355,7 +312,7 @@ TEST_CASE("train: train.precision bf16 learns the toy road as fp32 does", "[trai
 TEST_CASE("train: train.precision bf16 is refused where bf16 is not supported",
           "[train][trainer][bf16]") {
   setenv("ROADFUSE_DISABLE_BF16", "1", 1);
-  ToySamples samples(8, 24, 20, 1);
+  test::ToySamples samples(8, 24, 20, 1);
   nlohmann::json c = toy_json(1);
   c["train"]["precision"] = "bf16";
   train::TrainOptions o;

@@ -27,6 +27,7 @@
 #include "train/core/interrupt.h"
 #include "train/core/metrics_log.h"
 #include "train/core/trainer.h"
+#include "tests/toy_samples.h"
 
 using namespace roadfuse;
 using train::world;
@@ -145,45 +146,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// Toy road scenes (as tests/test_train_trainer.cpp) whose valid masks differ in size per sample,
-// so that the ranks' shares of a batch's valid pixels differ too.
-class ToySamples : public train::SampleSet {
- public:
-  ToySamples(int count, int h, int w) : h_(h), w_(w) {
-    nn::Rng rng(7);
-    for (int i = 0; i < count; ++i) {
-      std::vector<float> x(static_cast<std::size_t>(h * w)), road(x.size()), valid(x.size(), 1.0f);
-      const int horizon = h / 3 + static_cast<int>(rng.below(static_cast<uint32_t>(h / 3)));
-      for (int r = 0; r < h; ++r)
-        for (int c = 0; c < w; ++c) {
-          const std::size_t k = static_cast<std::size_t>(r * w + c);
-          road[k] = r >= horizon ? 1.0f : 0.0f;
-          x[k] = (r >= horizon ? 0.7f : 0.3f) + rng.uniform(-0.15f, 0.15f);
-          if (r < (i % 5) * 2) valid[k] = 0.0f;  // 0..8 invalid rows at the top
-        }
-      inputs_.push_back(x);
-      roads_.push_back(road);
-      valids_.push_back(valid);
-    }
-  }
-  int64_t size() const override { return static_cast<int64_t>(inputs_.size()); }
-  int channels() const override { return 1; }
-  int height() const override { return h_; }
-  int width() const override { return w_; }
-  void copy(int64_t i, int, float* input, float* road, float* valid) const override {
-    const auto k = static_cast<std::size_t>(i);
-    std::copy(inputs_[k].begin(), inputs_[k].end(), input);
-    std::copy(roads_[k].begin(), roads_[k].end(), road);
-    std::copy(valids_[k].begin(), valids_[k].end(), valid);
-  }
-  std::string source_id(int64_t i) const override { return "um_" + std::to_string(i); }
-  std::string category(int64_t) const override { return "um"; }
-
- private:
-  int h_, w_;
-  std::vector<std::vector<float>> inputs_, roads_, valids_;
-};
-
 train::RunConfig toy_config(bool batch_norm, bool sync_bn, int epochs = 3) {
   nlohmann::json c = train::default_config();
   c["data"]["inputs"] = {"alt"};
@@ -230,7 +192,7 @@ struct Trained {
 Trained train_on(const train::Communicator& group, const train::RunConfig& config,
                  const std::string& dir, int64_t samples, bool resume = false,
                  int64_t interrupt_at = -1) {
-  ToySamples set(static_cast<int>(samples), 24, 20);
+  test::ToySamples set({static_cast<int>(samples), 24, 20, 7, test::ToyScenes::Invalid::top_rows, false});
   train::TrainOptions o;
   o.config = config;
   o.out_dir = dir;
@@ -363,7 +325,7 @@ TEST_CASE("mpi: the saved batch-norm statistics are the mean of every rank's", "
   train::RunConfig config = toy_config(true, false, 1);
   config.train.batch = 3;
   const std::string dir = shared_dir("bn_mean");
-  ToySamples set(10, 24, 20);
+  test::ToySamples set({10, 24, 20, 7, test::ToyScenes::Invalid::top_rows, false});
   train::TrainOptions o;
   o.config = config;
   o.out_dir = dir;
