@@ -28,18 +28,8 @@ namespace fs = std::filesystem;
 namespace {
 
 train::TrainOptions options(const std::string& name, bool tensorboard) {
-  nlohmann::json c = train::default_config();
-  c["data"]["inputs"] = {"alt"};
-  c["data"]["height"] = 24;
-  c["data"]["width"] = 20;
-  c["model"]["topology"] = "single";
-  c["model"]["depth"] = 2;
-  c["model"]["base"] = 4;
-  c["train"]["epochs"] = 3;
-  c["train"]["batch"] = 4;
-  c["train"]["lr"] = 3e-3;
+  nlohmann::json c = test::toy_config_json(3, 3e-3, 2);
   c["train"]["schedule"] = "cosine";  // the lr changes between epochs
-  c["train"]["log_every"] = 2;
   c["train"]["tensorboard"] = tensorboard;
   train::TrainOptions o;
   o.config = train::run_config(c, "toy config");
@@ -49,19 +39,13 @@ train::TrainOptions options(const std::string& name, bool tensorboard) {
   return o;
 }
 
-train::Subset range(const train::SampleSet& set, int64_t begin, int64_t end) {
-  train::Subset s{&set, {}};
-  for (int64_t i = begin; i < end; ++i) s.indices.push_back(i);
-  return s;
-}
-
 }  // namespace
 
 TEST_CASE("tensorboard: training writes what metrics.jsonl logs, and nothing else changes",
           "[train][tensorboard]") {
   nn::set_num_threads(2);
   const test::ToySamples samples({20, 24, 20, 5, test::ToyScenes::Invalid::none, false});
-  const train::Subset train_set = range(samples, 0, 16), val = range(samples, 16, 20);
+  const train::Subset train_set = test::samples_between(samples, 0, 16), val = test::samples_between(samples, 16, 20);
   const train::TrainOptions with = options("tb_on", true), without = options("tb_off", false);
   REQUIRE(train::train_model(with, train_set, val).finished);
   REQUIRE(train::train_model(without, train_set, val).finished);

@@ -25,28 +25,13 @@ namespace fs = std::filesystem;
 
 namespace {
 
-nlohmann::json toy_json(int epochs) {
-  nlohmann::json c = train::default_config();
-  c["data"]["inputs"] = {"alt"};
-  c["data"]["height"] = 24;
-  c["data"]["width"] = 20;
-  c["model"]["topology"] = "single";
-  c["model"]["depth"] = 2;
-  c["model"]["base"] = 4;
-  c["train"]["epochs"] = epochs;
-  c["train"]["batch"] = 4;
-  c["train"]["lr"] = 3e-3;
-  c["train"]["log_every"] = 1;
-  return c;
-}
+nlohmann::json toy_json(int epochs) { return test::toy_config_json(epochs, 3e-3); }
 
 train::RunConfig toy_config(const nlohmann::json& c) { return train::run_config(c, "toy config"); }
 train::RunConfig toy_config(int epochs) { return toy_config(toy_json(epochs)); }
 
 train::Subset all_of(const train::SampleSet& set, int64_t begin, int64_t end) {
-  train::Subset s{&set, {}};
-  for (int64_t i = begin; i < end; ++i) s.indices.push_back(i);
-  return s;
+  return test::samples_between(set, begin, end);
 }
 
 std::vector<double> step_losses(const std::string& dir) {

@@ -9,7 +9,10 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "nn/rng.h"
+#include "train/core/config.h"
 #include "train/core/samples.h"
 
 namespace roadfuse::test {
@@ -71,5 +74,29 @@ class ToySamples : public train::SampleSet {
   ToyScenes scenes_;
   std::vector<std::vector<float>> inputs_, roads_, valids_;
 };
+
+// The config the toy scenes train with: train::default_config() with one ALT input at 24x20, a
+// single U-Net of depth 2 and base 4, batch 4, `epochs`, `lr`, a log record every `log_every` steps.
+inline nlohmann::json toy_config_json(int epochs, double lr, int log_every = 1) {
+  nlohmann::json c = train::default_config();
+  c["data"]["inputs"] = {"alt"};
+  c["data"]["height"] = 24;
+  c["data"]["width"] = 20;
+  c["model"]["topology"] = "single";
+  c["model"]["depth"] = 2;
+  c["model"]["base"] = 4;
+  c["train"]["epochs"] = epochs;
+  c["train"]["batch"] = 4;
+  c["train"]["lr"] = lr;
+  c["train"]["log_every"] = log_every;
+  return c;
+}
+
+// Samples begin..end-1 of `set`.
+inline train::Subset samples_between(const train::SampleSet& set, int64_t begin, int64_t end) {
+  train::Subset s{&set, {}};
+  for (int64_t i = begin; i < end; ++i) s.indices.push_back(i);
+  return s;
+}
 
 }  // namespace roadfuse::test

@@ -147,19 +147,9 @@ namespace {
 namespace fs = std::filesystem;
 
 train::RunConfig toy_config(bool batch_norm, bool sync_bn, int epochs = 3) {
-  nlohmann::json c = train::default_config();
-  c["data"]["inputs"] = {"alt"};
-  c["data"]["height"] = 24;
-  c["data"]["width"] = 20;
-  c["model"]["topology"] = "single";
-  c["model"]["depth"] = 2;
-  c["model"]["base"] = 4;
+  nlohmann::json c = test::toy_config_json(epochs, 1e-2);
   c["model"]["batch_norm"] = batch_norm;
   c["model"]["sync_bn"] = sync_bn;
-  c["train"]["epochs"] = epochs;
-  c["train"]["batch"] = 4;
-  c["train"]["lr"] = 1e-2;
-  c["train"]["log_every"] = 1;
   // The layer's own head bias: the road prior (the default) zeroes the head bias's first
   // gradient up to rounding, which Adam's g / sqrt(v) turns into a step of +-lr whose sign the
   // summation order decides, so 2 ranks and 1 process would part by more than rounding.
@@ -167,11 +157,7 @@ train::RunConfig toy_config(bool batch_norm, bool sync_bn, int epochs = 3) {
   return train::run_config(c, "toy config");
 }
 
-train::Subset all_of(const train::SampleSet& set, int64_t n) {
-  train::Subset s{&set, {}};
-  for (int64_t i = 0; i < n; ++i) s.indices.push_back(i);
-  return s;
-}
+train::Subset all_of(const train::SampleSet& set, int64_t n) { return test::samples_between(set, 0, n); }
 
 // A folder every rank names alike (rank 0's temp path), empty.
 std::string shared_dir(const std::string& name) {
