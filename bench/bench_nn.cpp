@@ -2,11 +2,12 @@
 //
 //   bench_nn [--threads T] [--reps R] [--layers] [--models early16,early32,...]
 //            [--passes train,infer] [--bases 16,32,64] [--no-gemm] [--kernels]
-//            [--batch N (4)] [--precision fp32|bf16]
+//            [--batch N (4)] [--precision fp32|bf16] [--export-onnx DIR]
 //
-// First an Eigen sgemm 2048^2 on T threads gives the machine's GEMM peak for this run; every
-// figure then reports seconds (median of R timed repetitions after one warm-up), images/s,
-// GFLOP/s and GFLOP/s as a share of that peak. FLOPs count only convolutions (2*MACs), with a
+// First an Eigen sgemm 2048^2 on T threads gives the machine's GEMM rate for this run, then a
+// vfmadd231ps loop on every thread its fp32 FMA peak; every figure then reports seconds (median
+// of R timed repetitions after one warm-up), images/s, GFLOP/s and GFLOP/s as a share of the FMA
+// peak (`peak_share`; `share_of` names the peak). FLOPs count only convolutions (2*MACs), with a
 // training step counted as 3x the forward FLOPs, the same convention as bench/torch_unet.py.
 //
 // Per layer (--layers): every 3x3 conv shape of the U-Net at batch 4, 128x416, for each base,
@@ -18,8 +19,12 @@
 // seed, so its losses match bench/torch_unet.py's digit for digit, which checks that both sides
 // run the same network. The last line of a model run carries the process's peak RSS.
 // --precision bf16 runs the convs in bf16 mixed precision (nn/precision.h, train.precision) and
-// measures, after the GEMM peak, the vdpbf16ps peak on T threads: the bf16 rows' peak_share is of
+// measures, after the FMA peak, the vdpbf16ps peak on T threads: the bf16 rows' peak_share is of
 // that one.
+// --export-onnx DIR writes, instead of timing, each --models network as DIR/<name>.onnx
+// (fusion/onnx_export.h, 128x416, dynamic batch) with the benchmark's input (DIR/<name>.<input>.npy
+// per ONNX input, --batch images) and DIR/<name>.json naming them, with the forward's FLOPs per
+// image and our first logit; bench/ort_infer.js times them in ONNX Runtime (bench/compare.sh).
 #include <sys/resource.h>
 
 #include <Eigen/Core>
@@ -27,19 +32,26 @@
 #include <chrono>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <functional>
+#include <memory>
 #include <sstream>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
-#if defined(__AVX512BF16__)
+#if defined(__AVX512F__) || defined(__AVX2__)
 #include <immintrin.h>
 #endif
 
+#include <nlohmann/json.hpp>
+
+#include "data/npy.h"
 #include "fusion/model.h"
+#include "fusion/onnx_export.h"
 #include "fusion/summary.h"
 #include "nn/allocator_stats.h"
+#include "nn/atomic_file.h"
 #include "nn/autograd.h"
 #include "nn/conv_direct.h"
 #include "nn/conv_fast.h"
@@ -57,7 +69,7 @@ using nn::Tensor;
 namespace {
 
 constexpr int kHeight = 128, kWidth = 416, kDepth = 4;
-int g_batch = 4;  // --batch (inference is batch 1)
+int g_batch = 4;  // --batch
 
 double now_seconds() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch())
@@ -98,6 +110,10 @@ std::vector<std::string> split(const std::string& s) {
 }
 
 double g_gemm_peak = 0.0;
+// What peak_share divides by: the FMA peak (fp32) or the vdpbf16ps peak (bf16); the GEMM rate
+// where the build has no FMA loop; 0 (shares 0) with --no-gemm.
+double g_share_peak = 0.0;
+std::string g_share_of = "none";
 nn::Precision g_precision = nn::Precision::fp32;  // --precision fp32 | bf16
 bool g_kernels = false;  // --kernels: also time each conv kernel, not only the dispatcher
 
@@ -107,9 +123,10 @@ void emit(const std::string& kind, const std::string& name, const std::string& p
   std::printf(
       "{\"side\":\"ours\",\"kind\":\"%s\",\"name\":\"%s\",\"pass\":\"%s\",\"seconds\":%.6f,"
       "\"images_per_s\":%.3f,\"gflop\":%.4f,\"gflops\":%.2f,\"peak_share\":%.4f,"
-      "\"precision\":\"%s\"%s}\n",
+      "\"share_of\":\"%s\",\"batch\":%d,\"precision\":\"%s\"%s}\n",
       kind.c_str(), name.c_str(), pass.c_str(), seconds, g_batch / seconds, gflop, gflops,
-      g_gemm_peak > 0 ? gflops / g_gemm_peak : 0.0, nn::precision_name(g_precision), extra.c_str());
+      g_share_peak > 0 ? gflops / g_share_peak : 0.0, g_share_of.c_str(), g_batch,
+      nn::precision_name(g_precision), extra.c_str());
   std::fflush(stdout);
 }
 
@@ -133,6 +150,82 @@ double measure_gemm_peak() {
       best, gflop, gflops, nn::num_threads(), static_cast<double>(c(0, 0)));
   std::fflush(stdout);
   return gflops;
+}
+
+// The fp32 FMA peak on all threads: each thread runs 12 independent accumulator chains of
+// vfmadd231ps (enough to cover its latency on two FMA pipes), on zmm registers where the build
+// has AVX-512 (16 lanes x 2 = 32 FLOP per instruction), else ymm with AVX2 + FMA (16 FLOP).
+#if defined(__AVX512F__)
+constexpr const char* kFmaWidth = "zmm";
+constexpr int kFmaLanes = 16;
+__attribute__((noinline)) float fma_chains(int64_t iterations) {
+  __m512 acc[12];
+  for (int i = 0; i < 12; ++i) acc[i] = _mm512_set1_ps(static_cast<float>(i));
+  const __m512 a = _mm512_set1_ps(1.0f);
+  __m512 b = _mm512_setzero_ps();
+  for (int64_t it = 0; it < iterations; ++it) {
+#pragma GCC unroll 12
+    for (int i = 0; i < 12; ++i) acc[i] = _mm512_fmadd_ps(a, b, acc[i]);
+    __asm__ volatile("" : "+v"(b));  // keeps the loop from being folded
+  }
+  __m512 sum = acc[0];
+  for (int i = 1; i < 12; ++i) sum = _mm512_add_ps(sum, acc[i]);
+  return _mm512_reduce_add_ps(sum);
+}
+#elif defined(__AVX2__) && defined(__FMA__)
+constexpr const char* kFmaWidth = "ymm";
+constexpr int kFmaLanes = 8;
+__attribute__((noinline)) float fma_chains(int64_t iterations) {
+  __m256 acc[12];
+  for (int i = 0; i < 12; ++i) acc[i] = _mm256_set1_ps(static_cast<float>(i));
+  const __m256 a = _mm256_set1_ps(1.0f);
+  __m256 b = _mm256_setzero_ps();
+  for (int64_t it = 0; it < iterations; ++it) {
+#pragma GCC unroll 12
+    for (int i = 0; i < 12; ++i) acc[i] = _mm256_fmadd_ps(a, b, acc[i]);
+    __asm__ volatile("" : "+x"(b));  // keeps the loop from being folded
+  }
+  __m256 sum = acc[0];
+  for (int i = 1; i < 12; ++i) sum = _mm256_add_ps(sum, acc[i]);
+  float lanes[8];
+  _mm256_storeu_ps(lanes, sum);
+  float total = 0.0f;
+  for (const float lane : lanes) total += lane;
+  return total;
+}
+#else
+constexpr const char* kFmaWidth = "none";
+constexpr int kFmaLanes = 0;
+#endif
+
+// The fp32 FMA peak (GFLOP/s) against which fp32 rows report their share, as a "fma_peak" line
+// naming the register width; 0 (and no line) in a build without AVX2 + FMA.
+double measure_fma_peak() {
+#if defined(__AVX512F__) || (defined(__AVX2__) && defined(__FMA__))
+  const int threads = nn::num_threads();
+  const int64_t iterations = 20'000'000;
+  double best = 1e30;
+  float checksum = 0.0f;
+  for (int r = 0; r < 3; ++r) {
+    const double t0 = now_seconds();
+#pragma omp parallel num_threads(threads) reduction(+ : checksum)
+    checksum += fma_chains(iterations);
+    best = std::min(best, now_seconds() - t0);
+  }
+  const double gflop = 2.0 * kFmaLanes * 12.0 * static_cast<double>(iterations) * threads * 1e-9;
+  const double gflops = gflop / best;
+  std::printf(
+      "{\"side\":\"ours\",\"kind\":\"fma_peak\",\"name\":\"vfmadd231ps\",\"pass\":\"forward\","
+      "\"seconds\":%.6f,\"gflop\":%.4f,\"gflops\":%.2f,\"threads\":%d,\"width\":\"%s\","
+      "\"lanes\":%d,\"chains\":12,\"checksum\":%.1f}\n",
+      best, gflop, gflops, threads, kFmaWidth, kFmaLanes, static_cast<double>(checksum));
+  std::fflush(stdout);
+  return gflops;
+#else
+  (void)kFmaWidth;
+  (void)kFmaLanes;
+  return 0.0;
+#endif
 }
 
 #if defined(__AVX512BF16__)
@@ -332,27 +425,93 @@ fusion::ModelOptions bench_model_options(const std::string& topology, int base) 
   return o;
 }
 
-void bench_model(const std::string& name, const std::vector<std::string>& passes, int reps) {
+// A bench model with its input and target: the network, the batch both sides feed it and the
+// conv FLOPs of one forward pass.
+struct BenchModel {
+  std::unique_ptr<fusion::FusionModel> model;
+  Tensor x, target;
+  double gflop = 0.0;  // one forward pass of the batch
+  int64_t param_count = 0;
+};
+
+BenchModel make_bench_model(const std::string& name) {
   const std::string topology = name.substr(0, name.find_first_of("0123456789"));
   if ((topology != "early" && topology != "late" && topology != "cross") || topology.size() == name.size())
     throw std::invalid_argument("--models: unknown model '" + name +
                                 "' (expected early<base>, late<base> or cross<base>)");
   const int base = std::stoi(name.substr(topology.size()));
-  fusion::FusionModel model(bench_model_options(topology, base));
+  BenchModel b;
+  b.model = std::make_unique<fusion::FusionModel>(bench_model_options(topology, base));
+  fusion::FusionModel& model = *b.model;
   // Conv FLOPs of one forward pass: 2 x the summary's multiply-adds per image, x the batch.
-  const double gflop = 2.0 * static_cast<double>(fusion::summarize(model, kHeight, kWidth).total_macs) * g_batch * 1e-9;
-  const nn::NamedTensors named = model.named_parameters();
-  int64_t param_count = 0;
-  for (const auto& [pname, p] : named) param_count += p.numel();
+  b.gflop = 2.0 * static_cast<double>(fusion::summarize(model, kHeight, kWidth).total_macs) * g_batch * 1e-9;
+  for (const auto& [pname, p] : model.named_parameters()) b.param_count += p.numel();
   // bench/torch_unet.py initialises its model from seed 0 in FusionModel's order and then draws
   // the inputs from the same generator; FusionModel's generator is its own, so skip one draw per
   // weight here: both sides then see the same weights and inputs and print the same losses.
+  // The first image's values do not depend on the batch.
   nn::Rng rng(0);
-  for (int64_t i = 0; i < param_count; ++i) rng.next_u32();
-  Tensor x = Tensor::empty({g_batch, model.input_channels(), kHeight, kWidth});
-  Tensor target = Tensor::empty({g_batch, 1, kHeight, kWidth});
-  for (int64_t i = 0; i < x.numel(); ++i) x.data()[i] = rng.uniform(0.0f, 1.0f);
-  for (int64_t i = 0; i < target.numel(); ++i) target.data()[i] = rng.uniform() < 0.3f ? 1.0f : 0.0f;
+  for (int64_t i = 0; i < b.param_count; ++i) rng.next_u32();
+  b.x = Tensor::empty({g_batch, model.input_channels(), kHeight, kWidth});
+  b.target = Tensor::empty({g_batch, 1, kHeight, kWidth});
+  for (int64_t i = 0; i < b.x.numel(); ++i) b.x.data()[i] = rng.uniform(0.0f, 1.0f);
+  for (int64_t i = 0; i < b.target.numel(); ++i) b.target.data()[i] = rng.uniform() < 0.3f ? 1.0f : 0.0f;
+  return b;
+}
+
+// --export-onnx DIR: the network as DIR/<name>.onnx, its input per ONNX input as .npy and
+// DIR/<name>.json: {"name", "onnx", "inputs": [{"name", "file", "shape"}], "height", "width",
+// "gflop_per_image", "value" (our first logit of the first image, fp32)}.
+void export_bench_model(const std::string& name, const std::string& dir) {
+  if (!fusion::onnx_export_available())
+    throw std::runtime_error("--export-onnx: this build has no ONNX support (CMake ROADFUSE_ONNX; "
+                             "libonnx-dev and libprotobuf-dev, scripts/setup.sh)");
+  BenchModel b = make_bench_model(name);
+  fusion::FusionModel& model = *b.model;
+  fusion::OnnxExportOptions options;
+  options.height = kHeight;
+  options.width = kWidth;
+  options.doc = "roadfuse bench_nn model " + name;
+  options.metadata = {{"roadfuse.bench", name}};
+  std::filesystem::create_directories(dir);
+  const std::string stem = dir + "/" + name;
+  nn::write_file_atomic(stem + ".onnx", fusion::export_onnx(model, options));
+  float value = 0.0f;
+  {
+    nn::NoGradGuard no_grad;
+    value = fusion::onnx_graph_forward(model, b.x).data()[0];
+  }
+  nlohmann::json manifest = {{"name", name},
+                             {"onnx", name + ".onnx"},
+                             {"inputs", nlohmann::json::array()},
+                             {"batch", g_batch},
+                             {"height", kHeight},
+                             {"width", kWidth},
+                             {"gflop_per_image", b.gflop / g_batch},
+                             {"value", value}};
+  for (const auto& in : fusion::onnx_inputs(model)) {
+    const Tensor part = in.channel_begin == 0 && in.channel_end == model.input_channels()
+                            ? b.x
+                            : nn::slice_channels(b.x, in.channel_begin, in.channel_end);
+    const std::string file = name + "." + in.name + ".npy";
+    data::write_npy(dir + "/" + file, part.shape(), part.data());
+    manifest["inputs"].push_back({{"name", in.name}, {"file", file}, {"shape", part.shape()}});
+  }
+  nn::write_file_atomic(stem + ".json", manifest.dump(2) + "\n");
+  std::printf("{\"side\":\"ours\",\"kind\":\"onnx_export\",\"name\":\"%s\",\"onnx\":\"%s.onnx\","
+              "\"gflop_per_image\":%.4f,\"value\":%.6f}\n",
+              name.c_str(), stem.c_str(), b.gflop / g_batch, static_cast<double>(value));
+  std::fflush(stdout);
+}
+
+void bench_model(const std::string& name, const std::vector<std::string>& passes, int reps) {
+  BenchModel b = make_bench_model(name);
+  fusion::FusionModel& model = *b.model;
+  const double gflop = b.gflop;
+  const nn::NamedTensors named = model.named_parameters();
+  const int64_t param_count = b.param_count;
+  const Tensor& x = b.x;
+  const Tensor& target = b.target;
   auto forward = [&](const Tensor& input) { return model.forward(input); };
   // The backward runs outside the model's forward: the whole step at --precision.
   const nn::PrecisionGuard precision(g_precision);
@@ -410,6 +569,7 @@ int main(int argc, char** argv) {
   try {
     int threads = 0, reps = 3;
     bool layers = false, gemm = true;
+    std::string export_dir;
     std::vector<std::string> models, passes = {"train", "infer"};
     std::vector<int> bases = {16, 32, 64};
     for (int i = 1; i < argc; ++i) {
@@ -426,6 +586,7 @@ int main(int argc, char** argv) {
       else if (arg == "--kernels") g_kernels = true;
       else if (arg == "--precision") g_precision = nn::precision_from_name(value());
       else if (arg == "--models") models = split(value());
+      else if (arg == "--export-onnx") export_dir = value();
       else if (arg == "--passes") passes = split(value());
       else if (arg == "--bases") {
         bases.clear();
@@ -433,7 +594,7 @@ int main(int argc, char** argv) {
       } else if (arg == "--help" || arg == "-h") {
         std::printf(
             "usage: bench_nn [--threads T] [--reps R] [--layers] [--models early16,early32,"
-            "early64,late32,cross32] [--passes train,infer] [--bases 16,32,64] [--no-gemm] [--kernels] [--batch N] [--precision fp32|bf16]\n");
+            "early64,late32,cross32] [--passes train,infer] [--bases 16,32,64] [--no-gemm] [--kernels] [--batch N] [--precision fp32|bf16] [--export-onnx DIR]\n");
         return 0;
       } else {
         throw std::invalid_argument("unknown argument '" + arg + "' (see --help)");
@@ -442,9 +603,26 @@ int main(int argc, char** argv) {
     nn::set_num_threads(threads);
     if (g_precision == nn::Precision::bf16 && !nn::bf16_supported())
       throw std::runtime_error("--precision bf16: " + nn::bf16_unsupported_reason());
-    if (gemm) g_gemm_peak = measure_gemm_peak();
-    // bf16 rows report their share of the bf16 dot-product peak, fp32 rows of the GEMM peak.
-    if (gemm && g_precision == nn::Precision::bf16) g_gemm_peak = measure_dpbf16_peak();
+    if (!export_dir.empty()) {
+      if (models.empty()) throw std::invalid_argument("--export-onnx: name the networks with --models");
+      for (const std::string& m : models) export_bench_model(m, export_dir);
+      return 0;
+    }
+    if (gemm) {
+      // fp32 rows report their share of the FMA peak, bf16 rows of the vdpbf16ps peak; the GEMM
+      // rate where the build has no FMA loop.
+      g_gemm_peak = measure_gemm_peak();
+      g_share_peak = g_gemm_peak;
+      g_share_of = "gemm_peak";
+      if (const double fma = measure_fma_peak(); fma > 0) {
+        g_share_peak = fma;
+        g_share_of = "fma_peak";
+      }
+      if (g_precision == nn::Precision::bf16) {
+        g_share_peak = measure_dpbf16_peak();
+        g_share_of = "dpbf16_peak";
+      }
+    }
     if (layers) bench_layers(bases, reps);
     for (const std::string& m : models) bench_model(m, passes, reps);
     return 0;
