@@ -1,5 +1,6 @@
 #!/bin/bash
-# Side-by-side speed of our engine and a tuned PyTorch on the same machine (see bench/README.md).
+# Side-by-side speed of our engine against a tuned PyTorch and, at inference, ONNX Runtime, on the
+# same machine (see bench/README.md).
 #
 #   bench/compare.sh                # models, 2 rounds
 #   ROUNDS=3 LAYERS=1 bench/compare.sh
@@ -9,11 +10,20 @@
 # early16,early32,late32,cross32,early64), BENCH_NN (a prebuilt bench_nn), OUT (result folder),
 # REPORT_ONLY=1 (only print the tables of the results already in OUT, e.g. of an interrupted run),
 # BF16 (1: also the bf16 rows, our --precision bf16 against PyTorch's bf16 autocast, with the
-# vdpbf16ps peak; default 1 where bench_nn runs bf16, else 0).
+# vdpbf16ps peak; default 1 where bench_nn runs bf16, else 0), ORT (0: no ONNX Runtime rows;
+# default 1), ORT_DIR and ORT_VERSION (where and which onnxruntime-node npm installs, as for
+# scripts/check_onnx.sh; scripts/onnxruntime_node.sh).
 # Each model runs in its own process, ours then PyTorch's, round after round (A B A B), so both
 # see the same machine load; the peak RSS of a model's process is that of its training step.
-# Prints a ratio table (ratio = PyTorch time / our time, > 1 means we are faster) and, as the
-# last line, one JSON object with the training and inference ratios per model.
+# ONNX Runtime rows: `bench_nn --export-onnx` writes the models as ONNX (fusion/onnx_export.h,
+# what `roadfuse export --onnx` writes) and bench/ort_infer.js runs them in onnxruntime-node (CPU,
+# THREADS intra-op threads, 1 inter-op, sequential, all graph optimisations) at batch 1 and 4,
+# each batch ours then ONNX Runtime's, every one in its own process, inside the same rounds. Without
+# node, npm, the npm registry or ONNX support in bench_nn they are skipped, saying so.
+# Every fp32 share is of the fp32 FMA peak (bench_nn's vfmadd231ps loop on every thread), the
+# bf16 ones of the vdpbf16ps peak; the sgemm 2048^2 rates are printed as information.
+# Prints ratio tables (ratio = the other side's time / our time, > 1 means we are faster) and, as
+# the last line, one JSON object with the training and inference ratios per model.
 set -euo pipefail
 
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
@@ -23,6 +33,7 @@ REPS=${REPS:-3}
 LAYERS=${LAYERS:-0}
 MODELS=${MODELS:-early16,early32,late32,cross32,early64}
 REPORT_ONLY=${REPORT_ONLY:-0}
+ORT=${ORT:-1}
 OUT=${OUT:-$(mktemp -d /tmp/roadfuse-compare.XXXXXX)}
 PYTHON=/usr/bin/python3  # Debian's interpreter, where python3-torch lives
 mkdir -p "$OUT"
@@ -56,7 +67,7 @@ fi
 ours_side() { "$BENCH_NN" --threads "$THREADS" "$@"; }
 
 log "results in $OUT; threads $THREADS, rounds $ROUNDS, reps $REPS"
-ours_side --reps 1 > "$OUT/gemm_ours.jsonl"
+ours_side --reps 1 > "$OUT/gemm_ours.jsonl"  # the GEMM rate, then the FMA peak
 torch_side --reps 1 > "$OUT/gemm_torch.jsonl"
 if [ -z "${BF16:-}" ]; then
   if "$BENCH_NN" --no-gemm --precision bf16 >/dev/null 2>&1; then BF16=1; else BF16=0; fi
@@ -64,6 +75,21 @@ fi
 if [ "$BF16" = 1 ]; then
   ours_side --reps 1 --precision bf16 > "$OUT/dpbf16_ours.jsonl"  # the GEMM, then the vdpbf16ps peak
 fi
+# --- the ONNX Runtime side: npm's onnxruntime-node on the models bench_nn exports ---
+if [ "$ORT" != 0 ]; then
+  # shellcheck source=scripts/onnxruntime_node.sh
+  source "$ROOT/scripts/onnxruntime_node.sh"
+  if ! ort_node_setup compare.sh; then
+    log "skipping the ONNX Runtime rows"
+    ORT=0
+  elif ! "$BENCH_NN" --threads "$THREADS" --export-onnx "$OUT/onnx" --models "$MODELS" > "$OUT/onnx_export.jsonl"; then
+    log "bench_nn could not export the models to ONNX; skipping the ONNX Runtime rows"
+    ORT=0
+  else
+    log "ONNX Runtime rows: $ort_runtime, models in $OUT/onnx"
+  fi
+fi
+ort_side() { node "$ROOT/bench/ort_infer.js" "$OUT/onnx/$1.json" --threads "$THREADS" "${@:2}"; }
 for round in $(seq 1 "$ROUNDS"); do
   if [ "$LAYERS" = 1 ]; then
     log "round $round: layers"
@@ -77,6 +103,12 @@ for round in $(seq 1 "$ROUNDS"); do
     if [ "$BF16" = 1 ]; then
       ours_side --no-gemm --models "$model" --reps "$REPS" --precision bf16 >> "$OUT/models_ours_bf16.jsonl"
       torch_side --no-gemm --models "$model" --reps "$REPS" --autocast bf16 >> "$OUT/models_torch_bf16.jsonl"
+    fi
+    if [ "$ORT" != 0 ]; then
+      for batch in 1 4; do
+        ours_side --no-gemm --models "$model" --passes infer --batch "$batch" --reps "$REPS" >> "$OUT/infer_ours.jsonl"
+        ort_side "$model" --batch "$batch" --reps "$REPS" >> "$OUT/infer_ort.jsonl"
+      done
     fi
   done
 done
@@ -95,12 +127,20 @@ def by_key(rows):
     for r in rows:
         groups.setdefault((r["name"], r["pass"]), []).append(r)
     return groups
-peak_ours = load("gemm_ours.jsonl")[0]["gflops"]
+gemm_ours = load("gemm_ours.jsonl")
+peak_ours = [r for r in gemm_ours if r["kind"] == "gemm"][0]["gflops"]
 peak_torch = load("gemm_torch.jsonl")[0]["gflops"]
-# The machine's GEMM peak: the faster of the two sgemm runs (our direct conv kernels are not
-# bounded by Eigen's GEMM, so shares of Eigen's rate alone would exceed 1).
-peak = max(peak_ours, peak_torch)
-print(f"GEMM peak (sgemm 2048^2): ours (Eigen) {peak_ours:.1f} GFLOP/s, PyTorch (OpenBLAS) {peak_torch:.1f} GFLOP/s; shares are of the higher, {peak:.1f}")
+gemm_peak = max(peak_ours, peak_torch)
+print(f"GEMM rate (sgemm 2048^2): ours (Eigen) {peak_ours:.1f} GFLOP/s, PyTorch (OpenBLAS) {peak_torch:.1f} GFLOP/s (information)")
+# The machine's fp32 limit: the vfmadd231ps loop on every thread. Where bench_nn has none (a build
+# without AVX2 + FMA) the shares fall back to the faster of the two sgemm rates.
+fma = [r for r in gemm_ours if r["kind"] == "fma_peak"]
+if fma:
+    peak = fma[0]["gflops"]
+    print(f"fp32 FMA peak (vfmadd231ps, {fma[0]['width']}, {fma[0]['chains']} chains x {fma[0]['threads']} threads): {peak:.1f} GFLOP/s; every fp32 share is of it")
+else:
+    peak = gemm_peak
+    print(f"no fp32 FMA peak (this bench_nn has no AVX2 + FMA loop); fp32 shares are of the higher sgemm rate, {peak:.1f}")
 def table(kind_rows_ours, kind_rows_torch, title, peak=peak):
     ours, torch = by_key(kind_rows_ours), by_key(kind_rows_torch)
     print(f"\n{title}")
@@ -129,8 +169,31 @@ summary = {
     "train_ratio": {n: round(ratios[(n, "train")], 3) for n in names if (n, "train") in ratios},
     "infer_ratio": {n: round(ratios[(n, "infer")], 3) for n in names if (n, "infer") in ratios},
     "peak_rss_mb": {"ours_early64": rss(ours, "early64"), "torch_early64": rss(torch, "early64")},
-    "gemm_peak_gflops": round(peak, 1),
+    "gemm_peak_gflops": round(gemm_peak, 1),
+    "fma_peak_gflops": round(fma[0]["gflops"], 1) if fma else None,
 }
+infer_ort = load("infer_ort.jsonl")
+if infer_ort:
+    def by_batch(rows):
+        groups = {}
+        for r in rows:
+            groups.setdefault((r["name"], r["batch"]), []).append(r)
+        return groups
+    ours_b, ort_b = by_batch(load("infer_ours.jsonl")), by_batch(infer_ort)
+    print(f"\nours vs ONNX Runtime ({infer_ort[0]['runtime']}, CPU, {infer_ort[0]['threads']} threads), fp32 inference at 128x416, median over rounds; ratio = ONNX Runtime time / ours")
+    print(f"{'name':30s} {'batch':>5s} {'ours s':>9s} {'ort s':>9s} {'ratio':>6s} {'ours GF/s':>9s} {'share':>6s} {'ort GF/s':>10s} {'share':>6s}")
+    ort_ratios = {}
+    for key in sorted(ours_b, key=lambda k: (names.index(k[0]) if k[0] in names else len(names), k[0], k[1])):
+        if key not in ort_b:
+            continue
+        o = statistics.median(r["seconds"] for r in ours_b[key])
+        t = statistics.median(r["seconds"] for r in ort_b[key])
+        gflop = ours_b[key][0]["gflop"]
+        og, tg = gflop / o, gflop / t
+        ort_ratios.setdefault(key[0], {})[f"b{key[1]}"] = round(t / o, 3)
+        print(f"{key[0]:30s} {key[1]:5d} {o:9.4f} {t:9.4f} {t / o:6.2f} {og:9.1f} {og / peak:6.2f} {tg:10.1f} {tg / peak:6.2f}")
+    summary["infer_ratio_ort"] = ort_ratios
+    summary["ort_runtime"] = infer_ort[0]["runtime"]
 bf16_ours = load("models_ours_bf16.jsonl")
 if bf16_ours:
     dp = [r for r in load("dpbf16_ours.jsonl") if r["kind"] == "dpbf16_peak"]

@@ -17,24 +17,12 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bin="${ROADFUSE_BINARY:-$root/build/roadfuse}"
 tolerance="${TOLERANCE:-1e-5}"
-ort_dir="${ORT_DIR:-${XDG_CACHE_HOME:-$HOME/.cache}/roadfuse/onnxruntime-node}"
-ort_version="${ORT_VERSION:-1.31.1}"
+# shellcheck source=scripts/onnxruntime_node.sh
+source "$root/scripts/onnxruntime_node.sh"
 
 [ -x "$bin" ] || { echo "check_onnx.sh: no roadfuse binary at $bin (scripts/build.sh roadfuse, or set ROADFUSE_BINARY)" >&2; exit 1; }
-command -v node >/dev/null && command -v npm >/dev/null ||
-  { echo "check_onnx.sh: needs node and npm (apt-get install nodejs npm)" >&2; exit 1; }
-
-# onnxruntime-node carries the CPU binaries; its install script only fetches optional GPU
-# providers from elsewhere, so it is skipped (--ignore-scripts).
-if [ ! -f "$ort_dir/node_modules/onnxruntime-node/package.json" ]; then
-  mkdir -p "$ort_dir"
-  echo "check_onnx.sh: installing onnxruntime-node@$ort_version into $ort_dir" >&2
-  (cd "$ort_dir" && npm install --silent --no-audit --no-fund --ignore-scripts "onnxruntime-node@$ort_version" >/dev/null)
-fi
-export NODE_PATH="$ort_dir/node_modules"
-node -e "require('onnxruntime-node')" ||
-  { echo "check_onnx.sh: onnxruntime-node in $ort_dir does not load" >&2; exit 1; }
-echo "runtime: onnxruntime-node $(node -p "require('$ort_dir/node_modules/onnxruntime-node/package.json').version") (CPU)"
+ort_node_setup check_onnx.sh || exit 1
+echo "runtime: $ort_runtime (CPU)"
 
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
