@@ -47,15 +47,16 @@ if ! "$PYTHON" -c "import torch" 2>/dev/null || ! ls /usr/lib/x86_64-linux-gnu/o
   [ "$(id -u)" -ne 0 ] && SUDO=sudo
   # Installing OpenBLAS makes it the system's libblas/liblapack (Debian's alternatives, auto
   # mode); the PyTorch side preloads it anyway, so the system's choice is put back as it was.
-  blas_before=$(readlink -f /usr/lib/x86_64-linux-gnu/libblas.so.3 2>/dev/null || true)
-  lapack_before=$(readlink -f /usr/lib/x86_64-linux-gnu/liblapack.so.3 2>/dev/null || true)
+  alternative() { update-alternatives --query "$1" 2>/dev/null | awk '/^Value:/ {print $2}'; }
+  blas_before=$(alternative libblas.so.3-x86_64-linux-gnu)
+  lapack_before=$(alternative liblapack.so.3-x86_64-linux-gnu)
   $SUDO apt-get install -y python3-torch python3-numpy libopenblas0-pthread >&2
-  if [ -n "$blas_before" ] && [ "$(readlink -f /usr/lib/x86_64-linux-gnu/libblas.so.3)" != "$blas_before" ]; then
-    $SUDO update-alternatives --set libblas.so.3-x86_64-linux-gnu "$blas_before" >&2 || true
-  fi
-  if [ -n "$lapack_before" ] && [ "$(readlink -f /usr/lib/x86_64-linux-gnu/liblapack.so.3)" != "$lapack_before" ]; then
-    $SUDO update-alternatives --set liblapack.so.3-x86_64-linux-gnu "$lapack_before" >&2 || true
-  fi
+  for pair in "libblas.so.3-x86_64-linux-gnu $blas_before" "liblapack.so.3-x86_64-linux-gnu $lapack_before"; do
+    read -r name before <<<"$pair"
+    if [ -n "${before:-}" ] && [ "$(alternative "$name")" != "$before" ]; then
+      $SUDO update-alternatives --set "$name" "$before" >&2 || true
+    fi
+  done
 fi
 OPENBLAS=/usr/lib/x86_64-linux-gnu/openblas-pthread/libblas.so.3
 [ -f "$OPENBLAS" ] || { log "error: $OPENBLAS not found (package libopenblas0-pthread)"; exit 1; }
