@@ -9,7 +9,8 @@
 // frames' counts (FoldResult::frames), the paired bootstrap over test frames of the pooled MaxF
 // (each frame's counts summed over those folds; the same resamples for every model).
 // A is the model with the higher mean, so the difference is >= 0; "A better than B" holds only
-// where the interval of the fold-wise difference lies above 0.
+// where the interval of the fold-wise difference lies above 0, or, where the pair has a single
+// fold (no fold-wise interval: train runs, a demo's fold 0), where the bootstrap's does.
 #include <map>
 #include <optional>
 #include <string>
@@ -26,7 +27,13 @@ struct PairComparison {
   PairedDifference difference;
   TestResult t_test, wilcoxon;
   std::optional<BootstrapResult> bootstrap;  // pooled MaxF over frames, when both have frames
-  bool a_better() const { return difference.ci_low && *difference.ci_low > 0; }
+  bool a_better() const {
+    if (difference.ci_low) return *difference.ci_low > 0;
+    return bootstrap && bootstrap->ci_low > 0;
+  }
+  // What decided a_better: "folds" (the fold-wise interval), "bootstrap" (one fold: the interval
+  // over test frames) or "none" (neither interval exists).
+  const char* better_by() const { return difference.ci_low ? "folds" : bootstrap ? "bootstrap" : "none"; }
 };
 
 struct ComparisonOptions {

@@ -303,7 +303,8 @@ void comparison_section(std::ostringstream& md, const std::vector<ModelResult>& 
   md << "## Which differences are real: test MaxF, " << options.main_category << ", perspective view\n\n";
   md << "Pairs of models over the folds both have; A is the one with the higher mean, differences "
         "are A - B in MaxF points. The 95 % interval is Student t over the folds (n - 1 degrees of "
-        "freedom); A is better than B only where it lies above 0 (**yes**). p-values are two-sided "
+        "freedom); A is better than B only where it lies above 0 (**yes**; with one fold, which has no such "
+        "interval, where the bootstrap interval does). p-values are two-sided "
         "(paired t-test, Wilcoxon signed-rank). The bootstrap interval resamples the test frames "
         "(pooled MaxF of the frames' counts summed over the folds, "
      << options.bootstrap_resamples << " resamples, seed " << options.bootstrap.seed
@@ -327,7 +328,7 @@ void comparison_section(std::ostringstream& md, const std::vector<ModelResult>& 
   for (const PairComparison& c : comparisons)
     if (c.a_better()) beats[c.a].push_back(c.b);
   md << "Better than (95 % interval above 0):\n\n";
-  if (beats.empty()) md << "- none: no difference is larger than the fold noise\n";
+  if (beats.empty()) md << "- none: no difference is larger than the noise\n";
   for (std::size_t i = 0; i < models.size(); ++i) {
     auto it = beats.find(i);
     if (it == beats.end()) continue;
@@ -491,6 +492,7 @@ nlohmann::json comparisons_json(const std::vector<ModelResult>& models,
     else
       j["bootstrap"] = nullptr;
     j["a_better"] = c.a_better();
+    j["better_by"] = c.better_by();
     out.push_back(std::move(j));
   }
   return out;

@@ -533,6 +533,7 @@ TEST_CASE("report rules: 'better than' only where the interval excludes 0", "[ev
   REQUIRE(j["comparisons"].size() == 3);
   CHECK(j["comparisons"][0]["a"] == "strong");
   CHECK(j["comparisons"][0]["a_better"] == true);
+  CHECK(j["comparisons"][0]["better_by"] == "folds");
   CHECK(j["comparisons"][0]["wilcoxon"]["p"].get<double>() == 0.0625);
   CHECK(j["comparisons"][1]["a_better"] == false);
   CHECK(j["comparisons"][0]["bootstrap"].is_null());
@@ -572,6 +573,52 @@ TEST_CASE("report rules: the bootstrap column where the folds kept per-frame cou
   auto other = models;
   other[1].folds[2].frames[0].frame = "elsewhere";
   CHECK_THROWS_WITH(compare_models(other, options), Catch::Contains("worse"));
+}
+
+TEST_CASE("report rules: with one fold the bootstrap over test frames decides 'better'", "[eval][report][statistics]") {
+  auto make = [](const std::string& name, double error, uint64_t seed) {
+    ModelResult m;
+    m.name = name;
+    FoldResult f;
+    f.frames = model_frames(40, error, seed);
+    RoadHistogram pooled;
+    for (const auto& fr : f.frames) pooled += fr.histogram;
+    f.perspective["all"] = metrics_from_histogram(pooled);
+    m.folds.push_back(f);
+    return m;
+  };
+  ComparisonOptions options;
+  options.bootstrap_options.resamples = 1000;
+  // Clearly apart on these frames: the fold interval does not exist, the bootstrap's is above 0.
+  const std::vector<ModelResult> apart = {make("worse", 0.09, 20), make("better", 0.03, 10)};
+  auto pairs = compare_models(apart, options);
+  REQUIRE(pairs.size() == 1);
+  CHECK_FALSE(pairs[0].difference.ci_low);
+  REQUIRE(pairs[0].bootstrap);
+  REQUIRE(pairs[0].bootstrap->ci_low > 0);
+  CHECK(pairs[0].a == 1);
+  CHECK(pairs[0].a_better());
+  CHECK(std::string(pairs[0].better_by()) == "bootstrap");
+  // Nearly the same model: the bootstrap interval holds 0, so no verdict.
+  const std::vector<ModelResult> close = {make("one", 0.05, 30), make("two", 0.05, 31)};
+  pairs = compare_models(close, options);
+  REQUIRE(pairs[0].bootstrap);
+  CHECK(pairs[0].bootstrap->ci_low <= 0);
+  CHECK_FALSE(pairs[0].a_better());
+  // Without per-frame counts one fold has neither interval.
+  std::vector<ModelResult> bare = apart;
+  for (auto& m : bare) m.folds[0].frames.clear();
+  pairs = compare_models(bare, options);
+  CHECK_FALSE(pairs[0].bootstrap);
+  CHECK_FALSE(pairs[0].a_better());
+  CHECK(std::string(pairs[0].better_by()) == "none");
+  // The report says what decided: the JSON's better_by and the markdown's verdict.
+  ReportOptions report;
+  report.bootstrap_resamples = 1000;
+  const nlohmann::json j = report_json(apart, report);
+  CHECK(j["comparisons"][0]["better_by"] == "bootstrap");
+  CHECK(j["comparisons"][0]["a_better"] == true);
+  CHECK(report_markdown(apart, report).find("- better: better than worse") != std::string::npos);
 }
 
 TEST_CASE("report.tex: booktabs, mean +- std, best in bold, degenerate marked", "[eval][report]") {
