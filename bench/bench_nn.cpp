@@ -11,7 +11,10 @@
 //
 // Per layer (--layers): every 3x3 conv shape of the U-Net at batch 4, 128x416, for each base,
 // forward and backward (dx + dw + db), through the dispatchers (with --kernels also each
-// kernel alone: reference, tiled, direct; dx and dw separately); the 2x2 stride-2 transposed convs; the max-pools.
+// kernel alone: reference, tiled, direct; dx and dw separately); in fp32 also Winograd
+// (nn/conv_winograd.h, the tiles train.conv_algorithm runs) (forward, backward, dx, dw, "algorithm":"winograd", GFLOP/s counted as the direct
+// FLOPs / time, "rel_diff" its largest difference from the dispatcher's result relative to the
+// result's largest magnitude); the 2x2 stride-2 transposed convs; the max-pools.
 // Whole models (--models): a training step (forward, BCE with logits, backward, nn::Adam) and
 // an inference forward pass of fusion::FusionModel, the network `roadfuse train` runs. It
 // initialises in PyTorch's module order, and the inputs are drawn after the weights from the same
@@ -25,6 +28,7 @@
 #include <Eigen/Core>
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <functional>
@@ -44,6 +48,7 @@
 #include "nn/conv_direct.h"
 #include "nn/conv_fast.h"
 #include "nn/conv_kernels.h"
+#include "nn/conv_winograd.h"
 #include "nn/ops.h"
 #include "nn/optim.h"
 #include "nn/precision.h"
@@ -213,6 +218,49 @@ void bench_conv3x3(int C, int O, int level, int reps, nn::Rng& rng) {
          nn::conv2d_backward(x.data(), w.data(), dy.data(), dx.data(), dw.data(), db.data(), g);
        }),
        2 * gflop);
+  if (g_precision == nn::Precision::fp32 && nn::conv2d_winograd_supported(g)) {
+    // Winograd (the engine's tiles, kWinogradForwardTile) beside them, at the direct FLOPs (an effective rate). Each row also
+    // carries its largest difference from the dispatcher's result, relative to that result's
+    // largest magnitude, as a check that the figure is of a correct kernel.
+    const auto differs = [](const std::vector<float>& got, const std::vector<float>& want) {
+      double diff = 0.0, scale = 0.0;
+      for (std::size_t i = 0; i < got.size(); ++i) {
+        diff = std::max(diff, std::fabs(double{got[i]} - double{want[i]}));
+        scale = std::max(scale, std::fabs(double{want[i]}));
+      }
+      char text[64];
+      std::snprintf(text, sizeof text, ",\"algorithm\":\"winograd\",\"rel_diff\":%.3g",
+                    scale > 0 ? diff / scale : diff);
+      return std::string(text);
+    };
+    std::vector<float> y_direct(ys), y_wino(ys);
+    nn::conv2d_forward(x.data(), w.data(), b.data(), y_direct.data(), g);
+    const double forward = time_median(reps, [&] {
+      nn::conv2d_forward_winograd(x.data(), w.data(), b.data(), y_wino.data(), g);
+    });
+    emit("layer", name, "forward:winograd", forward, gflop, differs(y_wino, y_direct));
+    std::vector<float> dx_direct(xs, 0.0f), dw_direct(ws, 0.0f);
+    nn::conv2d_backward(x.data(), w.data(), dy.data(), dx_direct.data(), dw_direct.data(), nullptr,
+                        g);
+    std::vector<float> dx_wino(xs, 0.0f), dw_wino(ws, 0.0f);
+    nn::conv2d_backward_winograd(x.data(), w.data(), dy.data(), dx_wino.data(), dw_wino.data(),
+                                 nullptr, g);
+    emit("layer", name, "backward:winograd", time_median(reps, [&] {
+           nn::conv2d_backward_winograd(x.data(), w.data(), dy.data(), dx.data(), dw.data(),
+                                        db.data(), g);
+         }),
+         2 * gflop, differs(dx_wino, dx_direct));
+    emit("layer", name, "dx:winograd", time_median(reps, [&] {
+           nn::conv2d_backward_winograd(x.data(), w.data(), dy.data(), dx.data(), nullptr,
+                                        nullptr, g);
+         }),
+         gflop, differs(dx_wino, dx_direct));
+    emit("layer", name, "dw:winograd", time_median(reps, [&] {
+           nn::conv2d_backward_winograd(x.data(), w.data(), dy.data(), nullptr, dw.data(),
+                                        nullptr, g);
+         }),
+         gflop, differs(dw_wino, dw_direct));
+  }
   if (!g_kernels) return;
   emit("layer", name, "forward:reference", time_median(reps, [&] {
          nn::conv2d_forward_reference(x.data(), w.data(), b.data(), y.data(), g);

@@ -260,6 +260,7 @@ FusionModel::Trace FusionModel::forward_trace(const nn::Tensor& input) {
 
 nn::Tensor FusionModel::run(const nn::Tensor& input, const nn::ForwardScope& scope) {
   const nn::PrecisionGuard precision(options_.precision);
+  const nn::ConvAlgorithmGuard algorithm(options_.conv_algorithm);
   if (!input.defined() || input.rank() != 4 || input.size(1) != input_channels_) {
     std::string names;
     for (std::size_t i = 0; i < modalities_.size(); ++i) names += (i ? "+" : "") + modalities_[i];

@@ -34,6 +34,7 @@
 #include "nn/module.h"
 #include "nn/observer.h"
 #include "nn/ops.h"
+#include "nn/conv_algorithm.h"
 #include "nn/precision.h"
 #include "nn/rng.h"
 
@@ -62,6 +63,8 @@ struct ModelOptions {
   // train.precision: the arithmetic of the convs of every forward (and of their backward),
   // nn/precision.h. The weights are fp32 either way.
   nn::Precision precision = nn::Precision::fp32;
+  // train.conv_algorithm: the algorithm of the fp32 3x3 stride-1 convs (nn/conv_algorithm.h).
+  nn::ConvAlgorithm conv_algorithm = nn::ConvAlgorithm::direct;
 };
 
 // "single", "early", "late", "cross", "cross_add", "attention".

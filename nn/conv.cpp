@@ -4,7 +4,9 @@
 #include <string>
 
 #include "nn/autograd.h"
+#include "nn/conv_algorithm.h"
 #include "nn/conv_kernels.h"
+#include "nn/conv_winograd.h"
 #include "nn/ops.h"
 #include "nn/precision.h"
 
@@ -69,6 +71,36 @@ ConvGeometry conv2d_geometry(const char* op, const Tensor& input, const Tensor& 
   return g;
 }
 
+// The kernels of one conv2d: bf16, Winograd or the fp32 dispatchers (direct / tiled), chosen
+// when the forward runs and kept for its backward.
+struct ConvKernels {
+  using Forward = void (*)(const float*, const float*, const float*, float*, const ConvGeometry&);
+  using Backward = void (*)(const float*, const float*, const float*, float*, float*, float*,
+                            const ConvGeometry&);
+  Forward forward;
+  Forward relu_forward;
+  Backward backward;
+};
+
+void winograd_forward(const float* x, const float* w, const float* b, float* y,
+                      const ConvGeometry& g) {
+  conv2d_forward_winograd(x, w, b, y, g);
+}
+void winograd_relu_forward(const float* x, const float* w, const float* b, float* y,
+                           const ConvGeometry& g) {
+  conv2d_relu_forward_winograd(x, w, b, y, g);
+}
+void winograd_backward(const float* x, const float* w, const float* dy, float* dx, float* dw,
+                       float* db, const ConvGeometry& g) {
+  conv2d_backward_winograd(x, w, dy, dx, dw, db, g);
+}
+
+ConvKernels conv2d_kernels(const ConvGeometry& g, bool bf16) {
+  if (bf16) return {conv2d_forward_bf16, conv2d_relu_forward_bf16, conv2d_backward_bf16};
+  if (conv2d_uses_winograd(g)) return {winograd_forward, winograd_relu_forward, winograd_backward};
+  return {conv2d_forward, conv2d_relu_forward, conv2d_backward};
+}
+
 thread_local bool g_shapes_only = false;
 
 // True when the convolution's arithmetic can be skipped (ShapesOnlyGuard, no gradients).
@@ -82,17 +114,18 @@ ShapesOnlyGuard::~ShapesOnlyGuard() { g_shapes_only = previous_; }
 Tensor conv2d(const Tensor& input, const Tensor& weight, const Tensor& bias,
               const Conv2dOptions& options) {
   const ConvGeometry g = conv2d_geometry("conv2d", input, weight, bias, options);
+  const bool bf16 = conv_precision() == Precision::bf16;  // the backward runs in the forward's
+  if (!bf16 && active_conv_shape_recorder()) active_conv_shape_recorder()->add(g);
   if (shapes_only()) return Tensor::zeros({g.N, g.O, g.OH, g.OW});
   Tensor output = Tensor::empty({g.N, g.O, g.OH, g.OW});
-  const bool bf16 = conv_precision() == Precision::bf16;  // the backward runs in the forward's
-  (bf16 ? conv2d_forward_bf16 : conv2d_forward)(
-      input.data(), weight.data(), bias.defined() ? bias.data() : nullptr, output.data(), g);
+  const ConvKernels kernels = conv2d_kernels(g, bf16);  // ... and algorithm
+  kernels.forward(input.data(), weight.data(), bias.defined() ? bias.data() : nullptr,
+                  output.data(), g);
   if (autograd::should_record({&input, &weight, &bias})) {
     autograd::record(output, [input = input, weight = weight, bias = bias, output, g,
-                              bf16]() mutable {
-      (bf16 ? conv2d_backward_bf16 : conv2d_backward)(
-          input.data(), weight.data(), output.grad(), grad_if_required(input),
-          grad_if_required(weight), grad_if_required(bias), g);
+                              kernels]() mutable {
+      kernels.backward(input.data(), weight.data(), output.grad(), grad_if_required(input),
+                       grad_if_required(weight), grad_if_required(bias), g);
     });
   }
   return output;
@@ -101,23 +134,24 @@ Tensor conv2d(const Tensor& input, const Tensor& weight, const Tensor& bias,
 Tensor conv2d_relu(const Tensor& input, const Tensor& weight, const Tensor& bias,
                    const Conv2dOptions& options) {
   const ConvGeometry g = conv2d_geometry("conv2d_relu", input, weight, bias, options);
+  const bool bf16 = conv_precision() == Precision::bf16;
+  if (!bf16 && active_conv_shape_recorder()) active_conv_shape_recorder()->add(g);
   if (shapes_only()) return Tensor::zeros({g.N, g.O, g.OH, g.OW});
   Tensor output = Tensor::empty({g.N, g.O, g.OH, g.OW});
-  const bool bf16 = conv_precision() == Precision::bf16;
-  (bf16 ? conv2d_relu_forward_bf16 : conv2d_relu_forward)(
-      input.data(), weight.data(), bias.defined() ? bias.data() : nullptr, output.data(), g);
+  const ConvKernels kernels = conv2d_kernels(g, bf16);
+  kernels.relu_forward(input.data(), weight.data(), bias.defined() ? bias.data() : nullptr,
+                       output.data(), g);
   if (autograd::should_record({&input, &weight, &bias})) {
     autograd::record(output, [input = input, weight = weight, bias = bias, output, g,
-                              bf16]() mutable {
+                              kernels]() mutable {
       // relu'(pre) = [pre > 0] = [output > 0]. The output's gradient is read by this closure
       // only, so it is masked in place instead of into a second map-sized buffer.
       // The bias gradient is summed in the same pass.
       float* grad = output.grad();
       mask_by_positive(grad, output.data(), grad_if_required(bias), g.N, g.O,
                        int64_t{g.OH} * g.OW);
-      (bf16 ? conv2d_backward_bf16 : conv2d_backward)(input.data(), weight.data(), grad,
-                                                      grad_if_required(input),
-                                                      grad_if_required(weight), nullptr, g);
+      kernels.backward(input.data(), weight.data(), grad, grad_if_required(input),
+                       grad_if_required(weight), nullptr, g);
     });
   }
   return output;

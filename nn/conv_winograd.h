@@ -35,10 +35,14 @@ enum class WinogradTile { f2x2, f4x4 };
 // True when g is a conv2d these kernels take: 3x3, stride 1, dilation 1, padding 0..2.
 bool conv2d_winograd_supported(const ConvGeometry& g);
 
-// The tiles the kernels below use: F(4x4, 3x3) for the forward and the input gradient, and for
-// the weight gradient too (its measured error stays within the stated bound, docs).
-inline constexpr WinogradTile kWinogradForwardTile = WinogradTile::f4x4;
-inline constexpr WinogradTile kWinogradWeightGradTile = WinogradTile::f4x4;
+// The tiles the engine uses (train.conv_algorithm winograd): F(2x2, 3x3) for all three passes.
+// F(4x4) meets its bound and the 1e-4 kernel tolerance against the reference on every shape of
+// tests/test_nn_winograd.cpp, but 3 Adam steps of the PyTorch-golden fixtures amplify its larger
+// error past their 1e-4 (cross_add_siamese_bn's eval logits: 5.7e-3; with F(4x4) in forward and
+// input gradient and F(2x2) in the weight gradient, single's third step: 0.12), where F(2x2)
+// passes every fixture (tests/test_train_torch_golden.cpp).
+inline constexpr WinogradTile kWinogradForwardTile = WinogradTile::f2x2;
+inline constexpr WinogradTile kWinogradWeightGradTile = WinogradTile::f2x2;
 
 void conv2d_forward_winograd(const float* x, const float* w, const float* b, float* y,
                              const ConvGeometry& g, WinogradTile tile = kWinogradForwardTile);

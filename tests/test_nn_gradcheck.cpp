@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "nn/autograd.h"
+#include "nn/conv_algorithm.h"
 #include "nn/conv_kernels.h"
 #include "nn/ops.h"
 #include "nn/rng.h"
@@ -172,6 +173,14 @@ TEST_CASE("nn: gradcheck conv2d", "[nn][gradcheck][conv]") {
                                                    o);
                      },
                      inputs});
+    // The Winograd kernels (train.conv_algorithm winograd) on the 3x3 stride-1 cases.
+    if (c.K == 3 && o.stride == 1 && o.dilation == 1 && o.padding <= 2)
+      cases.push_back({std::string("conv2d winograd ").append(c.name),
+                       [o](const std::vector<Tensor>& in) {
+                         const ConvAlgorithmGuard winograd(ConvAlgorithm::winograd);
+                         return conv2d(in[0], in[1], in.size() > 2 ? in[2] : Tensor(), o);
+                       },
+                       inputs});
   }
   run_cases(cases);
 }

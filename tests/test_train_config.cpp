@@ -471,6 +471,8 @@ TEST_CASE("config: the layers' options are checked where the JSON is read", "[tr
   CHECK(err(R"({"data": {"lidar": {"resolution": "half"}}})").rfind("data.lidar.resolution: unknown value \"half\"", 0) == 0);
   CHECK(err(R"({"data": {"lidar": {"adi_scale": "sqrt"}}})").rfind("data.lidar.adi_scale: unknown value \"sqrt\"", 0) == 0);
   CHECK(err(R"({"train": {"precision": "fp16"}})").rfind("train.precision: unknown value \"fp16\"", 0) == 0);
+  CHECK(err(R"({"train": {"conv_algorithm": "fft"}})").rfind("train.conv_algorithm: unknown value \"fft\"", 0) == 0);
+  CHECK(err(R"({"train": {"conv_algorithm": 1}})").rfind("train.conv_algorithm: expected a string", 0) == 0);
   CHECK(err(R"({"data": {"augment": {"copies": "ten"}}})").rfind("data.augment.copies: expected an integer", 0) == 0);
   CHECK(err(R"({"data": {"augment": {"elastic_sigma": 0}}})").rfind("data.augment.elastic_sigma: must be > 0", 0) == 0);
   CHECK(err(R"({"data": {"inputs": ["rgb", "rgb"]}})").rfind("data.inputs[1]: \"rgb\" is listed twice", 0) == 0);
@@ -532,6 +534,20 @@ TEST_CASE("config: integers that would wrap and non-finite numbers are refused",
   json c = default_config();
   // (JSON cannot spell inf; an overflowing literal is refused one way or another.)
   CHECK(error_of([&] { apply_override(c, "train.lr=1e999"); }).find("train.lr: ") != std::string::npos);
+}
+
+TEST_CASE("config: train.conv_algorithm reaches the model", "[train][config][winograd]") {
+  ScratchDir dir("train_config_conv_algorithm");
+  CHECK(load_run_config(dir.write("plain.json", "{}")).model.conv_algorithm ==
+        roadfuse::nn::ConvAlgorithm::direct);  // the default
+  for (const std::string name : {"direct", "winograd", "auto"}) {
+    std::string text = R"({"train": {"conv_algorithm": ")";
+    text.append(name).append(R"("}})");
+    const RunConfig c = load_run_config(dir.write(std::string(name).append(".json"), text));
+    CHECK(c.train.conv_algorithm == name);
+    CHECK(roadfuse::nn::conv_algorithm_name(c.model.conv_algorithm) == name);
+    CHECK(c.json["train"]["conv_algorithm"] == name);  // what the run records
+  }
 }
 
 TEST_CASE("config: train.precision reaches the model, and bf16 is refused where it cannot run",

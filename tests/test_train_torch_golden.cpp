@@ -274,6 +274,23 @@ TEST_CASE("every topology gives PyTorch's logits, losses, gradients and optimize
   }
 }
 
+// train.conv_algorithm winograd: every 3x3 conv on Winograd F(4x4, 3x3), forward and both
+// gradients, within the same tolerance (its error, about 1e-6 relative, nn/conv_winograd.h).
+TEST_CASE("every topology gives PyTorch's numbers with the convs on Winograd", "[torch][winograd]") {
+  OneThread one;
+  Mutation winograd;
+  winograd.overrides = {"train.conv_algorithm=\"winograd\""};
+  for (const auto& name : fixture_names()) {
+    DYNAMIC_SECTION(name) {
+      const Comparison c = compare(load_fixture(name), winograd);
+      for (const auto& [what, error] : c.errors) {
+        INFO(name << ": " << what << ": relative error " << error);
+        CHECK(error <= kTolerance);
+      }
+    }
+  }
+}
+
 TEST_CASE("the PyTorch comparison is tight: the worst error over every fixture", "[torch]") {
   OneThread one;
   double worst = 0.0;

@@ -2,12 +2,15 @@
 // interrupt, and stops with a clear message on a NaN loss, gradient, weight or BN statistic.
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <csignal>
 #include <filesystem>
 #include <numeric>
 
 #include "train/core/config.h"
+#include "train/core/conv_algorithms.h"
+#include "nn/conv_algorithm.h"
 #include "nn/atomic_file.h"
 #include "nn/checkpoint.h"
 #include "nn/safetensors.h"
@@ -367,4 +370,113 @@ TEST_CASE("train: train.precision bf16 is refused where bf16 is not supported",
   unsetenv("ROADFUSE_DISABLE_BF16");
   CHECK_FALSE(fs::exists(o.out_dir + "/last.safetensors"));
   fs::remove_all(o.out_dir);
+}
+
+TEST_CASE("train: train.conv_algorithm winograd learns the toy road as direct does",
+          "[train][trainer][winograd]") {
+  nn::set_num_threads(2);
+  ToySamples samples(24, 24, 20, 1);
+  auto run = [&](const std::string& algorithm, std::vector<double>& losses) {
+    nlohmann::json c = toy_json(6);
+    c["train"]["conv_algorithm"] = algorithm;
+    train::TrainOptions o;
+    o.config = toy_config(c);
+    o.out_dir = roadfuse::test::fresh_path("algorithm_" + algorithm);
+    const train::TrainResult r = train_model(o, all_of(samples, 0, 16), all_of(samples, 16, 24));
+    REQUIRE(r.finished);
+    losses = step_losses(o.out_dir);
+    CHECK_FALSE(fs::exists(o.out_dir + "/conv_algorithms.json"));  // only auto records one
+    fs::remove_all(o.out_dir);
+    return r.best_val_maxf;
+  };
+  std::vector<double> direct, winograd;
+  const double maxf_direct = run("direct", direct);
+  const double maxf_winograd = run("winograd", winograd);
+  REQUIRE(direct.size() == 24);
+  REQUIRE(winograd.size() == 24);
+  CHECK(direct != winograd);  // the Winograd kernels ran
+  // Same weights and batch: the first loss agrees to the kernels' error (about 1e-6 relative,
+  // nn/conv_winograd.h); the runs then drift apart by rounding only, so they learn alike.
+  CHECK(direct.front() == Approx(winograd.front()).epsilon(1e-4));
+  const double last_direct = std::accumulate(direct.end() - 4, direct.end(), 0.0) / 4;
+  const double last_winograd = std::accumulate(winograd.end() - 4, winograd.end(), 0.0) / 4;
+  CHECK(std::fabs(last_winograd - last_direct) <= 0.05 * last_direct);
+  CHECK(std::fabs(maxf_winograd - maxf_direct) <= 0.02);
+}
+
+TEST_CASE("train: train.conv_algorithm auto records its choices, and a rerun and a resume use "
+          "the recorded ones without measuring", "[train][trainer][winograd]") {
+  nn::set_num_threads(2);
+  ToySamples samples(12, 24, 20, 3);
+  const train::Subset train = all_of(samples, 0, 8), val = all_of(samples, 8, 12);
+  auto options = [&](const std::string& algorithm, const std::string& dir) {
+    nlohmann::json c = toy_json(2);
+    c["train"]["conv_algorithm"] = algorithm;
+    train::TrainOptions o;
+    o.config = toy_config(c);
+    o.out_dir = roadfuse::test::fresh_path(dir);
+    return o;
+  };
+  // A fresh auto run measures every 3x3 layer shape once and records the choices.
+  nn::set_conv_algorithm_choices({});
+  const train::TrainOptions fresh = options("auto", "auto_fresh");
+  const int before = nn::conv_algorithm_measurements();
+  REQUIRE(train_model(fresh, train, val).finished);
+  const std::string file = fresh.out_dir + "/conv_algorithms.json";
+  REQUIRE(fs::exists(file));
+  const nn::ConvAlgorithmChoices recorded = train::read_conv_algorithms(file);
+  // base 4, depth 2 on 1 channel: C1 O4, C4 O4, C4 O8, C8 O8, C8 O16, C16 O16, C16 O8, C8 O4.
+  CHECK(recorded.size() == 8);
+  CHECK(recorded.count("C1 O4 K3 p1") == 1);
+  CHECK(nn::conv_algorithm_measurements() == before);  // measured by the trainer, not lazily
+  CHECK(nn::conv_algorithm_choices() == recorded);
+
+  // A resume reads the file: nothing is measured again.
+  nn::set_conv_algorithm_choices({});
+  train::TrainOptions resumed = fresh;
+  resumed.resume = true;
+  REQUIRE(train_model(resumed, train, val).finished);
+  CHECK(nn::conv_algorithm_choices() == recorded);
+  CHECK(train::read_conv_algorithms(file) == recorded);
+
+  // The file decides: a run folder whose file says "winograd" for every layer trains exactly as
+  // train.conv_algorithm winograd does, and one that says "direct" as direct does.
+  for (const nn::ConvAlgorithm forced : {nn::ConvAlgorithm::winograd, nn::ConvAlgorithm::direct}) {
+    const std::string name = nn::conv_algorithm_name(forced);
+    INFO("every layer " << name);
+    nn::ConvAlgorithmChoices all = recorded;
+    for (auto& [key, algorithm] : all) algorithm = forced;
+    const train::TrainOptions rerun = options("auto", "auto_" + name);
+    fs::create_directories(rerun.out_dir);
+    train::write_conv_algorithms(rerun.out_dir + "/conv_algorithms.json", all);
+    const std::string before_text = nn::read_file(rerun.out_dir + "/conv_algorithms.json");
+    REQUIRE(train_model(rerun, train, val).finished);
+    const train::TrainOptions plain = options(name, "plain_" + name);
+    REQUIRE(train_model(plain, train, val).finished);
+    CHECK(step_losses(rerun.out_dir) == step_losses(plain.out_dir));
+    // The same weights bit for bit (the files' metadata differ: it holds the config).
+    const auto a = nn::load_safetensors(rerun.out_dir + "/last.safetensors").tensors;
+    const auto b = nn::load_safetensors(plain.out_dir + "/last.safetensors").tensors;
+    REQUIRE(a.size() == b.size());
+    for (const auto& [tensor_name, t] : a) {
+      INFO(tensor_name);
+      const nn::Tensor& u = b.at(tensor_name);
+      REQUIRE(t.numel() == u.numel());
+      CHECK(std::equal(t.data(), t.data() + t.numel(), u.data()));
+    }
+    // Complete, so not rewritten.
+    CHECK(nn::read_file(rerun.out_dir + "/conv_algorithms.json") == before_text);
+    fs::remove_all(rerun.out_dir);
+    fs::remove_all(plain.out_dir);
+  }
+
+  // A damaged file is a clear error naming it and the field.
+  nn::write_file_atomic(file, R"({"layers": {"C1 O4 K3 p1": "fft"}})");
+  CHECK_THROWS_WITH(train_model(resumed, train, val),
+                    Catch::StartsWith(file + ": layers.\"C1 O4 K3 p1\": expected \"direct\" or "
+                                             "\"winograd\", got \"fft\""));
+  nn::write_file_atomic(file, "{");
+  CHECK_THROWS_WITH(train_model(resumed, train, val), Catch::StartsWith(file + ": not valid JSON"));
+  nn::set_conv_algorithm_choices({});
+  fs::remove_all(fresh.out_dir);
 }

@@ -1,6 +1,8 @@
 // The models a command runs (train/apply/models.h).
 #include "train/apply/models.h"
 
+#include "train/core/conv_algorithms.h"
+
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
@@ -165,6 +167,8 @@ LoadedModel load_model(const ModelSpec& spec, const std::vector<std::string>& ov
   for (const auto& o : overrides) apply_override(config, o);
   m.run = run_config(config, spec.checkpoint + " (stored config)");
   m.model = std::make_unique<fusion::FusionModel>(m.run.model);
+  // train.conv_algorithm auto: the choices recorded beside the checkpoint by its training.
+  load_conv_algorithms(m.run.model, fs::path(spec.checkpoint).parent_path().string());
   m.state = load_run_checkpoint(spec.checkpoint, *m.model, nullptr, m.run.json);
   m.model->eval();
   return m;

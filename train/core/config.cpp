@@ -217,6 +217,7 @@ const Field& schema() {
         {"log_every", int_field(AT(train.log_every), 1)},
         {"head_bias", string_field(AT(train.head_bias), {"prior", "init"})},
         {"precision", string_field(AT(train.precision), {"fp32", "bf16"})},
+        {"conv_algorithm", string_field(AT(train.conv_algorithm), {"direct", "winograd", "auto"})},
         {"tensorboard", bool_field(AT(train.tensorboard))},
     });
     Field eval = object({
@@ -463,6 +464,7 @@ RunConfig to_run_config(const json& c) {
   r.model.inputs = r.data.inputs;
   r.model.seed = r.train.seed;
   r.model.precision = nn::precision_from_name(r.train.precision);
+  r.model.conv_algorithm = nn::conv_algorithm_from_name(r.train.conv_algorithm);
   r.json = c;
   return r;
 }

@@ -50,6 +50,9 @@ struct TrainSettings {
   // "fp32", or "bf16": mixed precision, the convs on AVX-512 BF16 (nn/precision.h); refused on a
   // CPU or build without it.
   std::string precision = "fp32";
+  // "direct", "winograd" or "auto": the algorithm of the fp32 3x3 stride-1 convs
+  // (nn/conv_algorithm.h); auto's per-layer choices go to <run>/conv_algorithms.json.
+  std::string conv_algorithm = "direct";
   bool tensorboard = true;  // TensorBoard event files in <run>/tb/ (eval/tensorboard.h)
 };
 

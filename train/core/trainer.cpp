@@ -20,6 +20,7 @@
 #include "nn/rng.h"
 #include "nn/threads.h"
 #include "train/core/checkpoint_io.h"
+#include "train/core/conv_algorithms.h"
 #include "train/runs/data_parallel.h"
 #include "train/core/interrupt.h"
 #include "train/core/metrics_log.h"
@@ -81,7 +82,8 @@ void check_compatible(const Subset& subset, const fusion::FusionModel& model, co
 // to remove (pictures/ holds PNGs and pr_curves.json).
 bool run_folder_file(const std::string& name) {
   static const char* const kFiles[] = {"metrics.jsonl", "metrics.csv", "metrics.json",
-                                       "config.resolved.json", "per_frame.csv", "per_frame_counts.json"};
+                                       "config.resolved.json", "per_frame.csv", "per_frame_counts.json",
+                                       kConvAlgorithmsFile};
   for (const char* f : kFiles)
     if (name == f) return true;
   const std::string ext = ".safetensors";
@@ -303,6 +305,13 @@ TrainResult train_model(const TrainOptions& options, const Subset& train, const 
   }
   // Written only now: a refused resume (another architecture) must not overwrite the run's config.
   if (writer) write_resolved_config(options.out_dir + "/config.resolved.json", config.json);
+  // train.conv_algorithm auto: the per-layer choices, measured once per run folder and recorded.
+  if (const int measured = prepare_conv_algorithms(
+          model, static_cast<int>((batch + group.size() - 1) / group.size()), config.data.height,
+          config.data.width, options.out_dir, group);
+      measured > 0 && writer)
+    std::fprintf(stderr, "%s: train.conv_algorithm auto: measured %d layer shapes, recorded in %s/%s\n",
+                 options.label.c_str(), measured, options.out_dir.c_str(), kConvAlgorithmsFile);
   result.best_epoch = state.best_epoch;
   result.best_val_maxf = state.best_val_maxf;
   result.steps = state.step;
