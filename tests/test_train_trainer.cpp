@@ -317,7 +317,7 @@ TEST_CASE("train: train.precision bf16 is refused where bf16 is not supported",
 TEST_CASE("train: train.conv_algorithm winograd learns the toy road as direct does",
           "[train][trainer][winograd]") {
   nn::set_num_threads(2);
-  ToySamples samples(24, 24, 20, 1);
+  test::ToySamples samples(24, 24, 20, 1);
   auto run = [&](const std::string& algorithm, std::vector<double>& losses) {
     nlohmann::json c = toy_json(6);
     c["train"]["conv_algorithm"] = algorithm;
@@ -349,7 +349,7 @@ TEST_CASE("train: train.conv_algorithm winograd learns the toy road as direct do
 TEST_CASE("train: train.conv_algorithm auto records its choices, and a rerun and a resume use "
           "the recorded ones without measuring", "[train][trainer][winograd]") {
   nn::set_num_threads(2);
-  ToySamples samples(12, 24, 20, 3);
+  test::ToySamples samples(12, 24, 20, 3);
   const train::Subset train = all_of(samples, 0, 8), val = all_of(samples, 8, 12);
   auto options = [&](const std::string& algorithm, const std::string& dir) {
     nlohmann::json c = toy_json(2);
