@@ -275,6 +275,7 @@ nlohmann::json cache_key(const DataOptions& options) {
   // Only when set, so the caches of every config without the key keep their hash.
   if (options.lidar.resolution != "image") key["lidar"]["resolution"] = options.lidar.resolution;
   if (options.lidar.adi_scale != "linear") key["lidar"]["adi_scale"] = options.lidar.adi_scale;
+  if (options.view != "perspective") key["view"] = options.view, key["bev"] = {{"cell_m", options.bev_cell_m}};
   // Numbers as doubles, as they were when the key was read from the JSON config (34 and 34.0
   // give the same key); the format stays an integer.
   key = canonical_numbers(key);

@@ -269,7 +269,14 @@ std::string lidar_images_key(const LidarImageOptions& options) {
   std::snprintf(key, sizeof key, "adi_radius=%d alt_clip_percentile=%.17g resolution=%s grid=%dx%d",
                 options.adi_radius, options.alt_clip_percentile, options.resolution.c_str(),
                 options.grid_width, options.grid_height);
-  return key;
+  std::string out = key;
+  // Only in BEV, so the keys of perspective options stay as they were.
+  if (options.view != "perspective") {
+    char bev[64];
+    std::snprintf(bev, sizeof bev, " view=%s cell=%.17g", options.view.c_str(), options.bev_cell_m);
+    out += bev;
+  }
+  return out;
 }
 
 LidarMaps LidarMaps::for_inputs(const std::vector<std::string>& modalities) {
@@ -279,7 +286,7 @@ LidarMaps LidarMaps::for_inputs(const std::vector<std::string>& modalities) {
   m.alt = has("alt");
   m.depth = has("depth");
   m.intensity = has("intensity");
-  m.model_reads_intensity = m.intensity;
+  m.model_reads_intensity = m.intensity || has("bev_intensity");
   return m;
 }
 

@@ -53,6 +53,12 @@ struct LidarImageOptions {
   //   below 0.05, 10-50x under the RGB channels' contrasts, and "log" spreads them over about
   //   0.06-0.7 (docs/SYNTH.md, "ADI on a log scale").
   std::string adi_scale = "linear";
+  // data.view and data.bev.cell_m (lidar_image_options copies them): with "bev", load_frame
+  // returns the frame in the devkit's bird's-eye grid (data/bev.h): the image, the ground truth
+  // and the perspective LiDAR maps warped through the road plane as the devkit warps results,
+  // and the BEV grid's maps (make_lidar_bev) under their modality names.
+  std::string view = "perspective";
+  double bev_cell_m = 0.05;
 };
 
 // A string that is equal for two option sets exactly when they make the same maps of a frame

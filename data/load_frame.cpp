@@ -2,6 +2,7 @@
 #include <chrono>
 #include <stdexcept>
 
+#include "data/bev.h"
 #include "data/calib.h"
 #include "data/kitti.h"
 #include "data/lidar_images.h"
@@ -16,6 +17,35 @@ cv::Mat normalize_modality(const std::string& name, const cv::Mat& raw, const Li
   for (const auto& known : modality_names()) names += (names.empty() ? "" : ", ") + known;
   throw std::runtime_error("normalize_modality: unknown modality '" + name + "': expected one of " + names);
 }
+
+namespace {
+
+// The frame of a BEV model (LidarImageOptions::view "bev"): every image of the perspective frame
+// through the devkit's lookup (unmapped cells are 0, so invalid), and the BEV grid's LiDAR maps.
+Frame bev_frame(const Frame& perspective, const Calib& calib, const PointCloud& cloud,
+                const LidarImageOptions& options, const std::string& calib_path) {
+  const BevGrid grid = bev_grid(options.bev_cell_m);
+  const BevTransform bev(calib, perspective.rgb.cols, perspective.rgb.rows, calib_path, grid);
+  Frame out;
+  out.id = perspective.id;
+  out.category = perspective.category;
+  out.lidar_warning = perspective.lidar_warning;
+  const std::string what = perspective.id;
+  out.rgb = bev.to_bev(perspective.rgb, what + " (image)");
+  if (!perspective.road.empty()) {
+    out.road = bev.to_bev(perspective.road, what + " (road)");
+    out.valid = bev.to_bev(perspective.valid, what + " (valid)");
+  }
+  // The perspective maps are full-image size ("image" resolution: check_data_options).
+  for (const auto& [name, map] : perspective.lidar) out.lidar[name] = bev.to_bev(map, what + " (" + name + ")");
+  if (!perspective.lidar_valid.empty()) out.lidar_valid = bev.to_bev(perspective.lidar_valid, what + " (lidar valid)");
+  const LidarBev grid_maps = make_lidar_bev(cloud, calib, grid, calib_path);
+  for (const Modality& m : modalities())
+    if (m.bev_map) out.lidar[std::string(m.name)] = grid_maps.*m.bev_map;
+  return out;
+}
+
+}  // namespace
 
 Frame load_frame(const std::string& root, const std::string& split, const std::string& id,
                  const LidarImageOptions& options, const LoadOptions& load) {
@@ -50,6 +80,7 @@ Frame load_frame(const std::string& root, const std::string& split, const std::s
   for (const Modality& m : modalities())
     if (m.lidar_map && !(images.*m.lidar_map).empty()) frame.lidar[std::string(m.name)] = images.*m.lidar_map;
   frame.lidar_valid = images.valid;
+  if (options.view == "bev") return bev_frame(frame, calib, cloud, options, layout.calib_path(id));
   return frame;
 }
 

@@ -6,6 +6,7 @@
 #include <set>
 #include <stdexcept>
 
+#include "data/bev.h"
 #include "data/lidar_images.h"
 
 namespace roadfuse::data {
@@ -62,6 +63,37 @@ cv::Mat normalize_depth(const cv::Mat& raw, const LidarImageOptions&) {
 
 cv::Mat normalize_intensity(const cv::Mat& raw, const LidarImageOptions&) { return require_single_float("intensity", raw).clone(); }
 
+// Heights above the road plane, m: [-3, 3] -> [0, 1] as the ALT, clamped.
+cv::Mat normalize_bev_height(const cv::Mat& raw, const LidarImageOptions&) {
+  cv::Mat out;
+  require_single_float("bev_height", raw).convertTo(out, CV_32F, 1.0 / 6.0, 3.0 / 6.0);
+  cv::min(cv::max(out, 0.0), 1.0, out);
+  return out;
+}
+
+// ln(1 + n) / ln(65): 64 points and more in a cell saturate at 1.
+cv::Mat normalize_bev_density(const cv::Mat& raw, const LidarImageOptions&) {
+  cv::Mat out;
+  require_single_float("bev_density", raw).convertTo(out, CV_32F, 1.0 / std::log(65.0));
+  cv::min(out, 1.0, out);
+  return out;
+}
+
+// ln(1 + var / 1e-4 m^2) / ln(1 + 1e4): 0 for a flat cell, 0.5 at a 10 cm spread, 1 at 1 m.
+cv::Mat normalize_bev_variance(const cv::Mat& raw, const LidarImageOptions&) {
+  cv::Mat scaled, out;
+  require_single_float("bev_height_var", raw).convertTo(scaled, CV_32F, 1.0 / 1e-4);
+  cv::max(scaled, 0.0, scaled);
+  cv::log(scaled + 1.0, out);
+  out /= std::log1p(1e4);
+  cv::min(out, 1.0, out);
+  return out;
+}
+
+cv::Mat normalize_unchanged(const cv::Mat& raw, const LidarImageOptions&) {
+  return require_single_float("bev", raw).clone();
+}
+
 std::string quoted_names() {
   std::string out;
   for (const Modality& m : modalities()) out += (out.empty() ? "\"" : ", \"") + std::string(m.name) + "\"";
@@ -81,6 +113,18 @@ const std::vector<Modality>& modalities() {
        normalize_depth},
       {"intensity", 1, Sensor::Lidar, "reflectance interpolated, unchanged", &LidarImages::intensity,
        normalize_intensity},
+      {"bev_height_max", 1, Sensor::Lidar, "BEV grid (data.view \"bev\"): highest point above the road plane per cell, (h + 3) / 6 clamped to [0, 1]",
+       nullptr, normalize_bev_height, &LidarBev::height_max},
+      {"bev_height_min", 1, Sensor::Lidar, "BEV grid: lowest point above the road plane per cell, (h + 3) / 6 clamped to [0, 1]",
+       nullptr, normalize_bev_height, &LidarBev::height_min},
+      {"bev_intensity", 1, Sensor::Lidar, "BEV grid: mean reflectance per cell, unchanged", nullptr,
+       normalize_unchanged, &LidarBev::intensity},
+      {"bev_density", 1, Sensor::Lidar, "BEV grid: log point density, min(ln(1 + n) / ln(65), 1)", nullptr,
+       normalize_bev_density, &LidarBev::density},
+      {"bev_height_var", 1, Sensor::Lidar, "BEV grid: variance of the heights per cell, min(ln(1 + var / 1e-4 m^2) / ln(1 + 1e4), 1)",
+       nullptr, normalize_bev_variance, &LidarBev::height_var},
+      {"bev_empty", 1, Sensor::Lidar, "BEV grid: 1 where no point fell in the cell, else 0", nullptr,
+       normalize_unchanged, &LidarBev::empty},
   };
   return table;
 }
@@ -114,6 +158,8 @@ bool uses_lidar(const std::vector<std::string>& inputs) {
     if (modality(name).sensor == Sensor::Lidar) return true;
   return false;
 }
+
+bool is_bev_modality(std::string_view name) { return modality(name).bev_map != nullptr; }
 
 void check_inputs(const std::vector<std::string>& inputs) {
   if (inputs.empty())

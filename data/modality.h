@@ -13,6 +13,7 @@ namespace roadfuse::data {
 
 struct LidarImages;
 struct LidarImageOptions;
+struct LidarBev;
 
 enum class Sensor { Camera, Lidar };
 
@@ -26,9 +27,13 @@ struct Modality {
   // Raw values -> the network's input range, CV_32F (see normalize_modality; only "adi" reads
   // the options, for adi_scale).
   cv::Mat (*normalize)(const cv::Mat& raw, const LidarImageOptions& options);
+  // The map of the bird's-eye-view LiDAR grid (data/bev.h make_lidar_bev) this modality is, for
+  // models in data.view "bev" only (nullptr for every other modality).
+  cv::Mat LidarBev::*bev_map = nullptr;
 };
 
-// Every modality, in documented order: rgb, alt, adi, depth, intensity.
+// Every modality, in documented order: rgb, alt, adi, depth, intensity, then the BEV grid's
+// bev_height_max, bev_height_min, bev_intensity, bev_density, bev_height_var, bev_empty.
 const std::vector<Modality>& modalities();
 std::vector<std::string> modality_names();
 
@@ -42,6 +47,9 @@ int input_channels(const std::vector<std::string>& inputs);
 
 // True when one of `inputs` is a LiDAR modality (throws on an unknown name).
 bool uses_lidar(const std::vector<std::string>& inputs);
+
+// True when `name` is a map of the BEV LiDAR grid (needs data.view "bev"; throws on an unknown name).
+bool is_bev_modality(std::string_view name);
 
 // Checks a data.inputs list: at least one entry, every one known, none twice. Errors start with
 // "data.inputs".

@@ -18,6 +18,10 @@ struct DataOptions {
   SplitOptions split;                       // data.seed, test_frames, folds, val_fraction, max_frames
   AugmentOptions augment;                   // data.augment.*
   LidarImageOptions lidar;                  // data.lidar.*
+  // data.view: "perspective" (the camera's image plane) or "bev" (the devkit's bird's-eye grid,
+  // data/bev.h, with cells of data.bev.cell_m metres; data.height x data.width must be that grid).
+  std::string view = "perspective";
+  double bev_cell_m = 0.05;                 // data.bev.cell_m
   // `--strict` on the command line (no config key, not part of the cache key): when the inputs
   // use a LiDAR modality, a frame without LiDAR coverage is an error instead of a warning.
   bool strict = false;

@@ -10,9 +10,13 @@
 
 #include "data/kitti.h"
 
+namespace roadfuse::data {
+class BevTransform;
+}
+
 namespace roadfuse::eval {
 
-class BevTransform;
+using data::BevTransform;
 
 // A frame's ground truth and (when BEV is asked and its calib has Tr_cam_to_road) its BEV
 // transform and ground truth in BEV. Constant per frame, so a caller scoring the same frames many

@@ -135,6 +135,7 @@ nlohmann::json run_ensemble(const std::vector<ModelSpec>& specs, const EnsembleO
     FrameScoring scoring;
     scoring.dataset_root = root;
     scoring.bev = options.bev;
+    scoring.view = m.loaded.run.data.view;
     scoring.batch = m.loaded.run.train.batch;
     scoring.truth = &truth;
     scoring.maps = &maps[k];

@@ -83,6 +83,8 @@ nlohmann::json curves_to_json(const eval::RoadEvaluator& evaluator) {
 FrameScores score_frames(fusion::FusionModel& model, const Subset& subset,
                          const FrameScoring& options) {
   const data::KittiLayout layout(options.dataset_root, "training");
+  const bool bev_model = options.view == "bev";
+  const bool bev = options.bev || bev_model;
   FrameScores scores;
   const std::vector<bool> pictured =
       options.pictures_dir.empty() ? std::vector<bool>(subset.indices.size(), false)
@@ -110,7 +112,8 @@ FrameScores score_frames(fusion::FusionModel& model, const Subset& subset,
       ids[j] = subset.set->source_id(sample);
       categories[j] = subset.set->category(sample);
       truths[j] = options.truth ? &(*options.truth)[ids[j]] : &local[j];
-      const bool missing = truths[j]->road.empty() || (options.bev && !truths[j]->bev_looked_up);
+      const bool missing = truths[j]->road.empty() || (bev && !truths[j]->bev_looked_up) ||
+                           (bev_model && !truths[j]->has_bev);
       const bool listed = std::any_of(to_load.begin(), to_load.end(),
                                       [&](const auto& t) { return t.first == truths[j]; });
       if (missing && !listed) to_load.emplace_back(truths[j], ids[j]);
@@ -126,7 +129,7 @@ FrameScores score_frames(fusion::FusionModel& model, const Subset& subset,
 #pragma omp for schedule(dynamic)
       for (std::size_t t = 0; t < to_load.size(); ++t) {
         try {
-          eval::load_frame_truth(*to_load[t].first, layout, to_load[t].second, options.bev);
+          eval::load_frame_truth(*to_load[t].first, layout, to_load[t].second, bev, bev_model);
         } catch (const std::exception& e) {
           load_errors[t] = e.what();
         }
@@ -136,6 +139,16 @@ FrameScores score_frames(fusion::FusionModel& model, const Subset& subset,
         try {
           const FrameTruth& truth = *truths[j];
           if (truth.road.empty()) continue;  // its load failed: reported below
+          if (bev_model) {
+            if (!truth.has_bev)
+              throw std::runtime_error(layout.calib_path(ids[j]) +
+                                       ": key 'Tr_cam_to_road': missing, needed for the bird's-eye view");
+            const cv::Mat bev_bytes = eval::devkit_bytes(probs[j], cv::Size(truth.bev->cols(), truth.bev->rows()), ids[j]);
+            bytes[j] = truth.bev->to_perspective(bev_bytes, ids[j]);
+            parts[j].perspective.add(bytes[j], truth.road, truth.valid, categories[j], layout.gt_path(ids[j]));
+            parts[j].bev.add(bev_bytes, truth.bev_road, truth.bev_valid, categories[j], ids[j] + " (BEV)");
+            continue;
+          }
           bytes[j] = eval::devkit_bytes(probs[j], truth.road.size(), ids[j]);
           parts[j].perspective.add(bytes[j], truth.road, truth.valid, categories[j], layout.gt_path(ids[j]));
           if (options.bev && truth.has_bev)

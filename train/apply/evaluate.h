@@ -2,7 +2,8 @@
 // Scoring a trained model on whole frames, as the KITTI devkit would: the probability at
 // training resolution is resized (bilinear) to the frame's full resolution, quantised to 8 bits
 // as a PNG would be, and compared with the full-resolution ground truth, pooled per category.
-// In bird's-eye view too, when asked and the frame's calib has Tr_cam_to_road.
+// In bird's-eye view too, when asked and the frame's calib has Tr_cam_to_road. A model trained in
+// BEV (data.view "bev") is scored in BEV natively and in perspective through the way back.
 #include <nlohmann/json.hpp>
 
 #include <map>
@@ -23,6 +24,12 @@ using eval::FrameTruthCache;
 struct FrameScoring {
   std::string dataset_root;     // KITTI layout root holding training/
   bool bev = false;
+  // The view the model predicts in (data.view). A "bev" model's probability is the devkit's
+  // bird's-eye grid at its data.bev.cell_m: it is scored natively in BEV (resized bilinearly to
+  // the devkit's 0.05 m grid, quantised, against the ground truth warped to BEV with its
+  // valid-area mask, whatever `bev` says), and in perspective through the way back
+  // (data::BevTransform::to_perspective: pixels whose ray misses the grid score as 0).
+  std::string view = "perspective";
   int pictures = 0;             // overlays to write: N frames taken in turn from each category
   std::string pictures_dir;     // where overlays, PR curves and pr_curves.json go
   std::string title;            // what the PR-curve pictures name (the model and fold)

@@ -15,6 +15,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <stdexcept>
 #include <thread>
 
@@ -133,9 +134,21 @@ PredictSummary run_predict(const std::vector<ModelSpec>& models, const PredictOp
   for (int w = 1; w < workers; ++w) crews.push_back(load_members(models, options));
   std::mutex progress_mutex;
   std::size_t done = 0;
+  // Models trained in bird's-eye view (data.view "bev") predict the devkit's grid: their BEV
+  // image is their output, and their perspective one the way back (data/bev.h to_perspective).
+  bool any_bev_model = false;
+  for (const Member& m : crews.front()) any_bev_model |= m.loaded.run.data.view == "bev";
   auto process = [&](std::size_t i, std::vector<Member>& crew) {
-    std::vector<cv::Mat> maps;
+    std::vector<cv::Mat> maps, bev_native;  // bev_native: a BEV model's own BEV bytes, else empty
     cv::Mat rgb;
+    if (any_bev_model) rgb = data::read_image(layout.image_path(ids[i]));
+    std::optional<eval::BevTransform> bev_transform;
+    auto transform = [&]() -> const eval::BevTransform& {
+      if (!bev_transform)
+        bev_transform.emplace(data::read_calib(layout.calib_path(ids[i])), rgb.cols, rgb.rows,
+                              layout.calib_path(ids[i]));
+      return *bev_transform;
+    };
     double read = 0, lidar = 0, network = 0;
     // Members with the same LiDAR options share one read of the frame.
     std::map<std::string, data::Frame> frames;
@@ -157,6 +170,7 @@ PredictSummary run_predict(const std::vector<ModelSpec>& models, const PredictOp
       }
       const data::Frame& frame = frames.at(key);
       const auto t_net = clock::now();
+      const bool bev_model = dc.view == "bev";
       if (rgb.empty()) rgb = frame.rgb;
       const std::vector<float> planes = data::network_input(frame, dc, m.source);
       const int64_t h = dc.height, w = dc.width;
@@ -170,9 +184,15 @@ PredictSummary run_predict(const std::vector<ModelSpec>& models, const PredictOp
           data::write_npy(options.out + "/arrays/" + ids[i] + "_input.npy", x.shape(), x.data());
           data::write_npy(options.out + "/arrays/" + ids[i] + "_probability.npy", {h, w}, p.data());
         }
-        maps.push_back(eval::devkit_bytes(
-            cv::Mat(static_cast<int>(h), static_cast<int>(w), CV_32F, const_cast<float*>(p.data())),
-            frame.rgb.size(), ids[i]));
+        const cv::Mat probability(static_cast<int>(h), static_cast<int>(w), CV_32F, const_cast<float*>(p.data()));
+        if (bev_model) {
+          const eval::BevTransform& bev = transform();
+          bev_native.push_back(eval::devkit_bytes(probability, cv::Size(bev.cols(), bev.rows()), ids[i]));
+          maps.push_back(bev.to_perspective(bev_native.back(), ids[i]));
+        } else {
+          bev_native.emplace_back();
+          maps.push_back(eval::devkit_bytes(probability, frame.rgb.size(), ids[i]));
+        }
       }
       network += seconds_since(t_net);
     }
@@ -184,10 +204,10 @@ PredictSummary run_predict(const std::vector<ModelSpec>& models, const PredictOp
     const std::string name = data::road_result_name(ids[i]);
     eval::write_png_atomic(options.out + "/" + name + ".png", bytes);
     if (options.bev) {
-      const eval::BevTransform bev(data::read_calib(layout.calib_path(ids[i])), bytes.cols, bytes.rows,
-                                   layout.calib_path(ids[i]));
+      const eval::BevTransform& bev = transform();
       std::vector<cv::Mat> bev_maps;
-      for (const cv::Mat& m : maps) bev_maps.push_back(bev.to_bev(m, ids[i]));
+      for (std::size_t k = 0; k < maps.size(); ++k)
+        bev_maps.push_back(bev_native[k].empty() ? bev.to_bev(maps[k], ids[i]) : bev_native[k]);
       const cv::Mat bev_bytes =
           n == 1 ? bev_maps.front()
                  : eval::quantise_probability(eval::merge_maps(bev_maps, bev_merge, ids[i] + " (BEV)"), ids[i]);

@@ -113,6 +113,7 @@ FrameScores score(Scored& m, const Subset& subset, const RobustnessOptions& opti
   scoring.truth = &truth[fs::absolute(m.dataset.root).lexically_normal().string()];
   scoring.dataset_root = m.dataset.root;
   scoring.bev = options.bev;
+  scoring.view = m.loaded.run.data.view;
   scoring.batch = m.loaded.run.train.batch;
   return score_frames(*m.loaded.model, subset, scoring);
 }

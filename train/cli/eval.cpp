@@ -67,6 +67,7 @@ const roadfuse::cli::Registrar reg{"eval", 50, roadfuse::cli::Mpi::one_process, 
       train::FrameScoring scoring;
       scoring.dataset_root = dataset.root;
       scoring.bev = a->bev;
+      scoring.view = run.data.view;
       scoring.pictures = run.eval.pictures;
       scoring.pictures_dir = out + "/pictures";
       scoring.batch = run.train.batch;

@@ -34,6 +34,8 @@ const roadfuse::cli::Registrar reg{"predict", 51, roadfuse::cli::Mpi::one_proces
       "the KITTI server's bird's-eye view (the devkit's transform, as `score --bev`; for a\n"
       "submission, zip the files of <out>/bev/). Several checkpoints (or --run) are merged with\n"
       "--method as in `roadfuse ensemble` (in BEV after the transform).\n"
+      "A model trained in bird's-eye view (data.view \"bev\") writes its output as the BEV image\n"
+      "directly, and its perspective PNG through the way back (road plane to image).\n"
       "`roadfuse score --pred <out> --kitti DIR` then scores them where ground truth exists.\n"
       "Example: roadfuse predict --run runs/demo_cv --kitti data_road --split testing --bev --out runs/sub");
   roadfuse::cli::add_model_options(cmd, a->models);

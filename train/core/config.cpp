@@ -178,6 +178,10 @@ const Field& schema() {
                       {"resolution", string_field(AT(data.lidar.resolution), {"image", "network"})},
                       {"adi_scale", string_field(AT(data.lidar.adi_scale), {"linear", "log"})},
                   })},
+        {"view", string_field(AT(data.view), {"perspective", "bev"})},
+        {"bev", object({
+                    {"cell_m", number_field(AT(data.bev_cell_m), 0.0, 2.0, true, false)},
+                })},
     });
     Field model = object({
         {"topology", string_field(AT(model.topology), fusion::topology_names())},

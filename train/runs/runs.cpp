@@ -279,6 +279,7 @@ RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fol
   FrameScoring scoring;
   scoring.dataset_root = dataset.root;
   scoring.bev = config.eval.bev;
+  scoring.view = config.data.view;
   scoring.pictures = config.eval.pictures;
   scoring.pictures_dir = out_dir + "/pictures";
   scoring.title = label;
