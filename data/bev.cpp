@@ -162,6 +162,12 @@ Eigen::Matrix4d velo_to_road(const Calib& calib, const std::string& calib_name) 
   return cam_to_road * velo_to_cam;
 }
 
+cv::Mat LidarBev::stacked() const {
+  cv::Mat out;
+  cv::merge(std::vector<cv::Mat>{height_max, height_min, intensity, density, height_var, empty}, out);
+  return out;
+}
+
 LidarBev make_lidar_bev(const PointCloud& cloud, const Calib& calib, const BevGrid& grid,
                         const std::string& calib_name) {
   const Eigen::Matrix4d to_road = velo_to_road(calib, calib_name);

@@ -101,6 +101,8 @@ Eigen::Matrix4d velo_to_road(const Calib& calib, const std::string& calib_name =
 //   empty: 1 when n = 0 (then every other map is 0), else 0.
 struct LidarBev {
   cv::Mat height_max, height_min, intensity, density, height_var, empty;
+  // The six as one CV_32FC6 map in that order: the modality "lidar_bev" (data/modality.h).
+  cv::Mat stacked() const;
 };
 LidarBev make_lidar_bev(const PointCloud& cloud, const Calib& calib, const BevGrid& grid,
                         const std::string& calib_name = "calib");

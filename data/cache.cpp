@@ -197,7 +197,7 @@ void build_cache(const DataOptions& options, const FrameSource& source, const st
         for (const auto& m : inputs)
           if (m != "rgb") {
             if (!full.lidar.count(m)) throw std::runtime_error("frame " + full.id + ": no lidar map \"" + m + "\"");
-            require_plane(full, full.lidar.at(m), CV_32F, "lidar map " + m, lidar_grid);
+            require_plane(full, full.lidar.at(m), CV_MAKETYPE(CV_32F, modality(m).channels), "lidar map " + m, lidar_grid);
           }
         const Frame small = resize_frame(full, height, width);
         std::vector<char> record;

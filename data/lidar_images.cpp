@@ -286,7 +286,7 @@ LidarMaps LidarMaps::for_inputs(const std::vector<std::string>& modalities) {
   m.alt = has("alt");
   m.depth = has("depth");
   m.intensity = has("intensity");
-  m.model_reads_intensity = m.intensity || has("bev_intensity");
+  m.model_reads_intensity = m.intensity || has("lidar_bev");
   return m;
 }
 

@@ -41,7 +41,7 @@ Frame bev_frame(const Frame& perspective, const Calib& calib, const PointCloud& 
   if (!perspective.lidar_valid.empty()) out.lidar_valid = bev.to_bev(perspective.lidar_valid, what + " (lidar valid)");
   const LidarBev grid_maps = make_lidar_bev(cloud, calib, grid, calib_path);
   for (const Modality& m : modalities())
-    if (m.bev_map) out.lidar[std::string(m.name)] = grid_maps.*m.bev_map;
+    if (m.bev_grid) out.lidar[std::string(m.name)] = grid_maps.stacked();
   return out;
 }
 

@@ -6,7 +6,6 @@
 #include <set>
 #include <stdexcept>
 
-#include "data/bev.h"
 #include "data/lidar_images.h"
 
 namespace roadfuse::data {
@@ -90,8 +89,20 @@ cv::Mat normalize_bev_variance(const cv::Mat& raw, const LidarImageOptions&) {
   return out;
 }
 
-cv::Mat normalize_unchanged(const cv::Mat& raw, const LidarImageOptions&) {
-  return require_single_float("bev", raw).clone();
+// The stacked maps of LidarBev::stacked(), each channel on its own scale.
+cv::Mat normalize_lidar_bev(const cv::Mat& raw, const LidarImageOptions& options) {
+  if (raw.type() != CV_32FC(6))
+    throw std::runtime_error("normalize_modality 'lidar_bev': expected a CV_32FC6 map, got OpenCV type " +
+                             std::to_string(raw.type()));
+  std::vector<cv::Mat> planes;
+  cv::split(raw, planes);
+  planes[0] = normalize_bev_height(planes[0], options);
+  planes[1] = normalize_bev_height(planes[1], options);
+  planes[3] = normalize_bev_density(planes[3], options);
+  planes[4] = normalize_bev_variance(planes[4], options);
+  cv::Mat out;
+  cv::merge(planes, out);
+  return out;
 }
 
 std::string quoted_names() {
@@ -113,18 +124,11 @@ const std::vector<Modality>& modalities() {
        normalize_depth},
       {"intensity", 1, Sensor::Lidar, "reflectance interpolated, unchanged", &LidarImages::intensity,
        normalize_intensity},
-      {"bev_height_max", 1, Sensor::Lidar, "BEV grid (data.view \"bev\"): highest point above the road plane per cell, (h + 3) / 6 clamped to [0, 1]",
-       nullptr, normalize_bev_height, &LidarBev::height_max},
-      {"bev_height_min", 1, Sensor::Lidar, "BEV grid: lowest point above the road plane per cell, (h + 3) / 6 clamped to [0, 1]",
-       nullptr, normalize_bev_height, &LidarBev::height_min},
-      {"bev_intensity", 1, Sensor::Lidar, "BEV grid: mean reflectance per cell, unchanged", nullptr,
-       normalize_unchanged, &LidarBev::intensity},
-      {"bev_density", 1, Sensor::Lidar, "BEV grid: log point density, min(ln(1 + n) / ln(65), 1)", nullptr,
-       normalize_bev_density, &LidarBev::density},
-      {"bev_height_var", 1, Sensor::Lidar, "BEV grid: variance of the heights per cell, min(ln(1 + var / 1e-4 m^2) / ln(1 + 1e4), 1)",
-       nullptr, normalize_bev_variance, &LidarBev::height_var},
-      {"bev_empty", 1, Sensor::Lidar, "BEV grid: 1 where no point fell in the cell, else 0", nullptr,
-       normalize_unchanged, &LidarBev::empty},
+      {"lidar_bev", 6, Sensor::Lidar,
+       "BEV grid of the scan (data.view \"bev\" only), 6 channels per cell: max and min height above the road "
+       "plane, (h + 3) / 6 clamped to [0, 1]; mean reflectance; min(ln(1 + n) / ln(65), 1) of the n points; "
+       "min(ln(1 + var / 1e-4 m^2) / ln(1 + 1e4), 1) of the heights' variance; 1 where the cell is empty",
+       nullptr, normalize_lidar_bev, true},
   };
   return table;
 }
@@ -159,7 +163,7 @@ bool uses_lidar(const std::vector<std::string>& inputs) {
   return false;
 }
 
-bool is_bev_modality(std::string_view name) { return modality(name).bev_map != nullptr; }
+bool is_bev_modality(std::string_view name) { return modality(name).bev_grid; }
 
 void check_inputs(const std::vector<std::string>& inputs) {
   if (inputs.empty())

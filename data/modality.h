@@ -13,7 +13,6 @@ namespace roadfuse::data {
 
 struct LidarImages;
 struct LidarImageOptions;
-struct LidarBev;
 
 enum class Sensor { Camera, Lidar };
 
@@ -27,13 +26,12 @@ struct Modality {
   // Raw values -> the network's input range, CV_32F (see normalize_modality; only "adi" reads
   // the options, for adi_scale).
   cv::Mat (*normalize)(const cv::Mat& raw, const LidarImageOptions& options);
-  // The map of the bird's-eye-view LiDAR grid (data/bev.h make_lidar_bev) this modality is, for
-  // models in data.view "bev" only (nullptr for every other modality).
-  cv::Mat LidarBev::*bev_map = nullptr;
+  // The bird's-eye-view LiDAR grid (data/bev.h make_lidar_bev, LidarBev::stacked), for models in
+  // data.view "bev" only.
+  bool bev_grid = false;
 };
 
-// Every modality, in documented order: rgb, alt, adi, depth, intensity, then the BEV grid's
-// bev_height_max, bev_height_min, bev_intensity, bev_density, bev_height_var, bev_empty.
+// Every modality, in documented order: rgb, alt, adi, depth, intensity, lidar_bev.
 const std::vector<Modality>& modalities();
 std::vector<std::string> modality_names();
 

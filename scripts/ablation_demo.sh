@@ -7,6 +7,9 @@
 #   ROADFUSE_SYNTH_FRAMES (200), ROADFUSE_SYNTH_ARGS (extra `roadfuse synth` arguments, e.g.
 #   "--without parking_bays"; the dataset then goes to datasets/synth_ablation unless
 #   ROADFUSE_DATASET says where), ROADFUSE_RUN_DIR (runs/ablation_demo), ROADFUSE_BUILD_DIR,
+#   ROADFUSE_ABLATION_BEV (1): also the bird's-eye-view models bev_single_lidar (the LiDAR BEV
+#   grid alone) and bev_early_rgb_lidar (camera image warped to the grid + the LiDAR grid), trained
+#   and scored in BEV (docs/BEV.md); 0 leaves them out.
 #   ROADFUSE_ABLATION_SIAMESE=1: also additive cross fusion RGB+ADI with and without Siamese
 #   (weight-shared) streams, cross_add_rgb_adi and cross_add_rgb_adi_siamese (two two-stream
 #   models more, so off by default to keep the demo's time).
@@ -19,6 +22,7 @@ if [ -n "$synth_args" ]; then dataset="${ROADFUSE_DATASET:-datasets/synth_ablati
 out="${ROADFUSE_RUN_DIR:-runs/ablation_demo}"
 models=(single_rgb single_adi single_alt early_rgb_adi cross_rgb_adi)
 if [ "${ROADFUSE_ABLATION_SIAMESE:-0}" = 1 ]; then models+=(cross_add_rgb_adi cross_add_rgb_adi_siamese); fi
+if [ "${ROADFUSE_ABLATION_BEV:-1}" = 1 ]; then models+=(bev_single_lidar bev_early_rgb_lidar); fi
 
 "$root/scripts/setup.sh"
 "$root/scripts/build.sh" roadfuse
@@ -37,14 +41,19 @@ done
 
 echo
 echo "## fold 0 on $dataset ($frames frames${synth_args:+, $synth_args}), test set"
-echo "| model | test MaxF | test PRE | test REC |"
-echo "|---|---:|---:|---:|"
+echo "| model | view | test MaxF | test PRE | test REC | test BEV MaxF |"
+echo "|---|---|---:|---:|---:|---:|"
 for m in "${models[@]}"; do
   line="$(grep -E '^[^ ]+: best val MaxF' "$out/$m.txt" | tail -1)"
   maxf="$(sed -E 's/.*test MaxF ([0-9.]+) %.*/\1/' <<<"$line")"
   pre="$(sed -E 's/.*PRE ([0-9.]+) %.*/\1/' <<<"$line")"
   rec="$(sed -E 's/.*REC ([0-9.]+) %.*/\1/' <<<"$line")"
-  echo "| $m | $maxf | $pre | $rec |"
+  bev_line="$(grep -E '^[^ ]+: test BEV MaxF' "$out/$m.txt" | tail -1 || true)"
+  bev_maxf="$( [ -n "$bev_line" ] && sed -E 's/.*test BEV MaxF ([0-9.]+) %.*/\1/' <<<"$bev_line" || echo n/a)"
+  # A BEV model's perspective scores are its output warped back to the image.
+  view=perspective
+  case "$m" in bev_*) view="BEV (perspective warped back)" ;; esac
+  echo "| $m | $view | $maxf | $pre | $rec | $bev_maxf |"
 done
 # Which differences are larger than noise: one fold each, so the paired bootstrap over the test
 # frames (docs/STATISTICS.md) is what can tell.

@@ -50,6 +50,16 @@ const roadfuse::cli::Registrar reg{"train", 40, roadfuse::cli::Mpi::ranks, [](CL
                 out.c_str(), 100 * r.training.best_val_maxf, r.training.best_epoch + 1,
                 100 * all.at("maxf").get<double>(), 100 * all.at("precision").get<double>(),
                 100 * all.at("recall").get<double>());
+    // The BEV scores: a model trained in bird's-eye view is scored there natively (the line above
+    // is its output warped back to the image), a perspective one after the devkit's warp.
+    if (r.test_scores.contains("bev") && r.test_scores.at("bev").contains("all")) {
+      const auto& bev = r.test_scores.at("bev").at("all");
+      std::printf("%s: test BEV MaxF %.2f %%, PRE %.2f %%, REC %.2f %% (%s)\n", out.c_str(),
+                  100 * bev.at("maxf").get<double>(), 100 * bev.at("precision").get<double>(),
+                  100 * bev.at("recall").get<double>(),
+                  config.data.view == "bev" ? "trained in BEV, scored natively; its perspective scores are the way back"
+                                            : "perspective output warped to BEV as the devkit does");
+    }
   });
 }};
 

@@ -468,6 +468,13 @@ RunConfig to_run_config(const json& c) {
   r.model.seed = r.train.seed;
   r.model.precision = nn::precision_from_name(r.train.precision);
   r.json = c;
+  // data.view and data.bev at their defaults stay out of the recorded config, so a perspective
+  // run records (and fingerprints) the same JSON as before the keys existed.
+  json& data = r.json["data"];
+  if (r.data.view == defaults().data.view && r.data.bev_cell_m == defaults().data.bev_cell_m) {
+    data.erase("view");
+    data.erase("bev");
+  }
   return r;
 }
 

@@ -417,6 +417,8 @@ eval::ModelResult model_row(const RunConfig& config, const std::string& name) {
   m.name = name;
   // Siamese streams are their own ablation row beside the unshared topology.
   m.topology = config.model.topology + (config.model.share_weights ? " (shared weights)" : "");
+  // A model trained in bird's-eye view says so; its perspective scores are its output warped back.
+  if (config.data.view == "bev") m.topology += " (trained in BEV)";
   m.inputs = inputs_label(config);
   return m;
 }
@@ -511,7 +513,8 @@ nlohmann::json distributed_cross_validation(const RunConfig& config, const std::
     model.folds.push_back(fold_result(k, o.test, out_dir + "/fold_" + std::to_string(k)));
   }
   eval::ReportOptions options;
-  options.title = "Cross-validation: " + model_name + " (" + std::to_string(model.folds.size()) + " folds)";
+  options.title = "Cross-validation: " + model_name + " (" + std::to_string(model.folds.size()) + " folds" +
+                  (config.data.view == "bev" ? ", trained in bird's-eye view: perspective scores are its BEV output warped back" : "") + ")";
   options.provenance = report_provenance(clock, {&config}, group.size());
   eval::write_report(out_dir, {model}, options);
   eval::write_report_html(out_dir, eval::ReportKind::cv);
