@@ -10,6 +10,8 @@
 #   ROADFUSE_ABLATION_BEV (1): also the bird's-eye-view models bev_single_lidar (the LiDAR BEV
 #   grid alone) and bev_early_rgb_lidar (camera image warped to the grid + the LiDAR grid), trained
 #   and scored in BEV (docs/BEV.md); 0 leaves them out.
+#   ROADFUSE_ABLATION_MODELS: the demo configs to run instead of the list these variables make
+#   (space-separated names of configs/demo/, e.g. "bev_single_lidar bev_early_rgb_lidar").
 #   ROADFUSE_ABLATION_SIAMESE=1: also additive cross fusion RGB+ADI with and without Siamese
 #   (weight-shared) streams, cross_add_rgb_adi and cross_add_rgb_adi_siamese (two two-stream
 #   models more, so off by default to keep the demo's time).
@@ -23,6 +25,8 @@ out="${ROADFUSE_RUN_DIR:-runs/ablation_demo}"
 models=(single_rgb single_adi single_alt early_rgb_adi cross_rgb_adi)
 if [ "${ROADFUSE_ABLATION_SIAMESE:-0}" = 1 ]; then models+=(cross_add_rgb_adi cross_add_rgb_adi_siamese); fi
 if [ "${ROADFUSE_ABLATION_BEV:-1}" = 1 ]; then models+=(bev_single_lidar bev_early_rgb_lidar); fi
+# shellcheck disable=SC2206  # the names are words
+if [ -n "${ROADFUSE_ABLATION_MODELS:-}" ]; then models=(${ROADFUSE_ABLATION_MODELS}); fi
 
 "$root/scripts/setup.sh"
 "$root/scripts/build.sh" roadfuse
