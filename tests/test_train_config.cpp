@@ -69,7 +69,9 @@ TEST_CASE("config: config inheritance deep-merges and fills every default", "[tr
   // The resolved config has exactly the schema's keys.
   json defaults = default_config();
   for (const auto& [section, keys] : defaults.items())
-    for (const auto& [key, v] : keys.items()) CHECK(c[section].contains(key));
+    for (const auto& [key, v] : keys.items())
+      // data.view and data.bev are recorded only when they differ from their defaults.
+      if (!(section == "data" && (key == "view" || key == "bev"))) CHECK(c[section].contains(key));
   CHECK(c.size() == defaults.size());
 }
 
@@ -159,7 +161,7 @@ TEST_CASE("config: impossible combinations are rejected", "[train][config]") {
             .rfind("model.topology: \"single\" takes exactly one input, data.inputs has 2", 0) == 0);
   CHECK(err(R"({"data": {"inputs": ["rgb", "lidar"]}})") ==
         "data.inputs[1]: unknown modality \"lidar\" (expected one of \"rgb\", \"alt\", \"adi\", "
-        "\"depth\", \"intensity\")");
+        "\"depth\", \"intensity\", \"lidar_bev\")");
   CHECK(err(R"({"data": {"inputs": ["rgb", "aid"]}})").find("did you mean \"adi\"?") !=
         std::string::npos);
   CHECK(err(R"({"data": {"inputs": ["rgb", "rgb"]}})") ==
@@ -451,7 +453,10 @@ TEST_CASE("config: every key reaches its typed option", "[train][config]") {
   CHECK(d.train.optimizer.lr == plain.train.optimizer.lr);
   CHECK(d.train.schedule.step_size == plain.train.schedule.step_size);
   CHECK(d.eval.pictures == plain.eval.pictures);
-  CHECK(d.json == default_config());
+  json recorded = default_config();
+  recorded["data"].erase("view");  // left out of the record at their defaults
+  recorded["data"].erase("bev");
+  CHECK(d.json == recorded);
 }
 
 TEST_CASE("config: the layers' options are checked where the JSON is read", "[train][config]") {
