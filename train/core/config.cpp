@@ -178,6 +178,10 @@ const Field& schema() {
                       {"resolution", string_field(AT(data.lidar.resolution), {"image", "network"})},
                       {"adi_scale", string_field(AT(data.lidar.adi_scale), {"linear", "log"})},
                   })},
+        {"view", string_field(AT(data.view), {"perspective", "bev"})},
+        {"bev", object({
+                    {"cell_m", number_field(AT(data.bev_cell_m), 0.0, 2.0, true, false)},
+                })},
     });
     Field model = object({
         {"topology", string_field(AT(model.topology), fusion::topology_names())},
@@ -466,6 +470,13 @@ RunConfig to_run_config(const json& c) {
   r.model.precision = nn::precision_from_name(r.train.precision);
   r.model.conv_algorithm = nn::conv_algorithm_from_name(r.train.conv_algorithm);
   r.json = c;
+  // data.view and data.bev at their defaults stay out of the recorded config, so a perspective
+  // run records (and fingerprints) the same JSON as before the keys existed.
+  json& data = r.json["data"];
+  if (r.data.view == defaults().data.view && r.data.bev_cell_m == defaults().data.bev_cell_m) {
+    data.erase("view");
+    data.erase("bev");
+  }
   return r;
 }
 
