@@ -551,7 +551,12 @@ TEST_CASE("config: train.conv_algorithm reaches the model", "[train][config][win
     const RunConfig c = load_run_config(dir.write(std::string(name).append(".json"), text));
     CHECK(c.train.conv_algorithm == name);
     CHECK(roadfuse::nn::conv_algorithm_name(c.model.conv_algorithm) == name);
-    CHECK(c.json["train"]["conv_algorithm"] == name);  // what the run records
+    // What the run records: the default stays out, so a direct run records what it did before
+    // the key existed.
+    if (name == "direct")
+      CHECK_FALSE(c.json["train"].contains("conv_algorithm"));
+    else
+      CHECK(c.json["train"]["conv_algorithm"] == name);
   }
 }
 

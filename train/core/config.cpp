@@ -470,13 +470,15 @@ RunConfig to_run_config(const json& c) {
   r.model.precision = nn::precision_from_name(r.train.precision);
   r.model.conv_algorithm = nn::conv_algorithm_from_name(r.train.conv_algorithm);
   r.json = c;
-  // data.view and data.bev at their defaults stay out of the recorded config, so a perspective
-  // run records (and fingerprints) the same JSON as before the keys existed.
+  // Keys newer than the runs they would change, at their defaults, stay out of the recorded
+  // config, so a run that does not use them records (and fingerprints) the same JSON as before
+  // the keys existed: data.view and data.bev (perspective), train.conv_algorithm (direct).
   json& data = r.json["data"];
   if (r.data.view == defaults().data.view && r.data.bev_cell_m == defaults().data.bev_cell_m) {
     data.erase("view");
     data.erase("bev");
   }
+  if (r.train.conv_algorithm == defaults().train.conv_algorithm) r.json["train"].erase("conv_algorithm");
   return r;
 }
 
