@@ -1,5 +1,6 @@
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -70,8 +71,10 @@ TEST_CASE("config: config inheritance deep-merges and fills every default", "[tr
   json defaults = default_config();
   for (const auto& [section, keys] : defaults.items())
     for (const auto& [key, v] : keys.items())
-      // data.view and data.bev are recorded only when they differ from their defaults.
-      if (!(section == "data" && (key == "view" || key == "bev"))) CHECK(c[section].contains(key));
+      // Keys recorded only when they differ from their defaults.
+      if (std::find(recorded_only_when_set().begin(), recorded_only_when_set().end(),
+                    std::pair<std::string, std::string>(section, key)) == recorded_only_when_set().end())
+        CHECK(c[section].contains(key));
   CHECK(c.size() == defaults.size());
 }
 
@@ -454,8 +457,7 @@ TEST_CASE("config: every key reaches its typed option", "[train][config]") {
   CHECK(d.train.schedule.step_size == plain.train.schedule.step_size);
   CHECK(d.eval.pictures == plain.eval.pictures);
   json recorded = default_config();
-  recorded["data"].erase("view");  // left out of the record at their defaults
-  recorded["data"].erase("bev");
+  for (const auto& [section, key] : recorded_only_when_set()) recorded[section].erase(key);  // left out at their defaults
   CHECK(d.json == recorded);
 }
 

@@ -461,6 +461,16 @@ void assign_fields(const Field& field, const json& value, RunConfig& out) {
   for (const auto& [key, child] : field.children) assign_fields(child, value.at(key), out);
 }
 
+}  // namespace
+
+const std::vector<std::pair<std::string, std::string>>& recorded_only_when_set() {
+  static const std::vector<std::pair<std::string, std::string>> keys = {
+      {"data", "view"}, {"data", "bev"}, {"train", "conv_algorithm"}};
+  return keys;
+}
+
+namespace {
+
 RunConfig to_run_config(const json& c) {
   RunConfig r;
   assign_fields(schema(), c, r);
@@ -470,15 +480,11 @@ RunConfig to_run_config(const json& c) {
   r.model.precision = nn::precision_from_name(r.train.precision);
   r.model.conv_algorithm = nn::conv_algorithm_from_name(r.train.conv_algorithm);
   r.json = c;
-  // Keys newer than the runs they would change, at their defaults, stay out of the recorded
-  // config, so a run that does not use them records (and fingerprints) the same JSON as before
-  // the keys existed: data.view and data.bev (perspective), train.conv_algorithm (direct).
-  json& data = r.json["data"];
-  if (r.data.view == defaults().data.view && r.data.bev_cell_m == defaults().data.bev_cell_m) {
-    data.erase("view");
-    data.erase("bev");
-  }
-  if (r.train.conv_algorithm == defaults().train.conv_algorithm) r.json["train"].erase("conv_algorithm");
+  static const json kDefaults = default_config();
+  for (const auto& [section, key] : recorded_only_when_set())
+    if (r.json.contains(section) && r.json[section].contains(key) &&
+        r.json[section][key] == kDefaults.at(section).at(key))
+      r.json[section].erase(key);
   return r;
 }
 

@@ -16,6 +16,7 @@
 
 #include <cstdint>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "data/options.h"
@@ -91,6 +92,11 @@ void apply_override(nlohmann::json& config, const std::string& assignment);
 
 // The defaults of every schema key, as one config object.
 nlohmann::json default_config();
+
+// Keys newer than the runs they would change ({"data", "view"}, ...): at their defaults they stay
+// out of the recorded config (RunConfig::json), so a run that does not use them records and
+// fingerprints the JSON it did before they existed. Loading fills them in again.
+const std::vector<std::pair<std::string, std::string>>& recorded_only_when_set();
 
 // Deep merge: objects merge key by key, everything else (arrays included) is replaced.
 void deep_merge(nlohmann::json& target, const nlohmann::json& patch);
