@@ -19,6 +19,7 @@
 
 #include "data/crc32c.h"
 #include "data/hash.h"
+#include "data/kitti.h"
 #include "data/modality.h"
 #include "data/network_input.h"
 #include "nn/atomic_file.h"
@@ -163,7 +164,8 @@ void build_cache(const DataOptions& options, const FrameSource& source, const st
     const bool is_test = test_set.count(sources[f]) > 0;
     const int copies = (is_test || augment.mode != "offline") ? 1 : augment.copies;
     for (int c = 0; c < copies; ++c)
-      samples.push_back({sample_id(sources[f], c), sources[f], category_of(sources[f]), c, is_test});
+      samples.push_back({sample_id(sources[f], c), sources[f],
+                         options.target == "lane" ? std::string(kLaneCategory) : category_of(sources[f]), c, is_test});
   }
   // Draw every plan up front so a config error surfaces before any work.
   std::vector<AugmentPlan> plans(samples.size());
@@ -275,6 +277,7 @@ nlohmann::json cache_key(const DataOptions& options) {
   // Only when set, so the caches of every config without the key keep their hash.
   if (options.lidar.resolution != "image") key["lidar"]["resolution"] = options.lidar.resolution;
   if (options.lidar.adi_scale != "linear") key["lidar"]["adi_scale"] = options.lidar.adi_scale;
+  if (options.target != "road") key["target"] = options.target;
   // Numbers as doubles, as they were when the key was read from the JSON config (34 and 34.0
   // give the same key); the format stays an integer.
   key = canonical_numbers(key);

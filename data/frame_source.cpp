@@ -23,8 +23,10 @@ FrameSource kitti_frame_source(const DataOptions& options, const std::string& ro
   // intensity rules only for a model that reads it.
   LoadOptions load;
   load.maps = LidarMaps::for_inputs(options.inputs);
+  load.target = options.target;
+  const std::string target = options.target;
   FrameSource source;
-  source.list_ids = [root, split] { return list_frames(root, split); };
+  source.list_ids = [root, split, target] { return list_frames(root, split, target); };
   source.load = [root, split, lidar, strict, load](const std::string& id) {
     Frame frame = load_frame(root, split, id, lidar, load);
     if (strict && !frame.lidar_warning.empty())
@@ -34,8 +36,8 @@ FrameSource kitti_frame_source(const DataOptions& options, const std::string& ro
   source.normalize = [lidar](const std::string& modality, const cv::Mat& raw) {
     return normalize_modality(modality, raw, lidar);
   };
-  source.fingerprint = [root, split] {
-    const KittiLayout layout(root, split);
+  source.fingerprint = [root, split, target] {
+    const KittiLayout layout(root, split, target);
     uint64_t h = fnv1a64(split);
     for (const std::string& id : layout.frame_ids()) {
       h = fnv1a64(id, h);

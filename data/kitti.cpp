@@ -113,8 +113,9 @@ std::string frame_category(const std::string& id) {
   return "";
 }
 
-KittiLayout::KittiLayout(std::string root_dir, std::string split_name)
-    : root(std::move(root_dir)), split(std::move(split_name)) {
+KittiLayout::KittiLayout(std::string root_dir, std::string split_name, std::string target_name)
+    : root(std::move(root_dir)), split(std::move(split_name)), target(std::move(target_name)) {
+  check_target(target, "KITTI target");
   if (split != "training" && split != "testing")
     throw std::runtime_error("KITTI split '" + split + "': expected 'training' or 'testing'");
   if (!fs::is_directory(split_dir())) throw std::runtime_error(missing_dataset_message(root, split));
@@ -132,8 +133,25 @@ std::string road_result_name(const std::string& id) {
   return id + "_road";  // not a road id: no KITTI convention, keep something predictable
 }
 
+std::string lane_result_name(const std::string& id) {
+  std::smatch match;
+  if (std::regex_match(id, match, road_id_pattern())) return match[1].str() + "_lane_" + match[2].str();
+  return id + "_lane";
+}
+
+std::string result_name(const std::string& id, const std::string& target) {
+  check_target(target);
+  return target == "lane" ? lane_result_name(id) : road_result_name(id);
+}
+
+void check_target(const std::string& target, const std::string& what) {
+  if (target != "road" && target != "lane")
+    throw std::runtime_error(what + ": unknown target '" + target +
+                             "': expected road (every frame's road) or lane (the ego-lane of the um frames)");
+}
+
 std::string KittiLayout::gt_path(const std::string& id) const {
-  return (fs::path(split_dir()) / "gt_image_2" / (road_result_name(id) + ".png")).string();
+  return (fs::path(split_dir()) / "gt_image_2" / (result_name(id, target) + ".png")).string();
 }
 
 std::string KittiLayout::calib_path(const std::string& id) const {
@@ -158,13 +176,20 @@ std::vector<std::string> KittiLayout::frame_ids() const {
   for (const auto& entry : fs::directory_iterator(dir)) {
     if (!entry.is_regular_file() || entry.path().extension() != ".png") continue;
     const std::string id = entry.path().stem().string();
-    if (!frame_category(id).empty()) ids.push_back(id);
+    const std::string category = frame_category(id);
+    if (category.empty() || (target == "lane" && category != "um")) continue;
+    ids.push_back(id);
   }
   std::sort(ids.begin(), ids.end());
+  if (target == "lane" && ids.empty())
+    throw std::runtime_error(dir.string() + ": no um frame (um_NNNNNN.png): the ego-lane task "
+                             "(target lane) has ground truth for the um frames only");
 
   // A frame whose gt, calib or velodyne file exists but whose image does not is incomplete:
   // an error naming the missing image (and the file that lists it), not a dropped frame.
-  static const std::regex gt_name("^(um|umm|uu)_road_([0-9]{6})\\.png$");
+  static const std::regex road_gt_name("^(um|umm|uu)_road_([0-9]{6})\\.png$");
+  static const std::regex lane_gt_name("^(um)_lane_([0-9]{6})\\.png$");
+  const std::regex& gt_name = target == "lane" ? lane_gt_name : road_gt_name;
   std::vector<std::pair<std::string, std::string>> others;  // (id, file)
   auto scan = [&](const char* sub, const char* extension) {
     const fs::path folder = fs::path(split_dir()) / sub;
@@ -172,7 +197,8 @@ std::vector<std::string> KittiLayout::frame_ids() const {
     for (const auto& entry : fs::directory_iterator(folder)) {
       if (!entry.is_regular_file() || entry.path().extension() != extension) continue;
       const std::string id = entry.path().stem().string();
-      if (!frame_category(id).empty()) others.emplace_back(id, entry.path().string());
+      const std::string category = frame_category(id);
+      if (!category.empty() && (target != "lane" || category == "um")) others.emplace_back(id, entry.path().string());
     }
   };
   scan("calib", ".txt");
@@ -195,19 +221,19 @@ std::vector<std::string> KittiLayout::frame_ids() const {
   return ids;
 }
 
-std::vector<std::string> list_frames(const std::string& root, const std::string& split) {
-  return KittiLayout(root, split).frame_ids();
+std::vector<std::string> list_frames(const std::string& root, const std::string& split,
+                                     const std::string& target) {
+  return KittiLayout(root, split, target).frame_ids();
 }
 
-void read_road_gt(const std::string& path, cv::Mat& road, cv::Mat& valid) {
-  const char* what = "road ground truth";
+void read_road_gt(const std::string& path, cv::Mat& road, cv::Mat& valid, const char* what) {
   if (!fs::exists(path)) throw std::runtime_error(path + ": " + what + " not found");
   // The file is read once: the signature check and the decoder see the same bytes.
   const std::string bytes = nn::read_file(path);
   require_png_signature(path, what, bytes);
   if (bytes.size() > static_cast<std::size_t>(INT_MAX))
     throw std::runtime_error(path + ": " + what + ": " + std::to_string(bytes.size()) +
-                             " bytes, too large for a road ground truth PNG");
+                             " bytes, too large for a " + what + " PNG");
   // Unchanged, not IMREAD_COLOR: a grey GT would otherwise become white, i.e. all road.
   cv::Mat bgr;
   try {

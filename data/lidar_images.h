@@ -141,6 +141,9 @@ struct LoadTiming {
 };
 struct LoadOptions {
   bool ground_truth = true;  // read gt_image_2 when the frame has one (inference does not)
+  // "road": gt_image_2/<cat>_road_*, when the frame has one; "lane": gt_image_2/um_lane_*,
+  // which every (um) frame must have (an error naming the file otherwise).
+  std::string target = "road";
   LidarMaps maps;            // Frame::lidar holds these only
   LoadTiming* timing = nullptr;
 };

@@ -21,15 +21,22 @@ Frame load_frame(const std::string& root, const std::string& split, const std::s
                  const LidarImageOptions& options, const LoadOptions& load) {
   using clock = std::chrono::steady_clock;
   const auto t0 = clock::now();
-  const KittiLayout layout(root, split);
+  const KittiLayout layout(root, split, load.target);
+  const bool lane = load.target == "lane";
   Frame frame;
   frame.id = id;
   frame.category = frame_category(id);
+  if (lane && frame.category != "um")
+    throw std::runtime_error(layout.image_path(id) + ": frame " + id + " is not a um frame; the ego-lane task "
+                             "(target lane) has ground truth for the um frames only");
   const std::string image_path = layout.image_path(id);
   frame.rgb = read_image(image_path);
+  if (load.ground_truth && lane && !layout.has_gt(id))
+    throw std::runtime_error(layout.gt_path(id) + ": ego-lane ground truth of frame " + id +
+                             " not found (target lane reads gt_image_2/um_lane_NNNNNN.png for every um frame)");
   if (load.ground_truth && layout.has_gt(id)) {
     const std::string gt_path = layout.gt_path(id);
-    read_road_gt(gt_path, frame.road, frame.valid);
+    read_road_gt(gt_path, frame.road, frame.valid, lane ? "ego-lane ground truth" : "road ground truth");
     if (frame.road.size() != frame.rgb.size())
       throw std::runtime_error(gt_path + ": ground truth is " + std::to_string(frame.road.cols) +
                                "x" + std::to_string(frame.road.rows) + " but the image " +

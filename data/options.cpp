@@ -2,12 +2,14 @@
 
 #include <stdexcept>
 
+#include "data/kitti.h"
 #include "data/modality.h"
 
 namespace roadfuse::data {
 
 void check_data_options(const DataOptions& options) {
   check_inputs(options.inputs);
+  check_target(options.target);
   if (options.height < 1 || options.width < 1)
     throw std::runtime_error("data.height/data.width: expected positive sizes, got " +
                              std::to_string(options.height) + "x" + std::to_string(options.width));

@@ -13,6 +13,9 @@ namespace roadfuse::data {
 struct DataOptions {
   std::string root = "datasets/synth";      // KITTI road layout folder holding training/
   std::vector<std::string> inputs = {"rgb"};  // rows of data/modality.h, in channel order
+  // What the network segments: "road" (gt <cat>_road_*, every frame) or "lane" (the ego-lane,
+  // gt um_lane_*, the um frames only: splits, folds and test set are made of them).
+  std::string target = "road";
   int height = 125, width = 414;            // training resolution
   std::string cache_dir = "cache";
   SplitOptions split;                       // data.seed, test_frames, folds, val_fraction, max_frames

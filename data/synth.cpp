@@ -155,6 +155,7 @@ SynthFrame render_synthetic_frame(const SynthOptions& opt, int index) {
   // these calls does not matter.
   synth_detail::render_camera(sc, opt, fseed, fr);
   synth_detail::label_ground_truth(opt.invalid_band_px, fr);
+  synth_detail::label_lane_ground_truth(sc, fr);
   synth_detail::scan_lidar(sc, opt, fseed, fr);
   return fr;
 }

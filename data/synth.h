@@ -78,8 +78,8 @@ void disable_synth_elements(SynthRealism& realism, const std::vector<std::string
 // The scene generator's version: raised whenever the bytes written for a given seed and options
 // change, so that scripts (scripts/run.sh) regenerate a dataset an earlier roadfuse wrote
 // (`roadfuse synth --generator` prints it). 1: the first scenes; 2: the realism elements of
-// docs/SYNTH.md.
-inline constexpr int kSynthGenerator = 2;
+// docs/SYNTH.md; 3: ego-lane ground truth (um_lane_*) beside the unchanged files of 2.
+inline constexpr int kSynthGenerator = 3;
 
 struct SynthOptions {
   int frames = 289;
@@ -154,6 +154,9 @@ struct SynthFrame {
   SynthRoadGeometry road;
   cv::Mat rgb;      // CV_8UC3, BGR
   cv::Mat gt;       // CV_8UC3, BGR in KITTI colours: road (255,0,255), non-road (0,0,255), invalid 0
+  // um frames only (empty otherwise): the ego-lane ground truth in the same colours, lane
+  // (255,0,255), not lane (0,0,255), invalid where gt is; lane pixels are road pixels of gt.
+  cv::Mat lane_gt;
   cv::Mat surface;  // CV_8U SurfaceId the pixel's camera ray hit
   cv::Mat depth;    // CV_32F third coordinate of calib.velo_to_image()*[X 1] at the hit (0: sky)
   cv::Mat shadow;   // CV_8U 1 where the sun faces the surface but an object blocks it (cast shadow)
@@ -169,7 +172,8 @@ std::vector<std::string> synthetic_frame_ids(int frames);
 SynthFrame render_synthetic_frame(const SynthOptions& options, int index);
 
 // Writes out_dir/training/{image_2,gt_image_2,calib,velodyne}/ in the KITTI road layout
-// (<id>.png, <cat>_road_<num>.png, <id>.txt, <id>.bin), frames in parallel (OpenMP).
+// (<id>.png, <cat>_road_<num>.png, <id>.txt, <id>.bin; um frames also um_lane_<num>.png, as
+// KITTI), frames in parallel (OpenMP).
 // Throws std::runtime_error naming the file on a write failure or bad options.
 void write_synthetic_dataset(const std::string& out_dir, const SynthOptions& options);
 

@@ -236,4 +236,28 @@ void label_ground_truth(int invalid_band_px, SynthFrame& fr) {
   }
 }
 
+void label_lane_ground_truth(const Scene& sc, SynthFrame& fr) {
+  fr.lane_gt.release();
+  if (!sc.ego_lane) return;
+  const Chain ch = camera_chain(fr.calib);
+  const int W = fr.gt.cols, H = fr.gt.rows;
+  fr.lane_gt.create(H, W, CV_8UC3);
+  for (int v = 0; v < H; ++v) {
+    for (int u = 0; u < W; ++u) {
+      const cv::Vec3b road = fr.gt.at<cv::Vec3b>(v, u);
+      cv::Vec3b lane = road;  // invalid stays invalid, not road stays not lane
+      if (road[0] == 255) {
+        // The ground point the pixel shows, from its depth: A [p; 1] = depth (u, v, 1).
+        const double d = fr.depth.at<float>(v, u);
+        const Vec3 p = ch.centre + ch.M_inv * Vec3(d * (u + 0.5), d * (v + 0.5), d);
+        const double s = p.y() - sc.centre(p.x());
+        const bool in_lane = is_road_surface(fr.surface.at<uint8_t>(v, u)) && s >= sc.ego_right &&
+                             s <= sc.ego_left && p.x() >= sc.road.x_begin && p.x() <= sc.road.x_end;
+        lane = in_lane ? cv::Vec3b(255, 0, 255) : cv::Vec3b(0, 0, 255);
+      }
+      fr.lane_gt.at<cv::Vec3b>(v, u) = lane;
+    }
+  }
+}
+
 }  // namespace roadfuse::data::synth_detail

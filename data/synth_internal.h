@@ -151,6 +151,12 @@ struct Scene {
   double crown = 0.015;
   Side left, right;
   std::vector<Marking> markings;
+  // The ego lane (um scenes): the road between the lateral positions s = ego_right and
+  // s = ego_left, bounded by the inner edges of its lane markings (the centre line; the right
+  // edge line when there is one) or the road edge. Set from the lane layout, so it is the same
+  // whether the lane_markings element draws the lines or not.
+  bool ego_lane = false;
+  double ego_right = 0, ego_left = 0;
   bool bridge = false;
   double bridge_x0 = 0, bridge_x1 = 0, bridge_depth = 5;
   double hmin = -0.2, hmax = 0.4;  // bounds of the height field above the base plane
@@ -219,6 +225,10 @@ bool in_shadow(const Scene& sc, const SunGrid& grid, const Vec3& p);
 void render_camera(const Scene& sc, const SynthOptions& opt, uint64_t frame_seed, SynthFrame& fr);
 // fr.gt from fr.surface, with the invalid band of data/synth.h.
 void label_ground_truth(int invalid_band_px, SynthFrame& fr);
+// fr.lane_gt (um scenes; left empty otherwise) from fr.gt, fr.surface and fr.depth: the road
+// pixels of fr.gt whose ground point lies in the scene's ego lane are lane, its other valid
+// pixels not lane, its invalid ones invalid. No random draw.
+void label_lane_ground_truth(const Scene& sc, SynthFrame& fr);
 
 // LiDAR (synth_lidar.cpp): fills fr.cloud and fr.point_surface from the velodyne origin; the
 // range, dropout and intensity noise are drawn from their own stream of frame_seed.

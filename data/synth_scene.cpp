@@ -233,10 +233,15 @@ Scene make_scene(const std::string& category, uint64_t frame_seed, const Calib& 
     // Two lanes, the car in the right one.
     sc.road.c0 = width / 4 + dice.uni(-0.4, 0.4);
     sc.markings.push_back({0.0, line_w, dash, gap, dice.uni(0, 10)});
-    if (dice.chance(0.6)) {
+    const bool edge_lines = dice.chance(0.6);
+    if (edge_lines) {
       sc.markings.push_back({sc.road.half_width - 0.3, line_w, 0, 0, 0});
       sc.markings.push_back({-sc.road.half_width + 0.3, line_w, 0, 0, 0});
     }
+    // The right lane, from the centre line to the right edge line or the road edge.
+    sc.ego_lane = true;
+    sc.ego_left = -line_w / 2;
+    sc.ego_right = edge_lines ? -sc.road.half_width + 0.3 + line_w / 2 : -sc.road.half_width;
   } else if (category == "umm") {
     const int lanes = width > 10.5 ? 4 : 3;
     const double lane_w = width / lanes;

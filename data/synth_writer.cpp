@@ -30,6 +30,10 @@ void write_frame(const std::string& root, const SynthFrame& fr) {
   const std::string bin_path = root + "/velodyne/" + fr.id + ".bin";
   nn::write_file_atomic(image_path, encode_png(fr.rgb, image_path));
   nn::write_file_atomic(gt_path, encode_png(fr.gt, gt_path));
+  if (!fr.lane_gt.empty()) {
+    const std::string lane_path = root + "/gt_image_2/" + fr.category + "_lane_" + num + ".png";
+    nn::write_file_atomic(lane_path, encode_png(fr.lane_gt, lane_path));
+  }
   write_calib(calib_path, fr.calib);
   write_velodyne_bin(bin_path, fr.cloud);
 }
@@ -51,6 +55,7 @@ void write_synthetic_dataset(const std::string& out_dir, const SynthOptions& opt
     const std::string cat = id.substr(0, id.find('_')), num = id.substr(id.find('_') + 1);
     ours.insert("image_2/" + id + ".png");
     ours.insert("gt_image_2/" + cat + "_road_" + num + ".png");
+    if (cat == "um") ours.insert("gt_image_2/um_lane_" + num + ".png");
     ours.insert("calib/" + id + ".txt");
     ours.insert("velodyne/" + id + ".bin");
   }

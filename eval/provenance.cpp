@@ -26,6 +26,9 @@ nlohmann::json without_ignored(nlohmann::json config) {
     return config;
   }
   for (const std::string& path : fingerprint_ignored_keys()) erase_path(config, path);
+  // data.target at its default is what a config from before the key is: the same fingerprint.
+  if (config.contains("data") && config["data"].is_object() && config["data"].value("target", "") == "road")
+    config["data"].erase("target");
   return config;
 }
 

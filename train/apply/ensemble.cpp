@@ -99,6 +99,12 @@ nlohmann::json run_ensemble(const std::vector<ModelSpec>& specs, const EnsembleO
       throw std::runtime_error("ensemble: " + m.loaded.spec.checkpoint + ": data.root is " + m.dataset.root + ", " +
                                members.front().loaded.spec.checkpoint + "'s is " + root +
                                " (members are scored on the same frames: --set data.root=DIR)");
+  const std::string target = members.front().dataset.target;
+  for (const Loaded& m : members)
+    if (m.dataset.target != target)
+      throw std::runtime_error("ensemble: " + m.loaded.spec.checkpoint + ": data.target is " + m.dataset.target + ", " +
+                               members.front().loaded.spec.checkpoint + "'s is " + target +
+                               " (members are merged on one ground truth)");
   check_output_folder(out_dir, "--out", "ensemble", {root}, options.force);
   std::vector<std::string> ids, categories;
   for (const std::string& id : members.front().scored_ids) {
@@ -134,6 +140,7 @@ nlohmann::json run_ensemble(const std::vector<ModelSpec>& specs, const EnsembleO
     for (const std::string& id : ids) subset.indices.push_back(m.scored_sample.at(id));
     FrameScoring scoring;
     scoring.dataset_root = root;
+    scoring.target = target;
     scoring.bev = options.bev;
     scoring.batch = m.loaded.run.train.batch;
     scoring.truth = &truth;
@@ -184,7 +191,7 @@ nlohmann::json run_ensemble(const std::vector<ModelSpec>& specs, const EnsembleO
       const cv::Mat bytes = eval::quantise_probability(merged, id);
       parts[f].perspective.add(bytes, t.road, t.valid, category, id);
       if (confidence) indices[f] = eval::confidence_indices(merged);
-      if (options.write_maps) eval::write_png_atomic(out_dir + "/" + data::road_result_name(id) + ".png", bytes);
+      if (options.write_maps) eval::write_png_atomic(out_dir + "/" + data::result_name(id, target) + ".png", bytes);
       if (options.bev && bev_everywhere && t.has_bev) {
         std::vector<cv::Mat> bev_maps;
         for (const cv::Mat& m : frame_maps) bev_maps.push_back(t.bev->to_bev(m, id));
@@ -193,7 +200,7 @@ nlohmann::json run_ensemble(const std::vector<ModelSpec>& specs, const EnsembleO
         parts[f].bev.add(bev_bytes, t.bev_road, t.bev_valid, category, id + " (BEV)");
         if (confidence) bev_indices[f] = eval::confidence_indices(bev_merged);
         if (options.write_maps)
-          eval::write_png_atomic(out_dir + "/bev/" + data::road_result_name(id) + ".png", bev_bytes);
+          eval::write_png_atomic(out_dir + "/bev/" + data::result_name(id, target) + ".png", bev_bytes);
       }
     } catch (const std::exception& e) {
       errors[f] = e.what();

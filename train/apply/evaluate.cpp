@@ -82,7 +82,7 @@ nlohmann::json curves_to_json(const eval::RoadEvaluator& evaluator) {
 
 FrameScores score_frames(fusion::FusionModel& model, const Subset& subset,
                          const FrameScoring& options) {
-  const data::KittiLayout layout(options.dataset_root, "training");
+  const data::KittiLayout layout(options.dataset_root, "training", options.target);
   FrameScores scores;
   const std::vector<bool> pictured =
       options.pictures_dir.empty() ? std::vector<bool>(subset.indices.size(), false)

@@ -22,6 +22,7 @@ using eval::FrameTruthCache;
 
 struct FrameScoring {
   std::string dataset_root;     // KITTI layout root holding training/
+  std::string target = "road";  // data.target: the ground truth scored against (road or um_lane)
   bool bev = false;
   int pictures = 0;             // overlays to write: N frames taken in turn from each category
   std::string pictures_dir;     // where overlays, PR curves and pr_curves.json go

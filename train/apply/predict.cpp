@@ -106,7 +106,14 @@ PredictSummary run_predict(const std::vector<ModelSpec>& models, const PredictOp
     eval::check_merge_options(merge, n);
     if (options.bev) eval::check_merge_options(bev_merge, n);
   }
-  const data::KittiLayout layout(options.kitti, options.split);
+  // One target for every member: the frames (lane: the um ones) and the file names are its.
+  const std::string target = members.front().loaded.run.data.target;
+  for (const Member& m : members)
+    if (m.loaded.run.data.target != target)
+      throw std::runtime_error("predict: " + m.loaded.spec.checkpoint + ": data.target is " + m.loaded.run.data.target +
+                               ", " + members.front().loaded.spec.checkpoint + "'s is " + target +
+                               " (merged models must segment the same thing)");
+  const data::KittiLayout layout(options.kitti, options.split, target);
   const bool terminal = isatty(STDERR_FILENO) != 0;
   // The LiDAR maps any member reads (a frame is read once per distinct data.lidar).
   std::vector<std::string> lidar_inputs;
@@ -146,6 +153,7 @@ PredictSummary run_predict(const std::vector<ModelSpec>& models, const PredictOp
         data::LoadTiming timing;
         data::LoadOptions load;
         load.ground_truth = false;  // predictions need none
+        load.target = target;
         load.maps = data::LidarMaps::for_inputs(lidar_inputs);
         load.timing = &timing;
         data::Frame f = data::load_frame(options.kitti, options.split, ids[i], m.lidar, load);
@@ -181,7 +189,7 @@ PredictSummary run_predict(const std::vector<ModelSpec>& models, const PredictOp
     const cv::Mat bytes = n == 1 ? maps.front() : eval::quantise_probability(eval::merge_maps(maps, merge, ids[i]), ids[i]);
     network += seconds_since(t_merge);
     const auto t_out = clock::now();
-    const std::string name = data::road_result_name(ids[i]);
+    const std::string name = data::result_name(ids[i], target);
     eval::write_png_atomic(options.out + "/" + name + ".png", bytes);
     if (options.bev) {
       const eval::BevTransform bev(data::read_calib(layout.calib_path(ids[i])), bytes.cols, bytes.rows,

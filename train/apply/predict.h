@@ -1,7 +1,8 @@
 #pragma once
 // Applying trained models to the frames of a KITTI layout folder (`roadfuse predict`): per frame
 // an 8-bit road probability PNG named as the devkit and the server expect
-// (<out>/um_road_000000.png), an overlay (<out>/overlay/<id>.png, road >= 0.5 in green), with bev
+// (<out>/um_road_000000.png; a data.target "lane" model: the um frames only, <out>/um_lane_000000.png,
+// as the server's UM_LANE category), an overlay (<out>/overlay/<id>.png, road >= 0.5 in green), with bev
 // the server's bird's-eye-view image (<out>/bev/), and with save_arrays the network's input and
 // output as .npy. Several models are merged per frame (eval/ensemble.h), in BEV after the
 // transform.

@@ -110,8 +110,9 @@ using TruthCaches = std::map<std::string, FrameTruthCache>;
 FrameScores score(Scored& m, const Subset& subset, const RobustnessOptions& options,
                   TruthCaches& truth) {
   FrameScoring scoring;
-  scoring.truth = &truth[fs::absolute(m.dataset.root).lexically_normal().string()];
+  scoring.truth = &truth[fs::absolute(m.dataset.root).lexically_normal().string() + "#" + m.dataset.target];
   scoring.dataset_root = m.dataset.root;
+  scoring.target = m.dataset.target;
   scoring.bev = options.bev;
   scoring.batch = m.loaded.run.train.batch;
   return score_frames(*m.loaded.model, subset, scoring);

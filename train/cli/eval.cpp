@@ -66,6 +66,7 @@ const roadfuse::cli::Registrar reg{"eval", 50, roadfuse::cli::Mpi::one_process, 
     if (a->split == "test") {
       train::FrameScoring scoring;
       scoring.dataset_root = dataset.root;
+      scoring.target = dataset.target;
       scoring.bev = a->bev;
       scoring.pictures = run.eval.pictures;
       scoring.pictures_dir = out + "/pictures";

@@ -151,6 +151,7 @@ const Field& schema() {
     Field data = object({
         {"root", string_field(AT(data.root))},
         {"inputs", inputs},
+        {"target", string_field(AT(data.target), {"road", "lane"})},
         {"height", int_field(AT(data.height), 1, 8192)},
         {"width", int_field(AT(data.width), 1, 8192)},
         {"cache_dir", string_field(AT(data.cache_dir))},

@@ -138,6 +138,7 @@ Dataset open_dataset(const data::DataOptions& options) {
   data::CacheView cache = data::prepare(options);
   Dataset d;
   d.root = options.root;
+  d.target = options.target;
   d.test = widen(cache.test());
   d.train = widen(cache.train());
   d.val = widen(cache.val());
@@ -278,6 +279,7 @@ RunOutcome run_training(const RunConfig& config, const Dataset& dataset, int fol
   load_run_checkpoint(outcome.training.best_checkpoint, model, nullptr, config.json);
   FrameScoring scoring;
   scoring.dataset_root = dataset.root;
+  scoring.target = dataset.target;
   scoring.bev = config.eval.bev;
   scoring.pictures = config.eval.pictures;
   scoring.pictures_dir = out_dir + "/pictures";

@@ -31,6 +31,7 @@ void check_same_run(const nlohmann::json& stored, const std::string& stored_name
 // sample indices. Training subsets hold every augmented copy; test holds originals only.
 struct Dataset {
   std::string root;  // the KITTI layout root
+  std::string target = "road";  // data.target: what the ground truth of its samples is
   std::unique_ptr<SampleSet> samples;
   std::vector<int64_t> test, train, val;
   std::vector<std::vector<int64_t>> fold_train, fold_val;
