@@ -11,7 +11,9 @@ namespace roadfuse::eval {
 
 void load_frame_truth(FrameTruth& truth, const data::KittiLayout& layout, const std::string& id, bool bev,
                       bool require_bev) {
-  if (truth.road.empty()) data::read_road_gt(layout.gt_path(id), truth.road, truth.valid);
+  if (truth.road.empty())
+    data::read_road_gt(layout.gt_path(id), truth.road, truth.valid,
+                       layout.target == "lane" ? "ego-lane ground truth" : "road ground truth");
   if (bev && !truth.bev_looked_up) {
     const data::Calib calib = data::read_calib(layout.calib_path(id));
     if (calib.Tr_cam_to_road || require_bev) {

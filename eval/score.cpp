@@ -29,18 +29,22 @@ struct GtFile {
   std::string name;      // um_road_000000.png
 };
 
-std::vector<GtFile> list_ground_truth(const std::string& gt_dir) {
-  static const std::regex pattern(R"(([a-z]+)_road_([0-9]+)\.png)");
+std::vector<GtFile> list_ground_truth(const std::string& gt_dir, const std::string& target) {
+  static const std::regex road_pattern(R"(([a-z]+)_road_([0-9]+)\.png)");
+  static const std::regex lane_pattern(R"((um)_lane_([0-9]+)\.png)");
+  const bool lane = target == "lane";
+  const std::regex& pattern = lane ? lane_pattern : road_pattern;
   std::vector<GtFile> files;
   for (const auto& entry : fs::directory_iterator(gt_dir)) {
     const std::string name = entry.path().filename().string();
     std::smatch m;
     if (!std::regex_match(name, m, pattern)) continue;
-    files.push_back({m[1].str() + "_" + m[2].str(), m[1].str(), name});
+    files.push_back({m[1].str() + "_" + m[2].str(), lane ? std::string(data::kLaneCategory) : m[1].str(), name});
   }
   std::sort(files.begin(), files.end(), [](const GtFile& a, const GtFile& b) { return a.id < b.id; });
   if (files.empty())
-    throw std::runtime_error(gt_dir + ": no ground truth: expected files <cat>_road_<NNNNNN>.png");
+    throw std::runtime_error(gt_dir + ": no ground truth: expected files " +
+                             (lane ? "um_lane_<NNNNNN>.png (--target lane)" : "<cat>_road_<NNNNNN>.png"));
   return files;
 }
 
@@ -91,14 +95,14 @@ cv::Mat read_prediction(const std::string& path) {
 }
 
 ScoreResult score_directory(const ScoreOptions& options) {
-  const data::KittiLayout layout(options.kitti_dir, "training");
+  const data::KittiLayout layout(options.kitti_dir, "training", options.target);
   const std::string gt_dir = layout.split_dir() + "/gt_image_2";
   if (!fs::is_directory(gt_dir))
     throw std::runtime_error(gt_dir + ": ground-truth folder not found (the KITTI road layout "
                              "has training/gt_image_2; see data_road.zip on the KITTI site)");
   if (!fs::is_directory(options.pred_dir))
     throw std::runtime_error(options.pred_dir + ": prediction folder not found");
-  const std::vector<GtFile> files = list_ground_truth(gt_dir);
+  const std::vector<GtFile> files = list_ground_truth(gt_dir, options.target);
   // Fail on the first missing prediction before reading anything.
   for (const auto& f : files) {
     const std::string pred = options.pred_dir + "/" + f.name;

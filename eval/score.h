@@ -4,7 +4,8 @@
 //
 // For every GT file KITTI/training/gt_image_2/<cat>_road_<NNNNNN>.png the prediction
 // PRED/<cat>_road_<NNNNNN>.png must exist, be one grey channel (read_prediction) and have the
-// GT's size. Lane GT (<cat>_lane_*) is ignored.
+// GT's size. Lane GT (<cat>_lane_*) is ignored, unless target is "lane": then only the ego-lane
+// GT um_lane_<NNNNNN>.png is scored, against PRED/um_lane_<NNNNNN>.png, as category um_lane.
 // In BEV mode each frame's calib KITTI/training/calib/<cat>_<NNNNNN>.txt must have
 // Tr_cam_to_road; prediction and GT go through the devkit's BEV transform (with pred_in_bev, the
 // GT alone: the predictions are BEV images of the devkit's grid).
@@ -21,6 +22,7 @@ namespace roadfuse::eval {
 struct ScoreOptions {
   std::string pred_dir;
   std::string kitti_dir;  // holds training/gt_image_2 (and training/calib for BEV)
+  std::string target = "road";  // or "lane": um_lane_* (data.target)
   bool bev = false;
   // The predictions are already in BEV (400x800, as `predict --bev` writes them for the KITTI
   // server): only the GT goes through the transform, and only the BEV view is scored.

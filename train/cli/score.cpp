@@ -45,6 +45,10 @@ const roadfuse::cli::Registrar reg{"score", 80, roadfuse::cli::Mpi::one_process,
       ->required();
   cmd->add_option("--kitti", args->options.kitti_dir, "KITTI road root holding training/gt_image_2")
       ->required();
+  cmd->add_option("--target", args->options.target,
+                  "road (default: <cat>_road_* of every category) or lane (the ego-lane: um_lane_* of the "
+                  "um frames, category um_lane, the server's UM_LANE)")
+      ->check(CLI::IsMember({"road", "lane"}));
   cmd->add_flag("--bev", args->options.bev, "Also score in bird's-eye view");
   cmd->add_flag("--bev-pred", args->options.pred_in_bev,
                 "The predictions are BEV images (400x800, as `predict --bev` writes for the KITTI "

@@ -702,7 +702,7 @@ void write_resolved_config(const std::string& path, const json& config) {
 std::string run_name(const RunConfig& c) {
   std::string name = c.model.topology;
   for (const auto& input : c.data.inputs) name += "_" + input;
-  return name;
+  return c.data.target == "lane" ? "lane_" + name : name;
 }
 
 bool is_grid(const json& document) {

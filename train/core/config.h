@@ -109,7 +109,8 @@ bool is_grid(const nlohmann::json& document);
 std::vector<GridRun> load_grid(const std::string& path,
                                const std::vector<std::string>& overrides = {});
 
-// The conventional run name: "<topology>_<input>_<input>..." ("early_rgb_adi").
+// The conventional run name: "<topology>_<input>_<input>..." ("early_rgb_adi"), "lane_" first
+// for data.target "lane" ("lane_early_rgb_adi").
 std::string run_name(const RunConfig& config);
 
 }  // namespace roadfuse::train
