@@ -250,6 +250,9 @@ TEST_CASE("data: cache key changes with sample-changing keys only", "[data][cach
   REQUIRE(with([](DataOptions& c) { c.split.folds = 3; }) != h);
   REQUIRE(with([](DataOptions& c) { c.split.val_fraction = 0.2; }) != h);
   REQUIRE(with([](DataOptions& c) { c.split.max_frames = 4; }) != h);
+  // The ego-lane task's samples hold other masks; the road target keeps the key it had before it.
+  REQUIRE(with([](DataOptions& c) { c.target = "lane"; }) != h);
+  CHECK(cache_key(cfg).count("target") == 0);
   // Not sample-changing, or the same folder spelled differently (6 and 6.0 in a config file:
   // test_train_config).
   REQUIRE(with([](DataOptions& c) { c.cache_dir = "elsewhere"; }) == h);

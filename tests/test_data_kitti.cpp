@@ -232,6 +232,47 @@ TEST_CASE("data: road ground truth decodes KITTI's colours", "[data][gt]") {
   CHECK(road_but_invalid == 0);
 }
 
+TEST_CASE("data: KITTI's ego-lane ground truth has the road GT's coding, inside its valid area", "[data][gt][lane]") {
+  const KittiLayout lanes(kKitti, "training", "lane");
+  const std::string lane_gt = kKitti + "/training/gt_image_2/um_lane_000000.png";
+  CHECK(lanes.gt_path("um_000000") == lane_gt);
+  CHECK(lane_result_name("um_000000") == "um_lane_000000");
+  CHECK(result_name("um_000000", "road") == "um_road_000000");
+  CHECK(result_name("um_000000", "lane") == "um_lane_000000");
+  CHECK(lanes.frame_ids() == std::vector<std::string>{"um_000000"});
+  cv::Mat lane, lane_valid, road, valid;
+  read_road_gt(lane_gt, lane, lane_valid, "ego-lane ground truth");
+  read_road_gt(kRoadGt, road, valid);
+  // um_lane_000000: 30843 lane, 429437 not lane, 5470 don't care, the road GT's don't-care area.
+  CHECK(cv::countNonZero(lane & lane_valid) == 30843);
+  CHECK(cv::countNonZero(~lane & lane_valid & 1) == 429437);
+  CHECK(cv::countNonZero(lane_valid == 0) == 5470);
+  CHECK(cv::countNonZero(lane_valid != valid) == 0);
+  // The lane is (up to the annotation's edge) part of the road: 111 of its pixels are not.
+  CHECK(cv::countNonZero(lane & ~road & 1) == 111);
+  REQUIRE_THROWS_WITH(KittiLayout(kKitti, "training", "lanes"), Catch::Contains("unknown target 'lanes'"));
+  REQUIRE_THROWS_WITH(read_road_gt(kKitti + "/training/gt_image_2/um_lane_000001.png", lane, valid, "ego-lane ground truth"),
+                      Catch::Contains("um_lane_000001.png: ego-lane ground truth not found"));
+}
+
+TEST_CASE("data: a lane layout lists the um frames only and refuses a dataset without one", "[data][layout][lane]") {
+  const std::string root = fresh_dir("data_kitti_lane_layout");
+  for (const char* sub : {"image_2", "gt_image_2"}) fs::create_directories(root + "/training/" + sub);
+  for (const char* id : {"um_000000", "um_000001", "umm_000000", "uu_000000"})
+    write_text(root + "/training/image_2/" + id + ".png", "x");
+  CHECK(list_frames(root, "training", "lane") == std::vector<std::string>{"um_000000", "um_000001"});
+  CHECK(list_frames(root, "training").size() == 4);
+  // A um_lane file without its image is an incomplete frame for the lane task.
+  write_text(root + "/training/gt_image_2/um_lane_000002.png", "x");
+  REQUIRE_THROWS_WITH(list_frames(root, "training", "lane"),
+                      Catch::Contains("image_2/um_000002.png") && Catch::Contains("um_lane_000002.png exists"));
+  CHECK(list_frames(root, "training").size() == 4);
+  fs::remove(root + "/training/gt_image_2/um_lane_000002.png");
+  for (const char* id : {"um_000000", "um_000001"}) fs::remove(root + "/training/image_2/" + id + ".png");
+  REQUIRE_THROWS_WITH(list_frames(root, "training", "lane"),
+                      Catch::Contains(root + "/training/image_2: no um frame"));
+}
+
 TEST_CASE("data: images load as 8-bit BGR; corrupt and missing files name the file", "[data][image][errors]") {
   const cv::Mat image = read_image(kRoadImage);
   REQUIRE(image.type() == CV_8UC3);

@@ -572,3 +572,82 @@ TEST_CASE("data: synthetic elements do what they say", "[data][synth]") {
     CHECK(c.side_road_frames == 0);
   }
 }
+
+TEST_CASE("data: synthetic ego-lane ground truth is the right lane of the um scenes", "[data][synth][lane]") {
+  const SynthOptions opt = small_options(30, 11);  // 10 um, 10 umm, 10 uu frames
+  ScratchDir dir("synth_lane");
+  write_synthetic_dataset(dir.path.string(), opt);
+  const KittiLayout lanes(dir.path.string(), "training", "lane");
+  REQUIRE(lanes.frame_ids().size() == 10);
+  int um_frames = 0;
+  for (int index = 0; index < opt.frames; ++index) {
+    const SynthFrame fr = render_synthetic_frame(opt, index);
+    INFO("frame " << fr.id);
+    const std::string lane_file = (dir.path / "training/gt_image_2" / (lane_result_name(fr.id) + ".png")).string();
+    if (fr.category != "um") {
+      // KITTI has no ego-lane ground truth for umm and uu.
+      CHECK(fr.lane_gt.empty());
+      CHECK_FALSE(fs::exists(lane_file));
+      continue;
+    }
+    ++um_frames;
+    REQUIRE(fs::exists(lane_file));
+    cv::Mat lane, lane_valid, road, valid;
+    read_road_gt(lane_file, lane, lane_valid, "ego-lane ground truth");
+    read_road_gt(KittiLayout(dir.path.string()).gt_path(fr.id), road, valid);
+    // The file is the frame's lane_gt, and its don't-care band is the road GT's (as on KITTI).
+    cv::Mat bgr[3];
+    cv::split(fr.lane_gt, bgr);
+    CHECK(cv::countNonZero((bgr[0] > 0) != (lane > 0)) == 0);
+    CHECK(cv::countNonZero(lane_valid != valid) == 0);
+    const Eigen::Matrix<double, 3, 4> A = fr.calib.velo_to_image();
+    const Eigen::Matrix3d M_inv = A.leftCols<3>().inverse();
+    const auto ground = [&](int u, int v) {
+      const double d = fr.depth.at<float>(v, u);
+      return Eigen::Vector3d(M_inv * (Eigen::Vector3d(d * (u + 0.5), d * (v + 0.5), d) - A.col(3)));
+    };
+    const SynthRoadGeometry& g = fr.road;
+    int lane_pixels = 0, outside_road = 0, on_marking = 0, left_of_centre = 0, core_missed = 0, core = 0;
+    int other_lane_marked = 0;
+    for (int v = 0; v < opt.height; ++v)
+      for (int u = 0; u < opt.width; ++u) {
+        const bool is_lane = lane.at<uint8_t>(v, u) != 0;
+        const uint8_t surface = fr.surface.at<uint8_t>(v, u);
+        if (is_lane) {
+          ++lane_pixels;
+          outside_road += road.at<uint8_t>(v, u) == 0;
+          on_marking += surface == kLaneMarking;
+        }
+        if (!valid.at<uint8_t>(v, u) || !road.at<uint8_t>(v, u)) continue;
+        const Eigen::Vector3d p = ground(u, v);
+        const double s = p.y() - (g.c0 + g.c1 * p.x() + g.c2 * p.x() * p.x());
+        if (is_lane && (s >= 0 || s < -g.half_width)) ++left_of_centre;
+        // The core of the right lane (clear of the centre line and the edge line) is lane; the
+        // left lane is not.
+        if (surface == kRoad && s > -g.half_width + 0.5 && s < -0.2) {
+          ++core;
+          core_missed += !is_lane;
+        }
+        if (s > 0.1) other_lane_marked += is_lane;
+      }
+    CHECK(lane_pixels > 0);
+    CHECK(outside_road == 0);       // the lane lies inside the road
+    CHECK(on_marking == 0);         // bounded by the markings, which are not part of it
+    CHECK(left_of_centre == 0);     // between the centre line and the right road edge
+    CHECK(other_lane_marked == 0);
+    CHECK(core > 0);
+    CHECK(core_missed == 0);
+    CHECK(lane_pixels < cv::countNonZero(road));  // the road holds the other lane too
+    // The car drives in it: the valid road pixels at the bottom centre of the image are lane.
+    int bottom = 0, bottom_lane = 0;
+    for (int v = opt.height - opt.height / 10; v < opt.height; ++v)
+      for (int u = opt.width / 2 - 3; u <= opt.width / 2 + 3; ++u)
+        if (valid.at<uint8_t>(v, u) && road.at<uint8_t>(v, u)) {
+          ++bottom;
+          bottom_lane += lane.at<uint8_t>(v, u);
+        }
+    CHECK(bottom > 0);
+    CHECK(bottom_lane == bottom);
+  }
+  CHECK(um_frames == 10);
+}
