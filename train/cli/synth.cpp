@@ -23,7 +23,8 @@ const roadfuse::cli::Registrar reg{"synth", 10, roadfuse::cli::Mpi::one_process,
       "synth",
       "Generate a synthetic dataset in the KITTI road layout: ray-cast 3-D street scenes with\n"
       "camera images (through KITTI's P2), 64-beam LiDAR scans, calib files with KITTI's um_000000\n"
-      "values and road ground truth in KITTI's colours, over um_/umm_/uu_ ids.\n"
+      "values and road ground truth in KITTI's colours, over um_/umm_/uu_ ids (um frames also get\n"
+      "ego-lane ground truth, um_lane_*, as KITTI).\n"
       "Each sensor fails where it does on KITTI (LiDAR return loss, verges and bays at road height,\n"
       "shadows, road-coloured sidewalks, wet asphalt, ...; docs/SYNTH.md); --without switches\n"
       "such realism elements off. Deterministic per seed, whatever the thread count.\n"
