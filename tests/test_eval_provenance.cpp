@@ -207,6 +207,12 @@ TEST_CASE("provenance: the config fingerprint follows what is computed, not how"
   same["data"]["root"] = "/elsewhere";
   same["data"]["cache_dir"] = "/other/cache";
   CHECK(eval::config_fingerprint(same) == base);
+  // data.target: the default "road" is what a config from before the key is; "lane" is another task.
+  nlohmann::json road = a_config(), lane = a_config();
+  road["data"]["target"] = "road";
+  lane["data"]["target"] = "lane";
+  CHECK(eval::config_fingerprint(road) == base);
+  CHECK(eval::config_fingerprint(lane) != base);
   // An ablation's runs: in order.
   nlohmann::json other = a_config();
   other["train"]["lr"] = 0.01;
