@@ -22,11 +22,11 @@ namespace roadfuse::eval {
 struct ScoreOptions {
   std::string pred_dir;
   std::string kitti_dir;  // holds training/gt_image_2 (and training/calib for BEV)
-  std::string target = "road";  // or "lane": um_lane_* (data.target)
   bool bev = false;
   // The predictions are already in BEV (400x800, as `predict --bev` writes them for the KITTI
   // server): only the GT goes through the transform, and only the BEV view is scored.
   bool pred_in_bev = false;
+  std::string target = "road";  // or "lane": um_lane_* (data.target)
 };
 
 struct ScoreResult {

@@ -275,9 +275,10 @@ TEST_CASE("data: synthetic datasets are byte-identical per seed, whatever the th
   write_synthetic_dataset(c.path.string(), small_options(3, 12));
   roadfuse::nn::set_num_threads(saved_threads);
   const auto files_a = read_tree(a.path), files_b = read_tree(b.path), files_c = read_tree(c.path);
-  REQUIRE(files_a.size() == 12);
+  // 3 frames (um, umm, uu) x image, road GT, calib, scan, plus the um frame's ego-lane GT.
+  REQUIRE(files_a.size() == 13);
   CHECK(files_a == files_b);
-  REQUIRE(files_c.size() == 12);
+  REQUIRE(files_c.size() == 13);
   for (const auto& [name, bytes] : files_a) {
     INFO(name);
     if (name.find("/calib/") != std::string::npos) CHECK(files_c.at(name) == bytes);  // the same KITTI calibration
