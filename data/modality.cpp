@@ -62,6 +62,49 @@ cv::Mat normalize_depth(const cv::Mat& raw, const LidarImageOptions&) {
 
 cv::Mat normalize_intensity(const cv::Mat& raw, const LidarImageOptions&) { return require_single_float("intensity", raw).clone(); }
 
+// Heights above the road plane, m: [-3, 3] -> [0, 1] as the ALT, clamped.
+cv::Mat normalize_bev_height(const cv::Mat& raw, const LidarImageOptions&) {
+  cv::Mat out;
+  require_single_float("bev_height", raw).convertTo(out, CV_32F, 1.0 / 6.0, 3.0 / 6.0);
+  cv::min(cv::max(out, 0.0), 1.0, out);
+  return out;
+}
+
+// ln(1 + n) / ln(65): 64 points and more in a cell saturate at 1.
+cv::Mat normalize_bev_density(const cv::Mat& raw, const LidarImageOptions&) {
+  cv::Mat out;
+  require_single_float("bev_density", raw).convertTo(out, CV_32F, 1.0 / std::log(65.0));
+  cv::min(out, 1.0, out);
+  return out;
+}
+
+// ln(1 + var / 1e-4 m^2) / ln(1 + 1e4): 0 for a flat cell, 0.5 at a 10 cm spread, 1 at 1 m.
+cv::Mat normalize_bev_variance(const cv::Mat& raw, const LidarImageOptions&) {
+  cv::Mat scaled, out;
+  require_single_float("bev_height_var", raw).convertTo(scaled, CV_32F, 1.0 / 1e-4);
+  cv::max(scaled, 0.0, scaled);
+  cv::log(scaled + 1.0, out);
+  out /= std::log1p(1e4);
+  cv::min(out, 1.0, out);
+  return out;
+}
+
+// The stacked maps of LidarBev::stacked(), each channel on its own scale.
+cv::Mat normalize_lidar_bev(const cv::Mat& raw, const LidarImageOptions& options) {
+  if (raw.type() != CV_32FC(6))
+    throw std::runtime_error("normalize_modality 'lidar_bev': expected a CV_32FC6 map, got OpenCV type " +
+                             std::to_string(raw.type()));
+  std::vector<cv::Mat> planes;
+  cv::split(raw, planes);
+  planes[0] = normalize_bev_height(planes[0], options);
+  planes[1] = normalize_bev_height(planes[1], options);
+  planes[3] = normalize_bev_density(planes[3], options);
+  planes[4] = normalize_bev_variance(planes[4], options);
+  cv::Mat out;
+  cv::merge(planes, out);
+  return out;
+}
+
 std::string quoted_names() {
   std::string out;
   for (const Modality& m : modalities()) out += (out.empty() ? "\"" : ", \"") + std::string(m.name) + "\"";
@@ -81,6 +124,11 @@ const std::vector<Modality>& modalities() {
        normalize_depth},
       {"intensity", 1, Sensor::Lidar, "reflectance interpolated, unchanged", &LidarImages::intensity,
        normalize_intensity},
+      {"lidar_bev", 6, Sensor::Lidar,
+       "BEV grid of the scan (data.view \"bev\" only), 6 channels per cell: max and min height above the road "
+       "plane, (h + 3) / 6 clamped to [0, 1]; mean reflectance; min(ln(1 + n) / ln(65), 1) of the n points; "
+       "min(ln(1 + var / 1e-4 m^2) / ln(1 + 1e4), 1) of the heights' variance; 1 where the cell is empty",
+       nullptr, normalize_lidar_bev, true},
   };
   return table;
 }
@@ -114,6 +162,8 @@ bool uses_lidar(const std::vector<std::string>& inputs) {
     if (modality(name).sensor == Sensor::Lidar) return true;
   return false;
 }
+
+bool is_bev_modality(std::string_view name) { return modality(name).bev_grid; }
 
 void check_inputs(const std::vector<std::string>& inputs) {
   if (inputs.empty())

@@ -142,6 +142,7 @@ nlohmann::json run_ensemble(const std::vector<ModelSpec>& specs, const EnsembleO
     scoring.dataset_root = root;
     scoring.target = target;
     scoring.bev = options.bev;
+    scoring.view = m.loaded.run.data.view;
     scoring.batch = m.loaded.run.train.batch;
     scoring.truth = &truth;
     scoring.maps = &maps[k];

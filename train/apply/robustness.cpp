@@ -114,6 +114,7 @@ FrameScores score(Scored& m, const Subset& subset, const RobustnessOptions& opti
   scoring.dataset_root = m.dataset.root;
   scoring.target = m.dataset.target;
   scoring.bev = options.bev;
+  scoring.view = m.loaded.run.data.view;
   scoring.batch = m.loaded.run.train.batch;
   return score_frames(*m.loaded.model, subset, scoring);
 }

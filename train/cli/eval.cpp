@@ -68,6 +68,7 @@ const roadfuse::cli::Registrar reg{"eval", 50, roadfuse::cli::Mpi::one_process, 
       scoring.dataset_root = dataset.root;
       scoring.target = dataset.target;
       scoring.bev = a->bev;
+      scoring.view = run.data.view;
       scoring.pictures = run.eval.pictures;
       scoring.pictures_dir = out + "/pictures";
       scoring.batch = run.train.batch;

@@ -179,6 +179,10 @@ const Field& schema() {
                       {"resolution", string_field(AT(data.lidar.resolution), {"image", "network"})},
                       {"adi_scale", string_field(AT(data.lidar.adi_scale), {"linear", "log"})},
                   })},
+        {"view", string_field(AT(data.view), {"perspective", "bev"})},
+        {"bev", object({
+                    {"cell_m", number_field(AT(data.bev_cell_m), 0.0, 2.0, true, false)},
+                })},
     });
     Field model = object({
         {"topology", string_field(AT(model.topology), fusion::topology_names())},
@@ -218,6 +222,7 @@ const Field& schema() {
         {"log_every", int_field(AT(train.log_every), 1)},
         {"head_bias", string_field(AT(train.head_bias), {"prior", "init"})},
         {"precision", string_field(AT(train.precision), {"fp32", "bf16"})},
+        {"conv_algorithm", string_field(AT(train.conv_algorithm), {"direct", "winograd", "auto"})},
         {"tensorboard", bool_field(AT(train.tensorboard))},
     });
     Field eval = object({
@@ -464,7 +469,19 @@ RunConfig to_run_config(const json& c) {
   r.model.inputs = r.data.inputs;
   r.model.seed = r.train.seed;
   r.model.precision = nn::precision_from_name(r.train.precision);
+  r.model.conv_algorithm = nn::conv_algorithm_from_name(r.train.conv_algorithm);
   r.json = c;
+  // Keys newer than the runs they would change, at their defaults, stay out of the recorded
+  // config, so a run that does not use them records (and fingerprints) the same JSON as before
+  // the keys existed: data.view and data.bev (perspective), data.target (road),
+  // train.conv_algorithm (direct).
+  json& data = r.json["data"];
+  if (r.data.target == defaults().data.target) data.erase("target");
+  if (r.data.view == defaults().data.view && r.data.bev_cell_m == defaults().data.bev_cell_m) {
+    data.erase("view");
+    data.erase("bev");
+  }
+  if (r.train.conv_algorithm == defaults().train.conv_algorithm) r.json["train"].erase("conv_algorithm");
   return r;
 }
 
