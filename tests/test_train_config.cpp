@@ -70,8 +70,11 @@ TEST_CASE("config: config inheritance deep-merges and fills every default", "[tr
   json defaults = default_config();
   for (const auto& [section, keys] : defaults.items())
     for (const auto& [key, v] : keys.items())
-      // data.view, data.bev and data.target are recorded only when they differ from their defaults.
-      if (!(section == "data" && (key == "view" || key == "bev" || key == "target"))) CHECK(c[section].contains(key));
+      // data.view, data.bev, data.target and train.conv_algorithm are recorded only when they
+      // differ from their defaults.
+      if (!(section == "data" && (key == "view" || key == "bev" || key == "target")) &&
+          !(section == "train" && key == "conv_algorithm"))
+        CHECK(c[section].contains(key));
   CHECK(c.size() == defaults.size());
 }
 
@@ -457,6 +460,7 @@ TEST_CASE("config: every key reaches its typed option", "[train][config]") {
   recorded["data"].erase("view");  // left out of the record at their defaults
   recorded["data"].erase("bev");
   recorded["data"].erase("target");
+  recorded["train"].erase("conv_algorithm");
   CHECK(d.json == recorded);
 }
 
