@@ -3,6 +3,7 @@
 #include <stdexcept>
 
 #include "data/bev.h"
+#include "data/kitti.h"
 #include "data/modality.h"
 
 namespace roadfuse::data {
@@ -38,6 +39,7 @@ void check_view(const DataOptions& options) {
 
 void check_data_options(const DataOptions& options) {
   check_inputs(options.inputs);
+  check_target(options.target);
   if (options.height < 1 || options.width < 1)
     throw std::runtime_error("data.height/data.width: expected positive sizes, got " +
                              std::to_string(options.height) + "x" + std::to_string(options.width));

@@ -23,6 +23,7 @@ using eval::FrameTruthCache;
 
 struct FrameScoring {
   std::string dataset_root;     // KITTI layout root holding training/
+  std::string target = "road";  // data.target: the ground truth scored against (road or um_lane)
   bool bev = false;
   // The view the model predicts in (data.view). A "bev" model's probability is the devkit's
   // bird's-eye grid at its data.bev.cell_m: it is scored natively in BEV (resized bilinearly to

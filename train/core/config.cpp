@@ -151,6 +151,7 @@ const Field& schema() {
     Field data = object({
         {"root", string_field(AT(data.root))},
         {"inputs", inputs},
+        {"target", string_field(AT(data.target), {"road", "lane"})},
         {"height", int_field(AT(data.height), 1, 8192)},
         {"width", int_field(AT(data.width), 1, 8192)},
         {"cache_dir", string_field(AT(data.cache_dir))},
@@ -465,7 +466,7 @@ void assign_fields(const Field& field, const json& value, RunConfig& out) {
 
 const std::vector<std::pair<std::string, std::string>>& recorded_only_when_set() {
   static const std::vector<std::pair<std::string, std::string>> keys = {
-      {"data", "view"}, {"data", "bev"}, {"train", "conv_algorithm"}};
+      {"data", "view"}, {"data", "bev"}, {"data", "target"}, {"train", "conv_algorithm"}};
   return keys;
 }
 
@@ -722,7 +723,7 @@ void write_resolved_config(const std::string& path, const json& config) {
 std::string run_name(const RunConfig& c) {
   std::string name = c.model.topology;
   for (const auto& input : c.data.inputs) name += "_" + input;
-  return name;
+  return c.data.target == "lane" ? "lane_" + name : name;
 }
 
 bool is_grid(const json& document) {

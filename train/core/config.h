@@ -93,7 +93,8 @@ void apply_override(nlohmann::json& config, const std::string& assignment);
 // The defaults of every schema key, as one config object.
 nlohmann::json default_config();
 
-// Keys newer than the runs they would change ({"data", "view"}, ...): at their defaults they stay
+// Keys newer than the runs they would change (data.view, data.bev, data.target,
+// train.conv_algorithm): at their defaults they stay
 // out of the recorded config (RunConfig::json), so a run that does not use them records and
 // fingerprints the JSON it did before they existed. Loading fills them in again.
 const std::vector<std::pair<std::string, std::string>>& recorded_only_when_set();
@@ -118,7 +119,8 @@ bool is_grid(const nlohmann::json& document);
 std::vector<GridRun> load_grid(const std::string& path,
                                const std::vector<std::string>& overrides = {});
 
-// The conventional run name: "<topology>_<input>_<input>..." ("early_rgb_adi").
+// The conventional run name: "<topology>_<input>_<input>..." ("early_rgb_adi"), "lane_" first
+// for data.target "lane" ("lane_early_rgb_adi").
 std::string run_name(const RunConfig& config);
 
 }  // namespace roadfuse::train
