@@ -131,14 +131,8 @@ FusionPlan plan_from_options(const ModelOptions& options) {
     if (sp.channel_end - sp.channel_begin !=
         plan.streams.front().channel_end - plan.streams.front().channel_begin)
       plan.stems = plan.shared;
+  plan.stream_norms = plan.shared && options.batch_norm;
   return plan;
-}
-
-StreamStem::StreamStem(int in_channels, int out_channels, bool batch_norm, nn::Rng& rng) {
-  nn::Conv2dOptions same;
-  same.padding = 1;
-  stem = register_module(
-      "stem", std::make_shared<nn::Conv2d>(in_channels, out_channels, 3, rng, same, !batch_norm));
 }
 
 void check_precision_supported(const ModelOptions& options) {
@@ -173,21 +167,23 @@ FusionModel::FusionModel(const ModelOptions& options) : options_(options), dropo
       streams_.push_back(stream_dict_->add(sp.name, std::make_shared<UNetStream>(stream, init_rng)));
     }
   } else {
-    // Initialised in this order: the stems (stream order), then the shared stream.
-    stem_dict_ = register_module("streams", std::make_shared<ModuleDict<StreamStem>>());
-    for (const auto& sp : plan_.streams)
-      if (plan_.stems)
-        stems_.push_back(stem_dict_
-                             ->add(sp.name, std::make_shared<StreamStem>(
-                                                sp.channel_end - sp.channel_begin, options_.base,
-                                                options_.batch_norm, init_rng))
-                             ->stem);
+    // Initialised in this order: the stems (stream order), then the shared stream (the batch
+    // norm layers draw nothing).
     const StreamPlan& first = plan_.streams.front();
     stream.in_channels = first.channel_end - first.channel_begin;
     stream.first_conv = !plan_.stems;
+    stream.own_norms = !plan_.stream_norms;
+    own_dict_ = register_module("streams", std::make_shared<ModuleDict<StreamOwnLayers>>());
+    if (plan_.stems || plan_.stream_norms)
+      for (const auto& sp : plan_.streams)
+        own_.push_back(own_dict_->add(
+            sp.name, std::make_shared<StreamOwnLayers>(
+                         stream, plan_.stems ? sp.channel_end - sp.channel_begin : 0, init_rng)));
     auto shared = register_module("shared", std::make_shared<UNetStream>(stream, init_rng));
     streams_.assign(plan_.streams.size(), shared);
+    // The attention decoder below reads the fused maps: one, with its own first conv and batch norm.
     stream.first_conv = true;
+    stream.own_norms = true;
   }
   int head_in = static_cast<int>(streams_.size()) * streams_.front()->width(0);
   if (attention) {
@@ -211,6 +207,11 @@ std::string FusionModel::weights_of(const std::string& layer_path) const {
     const std::string rest = layer_path.substr(prefix.size());
     if (rest == "input") return layer_path;  // the channel slice, no weights
     if (plan_.stems && rest == "enc.0.conv1") return prefix + "stem";
+    const auto ends_with = [&](const char* tail) {
+      const std::string t = tail;
+      return rest.size() >= t.size() && rest.compare(rest.size() - t.size(), t.size(), t) == 0;
+    };
+    if (plan_.stream_norms && (ends_with(".bn1") || ends_with(".bn2"))) return layer_path;
     return "shared." + rest;
   }
   return layer_path;
@@ -291,7 +292,7 @@ nn::Tensor FusionModel::run(const nn::Tensor& input, const nn::ForwardScope& sco
     if (at && !all_channels)
       at.op("input", "Slice", stream_input,
             "channels " + std::to_string(sp.channel_begin) + ".." + std::to_string(sp.channel_end));
-    encoded[s] = streams_[s]->encode(stream_input, dropout_rng_, at, stem(s));
+    encoded[s] = streams_[s]->encode(stream_input, dropout_rng_, at, own_layers(s));
   }
 
   std::vector<nn::Tensor> last_maps;
@@ -342,7 +343,7 @@ nn::Tensor FusionModel::run(const nn::Tensor& input, const nn::ForwardScope& sco
           from = "the sum";
         }
       }
-      h = streams_[s]->decode(block, upsampled, skip, at, from);
+      h = streams_[s]->decode(block, upsampled, skip, at, from, own_layers(s));
     }
     last_maps.push_back(h);
   }

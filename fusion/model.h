@@ -13,13 +13,18 @@
 // level and the bottleneck, and decodes the fused maps with one shared decoder ("dec").
 //
 // Siamese streams (model.share_weights, multi-stream topologies only): every stream runs one
-// U-Net's weights, the module "shared" (its enc, bottleneck and, except for attention, dec), so
-// a shared weight's gradient is the sum over the streams that use it. When the streams' inputs
-// differ in channels (rgb 3, adi 1), each stream keeps its own first conv, "streams.<name>.stem"
-// (in place of enc.0.conv1, to the shared width base), and "shared" has no enc.0.conv1; when they
-// agree (adi, alt), that conv is shared too. Everything else (the gates of attention fusion, its
-// decoder "dec", the head) is as without sharing. The forward still runs and reports each stream
-// under "streams.<name>...", which weights_of() maps to the module holding the weights.
+// U-Net's convolutions and transposed convolutions, the module "shared" (its enc, bottleneck and,
+// except for attention, dec), so a shared weight's gradient is the sum over the streams that use
+// it. When the streams' inputs differ in channels (rgb 3, adi 1), each stream keeps its own first
+// conv, "streams.<name>.stem" (in place of enc.0.conv1, to the shared width base), and "shared"
+// has no enc.0.conv1; when they agree (adi, alt), that conv is shared too. With batch norm each
+// stream keeps its own batch norm layers ("domain-specific batch norm"), "streams.<name>.enc.0.bn1"
+// and so on, where an unshared stream has them, and "shared" has none: the inputs of different
+// sensors have different feature statistics, and one set of running statistics updated by every
+// stream would fit none of them at evaluation. Everything else (the gates of attention fusion,
+// its decoder "dec" with its batch norm, the head) is as without sharing. The forward still runs
+// and reports each stream under "streams.<name>...", which weights_of() maps to the module
+// holding the weights.
 //
 // Inputs whose H or W is not divisible by 2^depth are padded at the bottom/right (model.padding:
 // zeros, replicate or reflect) before the streams and the logits are cropped back, so a
@@ -98,14 +103,7 @@ struct FusionPlan {
   SkipMerge skip_merge = SkipMerge::Concat;
   bool shared = false;  // model.share_weights: the streams run the weights of "shared"
   bool stems = false;   // shared, and the streams' inputs differ in channels: per-stream stems
-};
-
-// The first conv of one weight-shared stream, "streams.<name>.stem" (Conv2d from the stream's
-// input channels to the shared width; no bias with batch norm, as enc.0.conv1).
-class StreamStem : public nn::Module {
- public:
-  StreamStem(int in_channels, int out_channels, bool batch_norm, nn::Rng& rng);
-  std::shared_ptr<nn::Conv2d> stem;
+  bool stream_norms = false;  // shared with batch norm: per-stream batch norm layers
 };
 
 // The plan of `options` (check_model_options first).
@@ -147,10 +145,13 @@ class FusionModel : public nn::Module {
   // One per plan stream; with shared weights every entry is the same UNetStream ("shared").
   const std::vector<std::shared_ptr<UNetStream>>& streams() const { return streams_; }
   // Stream s's own first conv (shared weights with stems), or null.
-  const nn::Conv2d* stem(std::size_t s) const { return stems_.empty() ? nullptr : stems_[s].get(); }
+  const nn::Conv2d* stem(std::size_t s) const {
+    return own_.empty() ? nullptr : own_[s]->stem.get();
+  }
   // The module path of the weights a layer reported at `layer_path` runs: the path itself,
-  // except with shared weights, where "streams.<name>.<rest>" is "shared.<rest>" and, with
-  // stems, "streams.<name>.enc.0.conv1" is "streams.<name>.stem".
+  // except with shared weights, where "streams.<name>.<rest>" is "shared.<rest>" (but a batch
+  // norm layer's, "streams.<name>...bn1", is the stream's own) and, with stems,
+  // "streams.<name>.enc.0.conv1" is "streams.<name>.stem".
   std::string weights_of(const std::string& layer_path) const;
   // The gates and the shared decoder of the attention topology (null otherwise).
   const AttentionGates* attention() const { return attention_.get(); }
@@ -166,6 +167,7 @@ class FusionModel : public nn::Module {
 
  private:
   nn::Tensor run(const nn::Tensor& input, const nn::ForwardScope& scope);
+  StreamOwnLayers* own_layers(std::size_t s) const { return own_.empty() ? nullptr : own_[s].get(); }
 
   ModelOptions options_;
   FusionPlan plan_;
@@ -174,9 +176,10 @@ class FusionModel : public nn::Module {
   int depth_ = 4;
   nn::PadMode padding_ = nn::PadMode::Replicate;
   std::shared_ptr<ModuleDict<UNetStream>> stream_dict_;  // unshared streams
-  std::shared_ptr<ModuleDict<StreamStem>> stem_dict_;    // shared weights: the stems (or none)
+  // Shared weights: each stream's stem and batch norm (none without stems and batch norm).
+  std::shared_ptr<ModuleDict<StreamOwnLayers>> own_dict_;
   std::vector<std::shared_ptr<UNetStream>> streams_;
-  std::vector<std::shared_ptr<nn::Conv2d>> stems_;       // shared weights with stems
+  std::vector<std::shared_ptr<StreamOwnLayers>> own_;  // shared weights with stems or batch norm
   std::shared_ptr<AttentionGates> attention_;         // attention topology only
   std::shared_ptr<ModuleList<ConvBlock>> decoder_;   // attention topology only: the shared "dec"
   std::shared_ptr<nn::Conv2d> head_;

@@ -69,7 +69,13 @@ Summary summarize(FusionModel& model, int64_t height, int64_t width) {
   for (auto& r : summary.rows) {
     if (r.params == 0) continue;
     const std::string owner = model.weights_of(r.name);
-    if (owner == r.name) continue;
+    if (owner == r.name) {
+      if (model.plan().stream_norms && r.type == "BatchNorm2d" && r.name.rfind("streams.", 0) == 0) {
+        r.note = r.note.empty() ? "this stream's batch norm" : r.note + "; this stream's batch norm";
+        summary.stream_norm_params += r.params;
+      }
+      continue;
+    }
     const auto [it, first] = first_use.emplace(owner, r.name);
     std::string note;
     if (owner.rfind("shared.", 0) == 0) {
@@ -152,7 +158,9 @@ std::string format_summary(const Summary& s) {
     out << "shared weights: " << with_thousands(s.shared_params)
         << " parameters in \"shared\", run by every stream and counted once";
     if (s.stem_params) out << "; " << with_thousands(s.stem_params) << " in the per-stream stems";
-    out << "; " << with_thousands(s.total_params - s.shared_params - s.stem_params)
+    if (s.stream_norm_params)
+      out << "; " << with_thousands(s.stream_norm_params) << " in the per-stream batch norm";
+    out << "; " << with_thousands(s.total_params - s.shared_params - s.stem_params - s.stream_norm_params)
         << " in the rest (fusion, head)\n";
   }
   return out.str();

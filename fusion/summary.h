@@ -10,7 +10,8 @@
 // listed. With shared weights (model.share_weights) each stream's use of a shared layer is a row
 // with its MACs, but the layer's parameters are counted at its first use only, and the notes
 // name the weights a row runs ("weights shared.enc.1.conv1, shared by the 2 streams", "counted
-// at streams.rgb.enc.1.conv1", or a stream's own stem).
+// at streams.rgb.enc.1.conv1", or a stream's own stem); with batch norm each stream's batch
+// norm rows are its own layers, counted per stream ("this stream's batch norm").
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -38,6 +39,7 @@ struct Summary {
   bool shared_weights = false;  // model.share_weights
   int64_t shared_params = 0;    // of those, the parameters of "shared" (all streams run them)
   int64_t stem_params = 0;      // and of the per-stream stems
+  int64_t stream_norm_params = 0;  // and of the per-stream batch norm layers (with batch norm)
 };
 
 // The layers of `model` for one [1, C, height, width] input: runs one forward of zeros, in eval

@@ -52,18 +52,29 @@ class ModuleDict : public nn::Module {
   std::vector<std::pair<std::string, std::shared_ptr<M>>> items;
 };
 
+// The two batch norm layers of one block, "bn1" and "bn2", kept apart from its convs: each of
+// several weight-shared streams has its own (fusion/model.h).
+class BlockNorms : public nn::Module {
+ public:
+  explicit BlockNorms(int channels);
+  std::shared_ptr<nn::BatchNorm2d> bn1, bn2;
+};
+
 // Two 3x3 conv (+ BN) + ReLU; with `upsample_from` > 0 first a 2x2 stride-2 transposed conv
 // named "up" from that many channels to `out_channels` (a decoder block). With `first_conv`
 // false the block has no conv1 of its own: forward() is given it (the per-stream stems of
-// weight-shared streams, fusion/model.h), and in_channels is unused.
+// weight-shared streams, fusion/model.h), and in_channels is unused. With batch_norm and
+// `own_norms` false the convs have no bias (batch norm follows) but the block has no BN layers:
+// forward() is given a stream's (BlockNorms).
 class ConvBlock : public nn::Module {
  public:
   ConvBlock(int in_channels, int out_channels, bool batch_norm, nn::Rng& rng,
-            int upsample_from = 0, bool first_conv = true);
+            int upsample_from = 0, bool first_conv = true, bool own_norms = true);
   // x -> conv1 -> [bn1] -> relu -> conv2 -> [bn2] -> relu; `scope` is the block's. `conv1`
-  // stands in for the block's own conv1, which a block built without one needs.
+  // stands in for the block's own conv1, which a block built without one needs; `norms` for
+  // its bn1 and bn2 (reported under the same names).
   nn::Tensor forward(const nn::Tensor& x, const nn::ForwardScope& scope = {},
-                     const nn::Conv2d* conv1 = nullptr);
+                     const nn::Conv2d* conv1 = nullptr, BlockNorms* norms = nullptr);
   // The "up" layer (decoder blocks only).
   nn::Tensor upsample(const nn::Tensor& x, const nn::ForwardScope& scope = {}) const;
 
@@ -88,6 +99,24 @@ struct StreamOptions {
   // false: enc.0 has no conv1; encode() is given the first conv (the per-stream stem of
   // weight-shared streams whose inputs differ in channels), and in_channels is unused.
   bool first_conv = true;
+  // false (with batch_norm): the blocks have no BN layers; encode(), decode() are given a
+  // stream's (StreamOwnLayers), as weight-shared streams keep their batch norm per stream.
+  bool own_norms = true;
+};
+
+// What one of several weight-shared streams keeps for itself (fusion/model.h), under the
+// stream's path "streams.<name>": its first conv "stem" when `stem_in_channels` > 0 (Conv2d to
+// the width base, no bias with batch norm), and with batch norm the bn1/bn2 of every block of the
+// shared stream `shared` (built with own_norms false), under the block's path ("enc.0.bn1",
+// "bottleneck.bn2", "dec.1.bn1": the names an unshared stream's layers have).
+class StreamOwnLayers : public nn::Module {
+ public:
+  StreamOwnLayers(const StreamOptions& shared, int stem_in_channels, nn::Rng& rng);
+  std::shared_ptr<nn::Conv2d> stem;                 // null without a stem
+  std::shared_ptr<ModuleList<BlockNorms>> enc, dec;  // null without batch norm (dec: or decoder)
+  std::shared_ptr<BlockNorms> bottleneck;            // null without batch norm
+  BlockNorms* enc_norms(int level) const { return enc ? &(*enc)[level] : nullptr; }
+  BlockNorms* dec_norms(int block) const { return dec ? &(*dec)[block] : nullptr; }
 };
 
 // The decoder blocks of a stream with `options` (dec.0 deepest), the widths of the class comment.
@@ -95,8 +124,10 @@ std::shared_ptr<ModuleList<ConvBlock>> make_decoder(const StreamOptions& options
 // Decoder block `block` on an upsampled map: concatenates [upsampled, skip] along channels and
 // runs the two convs. `scope` is the block's ("streams.rgb.dec.0"); `skip_from` the observer's
 // note on the skip's origin.
+// `norms` stands in for the block's batch norm (a block built with own_norms false).
 nn::Tensor decode_block(ConvBlock& block, const nn::Tensor& upsampled, const nn::Tensor& skip,
-                        const nn::ForwardScope& scope = {}, std::string_view skip_from = {});
+                        const nn::ForwardScope& scope = {}, std::string_view skip_from = {},
+                        BlockNorms* norms = nullptr);
 
 class UNetStream : public nn::Module {
  public:
@@ -107,21 +138,24 @@ class UNetStream : public nn::Module {
 
   // Runs the encoder blocks (their outputs before pooling are the skips, shallowest first)
   // and the bottleneck. `dropout_rng` is used only when training with dropout > 0.
-  // `scope` (here and below) is the stream's ("streams.rgb"). `first_conv` stands in for
-  // enc.0.conv1 (required when the stream was built without it; reported as enc.0.conv1).
+  // `scope` (here and below) is the stream's ("streams.rgb"). `own` is the running stream's own
+  // layers (weight-shared streams): its stem stands in for enc.0.conv1 (required when the stream
+  // was built without it; reported as enc.0.conv1), its batch norm for the blocks' (required
+  // when built with own_norms false).
   struct Encoded {
     std::vector<nn::Tensor> skips;  // skips[level], level 0 = full resolution
     nn::Tensor bottleneck;
   };
   Encoded encode(const nn::Tensor& x, nn::Rng& dropout_rng, const nn::ForwardScope& scope = {},
-                 const nn::Conv2d* first_conv = nullptr);
+                 StreamOwnLayers* own = nullptr);
   // Decoder block i in two steps, so that the model can merge the skip in between:
   // upsample() runs the block's "up" layer on `below` (the bottleneck or the block before);
   // decode() concatenates [upsampled, skip] along channels and runs the two convs.
   // `skip_from` is the observer's note on the skip ("streams.adi.enc.3").
   nn::Tensor upsample(int block, const nn::Tensor& below, const nn::ForwardScope& scope = {});
   nn::Tensor decode(int block, const nn::Tensor& upsampled, const nn::Tensor& skip,
-                    const nn::ForwardScope& scope = {}, std::string_view skip_from = {});
+                    const nn::ForwardScope& scope = {}, std::string_view skip_from = {},
+                    StreamOwnLayers* own = nullptr);
 
   ModuleList<ConvBlock>& encoder() { return *enc_; }
   ConvBlock& bottleneck() { return *bottleneck_; }

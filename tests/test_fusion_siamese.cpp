@@ -1,5 +1,6 @@
-// Siamese streams (model.share_weights): one set of stream weights run by every stream, with
-// per-stream stems when the inputs differ in channels. The shared weights' gradients are the
+// Siamese streams (model.share_weights): one set of stream convs run by every stream, with
+// per-stream stems when the inputs differ in channels and per-stream batch norm. The shared
+// weights' gradients are the
 // sum of their uses: checked against finite differences of the whole toy model, and against the
 // gradients of the untied model holding the same weights in every stream.
 #include <catch2/catch.hpp>
@@ -105,24 +106,53 @@ TEST_CASE("siamese: the shared tensors are held once, the stems per stream", "[f
     CHECK(state.at("streams.rgb.stem.weight").shape() == nn::Shape{4, 3, 3, 3});
     CHECK(state.at("streams.adi.stem.weight").shape() == nn::Shape{4, 1, 3, 3});
     CHECK(state.count("streams.rgb.stem.bias") == 0);  // batch norm follows
-    CHECK(state.at("shared.enc.0.bn1.running_mean").shape() == nn::Shape{4});
     CHECK(state.at("shared.enc.0.conv2.weight").shape() == nn::Shape{4, 4, 3, 3});
     CHECK(state.at("shared.dec.1.conv2.weight").shape() == nn::Shape{4, 4, 3, 3});
+    CHECK(state.at("shared.dec.0.up.weight").shape() == nn::Shape{16, 8, 2, 2});
     CHECK(state.count("shared.enc.0.conv1.weight") == 0);
     CHECK(state.count("head.weight") == 1);
+    // The batch norm per stream, under the names an unshared stream's layers have.
+    for (const std::string stream : {"rgb", "adi"}) {
+      INFO(stream);
+      CHECK(state.at("streams." + stream + ".enc.0.bn1.running_mean").shape() == nn::Shape{4});
+      CHECK(state.at("streams." + stream + ".bottleneck.bn2.running_var").shape() == nn::Shape{16});
+      CHECK(state.at("streams." + stream + ".dec.1.bn2.weight").shape() == nn::Shape{4});
+      CHECK(state.count("streams." + stream + ".dec.0.bn1.num_batches_tracked") == 1);
+      CHECK(m.weights_of("streams." + stream + ".dec.0.bn1") == "streams." + stream + ".dec.0.bn1");
+    }
+    FusionModel untied(options("cross_add", {"rgb", "adi"}, false, 4, 2, true));
+    int64_t norm_entries = 0;
     for (const auto& [name, t] : state) {
       INFO(name);
-      const bool stem = name.rfind("streams.", 0) == 0 && name.find(".stem.") != std::string::npos;
-      CHECK((stem || name.rfind("shared.", 0) == 0 || name.rfind("head.", 0) == 0));
+      const bool own = name.rfind("streams.", 0) == 0;
+      const bool stem = own && name.find(".stem.") != std::string::npos;
+      const bool norm = own && (name.find(".bn1.") != std::string::npos || name.find(".bn2.") != std::string::npos);
+      CHECK((stem || norm || name.rfind("shared.", 0) == 0 || name.rfind("head.", 0) == 0));
+      CHECK_FALSE((name.rfind("shared.", 0) == 0 && name.find(".bn") != std::string::npos));
+      if (norm) {
+        ++norm_entries;
+        REQUIRE(untied.state_dict().count(name) == 1);  // the unshared model's name
+        CHECK(untied.state_dict().at(name).shape() == t.shape());
+      }
     }
+    // Every batch norm of both streams of the unshared model, each with its 5 tensors.
+    int64_t untied_norm_entries = 0;
+    for (const auto& [name, t] : untied.state_dict())
+      untied_norm_entries += name.find(".bn") != std::string::npos;
+    CHECK(norm_entries == untied_norm_entries);
+    CHECK(norm_entries == 2 * 5 * 2 * 5);  // streams x (2 enc, bottleneck, 2 dec) x bn1/bn2 x 5
     CHECK(m.streams()[0] == m.streams()[1]);
     CHECK(m.weights_of("streams.adi.enc.0.conv1") == "streams.adi.stem");
     CHECK(m.weights_of("streams.adi.enc.1.conv1") == "shared.enc.1.conv1");
     CHECK(m.weights_of("head") == "head");
-    // Everything but the stems and the head is half of the untied model's.
-    FusionModel untied(options("cross_add", {"rgb", "adi"}, false, 4, 2, true));
+    // Everything but the stems, the batch norm and the head is half of the untied model's.
     const int64_t stems = 4 * 4 * 9, head = 8 + 1;
-    CHECK(untied.parameter_count() - stems - head == 2 * (m.parameter_count() - stems - head));
+    int64_t norms = 0;
+    for (const auto& [name, p] : m.named_parameters())
+      if (name.find(".bn") != std::string::npos) norms += p.numel();
+    CHECK(norms == 2 * 2 * 2 * (4 + 8 + 16 + 8 + 4));  // streams x weight/bias x bn1/bn2 x widths
+    CHECK(untied.parameter_count() - stems - head - norms ==
+          2 * (m.parameter_count() - stems - head - norms));
   }
   SECTION("inputs of the same channels: everything shared, no stems") {
     FusionModel m(options("late", {"adi", "alt"}, true));
@@ -284,10 +314,11 @@ TEST_CASE("siamese: central differences of the model along its shared weights", 
     }
     REQUIRE(moved.size() > 10);
     nn::NoGradGuard no_grad;
-    // Measured: the difference converges to the tape's value as eps shrinks (0.1 % at 3e-5 without
-    // batch norm); at 1e-4 it is within 1 % with and without batch norm, where float32 rounding
-    // and the kinks a step crosses start to balance. A stream's uses left out would be ~50 %.
-    const double eps = 1e-4;
+    // Measured: the difference converges to the tape's value as eps shrinks. Without batch norm
+    // it is within 0.4 % from 1e-4 down to 1e-5; with the per-stream batch norm of these small
+    // maps the kinks a step crosses weigh more (16 % off at 1e-4), and from 3e-5 down to 1e-5 it
+    // is within 0.5 %. A stream's uses left out would be ~50 %.
+    const double eps = batch_norm ? 3e-5 : 1e-4;
     auto f_at = [&](double t) {
       for (auto& [p, v] : moved)
         for (int64_t i = 0; i < p.numel(); ++i) p.data()[i] += static_cast<float>(t * v.data()[i]);
@@ -364,8 +395,10 @@ TEST_CASE("siamese: the summary counts the shared parameters once and says whose
   CHECK(s.total_params == m.parameter_count());
   CHECK(s.shared_weights);
   CHECK(s.stem_params == 4 * 3 * 9 + 4 * 9);  // no biases before batch norm
+  // Per stream, bn1 and bn2 (weight and bias) of 3 encoder blocks, the bottleneck, 3 decoder blocks.
+  CHECK(s.stream_norm_params == 2 * 2 * 2 * (4 + 8 + 16 + 32 + 16 + 8 + 4));
   const int64_t head = 8 + 1;
-  CHECK(s.shared_params == m.parameter_count() - s.stem_params - head);
+  CHECK(s.shared_params == m.parameter_count() - s.stem_params - s.stream_norm_params - head);
   auto find = [&](const std::string& name) -> const SummaryRow& {
     for (const auto& r : s.rows)
       if (r.name == name) return r;
@@ -382,11 +415,15 @@ TEST_CASE("siamese: the summary counts the shared parameters once and says whose
   CHECK(find("streams.adi.enc.0.conv1").params == 4 * 9);
   CHECK(find("streams.adi.enc.0.conv1").note == "weights streams.adi.stem (this stream's stem)");
   CHECK(find("streams.adi.dec.0.up").params == 0);
+  CHECK(find("streams.rgb.enc.1.bn1").params == 2 * 8);
+  CHECK(find("streams.adi.enc.1.bn1").params == 2 * 8);  // its own, counted per stream
+  CHECK(find("streams.adi.enc.1.bn1").note == "this stream's batch norm");
   CHECK(find("head").note.empty());
   const std::string table = format_summary(s);
   CHECK_THAT(table, Catch::Contains("shared weights: " + with_thousands(s.shared_params) +
                                     " parameters in \"shared\", run by every stream and counted "
-                                    "once; 144 in the per-stream stems; 9 in the rest"));
+                                    "once; 144 in the per-stream stems; 704 in the per-stream batch norm; "
+                                    "9 in the rest"));
   // Without sharing nothing of this appears.
   FusionModel untied(options("cross_add", {"rgb", "adi"}, false, 4, 3, true));
   const Summary u = summarize(untied, 40, 56);
@@ -396,24 +433,42 @@ TEST_CASE("siamese: the summary counts the shared parameters once and says whose
 
 TEST_CASE("siamese: dropout and batch norm run per stream through the shared modules",
           "[fusion][siamese]") {
-  // Eval mode after training forwards: the shared BN's running statistics moved once per stream
-  // and forward, and the model still matches its untied copy.
+  // Each stream's batch norm sees only that stream's maps, in training (batch statistics) and in
+  // the running statistics evaluation uses: after the same training forwards the Siamese model
+  // matches, in eval mode, the unshared model holding its convs in both streams, whose running
+  // statistics are per stream by construction. The inputs differ in scale and offset (as RGB
+  // and LiDAR maps do), so one set of statistics for both streams could not match.
   FusionModel shared(options("cross_add", {"rgb", "adi"}, true, 4, 2, true));
   FusionModel untied(options("cross_add", {"rgb", "adi"}, false, 4, 2, true));
   tie_by_copy(shared, untied);
-  const nn::Tensor x = random_input({2, 4, 8, 12}, 33);
+  nn::Tensor x = random_input({2, 4, 8, 12}, 33);
+  for (int64_t n = 0; n < 2; ++n)
+    for (int64_t i = 0; i < 8 * 12; ++i) {
+      float& adi = x.data()[(n * 4 + 3) * 8 * 12 + i];
+      adi = 20.0f * adi + 5.0f;
+    }
   {
     nn::NoGradGuard no_grad;
     shared.train();
-    shared.forward(x);
+    untied.train();
+    for (int step = 0; step < 3; ++step) {
+      shared.forward(x);
+      untied.forward(x);
+    }
   }
-  const auto state = shared.state_dict();
-  CHECK(state.at("shared.enc.0.bn1.num_batches_tracked").item() == 2.0f);  // one per stream
+  const auto state = shared.state_dict(), untied_state = untied.state_dict();
+  for (const std::string stream : {"rgb", "adi"})
+    for (const std::string layer : {"enc.0.bn1", "bottleneck.bn2", "dec.1.bn2"}) {
+      const std::string name = "streams." + stream + "." + layer;
+      INFO(name);
+      CHECK(state.at(name + ".num_batches_tracked").item() == 3.0f);  // once per forward
+      CHECK(max_abs_diff(state.at(name + ".running_mean"), untied_state.at(name + ".running_mean")) == 0.0);
+      CHECK(max_abs_diff(state.at(name + ".running_var"), untied_state.at(name + ".running_var")) == 0.0);
+    }
+  CHECK(max_abs_diff(state.at("streams.rgb.enc.0.bn1.running_mean"),
+                     state.at("streams.adi.enc.0.bn1.running_mean")) > 0.1);
   shared.eval();
   untied.eval();
   nn::NoGradGuard no_grad;
-  const nn::Tensor before = untied.forward(x);
-  tie_by_copy(shared, untied);
   CHECK(max_abs_diff(shared.forward(x), untied.forward(x)) == 0.0);
-  CHECK(max_abs_diff(before, untied.forward(x)) > 0.0);  // the statistics did move
 }
