@@ -8,8 +8,8 @@
 # Usage: scripts/check_onnx.sh [CHECKPOINT...]
 #   Without checkpoints it makes its own: a small synthetic set and a 3-epoch training of every
 #   topology (single, early, late, cross, cross_add, a 3-input cross, attention with both gates
-#   and with the spatial gate only; with and without batch norm, at an input size that needs
-#   padding, each padding mode), under a minute on 2 cores.
+#   and with the spatial gate only, cross_add with Siamese streams; with and without batch norm,
+#   at an input size that needs padding, each padding mode), under a minute on 2 cores.
 # Environment: ROADFUSE_BINARY (default build/roadfuse), TOLERANCE, ORT_DIR (where onnxruntime-node
 # is installed, default ~/.cache/roadfuse/onnxruntime-node), ORT_VERSION (default 1.31.1).
 # Needs node and npm (Debian: nodejs npm) and the npm registry once; building and ctest never do.
@@ -46,7 +46,8 @@ if [ ${#checkpoints[@]} -eq 0 ]; then
           "cross3 cross [\"rgb\",\"adi\",\"alt\"] true replicate model.skip_routing=[2,0,1]"
           "attention attention [\"rgb\",\"adi\"] true replicate"
           "attention_nobn attention [\"rgb\",\"adi\"] false zeros"
-          "attention_spatial attention [\"rgb\",\"adi\",\"alt\"] true reflect model.attention.channel=false")
+          "attention_spatial attention [\"rgb\",\"adi\",\"alt\"] true reflect model.attention.channel=false"
+          "cross_add_siamese cross_add [\"rgb\",\"adi\"] true replicate model.share_weights=true")
   for m in "${models[@]}"; do
     read -r name topology inputs bn padding extra <<<"$m"
     sets=()

@@ -13,9 +13,12 @@ with model.padding, 3x3 convs with zero padding 1, conv -> [BN] -> ReLU, 2x2 max
 stride-2 transposed convs, decoder concat [upsampled, skip], cross routing, late concat of the
 last decoder maps in stream order, a 1x1 head giving logits, crop back). The forward returns
 logits; probabilities are sigmoid(logits), as in roadfuse. With model.share_weights (Siamese
-streams) every stream runs the one module `shared` ("shared.enc.1.conv1.weight"), and streams
-whose inputs differ in channels their own first conv, "streams.<name>.stem.weight"; autograd
-sums a shared weight's gradient over the streams, as roadfuse does.
+streams) every stream runs the convs of the one module `shared` ("shared.enc.1.conv1.weight"),
+streams whose inputs differ in channels their own first conv, "streams.<name>.stem.weight", and
+with batch norm every stream its own batch norm layers, "streams.<name>.enc.0.bn1.weight" (the
+names of an unshared stream's); autograd sums a shared weight's gradient over the streams, as
+roadfuse does. Siamese checkpoints whose streams shared one batch norm per layer
+("shared.enc.0.bn1.weight") are refused, as roadfuse refuses them.
 
 Files are read (scripts/check_safetensors.py's reader) and written with json + struct + numpy;
 no safetensors package is needed.
@@ -111,73 +114,102 @@ def write_safetensors(path, tensors, metadata=None):
 
 # --- the networks (fusion/unet.h, fusion/model.h, fusion/attention.h) ---
 
+def _bn(channels):
+    return nn.BatchNorm2d(channels, eps=1e-5, momentum=0.1)
+
+
+class BlockNorms(nn.Module):
+    """bn1 and bn2 of one block, kept by one of several weight-shared streams (fusion/unet.h)."""
+
+    def __init__(self, channels):
+        super().__init__()
+        self.bn1 = _bn(channels)
+        self.bn2 = _bn(channels)
+
+
 class ConvBlock(nn.Module):
     """conv1 -> [bn1] -> relu -> conv2 -> [bn2] -> relu; decoder blocks first have `up`.
-    Without `first_conv` the block has no conv1; forward is given it (a stem of shared streams)."""
+    Without `first_conv` the block has no conv1; forward is given it (a stem of shared streams).
+    Without `own_norms` (with batch norm) it has no BN layers; forward is given a stream's."""
 
-    def __init__(self, cin, cout, batch_norm, upsample_from=0, first_conv=True):
+    def __init__(self, cin, cout, batch_norm, upsample_from=0, first_conv=True, own_norms=True):
         super().__init__()
         # Registration order = state_dict order, as in fusion/unet.cpp: up, conv1, bn1, conv2, bn2.
         if upsample_from:
             self.up = nn.ConvTranspose2d(upsample_from, cout, 2, stride=2)
         if first_conv:
             self.conv1 = nn.Conv2d(cin, cout, 3, padding=1, bias=not batch_norm)
-        if batch_norm:
-            self.bn1 = nn.BatchNorm2d(cout, eps=1e-5, momentum=0.1)
+        if batch_norm and own_norms:
+            self.bn1 = _bn(cout)
         self.conv2 = nn.Conv2d(cout, cout, 3, padding=1, bias=not batch_norm)
-        if batch_norm:
-            self.bn2 = nn.BatchNorm2d(cout, eps=1e-5, momentum=0.1)
+        if batch_norm and own_norms:
+            self.bn2 = _bn(cout)
         self.batch_norm = batch_norm
 
-    def forward(self, x, conv1=None):
+    def forward(self, x, conv1=None, norms=None):
+        norms = self if norms is None else norms
         x = (conv1 if conv1 is not None else self.conv1)(x)
-        x = F.relu(self.bn1(x) if self.batch_norm else x)
+        x = F.relu(norms.bn1(x) if self.batch_norm else x)
         x = self.conv2(x)
-        return F.relu(self.bn2(x) if self.batch_norm else x)
+        return F.relu(norms.bn2(x) if self.batch_norm else x)
 
 
-def make_decoder(depth, base, batch_norm, skip_widths=None):
+def make_decoder(depth, base, batch_norm, skip_widths=None, own_norms=True):
     dec = nn.ModuleList()
     below = base << depth
     for block in range(depth):
         level = depth - 1 - block
         skip = base << level if skip_widths is None else skip_widths[block]
-        dec.append(ConvBlock((base << level) + skip, base << level, batch_norm, upsample_from=below))
+        dec.append(ConvBlock((base << level) + skip, base << level, batch_norm, upsample_from=below,
+                             own_norms=own_norms))
         below = base << level
     return dec
 
 
 class UNetStream(nn.Module):
-    def __init__(self, cin, depth, base, batch_norm, dropout, decoder=True, first_conv=True):
+    def __init__(self, cin, depth, base, batch_norm, dropout, decoder=True, first_conv=True,
+                 own_norms=True):
         super().__init__()
         self.enc = nn.ModuleList()
         for level in range(depth):
             self.enc.append(ConvBlock(cin, base << level, batch_norm,
-                                      first_conv=level > 0 or first_conv))
+                                      first_conv=level > 0 or first_conv, own_norms=own_norms))
             cin = base << level
-        self.bottleneck = ConvBlock(cin, base << depth, batch_norm)
+        self.bottleneck = ConvBlock(cin, base << depth, batch_norm, own_norms=own_norms)
         if decoder:
-            self.dec = make_decoder(depth, base, batch_norm)
+            self.dec = make_decoder(depth, base, batch_norm, own_norms=own_norms)
         self.dropout = dropout
 
-    def encode(self, x, stem=None):
+    def encode(self, x, own=None):
+        """`own`: the running stream's StreamOwnLayers (weight-shared streams), or None."""
+        stem = own.stem if own is not None and hasattr(own, "stem") else None
+        norms = own if own is not None and hasattr(own, "bottleneck") else None
         skips = []
         for level, block in enumerate(self.enc):
-            x = block(x, stem if level == 0 else None)
+            x = block(x, stem if level == 0 else None, norms.enc[level] if norms else None)
             skips.append(x)
             x = F.max_pool2d(x, 2)
-        x = self.bottleneck(x)
+        x = self.bottleneck(x, None, norms.bottleneck if norms else None)
         if self.dropout > 0:
             x = F.dropout(x, self.dropout, self.training)
         return skips, x
 
 
-class StreamStem(nn.Module):
-    """The own first conv of one weight-shared stream: streams.<name>.stem (fusion/model.h)."""
+class StreamOwnLayers(nn.Module):
+    """What one weight-shared stream keeps for itself, streams.<name> (fusion/unet.h): its first
+    conv `stem` when `stem_in` > 0, and with batch norm bn1/bn2 of every block of the shared
+    stream under the block's path (enc.<i>, bottleneck, dec.<i>)."""
 
-    def __init__(self, cin, cout, batch_norm):
+    def __init__(self, stem_in, depth, base, batch_norm, decoder=True):
         super().__init__()
-        self.stem = nn.Conv2d(cin, cout, 3, padding=1, bias=not batch_norm)
+        if stem_in:
+            self.stem = nn.Conv2d(stem_in, base, 3, padding=1, bias=not batch_norm)
+        if batch_norm:
+            self.enc = nn.ModuleList([BlockNorms(base << level) for level in range(depth)])
+            self.bottleneck = BlockNorms(base << depth)
+            if decoder:
+                self.dec = nn.ModuleList([BlockNorms(base << (depth - 1 - block))
+                                          for block in range(depth)])
 
 
 class ChannelAttention(nn.Module):
@@ -288,25 +320,29 @@ class RoadfuseNet(nn.Module):
         attention = self.topology == "attention"
         dropout = float(m.get("dropout", 0.0))
         # model.share_weights (absent in checkpoints from before it: false): Siamese streams, one
-        # UNetStream "shared" run by every stream; per-stream stems when the inputs' channels differ.
+        # UNetStream "shared" run by every stream; per-stream stems when the inputs' channels differ,
+        # per-stream batch norm with batch norm.
         self.shared_weights = bool(m.get("share_weights", False))
         if self.shared_weights and self.topology not in MULTI_STREAM:
             raise CheckpointError(f"config field model.share_weights: '{self.topology}' has one "
                                   "stream, nothing to share")
         widths = {end - begin for _, begin, end, _ in self.plan}
         self.stems = self.shared_weights and len(widths) > 1
+        self.stream_norms = self.shared_weights and bn
         self.streams = nn.ModuleDict()
         if not self.shared_weights:
             for name, begin, end, _ in self.plan:
                 self.streams[name] = UNetStream(end - begin, self.depth, base, bn, dropout,
                                                 decoder=not attention)
         else:
-            if self.stems:
+            if self.stems or self.stream_norms:
                 for name, begin, end, _ in self.plan:
-                    self.streams[name] = StreamStem(end - begin, base, bn)
+                    self.streams[name] = StreamOwnLayers(end - begin if self.stems else 0,
+                                                         self.depth, base, bn, not attention)
             _, begin, end, _ = self.plan[0]
             self.shared = UNetStream(end - begin, self.depth, base, bn, dropout,
-                                     decoder=not attention, first_conv=not self.stems)
+                                     decoder=not attention, first_conv=not self.stems,
+                                     own_norms=not self.stream_norms)
         head_in = len(self.plan) * base
         if attention:
             names = [p[0] for p in self.plan]
@@ -320,6 +356,10 @@ class RoadfuseNet(nn.Module):
         """The UNetStream stream `name` runs: its own, or with shared weights the shared one."""
         return self.shared if self.shared_weights else self.streams[name]
 
+    def own(self, name):
+        """Stream `name`'s own layers (StreamOwnLayers) with shared weights, or None."""
+        return self.streams[name] if self.shared_weights and name in self.streams else None
+
     def forward(self, x):
         if x.dim() != 4 or x.shape[1] != self.in_channels:
             raise ValueError(f"expected input [N, {self.in_channels}, H, W], got {list(x.shape)}")
@@ -331,8 +371,7 @@ class RoadfuseNet(nn.Module):
         encoded = []
         for name, begin, end, _ in self.plan:
             sx = x if (begin == 0 and end == self.in_channels) else x[:, begin:end]
-            stem = self.streams[name].stem if self.stems else None
-            encoded.append(self.stream(name).encode(sx, stem))
+            encoded.append(self.stream(name).encode(sx, self.own(name)))
         last = []
         if self.topology == "attention":
             skips = [self.attention.enc[level].fuse([e[0][level] for e in encoded])[0]
@@ -345,6 +384,7 @@ class RoadfuseNet(nn.Module):
         else:
             for s, (name, _, _, src) in enumerate(self.plan):
                 stream = self.stream(name)
+                norms = self.own(name) if self.stream_norms else None
                 own, routed = encoded[s][0], encoded[src][0]
                 y = encoded[s][1]
                 for block in range(self.depth):
@@ -353,7 +393,8 @@ class RoadfuseNet(nn.Module):
                     skip = routed[level]
                     if self.topology == "cross_add":
                         skip = own[level] + routed[level]
-                    y = b(torch.cat([b.up(y), skip], 1))
+                    y = b(torch.cat([b.up(y), skip], 1), None,
+                          norms.dec[block] if norms is not None else None)
                 last.append(y)
         fused = last[0] if len(last) == 1 else torch.cat(last, 1)
         logits = self.head(fused)
@@ -377,6 +418,16 @@ def _state_from_arrays(module, arrays, path):
     """A strict state_dict from file arrays: every tensor present, none extra, shapes equal;
     dtypes as PyTorch has them. Raises CheckpointError naming the tensor."""
     expected = module.state_dict()
+    if getattr(module, "stream_norms", False):
+        for name in sorted(arrays):
+            if name.startswith("shared.") and (".bn1." in name or ".bn2." in name):
+                raise CheckpointError(
+                    f"{path}: a Siamese checkpoint (model.share_weights with model.batch_norm) "
+                    f"whose streams share one batch norm per layer ({name}); Siamese streams keep "
+                    "their batch norm per stream (streams.<name>.enc.0.bn1 and so on), and the "
+                    "shared running statistics, updated by every stream, fit none of them. It "
+                    "cannot be loaded: train the config again (roadfuse train, or roadfuse cv), or "
+                    "train it without model.share_weights")
     missing = [k for k in expected if k not in arrays]
     extra = [k for k in arrays if k not in expected]
     if missing:

@@ -49,10 +49,13 @@ TEST_CASE("fusion: roadfuse summary of Siamese streams, and share_weights refuse
   CHECK(siamese.text.find("weights shared.enc.1.conv1, counted at streams.rgb.enc.1.conv1") !=
         std::string::npos);
   CHECK(siamese.text.find("weights streams.adi.stem (this stream's stem)") != std::string::npos);
-  CHECK(siamese.text.find("total: 486,633 parameters") != std::string::npos);
-  CHECK(siamese.text.find("shared weights: 486,328 parameters in \"shared\", run by every stream "
-                          "and counted once; 288 in the per-stream stems; 17 in the rest") !=
-        std::string::npos);
+  // The batch norm is per stream: 1,472 parameters per stream, listed under each stream.
+  CHECK(siamese.text.find("total: 488,105 parameters") != std::string::npos);
+  CHECK(siamese.text.find("shared weights: 484,856 parameters in \"shared\", run by every stream "
+                          "and counted once; 288 in the per-stream stems; 2,944 in the per-stream "
+                          "batch norm; 17 in the rest") != std::string::npos);
+  CHECK(siamese.text.find("streams.adi.enc.1.bn1") != std::string::npos);
+  CHECK(siamese.text.find("this stream's batch norm") != std::string::npos);
   Output untied = run_roadfuse("summary '" + kConfigs + "demo/cross_add_rgb_adi.json'");
   CHECK(untied.status == 0);
   CHECK(untied.text.find("shared") == std::string::npos);

@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <limits>
+#include <map>
 #include <string>
 #include <tuple>
 
@@ -62,8 +63,9 @@ TEST_CASE("train: eval and predict refuse a checkpoint with NaN or infinite weig
 }
 
 // Siamese streams (model.share_weights): the checkpoint holds each shared tensor once, under
-// its one name, and a load rebuilds the same model (same forward). A checkpoint whose stored
-// config predates the key is an unshared model and still loads.
+// its one name, each stream's batch norm under the stream's, and a load rebuilds the same model
+// (same forward). A checkpoint whose stored config predates the key is an unshared model and
+// still loads; one whose streams share their batch norm is refused, naming the file.
 TEST_CASE("train: a Siamese checkpoint round trip, and checkpoints without share_weights",
           "[train][checkpoint][siamese]") {
   const roadfuse::test::ScratchDir dir("siamese_ckpt");
@@ -90,9 +92,12 @@ TEST_CASE("train: a Siamese checkpoint round trip, and checkpoints without share
   CHECK(file.tensors.count("shared.enc.1.conv1.weight") == 1);
   CHECK(file.tensors.count("streams.rgb.stem.weight") == 1);
   CHECK(file.tensors.count("streams.adi.stem.weight") == 1);
+  CHECK(file.tensors.count("streams.rgb.enc.1.bn1.running_mean") == 1);
+  CHECK(file.tensors.count("streams.adi.enc.1.bn1.running_mean") == 1);
   for (const auto& [name, t] : file.tensors) {
     INFO(name);
-    CHECK((name.find(".enc.1.") == std::string::npos || name.rfind("shared.", 0) == 0));
+    const bool norm = name.find(".bn1.") != std::string::npos || name.find(".bn2.") != std::string::npos;
+    CHECK((name.find(".enc.1.") == std::string::npos || name.rfind(norm ? "streams." : "shared.", 0) == 0));
   }
 
   train::LoadedModel loaded = train::load_model({"", path});
@@ -102,6 +107,36 @@ TEST_CASE("train: a Siamese checkpoint round trip, and checkpoints without share
   loaded.model->eval();
   nn::NoGradGuard no_grad;
   CHECK(roadfuse::test::max_abs_diff(model.forward(x), loaded.model->forward(x)) == 0.0);
+
+  // The layout of Siamese checkpoints whose streams shared one batch norm per layer
+  // ("shared.enc.1.bn1.running_mean", no streams.<name>...bn1): refused, naming the file.
+  std::map<std::string, nn::Tensor> shared_norms;
+  for (const auto& [name, t] : file.tensors) {
+    const bool norm = name.find(".bn1.") != std::string::npos || name.find(".bn2.") != std::string::npos;
+    if (!norm) shared_norms.emplace(name, t);
+    else if (name.rfind("streams.rgb.", 0) == 0) shared_norms.emplace("shared." + name.substr(12), t);
+  }
+  REQUIRE(shared_norms.count("shared.enc.1.bn1.running_mean") == 1);
+  const std::string shared_norms_path = dir / "shared_bn.safetensors";
+  nn::save_safetensors(shared_norms_path, shared_norms, file.metadata);
+  CHECK_THROWS_WITH(train::load_model({"", shared_norms_path}),
+                    Catch::StartsWith(shared_norms_path + ": a Siamese checkpoint") &&
+                        Catch::Contains("share one batch norm per layer") &&
+                        Catch::Contains("train the config again"));
+
+  // Without batch norm nothing is per stream but the stems: the names are the shared ones.
+  const train::RunConfig plain_config = train::load_run_config(
+      ROADFUSE_SOURCE_DIR "/configs/demo/cross_add_rgb_adi_siamese.json",
+      {"model.base=4", "model.depth=2", "model.batch_norm=false"});
+  fusion::FusionModel plain(plain_config.model);
+  const std::string plain_path = dir / "plain.safetensors";
+  train::save_run_checkpoint(plain_path, plain, nullptr, plain_config.json, train::RunState{});
+  for (const auto& [name, t] : nn::load_safetensors(plain_path).tensors) {
+    INFO(name);
+    CHECK((name.rfind("shared.", 0) == 0 || name.rfind("head.", 0) == 0 ||
+           name.find(".stem.") != std::string::npos));
+  }
+  CHECK(train::load_model({"", plain_path}).model->parameter_count() == plain.parameter_count());
 
   // A shared checkpoint is no unshared model, and the other way round: refused, naming the key.
   const train::RunConfig unshared_config = train::load_run_config(

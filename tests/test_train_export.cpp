@@ -228,9 +228,22 @@ TEST_CASE("export: every topology as an ONNX graph with the model's layers, weig
       CHECK(up->input(1) == "shared.dec.0.up.weight");
     }
     if (batch_norm) {
-      const onnx::NodeProto* bn = find_node(graph, "streams." + second + ".enc.0.bn2");
-      REQUIRE(bn != nullptr);
-      CHECK(bn->input(3) == "shared.enc.0.bn2.running_mean");
+      // Each stream's BatchNormalization reads its own stream's tensors (per-stream batch norm).
+      for (const std::string& stream : {first, second}) {
+        INFO(stream);
+        const onnx::NodeProto* bn = find_node(graph, "streams." + stream + ".enc.0.bn2");
+        REQUIRE(bn != nullptr);
+        CHECK(bn->input(1) == "streams." + stream + ".enc.0.bn2.weight");
+        CHECK(bn->input(3) == "streams." + stream + ".enc.0.bn2.running_mean");
+        const onnx::NodeProto* deep = find_node(graph, "streams." + stream + ".bottleneck.bn1");
+        REQUIRE(deep != nullptr);
+        CHECK(deep->input(4) == "streams." + stream + ".bottleneck.bn1.running_var");
+      }
+      if (!attention) {
+        const onnx::NodeProto* dec = find_node(graph, "streams." + second + ".dec.1.bn1");
+        REQUIRE(dec != nullptr);
+        CHECK(dec->input(2) == "streams." + second + ".dec.1.bn1.bias");
+      }
     }
   }
 

@@ -4,6 +4,7 @@
 #include <stdexcept>
 
 #include "nn/checkpoint.h"
+#include "nn/safetensors.h"
 #include "train/core/config_difference.h"
 
 namespace roadfuse::train {
@@ -101,10 +102,30 @@ nlohmann::json checkpoint_config(const std::string& path) {
   return nn::read_checkpoint_info(path).config;
 }
 
+void check_stream_norms(const std::string& path, const std::map<std::string, nn::Tensor>& tensors) {
+  for (const auto& [name, t] : tensors) {
+    if (name.rfind("shared.", 0) != 0) continue;
+    if (name.find(".bn1.") == std::string::npos && name.find(".bn2.") == std::string::npos) continue;
+    throw std::runtime_error(
+        path + ": a Siamese checkpoint (model.share_weights with model.batch_norm) whose streams share "
+        "one batch norm per layer (" + name + "); Siamese streams keep their batch norm per stream "
+        "(streams.<name>.enc.0.bn1 and so on), and the shared running statistics, updated by every "
+        "stream, fit none of them. It cannot be loaded: train the config again (roadfuse train, "
+        "or roadfuse cv), or train it without model.share_weights");
+  }
+}
+
 RunState load_run_checkpoint(const std::string& path, fusion::FusionModel& model,
                              nn::Optimizer* optimizer, const nlohmann::json& config) {
   check_same_architecture(nn::read_checkpoint_info(path).config, config, path);
-  const nn::CheckpointInfo info = nn::load_committed_checkpoint(path, model, optimizer);
+  nn::CheckpointInfo info;
+  try {
+    info = nn::load_committed_checkpoint(path, model, optimizer);
+  } catch (const std::runtime_error&) {
+    // A checkpoint of shared batch norm fails the strict load; say why rather than list names.
+    if (model.plan().stream_norms) check_stream_norms(path, nn::load_safetensors(path).tensors);
+    throw;
+  }
   return parse_state(info, path, &model);
 }
 
