@@ -26,9 +26,12 @@ struct Modality {
   // Raw values -> the network's input range, CV_32F (see normalize_modality; only "adi" reads
   // the options, for adi_scale).
   cv::Mat (*normalize)(const cv::Mat& raw, const LidarImageOptions& options);
+  // The bird's-eye-view LiDAR grid (data/bev.h make_lidar_bev, LidarBev::stacked), for models in
+  // data.view "bev" only.
+  bool bev_grid = false;
 };
 
-// Every modality, in documented order: rgb, alt, adi, depth, intensity.
+// Every modality, in documented order: rgb, alt, adi, depth, intensity, lidar_bev.
 const std::vector<Modality>& modalities();
 std::vector<std::string> modality_names();
 
@@ -42,6 +45,9 @@ int input_channels(const std::vector<std::string>& inputs);
 
 // True when one of `inputs` is a LiDAR modality (throws on an unknown name).
 bool uses_lidar(const std::vector<std::string>& inputs);
+
+// True when `name` is a map of the BEV LiDAR grid (needs data.view "bev"; throws on an unknown name).
+bool is_bev_modality(std::string_view name);
 
 // Checks a data.inputs list: at least one entry, every one known, none twice. Errors start with
 // "data.inputs".

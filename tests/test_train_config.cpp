@@ -69,7 +69,9 @@ TEST_CASE("config: config inheritance deep-merges and fills every default", "[tr
   // The resolved config has exactly the schema's keys.
   json defaults = default_config();
   for (const auto& [section, keys] : defaults.items())
-    for (const auto& [key, v] : keys.items()) CHECK(c[section].contains(key));
+    for (const auto& [key, v] : keys.items())
+      // data.view and data.bev are recorded only when they differ from their defaults.
+      if (!(section == "data" && (key == "view" || key == "bev"))) CHECK(c[section].contains(key));
   CHECK(c.size() == defaults.size());
 }
 
@@ -159,7 +161,7 @@ TEST_CASE("config: impossible combinations are rejected", "[train][config]") {
             .rfind("model.topology: \"single\" takes exactly one input, data.inputs has 2", 0) == 0);
   CHECK(err(R"({"data": {"inputs": ["rgb", "lidar"]}})") ==
         "data.inputs[1]: unknown modality \"lidar\" (expected one of \"rgb\", \"alt\", \"adi\", "
-        "\"depth\", \"intensity\")");
+        "\"depth\", \"intensity\", \"lidar_bev\")");
   CHECK(err(R"({"data": {"inputs": ["rgb", "aid"]}})").find("did you mean \"adi\"?") !=
         std::string::npos);
   CHECK(err(R"({"data": {"inputs": ["rgb", "rgb"]}})") ==
@@ -451,7 +453,10 @@ TEST_CASE("config: every key reaches its typed option", "[train][config]") {
   CHECK(d.train.optimizer.lr == plain.train.optimizer.lr);
   CHECK(d.train.schedule.step_size == plain.train.schedule.step_size);
   CHECK(d.eval.pictures == plain.eval.pictures);
-  CHECK(d.json == default_config());
+  json recorded = default_config();
+  recorded["data"].erase("view");  // left out of the record at their defaults
+  recorded["data"].erase("bev");
+  CHECK(d.json == recorded);
 }
 
 TEST_CASE("config: the layers' options are checked where the JSON is read", "[train][config]") {
@@ -471,6 +476,8 @@ TEST_CASE("config: the layers' options are checked where the JSON is read", "[tr
   CHECK(err(R"({"data": {"lidar": {"resolution": "half"}}})").rfind("data.lidar.resolution: unknown value \"half\"", 0) == 0);
   CHECK(err(R"({"data": {"lidar": {"adi_scale": "sqrt"}}})").rfind("data.lidar.adi_scale: unknown value \"sqrt\"", 0) == 0);
   CHECK(err(R"({"train": {"precision": "fp16"}})").rfind("train.precision: unknown value \"fp16\"", 0) == 0);
+  CHECK(err(R"({"train": {"conv_algorithm": "fft"}})").rfind("train.conv_algorithm: unknown value \"fft\"", 0) == 0);
+  CHECK(err(R"({"train": {"conv_algorithm": 1}})").rfind("train.conv_algorithm: expected a string", 0) == 0);
   CHECK(err(R"({"data": {"augment": {"copies": "ten"}}})").rfind("data.augment.copies: expected an integer", 0) == 0);
   CHECK(err(R"({"data": {"augment": {"elastic_sigma": 0}}})").rfind("data.augment.elastic_sigma: must be > 0", 0) == 0);
   CHECK(err(R"({"data": {"inputs": ["rgb", "rgb"]}})").rfind("data.inputs[1]: \"rgb\" is listed twice", 0) == 0);
@@ -532,6 +539,25 @@ TEST_CASE("config: integers that would wrap and non-finite numbers are refused",
   json c = default_config();
   // (JSON cannot spell inf; an overflowing literal is refused one way or another.)
   CHECK(error_of([&] { apply_override(c, "train.lr=1e999"); }).find("train.lr: ") != std::string::npos);
+}
+
+TEST_CASE("config: train.conv_algorithm reaches the model", "[train][config][winograd]") {
+  ScratchDir dir("train_config_conv_algorithm");
+  CHECK(load_run_config(dir.write("plain.json", "{}")).model.conv_algorithm ==
+        roadfuse::nn::ConvAlgorithm::direct);  // the default
+  for (const std::string name : {"direct", "winograd", "auto"}) {
+    std::string text = R"({"train": {"conv_algorithm": ")";
+    text.append(name).append(R"("}})");
+    const RunConfig c = load_run_config(dir.write(std::string(name).append(".json"), text));
+    CHECK(c.train.conv_algorithm == name);
+    CHECK(roadfuse::nn::conv_algorithm_name(c.model.conv_algorithm) == name);
+    // What the run records: the default stays out, so a direct run records what it did before
+    // the key existed.
+    if (name == "direct")
+      CHECK_FALSE(c.json["train"].contains("conv_algorithm"));
+    else
+      CHECK(c.json["train"]["conv_algorithm"] == name);
+  }
 }
 
 TEST_CASE("config: train.precision reaches the model, and bf16 is refused where it cannot run",
