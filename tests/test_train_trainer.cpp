@@ -6,6 +6,7 @@
 #include <cmath>
 #include <csignal>
 #include <filesystem>
+#include <functional>
 #include <numeric>
 
 #include "train/core/config.h"
@@ -43,6 +44,27 @@ std::vector<double> step_losses(const std::string& dir) {
   for (const auto& r : log.records())
     if (r.at("kind") == "step") out.push_back(r.at("loss").get<double>());
   return out;
+}
+
+// A 6-epoch toy training (samples 0-15 train, 16-23 validate) with train.<key> = value: its step
+// losses and best validation MaxF. `check` sees the run folder before it is removed.
+struct ToyRun {
+  std::vector<double> losses;
+  double best_val_maxf = 0;
+};
+ToyRun train_toy_with(const train::SampleSet& samples, const std::string& key, const std::string& value,
+                      const std::function<void(const std::string&)>& check) {
+  nlohmann::json c = toy_json(6);
+  c["train"][key] = value;
+  train::TrainOptions o;
+  o.config = toy_config(c);
+  o.out_dir = roadfuse::test::fresh_path(key + "_" + value);
+  const train::TrainResult r = train_model(o, all_of(samples, 0, 16), all_of(samples, 16, 24));
+  REQUIRE(r.finished);
+  ToyRun run{step_losses(o.out_dir), r.best_val_maxf};
+  check(o.out_dir);
+  fs::remove_all(o.out_dir);
+  return run;
 }
 
 }  // namespace
@@ -266,18 +288,11 @@ TEST_CASE("train: train.precision bf16 learns the toy road as fp32 does", "[trai
   nn::set_num_threads(2);
   test::ToySamples samples(24, 24, 20, 1);
   auto run = [&](const std::string& precision, std::vector<double>& losses) {
-    nlohmann::json c = toy_json(6);
-    c["train"]["precision"] = precision;
-    train::TrainOptions o;
-    o.config = toy_config(c);
-    o.out_dir = roadfuse::test::fresh_path("precision_" + precision);
-    const train::TrainResult r = train_model(o, all_of(samples, 0, 16), all_of(samples, 16, 24));
-    REQUIRE(r.finished);
-    losses = step_losses(o.out_dir);
-    const nlohmann::json resolved =
-        nlohmann::json::parse(nn::read_file(o.out_dir + "/config.resolved.json"));
-    CHECK(resolved["train"]["precision"] == precision);
-    fs::remove_all(o.out_dir);
+    const ToyRun r = train_toy_with(samples, "precision", precision, [&](const std::string& dir) {
+      const nlohmann::json resolved = nlohmann::json::parse(nn::read_file(dir + "/config.resolved.json"));
+      CHECK(resolved["train"]["precision"] == precision);
+    });
+    losses = r.losses;
     return r.best_val_maxf;
   };
   std::vector<double> fp32, bf16;
@@ -319,16 +334,10 @@ TEST_CASE("train: train.conv_algorithm winograd learns the toy road as direct do
   nn::set_num_threads(2);
   test::ToySamples samples(24, 24, 20, 1);
   auto run = [&](const std::string& algorithm, std::vector<double>& losses) {
-    nlohmann::json c = toy_json(6);
-    c["train"]["conv_algorithm"] = algorithm;
-    train::TrainOptions o;
-    o.config = toy_config(c);
-    o.out_dir = roadfuse::test::fresh_path("algorithm_" + algorithm);
-    const train::TrainResult r = train_model(o, all_of(samples, 0, 16), all_of(samples, 16, 24));
-    REQUIRE(r.finished);
-    losses = step_losses(o.out_dir);
-    CHECK_FALSE(fs::exists(o.out_dir + "/conv_algorithms.json"));  // only auto records one
-    fs::remove_all(o.out_dir);
+    const ToyRun r = train_toy_with(samples, "conv_algorithm", algorithm, [](const std::string& dir) {
+      CHECK_FALSE(fs::exists(dir + "/conv_algorithms.json"));  // only auto records one
+    });
+    losses = r.losses;
     return r.best_val_maxf;
   };
   std::vector<double> direct, winograd;
